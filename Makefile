@@ -1,0 +1,34 @@
+# Every target creates .venv and installs the package into it when needed, so each one works as
+# the first command on a fresh clone.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+GENCAM := $(VENV)/bin/gencam
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test bench bench-peers sample-data clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test,dask]'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(PY) -m bench.demo
+
+test: $(STAMP)
+	$(PY) -m pytest -n 2
+
+bench: $(STAMP)
+	$(PY) -m bench.run
+
+bench-peers: $(STAMP)
+	$(PY) -m pip install --quiet poselib
+	$(PY) -m bench.peers
+
+sample-data: $(STAMP)
+	$(PY) -m gencam_cli.sample_data sample_data
+
+clean:
+	rm -rf $(VENV) .pytest_cache .hypothesis

@@ -1,0 +1,135 @@
+"""Lines in the paper's Plücker convention (section 2), vectorised over N lines.
+
+A line through points A and B has ``L = (a, b)`` with ``a = B - A`` and ``b = B x A``
+(eq. 1); for a ray with origin o and direction d, ``a = d`` and ``b = d x o``. This ``b`` is
+the NEGATIVE of the usual moment ``o x d``. Arrays have shape (N, 6) (or (6,) for one line);
+columns 0:3 are ``a``, columns 3:6 are ``b``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: The 6x6 matrix of eq. 2: two lines meet iff ``L2 @ OMEGA @ L1 == 0``.
+OMEGA = np.block([[np.zeros((3, 3)), np.eye(3)], [np.eye(3), np.zeros((3, 3))]])
+
+# Below this sine of the angle between two lines they are treated as parallel by `distance`:
+# the skew-line formula divides by the sine, whose rounding error is ~1e-16, so at 1e-10 the
+# distance keeps ~6 correct digits, and the parallel formula's error (sine x separation along
+# the lines) is far smaller still.
+_PARALLEL_SINE = 1e-10
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """The cross-product matrix ``[v]x`` with ``[v]x @ u == v x u``; v shape (3,) or (N, 3)."""
+    v = np.asarray(v, dtype=float)
+    S = np.zeros(v.shape[:-1] + (3, 3))
+    S[..., 0, 1], S[..., 0, 2] = -v[..., 2], v[..., 1]
+    S[..., 1, 0], S[..., 1, 2] = v[..., 2], -v[..., 0]
+    S[..., 2, 0], S[..., 2, 1] = -v[..., 1], v[..., 0]
+    return S
+
+
+def from_origins(origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """Plücker coordinates ``(d, d x o)`` of rays; origins, directions shape (N, 3) -> (N, 6)."""
+    origins = np.asarray(origins, dtype=float)
+    directions = np.asarray(directions, dtype=float)
+    return np.concatenate([directions, np.cross(directions, origins)], axis=-1)
+
+
+def to_origins(lines: np.ndarray):
+    """Origins and directions of lines, shape (N, 6) -> two (N, 3) arrays.
+
+    The direction is ``a``; the origin is the point of the line closest to the world origin,
+    ``o = (b x a) / |a|^2`` (from ``b = a x o`` with ``o . a = 0``).
+    """
+    lines = np.asarray(lines, dtype=float)
+    a, b = lines[..., :3], lines[..., 3:]
+    origins = np.cross(b, a) / np.einsum("...i,...i->...", a, a)[..., None]
+    return origins, a.copy()
+
+
+def transform(lines: np.ndarray, R_b_a: np.ndarray, t_b_a: np.ndarray) -> np.ndarray:
+    """Lines of frame a expressed in frame b, where points map as ``X_b = R_b_a X_a + t_b_a``.
+
+    Section 2: ``a_b = R a_a``, ``b_b = R b_a - [t]x R a_a``.
+    """
+    lines = np.asarray(lines, dtype=float)
+    Ra = lines[..., :3] @ R_b_a.T
+    Rb = lines[..., 3:] @ R_b_a.T
+    return np.concatenate([Ra, Rb - np.cross(t_b_a, Ra)], axis=-1)
+
+
+def line_motion(R_b_a: np.ndarray, t_b_a: np.ndarray) -> np.ndarray:
+    """The 6x6 matrix that maps Plücker vectors of frame a to frame b (section 2)."""
+    M = np.zeros((6, 6))
+    M[:3, :3] = R_b_a
+    M[3:, 3:] = R_b_a
+    M[3:, :3] = -skew(t_b_a) @ R_b_a
+    return M
+
+
+def reciprocal(L1: np.ndarray, L2: np.ndarray) -> np.ndarray:
+    """The reciprocal product ``a2 . b1 + b2 . a1`` of eq. 2 (zero iff the lines meet)."""
+    L1 = np.asarray(L1, dtype=float)
+    L2 = np.asarray(L2, dtype=float)
+    return (np.einsum("...i,...i->...", L2[..., :3], L1[..., 3:])
+            + np.einsum("...i,...i->...", L2[..., 3:], L1[..., :3]))
+
+
+def normalize(lines: np.ndarray) -> np.ndarray:
+    """Lines scaled so that ``|a| = 1`` (the sign is kept). Lines at infinity (a = 0) are
+    scaled to ``|b| = 1`` instead."""
+    lines = np.asarray(lines, dtype=float)
+    na = np.linalg.norm(lines[..., :3], axis=-1)
+    nb = np.linalg.norm(lines[..., 3:], axis=-1)
+    scale = np.where(na > 0, na, nb)
+    return lines / scale[..., None]
+
+
+def plucker_residual(lines: np.ndarray) -> np.ndarray:
+    """``a . b / (|a| |b|)``: zero for a valid line (the Plücker constraint, section 2)."""
+    lines = np.asarray(lines, dtype=float)
+    a, b = lines[..., :3], lines[..., 3:]
+    den = np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1)
+    return np.einsum("...i,...i->...", a, b) / np.where(den > 0, den, 1.0)
+
+
+def distance(L1: np.ndarray, L2: np.ndarray) -> np.ndarray:
+    """Shortest distance between finite lines, shape (N, 6) x (N, 6) -> (N,), file units.
+
+    Skew lines: ``|a2.b1 + b2.a1| / |a1 x a2|`` with unit directions. Parallel lines (sine of
+    their angle below 1e-10): the distance from line 2's closest-to-origin point to line 1.
+    """
+    L1 = normalize(L1)
+    L2 = normalize(L2)
+    a1, a2 = L1[..., :3], L2[..., :3]
+    n = np.cross(a1, a2)
+    sine = np.linalg.norm(n, axis=-1)
+    skew_d = np.abs(reciprocal(L1, L2)) / np.where(sine > _PARALLEL_SINE, sine, 1.0)
+    o1, _ = to_origins(L1)
+    o2, _ = to_origins(L2)
+    parallel_d = np.linalg.norm(np.cross(o2 - o1, a1), axis=-1)
+    return np.where(sine > _PARALLEL_SINE, skew_d, parallel_d)
+
+
+def closest_points(L1: np.ndarray, L2: np.ndarray):
+    """The points of line 1 and line 2 closest to each other, two (N, 3) arrays.
+
+    For parallel lines (see :func:`distance`) line 1's closest-to-origin point and its
+    projection on line 2 are returned.
+    """
+    o1, d1 = to_origins(L1)
+    o2, d2 = to_origins(L2)
+    d1 = d1 / np.linalg.norm(d1, axis=-1, keepdims=True)
+    d2 = d2 / np.linalg.norm(d2, axis=-1, keepdims=True)
+    w = o1 - o2
+    b = np.einsum("...i,...i->...", d1, d2)
+    d = np.einsum("...i,...i->...", d1, w)
+    e = np.einsum("...i,...i->...", d2, w)
+    den = 1.0 - b * b
+    ok = den > _PARALLEL_SINE ** 2
+    safe = np.where(ok, den, 1.0)
+    s = np.where(ok, (b * e - d) / safe, 0.0)
+    u = np.where(ok, (e - b * d) / safe, e)
+    return o1 + s[..., None] * d1, o2 + u[..., None] * d2
