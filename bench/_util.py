@@ -1,0 +1,37 @@
+"""What every benchmark shares: timing with peak memory, and rich tables on stdout."""
+
+from __future__ import annotations
+
+import time
+import tracemalloc
+
+from rich.console import Console
+from rich.table import Table
+
+console = Console(width=140)
+
+
+def measure(fn, *args, repeat: int = 3, **kwargs):
+    """Run ``fn`` ``repeat`` times; return (result, best seconds, peak traced MiB of one run).
+
+    Peak memory is numpy's and Python's allocations seen by tracemalloc during the first run.
+    """
+    tracemalloc.start()
+    result = fn(*args, **kwargs)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    best = float("inf")
+    for _ in range(repeat):
+        start = time.perf_counter()
+        result = fn(*args, **kwargs)
+        best = min(best, time.perf_counter() - start)
+    return result, best, peak / 2**20
+
+
+def print_table(title: str, columns: list[str], rows: list[list]) -> None:
+    table = Table(title=title, title_justify="left")
+    for c in columns:
+        table.add_column(c, justify="right")
+    for r in rows:
+        table.add_row(*[x if isinstance(x, str) else f"{x:.4g}" for x in r])
+    console.print(table)
