@@ -1,0 +1,521 @@
+"""Many correspondence sets per run: inputs, workers, JSON Lines, resume, Dask.
+
+A *pair* is one correspondence set (the two views of one frame pair). Its *name* says where it
+lives, as :func:`gencam_cli.io.read_correspondences` reads it: ``file.csv``, ``file.h5`` (a
+file holding one set) or ``file.h5:/seq3/pair0042`` (one group of a file holding many).
+
+The pieces, each usable alone:
+
+- :func:`expand_inputs` turns what a user typed (paths, quoted globs, directories, HDF5 files
+  with many groups) into the ordered list of pair names.
+- :func:`process_pair` is the whole per-pair job, run inside a worker: read the pair, call the
+  per-pair library function (``task(corr, **options) -> dict``), return its *record*
+  ``{"input": name, **result}``. A failure becomes ``{"input": name, "error": "one line"}``,
+  so a bad pair never stops the batch.
+- :func:`iter_records` runs :func:`process_pair` over all names, in this process
+  (``jobs=1``), in a pool of worker processes, or on a Dask cluster, and yields the records in
+  input order. Tasks carry only ``(task, name, options)``; at most ``window`` pairs are in
+  flight or waiting to be written, so memory stays flat however long the batch.
+- :func:`run_batch` writes the records as JSON Lines, one flushed line per pair, and with
+  ``resume=True`` skips the pairs already in the output (:func:`read_previous` cuts a line a
+  killed run left half-written).
+
+A record *failed* when it carries ``"error"`` or when its result says ``"pass": false`` (a
+``check`` over its limit); a batch with any failed record exits with status 1.
+"""
+
+from __future__ import annotations
+
+import glob
+import itertools
+import json
+import math
+import multiprocessing
+import os
+import re
+from array import array
+from collections import Counter, deque
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
+from typing import Callable, Iterable, Iterator, Sequence
+
+from .errors import DegenerateError, GencamError, InputError
+
+#: File name endings of HDF5 files; every other correspondence file is CSV.
+HDF5_SUFFIXES = (".h5", ".hdf5")
+#: What a directory given as input contributes: its files with these endings.
+CORRESPONDENCE_SUFFIXES = (".csv",) + HDF5_SUFFIXES
+
+
+# ---------------------------------------------------------------------------------------------
+# Inputs
+
+
+def _natural_key(path: str):
+    """Sort key that orders ``pair2`` before ``pair10`` (digit runs compare as numbers)."""
+    return [(0, int(part), "") if part.isdigit() else (1, 0, part)
+            for part in re.split(r"(\d+)", path)]
+
+
+def _files_under(directory: str) -> list[str]:
+    """The correspondence files below ``directory`` (recursively), in natural order."""
+    files = []
+    for root, dirs, names in os.walk(directory):
+        dirs[:] = [d for d in dirs if not d.startswith(".")]
+        files += [os.path.join(root, n) for n in names
+                  if n.lower().endswith(CORRESPONDENCE_SUFFIXES) and not n.startswith(".")]
+    return sorted(files, key=_natural_key)
+
+
+def _is_hdf5(path: str) -> bool:
+    return path.lower().endswith(HDF5_SUFFIXES)
+
+
+def _split_group(path: str):
+    """``file.h5:/group`` -> (``file.h5``, ``/group``); anything else -> (path, None)."""
+    head, sep, group = path.partition(":/")
+    if sep and _is_hdf5(head):
+        return head, "/" + group
+    return path, None
+
+
+def _expand_path(path: str) -> list[str]:
+    """The files (or ``file.h5:/group`` names) that one typed input stands for."""
+    if path == "-":
+        return [path]
+    file, group = _split_group(path)
+    if group is not None:
+        if not os.path.isfile(file):
+            raise InputError(f"{file}: no such file")
+        return [path]
+    if os.path.isdir(path):
+        files = _files_under(path)
+        if not files:
+            raise InputError(f"{path}: directory holds no correspondence file "
+                             f"({', '.join(CORRESPONDENCE_SUFFIXES)})")
+        return files
+    if os.path.exists(path):
+        return [path]
+    if glob.has_magic(path):
+        matches = sorted(glob.glob(path, recursive=True), key=_natural_key)
+        files = []
+        for m in matches:
+            files += _files_under(m) if os.path.isdir(m) else [m]
+        if not files:
+            raise InputError(f"{path}: no file matches this pattern")
+        return files
+    raise InputError(f"{path}: no such file or directory")
+
+
+def _pairs_in(path: str) -> list[str]:
+    """The pair names in one file: every correspondence group of an HDF5 file, else the file.
+
+    A file whose groups cannot be listed (corrupt, not HDF5, no correspondence set) stands for
+    itself: reading it in its worker then gives the pair's error record, and the batch goes on.
+    """
+    if path == "-" or not _is_hdf5(path) or _split_group(path)[1] is not None:
+        return [path]
+    from . import io
+
+    try:
+        groups = io.correspondence_groups(path)
+    except (GencamError, OSError):
+        return [path]
+    if not groups:
+        return [path]
+    return [path if g in ("", "/") else f"{path}:{g if g.startswith('/') else '/' + g}"
+            for g in groups]
+
+
+def expand_inputs(paths: Sequence[str]) -> list[str]:
+    """The pair names, in order, that a list of typed inputs stands for.
+
+    Parameters
+    ----------
+    paths : sequence of str
+        Each one a correspondence file (CSV or HDF5), ``file.h5:/group``, a directory (its
+        ``.csv``/``.h5``/``.hdf5`` files, recursively), or a glob pattern (``*``, ``?``,
+        ``[...]``, ``**``; expanded here too, so a quoted pattern works), or ``-`` (standard
+        input, only alone).
+
+    Returns
+    -------
+    list of str
+        Pair names in the order given; within a directory or pattern in natural order
+        (``pair2`` before ``pair10``); within an HDF5 file every group holding ``view1`` and
+        ``view2`` (:func:`gencam_cli.io.correspondence_groups`), named ``file.h5:/group``.
+        A name met twice is kept once, at its first place.
+
+    Raises
+    ------
+    InputError
+        A path that does not exist, a pattern that matches nothing, a directory without
+        correspondence files, or ``-`` among other inputs.
+    """
+    paths = list(paths)
+    if not paths:
+        raise InputError("no input given")
+    if "-" in paths and len(paths) > 1:
+        raise InputError("-: standard input cannot be combined with other inputs")
+    names, seen = [], set()
+    for path in paths:
+        for file in _expand_path(path):
+            for name in _pairs_in(file):
+                if name not in seen:
+                    seen.add(name)
+                    names.append(name)
+    return names
+
+
+# ---------------------------------------------------------------------------------------------
+# One pair
+
+
+def _one_line(message: str) -> str:
+    return " ".join(str(message).split())
+
+
+def process_pair(task: Callable[..., dict], name: str, options: dict | None = None,
+                 root: str | None = None, read: Callable | None = None) -> dict:
+    """Read one pair and run ``task`` on it; never raises for a bad pair.
+
+    Parameters
+    ----------
+    task : callable
+        ``task(corr, **options) -> dict``, a JSON-ready result (a module-level function, so
+        that it travels to worker processes by reference).
+    name : str
+        The pair's name (:func:`expand_inputs`).
+    options : dict, optional
+        Keyword arguments for ``task``.
+    root : str, optional
+        Directory that a relative ``name`` is relative to (the submitting machine's working
+        directory, for workers that run elsewhere); the record keeps ``name`` as given.
+    read : callable, optional
+        ``read(path) -> CorrespondenceSet``; default :func:`gencam_cli.io.read_correspondences`.
+
+    Returns
+    -------
+    dict
+        ``{"input": name, **result}``; on failure ``{"input": name, "error": message}`` (one
+        line), plus the result computed anyway and ``"evidence"`` for a ``DegenerateError``.
+    """
+    if read is None:
+        from .io import read_correspondences as read
+    path = name if root is None or os.path.isabs(name) or name == "-" else os.path.join(root, name)
+    try:
+        result = task(read(path), **(options or {}))
+        return {"input": name, **result}
+    except DegenerateError as e:
+        return {"input": name, **(e.result or {}), "error": _one_line(e),
+                "evidence": e.evidence}
+    except GencamError as e:
+        return {"input": name, "error": _one_line(e)}
+    except OSError as e:
+        where = e.filename if e.filename is not None else path
+        return {"input": name, "error": _one_line(f"{where}: {e.strerror or e}")}
+    except Exception as e:  # a bug met on one pair must not stop the batch: report it there
+        return {"input": name, "error": _one_line(f"{type(e).__name__}: {e}")}
+
+
+def is_failure(record: dict) -> bool:
+    """True when a record carries an error or a failed check (``"pass": false``)."""
+    return "error" in record or record.get("pass") is False
+
+
+# ---------------------------------------------------------------------------------------------
+# Many pairs
+
+
+def default_jobs() -> int:
+    """The cores this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def _in_order(submit, calls: Iterator[tuple], window: int) -> Iterator:
+    """Submit ``calls`` keeping at most ``window`` unfinished-or-unwritten; yield in order.
+
+    Waiting on the oldest future keeps the output in input order with a buffer of at most
+    ``window`` results; the next call is submitted before yielding, so workers stay busy while
+    the caller writes.
+    """
+    pending = deque(submit(*args) for args in itertools.islice(calls, window))
+    while pending:
+        future = pending.popleft()
+        result = future.result()
+        args = next(calls, None)
+        if args is not None:
+            pending.append(submit(*args))
+        yield result
+
+
+def _pool_context():
+    """Worker processes forked from a clean server that has imported gencam once.
+
+    ``forkserver`` rather than plain ``fork``: the parent may be running threads (the progress
+    bar's refresh thread, a Dask client), and forking a threaded process can deadlock.
+    """
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(["gencam_cli.batch", "gencam_cli.io"])
+    return context
+
+
+def iter_records(task: Callable[..., dict], names: Iterable[str], options: dict | None = None,
+                 jobs: int | None = 1, scheduler: str | None = None, window: int | None = None,
+                 read: Callable | None = None) -> Iterator[dict]:
+    """Run :func:`process_pair` over ``names``; yield the records in input order.
+
+    Parameters
+    ----------
+    task, options, read
+        As in :func:`process_pair`.
+    names : iterable of str
+        Pair names (:func:`expand_inputs`).
+    jobs : int or None
+        Worker processes; 1 runs in this process; None uses every core
+        (:func:`default_jobs`). Ignored with ``scheduler``.
+    scheduler : str, optional
+        Address of a Dask distributed scheduler (``tcp://host:8786``): the same per-pair tasks
+        go to its workers, which need gencam installed and the files at the same paths
+        (relative names are resolved against this process's working directory).
+    window : int, optional
+        Pairs in flight or waiting to be written at once; default 4 per worker.
+
+    Raises
+    ------
+    GencamError
+        A worker process died (killed, out of memory): the records yielded so far are
+        complete; the message names the pairs that were in flight.
+    InputError
+        The Dask scheduler cannot be reached.
+    """
+    if scheduler is not None:
+        yield from _iter_dask(task, names, options, scheduler, window, read)
+        return
+    jobs = default_jobs() if jobs is None else jobs
+    if jobs < 1:
+        raise InputError(f"--jobs must be at least 1, got {jobs}")
+    if jobs == 1:
+        for name in names:
+            yield process_pair(task, name, options, read=read)
+        return
+    calls = ((process_pair, task, name, options, None, read) for name in names)
+    pool = ProcessPoolExecutor(jobs, mp_context=_pool_context())
+    try:
+        yield from _in_order(pool.submit, calls, window or 4 * jobs)
+    except BrokenProcessPool as e:
+        raise GencamError(
+            "a worker process died (killed or out of memory); every record written so far "
+            "is complete: rerun with --resume to go on") from e
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+class _DaskSubmitter:
+    """``submit(process_pair, task, name, ...)`` on a Dask client, whose futures' ``result()``
+    turn a task the cluster lost (e.g. ``KilledWorker``) into that pair's error record."""
+
+    def __init__(self, client):
+        self.client = client
+
+    def __call__(self, func, task, name, *args):
+        return _DaskResult(self.client.submit(func, task, name, *args, pure=False), name)
+
+
+@dataclass
+class _DaskResult:
+    future: object
+    name: str
+
+    def result(self):
+        try:
+            return self.future.result()
+        except Exception as e:
+            return {"input": self.name, "error": _one_line(f"dask: {type(e).__name__}: {e}")}
+
+
+def _iter_dask(task, names, options, scheduler: str, window: int | None, read):
+    from dask.distributed import Client  # the optional extra: imported only on this path
+
+    try:
+        client = Client(scheduler)
+    except (OSError, TimeoutError) as e:
+        raise InputError(f"--scheduler {scheduler}: cannot connect: {_one_line(e)}") from e
+    with client:
+        threads = sum(client.nthreads().values()) or 1
+        root = os.getcwd()
+        calls = ((process_pair, task, name, options, root, read) for name in names)
+        yield from _in_order(_DaskSubmitter(client), calls, window or max(4 * threads, 16))
+
+
+# ---------------------------------------------------------------------------------------------
+# JSON Lines output and resume
+
+
+def dumps_record(record: dict) -> str:
+    """One record as one line of JSON (NaN and inf as null, numpy as lists)."""
+    from .cli._common import to_jsonable
+
+    return json.dumps(to_jsonable(record), allow_nan=False, separators=(",", ":"))
+
+
+@dataclass
+class Previous:
+    """What an earlier run already wrote to a JSON Lines output."""
+
+    names: set = field(default_factory=set)
+    failed: int = 0
+    dropped_partial_line: bool = False
+
+
+def read_previous(path: str) -> Previous:
+    """The pairs already in the JSON Lines file ``path``; cut off a half-written last line.
+
+    A run killed while writing leaves at most one incomplete line, the last (every record is
+    written as one line ending in a newline, then flushed): it is truncated away so that the
+    pair is computed again and the file stays valid JSON Lines.
+
+    Raises
+    ------
+    InputError
+        A complete line that is not a JSON object with ``"input"`` (the file is not a gencam
+        batch output, or was edited).
+    """
+    previous = Previous()
+    if not os.path.exists(path):
+        return previous
+    with open(path, "rb+") as f:
+        good_end = 0
+        for lineno, line in enumerate(f, start=1):
+            if not line.endswith(b"\n"):
+                previous.dropped_partial_line = True
+                break
+            if line.strip():
+                try:
+                    record = json.loads(line)
+                except ValueError:
+                    record = None
+                if not isinstance(record, dict) or "input" not in record:
+                    raise InputError(f"{path}: line {lineno} is not a batch record "
+                                     "(a JSON object with \"input\"); cannot resume into it")
+                previous.names.add(record["input"])
+                previous.failed += is_failure(record)
+            good_end += len(line)
+        f.truncate(good_end)
+    return previous
+
+
+class Summary:
+    """Running totals over the records of a batch (no record is kept)."""
+
+    def __init__(self):
+        self.done = 0
+        self.errors = 0
+        self.not_passed = 0
+        self.skipped = 0
+        self.previous_failed = 0
+        self.classes = Counter()
+        self.first_errors: list[tuple[str, str]] = []
+        self._medians = array("d")
+
+    @property
+    def failed(self) -> int:
+        """Failed records of this run plus those already in a resumed output."""
+        return self.errors + self.not_passed + self.previous_failed
+
+    def add(self, record: dict) -> None:
+        self.done += 1
+        if "error" in record:
+            self.errors += 1
+            if len(self.first_errors) < 5:
+                self.first_errors.append((record["input"], record["error"]))
+        elif record.get("pass") is False:
+            self.not_passed += 1
+        model = record.get("model")
+        if isinstance(model, dict):
+            self.classes[f"{model.get('view1')} / {model.get('view2')}"] += 1
+        median = _median_distance(record)
+        if median is not None:
+            self._medians.append(median)
+
+    def median_of_medians(self) -> float | None:
+        """Median over pairs of each pair's median ray-ray distance (None if none had one)."""
+        if not self._medians:
+            return None
+        import numpy as np
+
+        return float(np.median(np.frombuffer(self._medians, dtype=float)))
+
+
+def _median_distance(record: dict):
+    """The pair's median ray-ray distance residual, wherever its result keeps one."""
+    for holder in (record, record.get("residuals")):
+        if isinstance(holder, dict) and isinstance(holder.get("distance"), dict):
+            value = holder["distance"].get("median")
+            if isinstance(value, (int, float)) and math.isfinite(value):
+                return float(value)
+    return None
+
+
+def run_batch(task: Callable[..., dict], names: Sequence[str], options: dict | None = None,
+              output: str = "-", jobs: int | None = None, scheduler: str | None = None,
+              resume: bool = False, window: int | None = None, read: Callable | None = None,
+              on_start: Callable[["Summary"], None] | None = None,
+              on_record: Callable[[dict], None] | None = None, stream=None) -> Summary:
+    """Run a batch and write its records as JSON Lines, one flushed line per pair.
+
+    Parameters
+    ----------
+    task, names, options, jobs, scheduler, window, read
+        As in :func:`iter_records`.
+    output : str
+        JSON Lines file, or ``-`` for ``stream`` (standard output by default).
+    resume : bool
+        Skip the pairs already in ``output`` (which must be a file) and append the others;
+        a half-written last line left by a killed run is cut off first.
+    on_start : callable, optional
+        Called with the :class:`Summary` once the pairs to skip are known (progress display).
+    on_record : callable, optional
+        Called with each record after it is written (progress display).
+    stream : text file, optional
+        Where ``output="-"`` writes; default standard output.
+
+    Returns
+    -------
+    Summary
+        Counts of done, skipped and failed pairs (with those already in a resumed output),
+        classes seen and residuals.
+    """
+    import sys
+
+    summary = Summary()
+    if resume:
+        if output == "-":
+            raise InputError("--resume needs -o OUT.jsonl (a file to resume into)")
+        previous = read_previous(output)
+        summary.skipped = sum(1 for n in names if n in previous.names)
+        summary.previous_failed = previous.failed
+        names = [n for n in names if n not in previous.names]
+    if on_start is not None:
+        on_start(summary)
+    if output == "-":
+        out, close = (stream or sys.stdout), False
+    else:
+        out, close = open(output, "a" if resume else "w", encoding="utf-8"), True
+    try:
+        for record in iter_records(task, names, options, jobs, scheduler, window, read):
+            out.write(dumps_record(record) + "\n")
+            out.flush()
+            summary.add(record)
+            if on_record is not None:
+                on_record(record)
+    finally:
+        if close:
+            out.close()
+    return summary

@@ -1,0 +1,122 @@
+"""What `estimate` and `check` share to take many inputs: options, progress bar, summary table.
+
+A command reads its inputs with :func:`gencam_cli.batch.expand_inputs`; when
+:func:`wants_batch` says so it hands the per-pair library function to :func:`run_many`, which
+writes JSON Lines (one record per pair, in input order) to ``-o`` or stdout, draws a rich
+progress bar on stderr (when stderr is a terminal, or with ``--progress``), prints a summary
+table on stderr at the end, and exits 1 if any pair failed.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import click
+from rich.console import Console
+from rich.progress import (BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn,
+                           TimeElapsedColumn, TimeRemainingColumn)
+from rich.table import Table
+from rich.text import Text
+
+from .. import batch
+
+_OPTIONS = [
+    click.option("--jobs", "-j", type=click.IntRange(min=1), default=None,
+                 help="Worker processes for many inputs (default: every core)."),
+    click.option("--scheduler", metavar="ADDRESS", default=None,
+                 help="Send the pairs to a Dask cluster (tcp://host:8786; needs gencam[dask])."),
+    click.option("--resume", is_flag=True,
+                 help="Skip the pairs already in -o OUT.jsonl and append the others."),
+    click.option("--progress/--no-progress", default=None,
+                 help="Progress bar on stderr (default: when stderr is a terminal)."),
+    click.option("--jsonl", is_flag=True,
+                 help="JSON Lines output even for a single input."),
+]
+
+
+def batch_options(command):
+    """Add the many-inputs options (``jobs``, ``scheduler``, ``resume``, ``progress``,
+    ``jsonl``) to a click command."""
+    for option in reversed(_OPTIONS):
+        command = option(command)
+    return command
+
+
+def wants_batch(names, output: str | None, jsonl: bool = False, resume: bool = False) -> bool:
+    """JSON Lines for more than one pair, or when asked (``--jsonl``, ``--resume``, an
+    ``-o`` ending in ``.jsonl``); a single pair otherwise keeps the single JSON object."""
+    return len(names) != 1 or jsonl or resume or str(output or "").endswith(".jsonl")
+
+
+class _RateColumn(ProgressColumn):
+    def render(self, task) -> Text:
+        speed = task.finished_speed or task.speed
+        return Text("" if speed is None else f"{speed:.1f} pairs/s")
+
+
+class _FailedColumn(ProgressColumn):
+    def render(self, task) -> Text:
+        failed = task.fields.get("failed", 0)
+        return Text(f"{failed} failed", style="red" if failed else "dim")
+
+
+def _error_line(record: dict) -> str:
+    message, name = record["error"], record["input"]
+    return f"gencam: error: {message if message.startswith(name) else f'{name}: {message}'}"
+
+
+def _print_summary(console: Console, summary: batch.Summary, total: int) -> None:
+    table = Table(title="gencam batch", title_justify="left")
+    table.add_column("")
+    table.add_column("pairs", justify="right")
+    table.add_row("inputs", str(total))
+    if summary.skipped:
+        table.add_row("already in output (resumed)", str(summary.skipped))
+    table.add_row("done in this run", str(summary.done))
+    for name, count in sorted(summary.classes.items()):
+        table.add_row(f"model {name}", str(count))
+    table.add_row("errors", str(summary.errors), style="red" if summary.errors else None)
+    if summary.not_passed:
+        table.add_row("over the limits", str(summary.not_passed), style="red")
+    if summary.previous_failed:
+        table.add_row("failed in the resumed output", str(summary.previous_failed), style="red")
+    median = summary.median_of_medians()
+    if median is not None:
+        table.add_row("median of median distances", f"{median:.4g}")
+    console.print(table)
+    for name, error in summary.first_errors:
+        console.print(f"  {_error_line({'input': name, 'error': error})}", markup=False,
+                      highlight=False)
+
+
+def run_many(task, names, options: dict, output: str | None, jobs: int | None,
+             scheduler: str | None, resume: bool, progress: bool | None) -> None:
+    """Run ``task`` over every pair of ``names`` as a batch (:func:`gencam_cli.batch.run_batch`);
+    exit 1 if any pair failed (its record carries ``"error"``, or ``"pass": false``)."""
+    console = Console(stderr=True)
+    show = sys.stderr.isatty() if progress is None else progress
+    bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                   _RateColumn(), TimeElapsedColumn(), TextColumn("eta"),
+                   TimeRemainingColumn(), _FailedColumn(), console=console, disable=not show,
+                   transient=False)
+    with bar:
+        bar_task = bar.add_task("pairs", total=len(names), failed=0)
+        failed = 0
+
+        def on_record(record):
+            nonlocal failed
+            if batch.is_failure(record):
+                failed += 1
+                if "error" in record:
+                    bar.console.print(_error_line(record), markup=False, highlight=False)
+            bar.update(bar_task, advance=1, failed=failed)
+
+        def on_start(summary):
+            bar.update(bar_task, total=len(names) - summary.skipped)
+
+        summary = batch.run_batch(task, names, options, output or "-", jobs=jobs,
+                                  scheduler=scheduler, resume=resume, on_start=on_start,
+                                  on_record=on_record)
+    _print_summary(console, summary, len(names))
+    if summary.failed:
+        sys.exit(1)
