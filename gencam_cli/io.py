@@ -1,0 +1,970 @@
+"""Ray files: the only module of gencam that parses or writes files (CONVENTIONS.md, "Files").
+
+Formats
+-------
+CSV
+    A header row names the columns, in any order; lines starting with ``#`` are comments
+    (as is anything after a ``#`` on a line); blank lines are skipped. Header names are read
+    without surrounding spaces or quotes and case-insensitively; columns gencam does not know
+    are ignored (so exports may carry ids or pixel coordinates beside the rays).
+
+    - one ray set: ``ox,oy,oz,dx,dy,dz`` (origin, direction) or ``ax,ay,az,bx,by,bz`` (the
+      paper's Plücker ``(a, b) = (d, d x o)``); optional ``camera`` (int).
+    - correspondences: the same names with suffix ``1`` (view 1) and ``2`` (view 2), optional
+      ``cam1``, ``cam2``. Each view may be in either form independently (a calibration tool
+      may export one camera as origins and the other as Plücker lines); a view must not carry
+      both forms.
+
+    The ground truth of a CSV correspondence set lives beside it in ``NAME.truth.json``
+    (:func:`truth_path`), a JSON object with at least ``"R"`` and ``"t"``.
+HDF5
+    A ray set is a group (or the file root) holding ``origins`` (N x 3) and ``directions``
+    (N x 3), or ``plucker`` (N x 6); optional ``camera`` (N,). A correspondence set is a group
+    holding ray sets ``view1`` and ``view2`` of equal length and optionally a group ``truth``
+    with ``R`` (3 x 3) and ``t`` (3).
+
+Paths: ``-`` reads CSV from standard input / writes CSV to standard output; ``file.h5:/group``
+names an HDF5 group (a ``group=`` argument, if also given, is taken relative to it). Files are
+recognised as HDF5 by their signature when read and by the suffix ``.h5`` / ``.hdf5`` when
+written.
+
+Values are kept exactly as read in the form the file gives (:meth:`RaySet.from_origins` and
+:meth:`RaySet.from_plucker` keep their arrays bit for bit), and CSV floats are written with 17
+significant digits, so a file written in the form it was read in round-trips exactly. Writes
+are atomic: a temporary file beside the target, then ``os.replace``.
+
+Every reader error is an :class:`~gencam_cli.errors.InputError` with one line naming the file
+and the line (CSV, counted as the user counts lines in the file, from 1) or the dataset and row
+(HDF5, rows counted from 0 as h5py and numpy index them).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import posixpath
+import re
+import shutil
+import sys
+import tempfile
+import warnings
+
+import h5py
+import numpy as np
+
+from . import plucker
+from .errors import InputError
+from .rays import CorrespondenceSet, Pose, RaySet
+
+#: Suffixes that make :func:`write_rays` / :func:`write_correspondences` write HDF5.
+HDF5_SUFFIXES = (".h5", ".hdf5")
+
+#: Largest accepted ``|a . b| / (|a| |b|)`` (the cosine between a and b) of a Plücker row.
+#: Valid lines give 0 up to rounding (~1e-16 for float64, ~1e-7 for float32 data); lines
+#: written with 7 significant digits stay below 1e-6. A larger value means the columns are
+#: not a line at all (e.g. swapped or mislabelled columns), which is worth stopping for.
+PLUCKER_TOL = 1e-6
+
+#: Largest accepted ``max |R^T R - I|`` of a rotation read from a file: float64 output is at
+#: ~1e-15; 1e-6 still accepts rotations typed or exported with about 7 significant digits.
+ROTATION_TOL = 1e-6
+
+#: CSV float format: 17 significant digits round-trip every float64 exactly.
+CSV_FLOAT = "%.17g"
+
+# Rows formatted per string operation when writing CSV: large enough that the per-chunk Python
+# overhead vanishes, small enough that the chunk's text stays a few tens of MB.
+_CSV_CHUNK_ROWS = 20_000
+
+_FORM_COLUMNS = {
+    "origins": ("ox", "oy", "oz", "dx", "dy", "dz"),
+    "plucker": ("ax", "ay", "az", "bx", "by", "bz"),
+}
+_FORMS = tuple(_FORM_COLUMNS)
+_STDIN_NAME = "<stdin>"
+
+
+# --------------------------------------------------------------------------------------------
+# Paths
+
+
+def is_hdf5_path(path: str) -> bool:
+    """True when ``path`` (without any ``:/group``) names HDF5 output by its suffix."""
+    return path != "-" and path.lower().endswith(HDF5_SUFFIXES)
+
+
+def split_path(path: str, group: str | None = None) -> tuple[str, str | None]:
+    """Split ``file.h5:/group/path`` into the file and an absolute group path.
+
+    Parameters
+    ----------
+    path : str
+        A file, ``-``, or ``file:/group``. A path that exists as a file is never split (file
+        names may contain ``:``); otherwise it is split at the first ``:`` whose left part is an
+        existing file or ends in an HDF5 suffix.
+    group : str, optional
+        A group, relative to the group in ``path`` (or absolute).
+
+    Returns
+    -------
+    file : str
+    group : str or None
+        Normalised absolute group (``"/a/b"``), or None for the file root.
+    """
+    file, in_path = path, None
+    if path != "-" and not os.path.exists(path):
+        for m in re.finditer(":", path):
+            left = path[:m.start()]
+            if left and (os.path.isfile(left) or left.lower().endswith(HDF5_SUFFIXES)):
+                file, in_path = left, path[m.end():]
+                break
+    parts = [g for g in (in_path, group) if g]
+    if not parts:
+        return file, None
+    joined = posixpath.normpath(posixpath.join("/", *parts))
+    return file, (None if joined in ("/", "//") else joined)
+
+
+def _display(file: str) -> str:
+    return _STDIN_NAME if file == "-" else file
+
+
+def _set_name(file: str, group: str | None) -> str:
+    """``file`` or ``file:/group``: where a set came from, for messages and batch records."""
+    return _display(file) if group is None else f"{_display(file)}:{group}"
+
+
+def truth_path(csv_path: str) -> str:
+    """Where the ground truth of a CSV correspondence file lives: ``dir/NAME.truth.json`` for
+    ``dir/NAME.csv`` (the last suffix, if any, replaced)."""
+    root, _ = os.path.splitext(csv_path)
+    return root + ".truth.json"
+
+
+def is_hdf5(path: str) -> bool:
+    """True when ``path`` (``file`` or ``file:/group``) is an existing HDF5 file (by signature)."""
+    file, _ = split_path(path)
+    return file != "-" and os.path.isfile(file) and h5py.is_hdf5(file)
+
+
+def _input_kind(file: str, group: str | None) -> str:
+    """'csv' or 'hdf5' for a file to read; InputError if it cannot be read at all."""
+    if file == "-":
+        if group is not None:
+            raise InputError(f"{_STDIN_NAME}: standard input is read as CSV, which has no "
+                             f"groups (got group {group})")
+        return "csv"
+    if not os.path.exists(file):
+        raise InputError(f"{file}: no such file")
+    if os.path.isdir(file):
+        raise InputError(f"{file}: is a directory, not a ray file")
+    try:
+        with open(file, "rb") as f:
+            f.read(1)
+    except OSError as e:
+        raise InputError(f"{file}: cannot read: {e.strerror or e}") from None
+    if h5py.is_hdf5(file):
+        return "hdf5"
+    if file.lower().endswith(HDF5_SUFFIXES):
+        raise InputError(f"{file}: not an HDF5 file (no HDF5 signature)")
+    if group is not None:
+        raise InputError(f"{file}: groups apply only to HDF5 files; this one is read as CSV "
+                         f"(got group {group})")
+    return "csv"
+
+
+# --------------------------------------------------------------------------------------------
+# Validation shared by CSV and HDF5
+
+
+def _first(bad: np.ndarray) -> int | None:
+    """Index of the first True entry of a 1-D mask, or None."""
+    idx = np.flatnonzero(bad)
+    return int(idx[0]) if len(idx) else None
+
+
+def _rays_from_values(values: np.ndarray, form: str, camera, at) -> RaySet:
+    """A RaySet from six columns in ``form`` (origins: o | d; plucker: a | b), checked.
+
+    Parameters
+    ----------
+    values : ndarray, shape (N, 6)
+    form : {"origins", "plucker"}
+    camera : ndarray, shape (N,), or None
+        Camera numbers as read (any numeric dtype); must be integral.
+    at : callable (row, column) -> str
+        The location prefix of a message: ``column`` is 0..5 into ``values``, 6 for the camera
+        column, or None for the whole row.
+    """
+    finite = np.isfinite(values)
+    i = _first(~finite.all(axis=1))
+    if i is not None:
+        j = int(np.flatnonzero(~finite[i])[0])
+        raise InputError(f"{at(i, j)}: NaN or infinite value")
+    if form == "origins":
+        i = _first(~np.any(values[:, 3:] != 0, axis=1))
+        if i is not None:
+            raise InputError(f"{at(i, None)}: zero-length direction (dx, dy, dz all 0)")
+        rays = RaySet.from_origins(values[:, :3], values[:, 3:], None)
+        derived, what = rays.plucker, "its Plücker coordinates d x o"
+    else:
+        i = _first(~np.any(values[:, :3] != 0, axis=1))
+        if i is not None:
+            raise InputError(f"{at(i, None)}: zero direction a (ax, ay, az all 0): a line at "
+                             f"infinity is not a ray")
+        cosine = np.abs(plucker.plucker_residual(values))
+        i = _first(~(cosine <= PLUCKER_TOL))
+        if i is not None:
+            raise InputError(
+                f"{at(i, None)}: not a line: |a.b|/(|a||b|) = {cosine[i]:.3g} exceeds "
+                f"{PLUCKER_TOL:g} (Plücker columns must hold the paper's (a, b) = (d, d x o))")
+        rays = RaySet.from_plucker(values, None)
+        derived, what = rays.origins, "its origin (b x a)/|a|^2"
+    i = _first(~np.isfinite(derived).all(axis=1))
+    if i is not None:
+        raise InputError(f"{at(i, None)}: values out of range: {what} overflows")
+    if camera is None:
+        return rays
+    camera = np.asarray(camera)
+    if camera.dtype.kind == "f":
+        i = _first(~(np.isfinite(camera) & (camera == np.round(camera))
+                     & (np.abs(camera) < 2.0**53)))
+        if i is not None:
+            raise InputError(f"{at(i, 6)}: camera number {camera[i]!r} is not an integer")
+    return RaySet(rays.origins, rays.directions, rays.plucker, camera.astype(np.int64))
+
+
+def _json_numbers(value, shape: tuple, key: str, where: str) -> np.ndarray:
+    """A JSON value (nested lists) as a float array of ``shape``; InputError otherwise."""
+    def bad(entry):
+        return entry is None or isinstance(entry, bool) or not isinstance(entry, (int, float))
+
+    if value is None:
+        raise InputError(f"{where}: {key} is null")
+    try:
+        arr = np.array(value, dtype=object)
+    except ValueError:
+        arr = None
+    if arr is None or arr.shape != shape:
+        got = "ragged" if arr is None else (arr.shape if arr.ndim else type(value).__name__)
+        raise InputError(f"{where}: {key} must have shape {shape}, got {got}")
+    flat = arr.reshape(-1)
+    for k, entry in enumerate(flat):
+        if bad(entry):
+            index = np.unravel_index(k, shape)
+            raise InputError(f"{where}: {key}{list(map(int, index))} is {json.dumps(entry)}, "
+                             f"not a number")
+    return np.array(flat.tolist(), dtype=float).reshape(shape)
+
+
+def _checked_pose(R, t, where: str) -> Pose:
+    """A Pose from numeric arrays, after checking shapes, finiteness and that R is a rotation."""
+    R = np.asarray(R, dtype=float)
+    t = np.asarray(t, dtype=float)
+    if R.shape != (3, 3):
+        raise InputError(f"{where}: R must have shape (3, 3), got {R.shape}")
+    if t.shape != (3,):
+        raise InputError(f"{where}: t must have shape (3,), got {t.shape}")
+    for key, arr in (("R", R), ("t", t)):
+        if not np.isfinite(arr).all():
+            raise InputError(f"{where}: {key} has NaN or infinite entries")
+    orth = float(np.max(np.abs(R.T @ R - np.eye(3))))
+    if orth > ROTATION_TOL:
+        raise InputError(f"{where}: R is not a rotation: max|R^T R - I| = {orth:.3g} exceeds "
+                         f"{ROTATION_TOL:g}")
+    if np.linalg.det(R) < 0:
+        raise InputError(f"{where}: R is a reflection (det R = -1), not a rotation")
+    return Pose(R, t)
+
+
+# --------------------------------------------------------------------------------------------
+# CSV reading
+
+
+class _CsvFile:
+    """A CSV file (or buffered standard input) whose header has been read.
+
+    ``header`` holds the normalised column names, ``header_line`` the header's 1-based line.
+    """
+
+    def __init__(self, file: str):
+        self.file = file
+        self.name = _display(file)
+        self._text = sys.stdin.read() if file == "-" else None
+        self._line_numbers = None
+        self.header_line, self.header = self._read_header()
+
+    def lines(self):
+        """The file's lines, from the first (for the header scan and error diagnosis)."""
+        if self._text is not None:
+            return io.StringIO(self._text)
+        return open(self.file, encoding="utf-8-sig")
+
+    def _read_header(self):
+        commented = None
+        try:
+            with self.lines() as f:
+                for number, line in enumerate(f, start=1):
+                    content = line.split("#", 1)[0].strip()
+                    if not content:
+                        if line.lstrip().startswith("#") and "," in line and commented is None:
+                            commented = number
+                        continue
+                    cells = [c.strip().strip("\"'").lower() for c in content.split(",")]
+                    if any(_is_number(c) for c in cells):
+                        raise InputError(
+                            f"{self.name}: line {number}: expected a header row naming the "
+                            f"columns (e.g. ox,oy,oz,dx,dy,dz), got data {content[:40]!r}")
+                    return number, cells
+        except UnicodeDecodeError:
+            raise InputError(f"{self.name}: not a text (UTF-8) CSV file, nor HDF5") from None
+        hint = ""
+        if commented is not None:
+            hint = (f" (line {commented} looks like a header written as a '#' comment, as "
+                    f"numpy.savetxt does; remove the '#')")
+        raise InputError(f"{self.name}: empty file: no header row and no data rows{hint}")
+
+    def index(self, column: str) -> int:
+        """Position of ``column`` in the header; InputError if it appears twice."""
+        where = [k for k, c in enumerate(self.header) if c == column]
+        if len(where) > 1:
+            raise InputError(f"{self.name}: line {self.header_line}: column {column} appears "
+                             f"{len(where)} times")
+        return where[0]
+
+    def has(self, column: str) -> bool:
+        return column in self.header
+
+    def load(self, columns: list[str]) -> np.ndarray:
+        """The data rows of ``columns``, shape (N, len(columns)), float64, in that order.
+
+        Parsed by numpy's C reader without a Python loop per row; only when it fails is the
+        file walked again to say which line and column is wrong.
+        """
+        usecols = [self.index(c) for c in columns]
+        # All-known columns: read every field so that numpy also checks each row's field count.
+        every = sorted(usecols) == list(range(len(self.header)))
+        source = io.StringIO(self._text) if self._text is not None else self.file
+        try:
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", message=".*input contained no data")
+                values = np.loadtxt(source, dtype=np.float64, delimiter=",", comments="#",
+                                    skiprows=self.header_line, ndmin=2, encoding="utf-8-sig",
+                                    usecols=None if every else usecols)
+        except ValueError as e:
+            self._diagnose(usecols, every)
+            raise InputError(f"{self.name}: {e}") from None
+        except UnicodeDecodeError:
+            raise InputError(f"{self.name}: not a text (UTF-8) CSV file") from None
+        if every:
+            values = values[:, usecols]
+        if len(values) == 0:
+            raise InputError(f"{self.name}: no data rows after the header "
+                             f"(line {self.header_line})")
+        return values
+
+    def _diagnose(self, usecols: list[int], every: bool) -> None:
+        """Raise the InputError for the first malformed data line (called only on failure)."""
+        need = max(usecols) + 1
+        with self.lines() as f:
+            for number, line in enumerate(f, start=1):
+                content = line.split("#", 1)[0]
+                if number <= self.header_line or not content.strip():
+                    continue
+                fields = content.split(",")
+                if len(fields) < need or (every and len(fields) != len(self.header)):
+                    raise InputError(f"{self.name}: line {number}: {len(fields)} fields, the "
+                                     f"header has {len(self.header)}")
+                for k in usecols:
+                    if not _is_number(fields[k]):
+                        raise InputError(
+                            f"{self.name}: line {number}, column {self.header[k]}: cannot "
+                            f"read {fields[k].strip()!r} as a number")
+
+    def line_of(self, row: int) -> int:
+        """The 1-based file line of data row ``row`` (computed on the first error only)."""
+        if self._line_numbers is None:
+            numbers = []
+            with self.lines() as f:
+                for number, line in enumerate(f, start=1):
+                    if number > self.header_line and line.split("#", 1)[0].strip():
+                        numbers.append(number)
+            self._line_numbers = numbers
+        return self._line_numbers[row]
+
+
+def _is_number(cell: str) -> bool:
+    try:
+        float(cell)
+    except ValueError:
+        return False
+    return True
+
+
+def _csv_view_form(csv: _CsvFile, suffix: str, label: str) -> str:
+    """The form ('origins' or 'plucker') of the rays with column suffix ``suffix``."""
+    present = {form: [c + suffix for c in cols if csv.has(c + suffix)]
+               for form, cols in _FORM_COLUMNS.items()}
+    if present["origins"] and present["plucker"]:
+        raise InputError(f"{csv.name}: {label} has both origin/direction columns "
+                         f"({','.join(present['origins'])}) and Plücker columns "
+                         f"({','.join(present['plucker'])}); keep one form")
+    for form, cols in _FORM_COLUMNS.items():
+        if present[form]:
+            missing = [c + suffix for c in cols if not csv.has(c + suffix)]
+            if missing:
+                raise InputError(f"{csv.name}: missing column{'s' * (len(missing) > 1)} "
+                                 f"{','.join(missing)} ({label} has "
+                                 f"{','.join(present[form])})")
+            return form
+    want = " or ".join(",".join(c + suffix for c in cols) for cols in _FORM_COLUMNS.values())
+    raise InputError(f"{csv.name}: no columns for {label}: need {want}")
+
+
+def _csv_layout(csv: _CsvFile) -> str:
+    """'rays' (unsuffixed columns) or 'correspondences' (suffixes 1 and 2)."""
+    names = [c for cols in _FORM_COLUMNS.values() for c in cols]
+    plain = any(csv.has(c) for c in names + ["camera"])
+    paired = any(csv.has(c + s) for c in names for s in "12") or csv.has("cam1")
+    if plain and paired:
+        raise InputError(f"{csv.name}: mixes one-ray-set columns (ox.. or ax..) with "
+                         f"correspondence columns (ox1.. or ax1..)")
+    if not (plain or paired):
+        raise InputError(f"{csv.name}: line {csv.header_line}: no ray columns: need "
+                         f"ox,oy,oz,dx,dy,dz or ax,ay,az,bx,by,bz (one ray set), or the same "
+                         f"with suffixes 1 and 2 (correspondences)")
+    return "rays" if plain else "correspondences"
+
+
+def _csv_rays(csv: _CsvFile, suffix: str, camera_column: str, label: str):
+    """The columns to load for one view, and a function turning loaded values into a RaySet."""
+    form = _csv_view_form(csv, suffix, label)
+    columns = [c + suffix for c in _FORM_COLUMNS[form]]
+    if csv.has(camera_column):
+        columns.append(camera_column)
+
+    def build(values: np.ndarray) -> RaySet:
+        def at(row, column):
+            where = f"{csv.name}: line {csv.line_of(row)}"
+            return where if column is None else f"{where}, column {columns[column]}"
+
+        camera = values[:, 6] if len(columns) == 7 else None
+        return _rays_from_values(values[:, :6], form, camera, at)
+
+    return columns, build
+
+
+def _read_csv_rays(file: str, view: int | None) -> RaySet:
+    csv = _CsvFile(file)
+    if _csv_layout(csv) == "rays":
+        if view == 2:
+            raise InputError(f"{csv.name}: holds one ray set, not correspondences; there is "
+                             f"no view 2")
+        columns, build = _csv_rays(csv, "", "camera", "the ray set")
+    else:
+        v = 1 if view is None else view
+        columns, build = _csv_rays(csv, str(v), f"cam{v}", f"view {v}")
+    return build(csv.load(columns))
+
+
+def _read_csv_correspondences(file: str) -> CorrespondenceSet:
+    csv = _CsvFile(file)
+    if _csv_layout(csv) == "rays":
+        raise InputError(f"{csv.name}: holds one ray set (columns ox.. or ax..), not "
+                         f"correspondences (columns ox1..dz2 or ax1..bz2)")
+    columns1, build1 = _csv_rays(csv, "1", "cam1", "view 1")
+    columns2, build2 = _csv_rays(csv, "2", "cam2", "view 2")
+    values = csv.load(columns1 + columns2)
+    view1 = build1(values[:, :len(columns1)])
+    view2 = build2(values[:, len(columns1):])
+    truth = None
+    if file != "-" and os.path.isfile(truth_path(file)):
+        truth = read_pose(truth_path(file))
+    return CorrespondenceSet(view1, view2, truth, _set_name(file, None))
+
+
+# --------------------------------------------------------------------------------------------
+# HDF5 reading
+
+
+@contextlib.contextmanager
+def _open_h5(file: str):
+    try:
+        f = h5py.File(file, "r")
+    except OSError as e:
+        raise InputError(f"{file}: cannot open as HDF5: {e}") from None
+    with f:
+        yield f
+
+
+def _h5_group(f: h5py.File, file: str, group: str | None) -> h5py.Group:
+    if group is None:
+        return f
+    obj = f.get(group)
+    if obj is None:
+        raise InputError(f"{file}: no group {group}")
+    if not isinstance(obj, h5py.Group):
+        raise InputError(f"{file}:{group}: is a dataset, not a group")
+    return obj
+
+
+def _h5_numbers(g: h5py.Group, key: str, where: str) -> h5py.Dataset:
+    """Dataset ``key`` of ``g`` (not yet read), checked to hold numbers."""
+    obj = g.get(key)
+    if not isinstance(obj, h5py.Dataset):
+        raise InputError(f"{where}/{key}: is a group, not a dataset")
+    if obj.dtype.kind not in "fiu":
+        raise InputError(f"{where}/{key}: holds {obj.dtype}, not numbers")
+    return obj
+
+
+def _h5_dataset(g: h5py.Group, key: str, ncols: int | None, where: str) -> np.ndarray:
+    """Dataset ``key`` of ``g``, checked to be numeric with shape (N, ncols) or (N,)."""
+    obj = _h5_numbers(g, key, where)
+    want = ("N",) if ncols is None else ("N", ncols)
+    if obj.ndim != len(want) or (ncols is not None and obj.shape[1] != ncols):
+        raise InputError(f"{where}/{key}: expected shape ({', '.join(map(str, want))}), "
+                         f"got {obj.shape}")
+    return obj[()]
+
+
+def _h5_location(group: h5py.Group, file: str) -> str:
+    return file if group.name == "/" else f"{file}:{group.name}"
+
+
+def _h5_rays(g: h5py.Group, file: str) -> RaySet:
+    """The ray set held by group ``g``, checked."""
+    where = _h5_location(g, file)
+    has = {key: key in g for key in ("origins", "directions", "plucker", "camera")}
+    if has["plucker"] and (has["origins"] or has["directions"]):
+        raise InputError(f"{where}: holds both plucker and origins/directions; keep one form")
+    if has["plucker"]:
+        form = "plucker"
+        values = _h5_dataset(g, "plucker", 6, where).astype(np.float64, copy=False)
+        datasets = ["plucker"] * 6
+        columns = list(range(6))
+    elif has["origins"] and has["directions"]:
+        form = "origins"
+        origins = _h5_dataset(g, "origins", 3, where)
+        directions = _h5_dataset(g, "directions", 3, where)
+        if len(origins) != len(directions):
+            raise InputError(f"{where}: origins has {len(origins)} rows, directions has "
+                             f"{len(directions)}")
+        values = np.concatenate([origins, directions], axis=1).astype(np.float64, copy=False)
+        datasets = ["origins"] * 3 + ["directions"] * 3
+        columns = [0, 1, 2, 0, 1, 2]
+    else:
+        lone = [k for k in ("origins", "directions") if has[k]]
+        if lone:
+            other = "directions" if lone[0] == "origins" else "origins"
+            raise InputError(f"{where}: has {lone[0]} but no {other}")
+        raise InputError(f"{where}: no ray datasets (need origins and directions, or plucker)")
+    if len(values) == 0:
+        raise InputError(f"{where}/{datasets[0]}: no rays (0 rows)")
+    camera = None
+    if has["camera"]:
+        camera = _h5_dataset(g, "camera", None, where)
+        if len(camera) != len(values):
+            raise InputError(f"{where}/camera: {len(camera)} rows, the rays have {len(values)}")
+
+    def at(row, column):
+        if column is None:
+            return f"{where}: row {row}"
+        if column == 6:
+            return f"{where}/camera: row {row}"
+        return f"{where}/{datasets[column]}: row {row}, column {columns[column]}"
+
+    return _rays_from_values(values, form, camera, at)
+
+
+def _is_correspondence_group(obj) -> bool:
+    return (isinstance(obj, h5py.Group) and isinstance(obj.get("view1"), h5py.Group)
+            and isinstance(obj.get("view2"), h5py.Group))
+
+
+def _h5_correspondences(g: h5py.Group, file: str) -> CorrespondenceSet:
+    where = _h5_location(g, file)
+    missing = [v for v in ("view1", "view2") if not isinstance(g.get(v), h5py.Group)]
+    if missing:
+        raise InputError(f"{where}: not a correspondence set: no group "
+                         f"{' or '.join(missing)}{_h5_hint(g.file)}")
+    view1 = _h5_rays(g["view1"], file)
+    view2 = _h5_rays(g["view2"], file)
+    if len(view1) != len(view2):
+        raise InputError(f"{where}: views of unequal length: view1 has {len(view1)} rays, "
+                         f"view2 has {len(view2)}")
+    truth = None
+    if "truth" in g:
+        t = g["truth"]
+        if not isinstance(t, h5py.Group):
+            raise InputError(f"{where}/truth: is a dataset, not a group holding R and t")
+        for key in ("R", "t"):
+            if key not in t:
+                raise InputError(f"{where}/truth: no dataset {key}")
+        R = _h5_numbers(t, "R", f"{where}/truth")[()]
+        tt = _h5_numbers(t, "t", f"{where}/truth")[()]
+        truth = _checked_pose(R, tt, f"{where}/truth")
+    return CorrespondenceSet(view1, view2, truth, where)
+
+
+def _h5_hint(f: h5py.File) -> str:
+    groups = _correspondence_groups(f)
+    if not groups:
+        return ""
+    shown = ", ".join(groups[:3]) + (", ..." if len(groups) > 3 else "")
+    return f" (this file's correspondence groups: {shown}; name one as FILE:/group)"
+
+
+def _natural_key(name: str):
+    return [int(p) if p.isdigit() else p for p in re.split(r"(\d+)", name)]
+
+
+def _correspondence_groups(f: h5py.File) -> list[str]:
+    found = ["/"] if _is_correspondence_group(f) else []
+
+    def visit(name, obj):
+        if _is_correspondence_group(obj):
+            found.append("/" + name)
+
+    f.visititems(visit)
+    return sorted(found, key=_natural_key)
+
+
+# --------------------------------------------------------------------------------------------
+# Public readers
+
+
+def read_rays(path: str, group: str | None = None, view: int | None = None) -> RaySet:
+    """Read one ray set (for ``classify``).
+
+    Parameters
+    ----------
+    path : str
+        CSV file, ``-`` (CSV on standard input), HDF5 file, or ``file.h5:/group``.
+    group : str, optional
+        HDF5 group holding the ray set or correspondence set (relative to any group in path).
+    view : {1, 2}, optional
+        Given a correspondence set, which view's rays to return (default 1). A plain ray set
+        has only view 1.
+
+    Returns
+    -------
+    RaySet
+        The rays in their view's frame, file units; arrays bit for bit as in the file.
+
+    Raises
+    ------
+    InputError
+        One line naming the file and the line / dataset that is wrong.
+    """
+    if view not in (None, 1, 2):
+        raise InputError(f"view must be 1 or 2, got {view!r}")
+    file, group = split_path(path, group)
+    if _input_kind(file, group) == "csv":
+        return _read_csv_rays(file, view)
+    with _open_h5(file) as f:
+        g = _h5_group(f, file, group)
+        if any(k in g for k in ("origins", "directions", "plucker")):
+            if view == 2:
+                raise InputError(f"{_h5_location(g, file)}: holds one ray set, not "
+                                 f"correspondences; there is no view 2")
+            return _h5_rays(g, file)
+        if _is_correspondence_group(g):
+            return _h5_rays(g[f"view{view or 1}"], file)
+        raise InputError(f"{_h5_location(g, file)}: holds neither a ray set (origins and "
+                         f"directions, or plucker) nor a correspondence set (view1, view2)"
+                         f"{_h5_hint(f)}")
+
+
+def read_correspondences(path: str, group: str | None = None) -> CorrespondenceSet:
+    """Read a correspondence set (for ``estimate``, ``check``).
+
+    Parameters
+    ----------
+    path : str
+        CSV file, ``-`` (CSV on standard input), HDF5 file, or ``file.h5:/group``.
+    group : str, optional
+        HDF5 group holding ``view1`` and ``view2`` (relative to any group in path).
+
+    Returns
+    -------
+    CorrespondenceSet
+        ``view1[i]`` and ``view2[i]`` in their views' frames; ``truth`` from the HDF5 ``truth``
+        group or the CSV's ``NAME.truth.json`` (:func:`truth_path`) when present, else None;
+        ``name`` is ``file`` or ``file:/group``.
+
+    Raises
+    ------
+    InputError
+        One line naming the file and the line / dataset that is wrong.
+    """
+    file, group = split_path(path, group)
+    if _input_kind(file, group) == "csv":
+        return _read_csv_correspondences(file)
+    with _open_h5(file) as f:
+        return _h5_correspondences(_h5_group(f, file, group), file)
+
+
+def correspondence_groups(path: str) -> list[str]:
+    """Every group of an HDF5 file that holds groups ``view1`` and ``view2``.
+
+    Returns
+    -------
+    list of str
+        Absolute group paths (``"/"`` for the root), in natural order (``pair2`` before
+        ``pair10``); pass each as ``f"{path}:{group}"`` or ``group=`` to the readers.
+
+    Raises
+    ------
+    InputError
+        If ``path`` is missing, unreadable or not HDF5.
+    """
+    file, group = split_path(path)
+    if _input_kind(file, group) != "hdf5":
+        raise InputError(f"{_display(file)}: not an HDF5 file: only HDF5 holds several "
+                         f"correspondence sets")
+    with _open_h5(file) as f:
+        return _correspondence_groups(f)
+
+
+def read_json(path: str) -> dict:
+    """A JSON object from a file or ``-``; InputError naming the file if it is not one."""
+    name = _display(path)
+    try:
+        if path == "-":
+            text = sys.stdin.read()
+        else:
+            with open(path, encoding="utf-8") as f:
+                text = f.read()
+    except FileNotFoundError:
+        raise InputError(f"{name}: no such file") from None
+    except IsADirectoryError:
+        raise InputError(f"{name}: is a directory, not a JSON file") from None
+    except OSError as e:
+        raise InputError(f"{name}: cannot read: {e.strerror or e}") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{name}: not a text (UTF-8) JSON file") from None
+    try:
+        obj = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise InputError(f"{name}: not valid JSON: line {e.lineno}, column {e.colno}: "
+                         f"{e.msg}") from None
+    if not isinstance(obj, dict):
+        raise InputError(f"{name}: expected a JSON object, got a {type(obj).__name__}")
+    return obj
+
+
+def read_pose(path: str) -> Pose:
+    """Read a POSE.json: any JSON object with ``"R"`` (3 x 3, row-major) and ``"t"`` (3).
+
+    An ``estimate`` result is one: when its scale is undetermined its ``t`` is a unit vector,
+    which is still a definite value, so ``t`` must be present and numeric (null, which is how
+    JSON output spells NaN, is rejected rather than guessed).
+
+    Raises
+    ------
+    InputError
+        Missing R or t, wrong shapes, non-numeric or non-finite entries, or R not a rotation
+        (``max|R^T R - I|`` above :data:`ROTATION_TOL`, or a reflection).
+    """
+    where = _display(path)
+    obj = read_json(path)
+    for key in ("R", "t"):
+        if key not in obj:
+            raise InputError(f"{where}: no key {key!r} (a pose needs \"R\" and \"t\")")
+    if obj["t"] is None:
+        raise InputError(f"{where}: t is null: a pose needs a translation (an estimate whose "
+                         f"scale is undetermined still gives a unit t)")
+    R = _json_numbers(obj["R"], (3, 3), "R", where)
+    t = _json_numbers(obj["t"], (3,), "t", where)
+    return _checked_pose(R, t, where)
+
+
+# --------------------------------------------------------------------------------------------
+# Writing
+
+
+@contextlib.contextmanager
+def _atomic_path(path: str, copy_existing: bool = False):
+    """Yield a temporary path beside ``path``; on success rename it over ``path``.
+
+    With ``copy_existing`` the temporary file starts as a copy of ``path`` (to modify one group
+    of an HDF5 file). The result gets the mode of the file it replaces, else the umask's.
+    """
+    directory = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".gencam-", suffix=".tmp")
+    os.close(fd)
+    try:
+        if os.path.exists(path):
+            mode = os.stat(path).st_mode & 0o777
+            if copy_existing:
+                shutil.copyfile(path, tmp)
+        else:
+            umask = os.umask(0)
+            os.umask(umask)
+            mode = 0o666 & ~umask
+        yield tmp
+        os.chmod(tmp, mode)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _check_form(form: str) -> None:
+    if form not in _FORMS:
+        raise InputError(f"form must be one of {', '.join(_FORMS)}, got {form!r}")
+
+
+def _form_values(rays: RaySet, form: str) -> np.ndarray:
+    if form == "plucker":
+        return rays.plucker
+    return np.concatenate([rays.origins, rays.directions], axis=1)
+
+
+def _write_csv_table(path: str, columns: list[str], values: np.ndarray, integer: list[bool]):
+    """Header plus rows, floats as %.17g and integer columns as %d, to ``path`` or stdout.
+
+    Each chunk of rows is formatted by one ``%`` operation on a repeated row format (C speed,
+    no Python loop per row).
+    """
+    row = ",".join("%d" if k else CSV_FLOAT for k in integer) + "\n"
+    header = ",".join(columns) + "\n"
+
+    def write(out):
+        out.write(header)
+        for start in range(0, len(values), _CSV_CHUNK_ROWS):
+            chunk = values[start:start + _CSV_CHUNK_ROWS]
+            out.write((row * len(chunk)) % tuple(chunk.ravel().tolist()))
+
+    if path == "-":
+        write(sys.stdout)
+        sys.stdout.flush()
+        return
+    with _atomic_path(path) as tmp:
+        with open(tmp, "w", encoding="utf-8", newline="\n") as out:
+            write(out)
+
+
+def _view_table(rays: RaySet, form: str, suffix: str, camera_column: str):
+    columns = [c + suffix for c in _FORM_COLUMNS[form]]
+    parts = [_form_values(rays, form)]
+    integer = [False] * 6
+    if rays.camera is not None:
+        # float64 holds every camera number below 2**53 exactly; %d prints it as an integer.
+        columns.append(camera_column)
+        parts.append(rays.camera[:, None].astype(np.float64))
+        integer.append(True)
+    return columns, parts, integer
+
+
+def _h5_write_rays(g: h5py.Group, rays: RaySet, form: str) -> None:
+    if form == "plucker":
+        g.create_dataset("plucker", data=rays.plucker)
+    else:
+        g.create_dataset("origins", data=rays.origins)
+        g.create_dataset("directions", data=rays.directions)
+    if rays.camera is not None:
+        g.create_dataset("camera", data=rays.camera.astype(np.int64))
+
+
+@contextlib.contextmanager
+def _h5_write_group(file: str, group: str | None):
+    """An empty group of ``file`` to write into, committed atomically.
+
+    Writing the root replaces the file; writing a group keeps the file's other groups
+    (the file is copied beside itself, the group replaced, and the copy renamed over it).
+    """
+    keep = group is not None and os.path.exists(file)
+    if keep and not h5py.is_hdf5(file):
+        raise InputError(f"{file}: exists and is not HDF5; not writing group {group} into it")
+    with _atomic_path(file, copy_existing=keep) as tmp:
+        with h5py.File(tmp, "a" if keep else "w") as f:
+            if group is None:
+                yield f
+            else:
+                if group in f:
+                    del f[group]
+                yield f.create_group(group)
+
+
+def write_rays(path: str, rays: RaySet, form: str = "origins", group: str | None = None):
+    """Write one ray set, atomically.
+
+    Parameters
+    ----------
+    path : str
+        ``.h5`` / ``.hdf5`` (optionally ``file.h5:/group``) writes HDF5; any other path, or
+        ``-`` (standard output), writes CSV.
+    rays : RaySet
+    form : {"origins", "plucker"}
+        Columns ``ox..dz`` / datasets ``origins``, ``directions``; or ``ax..bz`` / ``plucker``.
+    group : str, optional
+        HDF5 group to write (replaced if present; the file's other groups are kept).
+    """
+    _check_form(form)
+    file, group = split_path(path, group)
+    if is_hdf5_path(file):
+        with _h5_write_group(file, group) as g:
+            _h5_write_rays(g, rays, form)
+        return
+    if group is not None:
+        raise InputError(f"{_display(file)}: groups apply only to HDF5 output (.h5, .hdf5)")
+    columns, parts, integer = _view_table(rays, form, "", "camera")
+    _write_csv_table(file, columns, np.concatenate(parts, axis=1), integer)
+
+
+def write_correspondences(path: str, corr: CorrespondenceSet, form: str = "origins",
+                          group: str | None = None) -> None:
+    """Write a correspondence set, atomically, with its truth when ``corr.truth`` is set.
+
+    Parameters
+    ----------
+    path : str
+        ``.h5`` / ``.hdf5`` (optionally ``file.h5:/group``) writes HDF5 groups ``view1``,
+        ``view2`` and ``truth``; any other path, or ``-``, writes CSV (columns of view 1, of
+        view 2, then ``cam1``, ``cam2`` when the views carry cameras).
+    corr : CorrespondenceSet
+    form : {"origins", "plucker"}
+        The form of both views.
+    group : str, optional
+        HDF5 group to write (replaced if present; the file's other groups are kept).
+
+    Notes
+    -----
+    CSV truth goes to :func:`truth_path` beside the file; a stale truth file there is removed
+    when ``corr.truth`` is None, so it can never be read as the truth of other data. Standard
+    output carries no truth (there is nowhere beside it to put one).
+    """
+    _check_form(form)
+    file, group = split_path(path, group)
+    if is_hdf5_path(file):
+        with _h5_write_group(file, group) as g:
+            _h5_write_rays(g.create_group("view1"), corr.view1, form)
+            _h5_write_rays(g.create_group("view2"), corr.view2, form)
+            if corr.truth is not None:
+                t = g.create_group("truth")
+                t.create_dataset("R", data=corr.truth.R_2_1)
+                t.create_dataset("t", data=corr.truth.t_2_1)
+        return
+    if group is not None:
+        raise InputError(f"{_display(file)}: groups apply only to HDF5 output (.h5, .hdf5)")
+    columns1, parts1, integer1 = _view_table(corr.view1, form, "1", "cam1")
+    columns2, parts2, integer2 = _view_table(corr.view2, form, "2", "cam2")
+    # Column order: rays of view 1, rays of view 2, then the camera columns.
+    columns = columns1[:6] + columns2[:6] + columns1[6:] + columns2[6:]
+    parts = parts1[:1] + parts2[:1] + parts1[1:] + parts2[1:]
+    integer = integer1[:6] + integer2[:6] + integer1[6:] + integer2[6:]
+    if file != "-":
+        truth_file = truth_path(file)
+        if corr.truth is not None:
+            with _atomic_path(truth_file) as tmp:
+                with open(tmp, "w", encoding="utf-8") as out:
+                    json.dump(corr.truth.to_json(), out, indent=2)
+                    out.write("\n")
+        elif os.path.exists(truth_file):
+            os.remove(truth_file)
+    _write_csv_table(file, columns, np.concatenate(parts, axis=1), integer)
