@@ -30,6 +30,13 @@ def skew(v: np.ndarray) -> np.ndarray:
     return S
 
 
+def norm(v: np.ndarray) -> np.ndarray:
+    """Euclidean norm over the last axis, (..., k) -> (...): ``np.linalg.norm(v, axis=-1)``
+    computed as ``sqrt(v . v)``, about 3x faster on (N, 3) arrays."""
+    v = np.asarray(v, dtype=float)
+    return np.sqrt(np.einsum("...i,...i->...", v, v))
+
+
 def from_origins(origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
     """Plücker coordinates ``(d, d x o)`` of rays; origins, directions shape (N, 3) -> (N, 6)."""
     origins = np.asarray(origins, dtype=float)
@@ -81,8 +88,8 @@ def normalize(lines: np.ndarray) -> np.ndarray:
     """Lines scaled so that ``|a| = 1`` (the sign is kept). Lines at infinity (a = 0) are
     scaled to ``|b| = 1`` instead."""
     lines = np.asarray(lines, dtype=float)
-    na = np.linalg.norm(lines[..., :3], axis=-1)
-    nb = np.linalg.norm(lines[..., 3:], axis=-1)
+    na = norm(lines[..., :3])
+    nb = norm(lines[..., 3:])
     scale = np.where(na > 0, na, nb)
     return lines / scale[..., None]
 
@@ -91,7 +98,7 @@ def plucker_residual(lines: np.ndarray) -> np.ndarray:
     """``a . b / (|a| |b|)``: zero for a valid line (the Plücker constraint, section 2)."""
     lines = np.asarray(lines, dtype=float)
     a, b = lines[..., :3], lines[..., 3:]
-    den = np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1)
+    den = norm(a) * norm(b)
     return np.einsum("...i,...i->...", a, b) / np.where(den > 0, den, 1.0)
 
 
@@ -105,11 +112,11 @@ def distance(L1: np.ndarray, L2: np.ndarray) -> np.ndarray:
     L2 = normalize(L2)
     a1, a2 = L1[..., :3], L2[..., :3]
     n = np.cross(a1, a2)
-    sine = np.linalg.norm(n, axis=-1)
+    sine = norm(n)
     skew_d = np.abs(reciprocal(L1, L2)) / np.where(sine > _PARALLEL_SINE, sine, 1.0)
     o1, _ = to_origins(L1)
     o2, _ = to_origins(L2)
-    parallel_d = np.linalg.norm(np.cross(o2 - o1, a1), axis=-1)
+    parallel_d = norm(np.cross(o2 - o1, a1))
     return np.where(sine > _PARALLEL_SINE, skew_d, parallel_d)
 
 
@@ -121,8 +128,8 @@ def closest_points(L1: np.ndarray, L2: np.ndarray):
     """
     o1, d1 = to_origins(L1)
     o2, d2 = to_origins(L2)
-    d1 = d1 / np.linalg.norm(d1, axis=-1, keepdims=True)
-    d2 = d2 / np.linalg.norm(d2, axis=-1, keepdims=True)
+    d1 = d1 / norm(d1)[..., None]
+    d2 = d2 / norm(d2)[..., None]
     w = o1 - o2
     b = np.einsum("...i,...i->...", d1, d2)
     d = np.einsum("...i,...i->...", d1, w)
