@@ -42,10 +42,8 @@ from typing import Callable, Iterable, Iterator, Sequence
 
 from .errors import DegenerateError, GencamError, InputError
 
-#: File name endings of HDF5 files; every other correspondence file is CSV.
-HDF5_SUFFIXES = (".h5", ".hdf5")
 #: What a directory given as input contributes: its files with these endings.
-CORRESPONDENCE_SUFFIXES = (".csv",) + HDF5_SUFFIXES
+CORRESPONDENCE_SUFFIXES = (".csv", ".h5", ".hdf5")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -54,8 +52,7 @@ CORRESPONDENCE_SUFFIXES = (".csv",) + HDF5_SUFFIXES
 
 def _natural_key(path: str):
     """Sort key that orders ``pair2`` before ``pair10`` (digit runs compare as numbers)."""
-    return [(0, int(part), "") if part.isdigit() else (1, 0, part)
-            for part in re.split(r"(\d+)", path)]
+    return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", path)]
 
 
 def _files_under(directory: str) -> list[str]:
@@ -68,26 +65,11 @@ def _files_under(directory: str) -> list[str]:
     return sorted(files, key=_natural_key)
 
 
-def _is_hdf5(path: str) -> bool:
-    return path.lower().endswith(HDF5_SUFFIXES)
-
-
-def _split_group(path: str):
-    """``file.h5:/group`` -> (``file.h5``, ``/group``); anything else -> (path, None)."""
-    head, sep, group = path.partition(":/")
-    if sep and _is_hdf5(head):
-        return head, "/" + group
-    return path, None
-
-
 def _expand_path(path: str) -> list[str]:
     """The files (or ``file.h5:/group`` names) that one typed input stands for."""
+    from .io import split_path
+
     if path == "-":
-        return [path]
-    file, group = _split_group(path)
-    if group is not None:
-        if not os.path.isfile(file):
-            raise InputError(f"{file}: no such file")
         return [path]
     if os.path.isdir(path):
         files = _files_under(path)
@@ -97,11 +79,15 @@ def _expand_path(path: str) -> list[str]:
         return files
     if os.path.exists(path):
         return [path]
+    file, group = split_path(path)
+    if group is not None:
+        if not os.path.isfile(file):
+            raise InputError(f"{file}: no such file")
+        return [path]
     if glob.has_magic(path):
-        matches = sorted(glob.glob(path, recursive=True), key=_natural_key)
         files = []
-        for m in matches:
-            files += _files_under(m) if os.path.isdir(m) else [m]
+        for match in sorted(glob.glob(path, recursive=True), key=_natural_key):
+            files += _files_under(match) if os.path.isdir(match) else [match]
         if not files:
             raise InputError(f"{path}: no file matches this pattern")
         return files
@@ -111,21 +97,21 @@ def _expand_path(path: str) -> list[str]:
 def _pairs_in(path: str) -> list[str]:
     """The pair names in one file: every correspondence group of an HDF5 file, else the file.
 
-    A file whose groups cannot be listed (corrupt, not HDF5, no correspondence set) stands for
-    itself: reading it in its worker then gives the pair's error record, and the batch goes on.
+    A file whose groups cannot be listed (corrupt, not HDF5 despite its name, no
+    correspondence set) stands for itself: reading it in its worker then gives the pair's
+    error record, and the batch goes on.
     """
-    if path == "-" or not _is_hdf5(path) or _split_group(path)[1] is not None:
-        return [path]
     from . import io
 
+    if path == "-" or io.split_path(path)[1] is not None or not io.is_hdf5(path):
+        return [path]
     try:
         groups = io.correspondence_groups(path)
     except (GencamError, OSError):
         return [path]
     if not groups:
         return [path]
-    return [path if g in ("", "/") else f"{path}:{g if g.startswith('/') else '/' + g}"
-            for g in groups]
+    return [path if g == "/" else f"{path}:{g}" for g in groups]
 
 
 def expand_inputs(paths: Sequence[str]) -> list[str]:
@@ -204,19 +190,22 @@ def process_pair(task: Callable[..., dict], name: str, options: dict | None = No
     if read is None:
         from .io import read_correspondences as read
     path = name if root is None or os.path.isabs(name) or name == "-" else os.path.join(root, name)
+
+    def error(message) -> str:  # name the pair as the user wrote it, wherever it was read
+        return _one_line(str(message).replace(path, name) if path != name else message)
+
     try:
         result = task(read(path), **(options or {}))
         return {"input": name, **result}
     except DegenerateError as e:
-        return {"input": name, **(e.result or {}), "error": _one_line(e),
-                "evidence": e.evidence}
+        return {"input": name, **(e.result or {}), "error": error(e), "evidence": e.evidence}
     except GencamError as e:
-        return {"input": name, "error": _one_line(e)}
+        return {"input": name, "error": error(e)}
     except OSError as e:
         where = e.filename if e.filename is not None else path
-        return {"input": name, "error": _one_line(f"{where}: {e.strerror or e}")}
+        return {"input": name, "error": error(f"{where}: {e.strerror or e}")}
     except Exception as e:  # a bug met on one pair must not stop the batch: report it there
-        return {"input": name, "error": _one_line(f"{type(e).__name__}: {e}")}
+        return {"input": name, "error": error(f"{type(e).__name__}: {e}")}
 
 
 def is_failure(record: dict) -> bool:
@@ -237,11 +226,11 @@ def default_jobs() -> int:
 
 
 def _in_order(submit, calls: Iterator[tuple], window: int) -> Iterator:
-    """Submit ``calls`` keeping at most ``window`` unfinished-or-unwritten; yield in order.
+    """Submit ``calls`` keeping at most ``window`` futures pending; yield results in order.
 
     Waiting on the oldest future keeps the output in input order with a buffer of at most
-    ``window`` results; the next call is submitted before yielding, so workers stay busy while
-    the caller writes.
+    ``window`` results (plus the one being yielded); the next call is submitted before
+    yielding, so workers stay busy while the caller writes.
     """
     pending = deque(submit(*args) for args in itertools.islice(calls, window))
     while pending:

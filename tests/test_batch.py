@@ -1,0 +1,332 @@
+"""Batch processing: inputs, JSON Lines order and names, bad pairs, resume, workers, Dask."""
+
+from __future__ import annotations
+
+import json
+import threading
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from gencam_cli import batch
+from gencam_cli.errors import DegenerateError, InputError
+from gencam_cli.rays import CorrespondenceSet, RaySet
+
+
+# ---------------------------------------------------------------------------------------------
+# Stand-ins: a reader and a task that need nothing but the shared objects
+
+
+def fake_read(path: str) -> CorrespondenceSet:
+    """Pair ``.../pairK`` is K+3 random rays seeded by K; ``bad`` in the path fails."""
+    if "bad" in path:
+        raise InputError(f"{path}: row 3: 'x' is not a number")
+    k = int(path.rsplit("pair", 1)[1])
+    rng = np.random.default_rng(k)
+    view = RaySet.from_origins(rng.normal(size=(k + 3, 3)), rng.normal(size=(k + 3, 3)))
+    return CorrespondenceSet(view, view, name=path)
+
+
+def ray_sum(corr: CorrespondenceSet, scale: float = 1.0) -> dict:
+    """A per-pair task with an answer that depends on the pair and the options."""
+    if len(corr) == 7:
+        raise DegenerateError("rays of pair 4 are degenerate", evidence={"rank": 2},
+                              result={"n_rays": 7})
+    if len(corr) == 8:
+        raise ZeroDivisionError("a bug met on pair 5")
+    return {"n_rays": len(corr), "sum": float(corr.view1.origins.sum()) * scale}
+
+
+def fake_names(n: int, bad=()):
+    return [f"x.h5:/bad{k}" if k in bad else f"x.h5:/seq/pair{k}" for k in range(n)]
+
+
+def expected_record(name: str, scale: float = 1.0) -> dict:
+    return {"input": name, **ray_sum(fake_read(name), scale)}
+
+
+# ---------------------------------------------------------------------------------------------
+# One pair
+
+
+class TestProcessPair:
+    def test_record_carries_input_then_result(self):
+        record = batch.process_pair(ray_sum, "x.h5:/seq/pair2", {"scale": 2.0}, read=fake_read)
+        assert list(record)[0] == "input"
+        assert record == expected_record("x.h5:/seq/pair2", 2.0)
+
+    def test_input_error_is_one_line_record(self):
+        record = batch.process_pair(ray_sum, "x.h5:/bad1", read=fake_read)
+        assert record == {"input": "x.h5:/bad1",
+                          "error": "x.h5:/bad1: row 3: 'x' is not a number"}
+        assert batch.is_failure(record)
+
+    def test_degenerate_keeps_result_and_evidence(self):
+        record = batch.process_pair(ray_sum, "p/pair4", read=fake_read)
+        assert record == {"input": "p/pair4", "n_rays": 7,
+                          "error": "rays of pair 4 are degenerate", "evidence": {"rank": 2}}
+
+    def test_unexpected_exception_becomes_record(self):
+        record = batch.process_pair(ray_sum, "p/pair5", read=fake_read)
+        assert record == {"input": "p/pair5", "error": "ZeroDivisionError: a bug met on pair 5"}
+
+    def test_failed_check_is_failure(self):
+        assert batch.is_failure({"input": "a", "pass": False})
+        assert not batch.is_failure({"input": "a", "pass": True})
+        assert not batch.is_failure({"input": "a"})
+
+
+# ---------------------------------------------------------------------------------------------
+# Ordering with a bounded window
+
+
+class _Instant:
+    def __init__(self, value):
+        self.value = value
+
+    def result(self):
+        return self.value
+
+
+@settings(max_examples=50, deadline=None)
+@given(n=st.integers(0, 60), window=st.integers(1, 9))
+def test_in_order_keeps_order_and_window(n, window):
+    """Whatever n and window, results come in submission order, and at most `window` calls are
+    pending besides the one result being handed out (the next call is submitted before it)."""
+    submitted, yielded = [], []
+
+    def submit(k):
+        submitted.append(k)
+        assert len(submitted) - len(yielded) <= window + 1
+        return _Instant(k)
+
+    for value in batch._in_order(submit, iter((k,) for k in range(n)), window):
+        yielded.append(value)
+    assert yielded == list(range(n)) == submitted
+
+
+def test_records_in_input_order_when_workers_finish_out_of_order():
+    """Threads finishing in a seeded random order still give records in input order."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    rng = np.random.default_rng(3)
+    delays = rng.uniform(0, 0.01, 40)
+    events = [threading.Event() for _ in delays]
+
+    def slow(k):
+        events[k].wait(delays[k])
+        return k
+
+    with ThreadPoolExecutor(4) as pool:
+        out = list(batch._in_order(pool.submit, iter((slow, k) for k in range(40)), 8))
+    assert out == list(range(40))
+
+
+# ---------------------------------------------------------------------------------------------
+# Many pairs: jobs, JSON Lines, resume
+
+
+def _lines(path):
+    return [json.loads(line) for line in open(path, encoding="utf-8")]
+
+
+def test_run_batch_jsonl_in_order_with_bad_pairs(tmp_path):
+    names = fake_names(12, bad={3, 9})
+    out = tmp_path / "out.jsonl"
+    summary = batch.run_batch(ray_sum, names, {"scale": 0.5}, str(out), jobs=1, read=fake_read)
+    records = _lines(out)
+    assert [r["input"] for r in records] == names
+    for name, record in zip(names, records):
+        if "bad" in name:
+            assert record == {"input": name,
+                              "error": f"{name}: row 3: 'x' is not a number"}
+        elif name.endswith(("pair4", "pair5")):
+            assert "error" in record
+        else:
+            assert record == json.loads(batch.dumps_record(expected_record(name, 0.5)))
+    assert (summary.done, summary.errors, summary.failed) == (12, 4, 4)
+
+
+def test_jobs_1_and_jobs_2_write_identical_output(tmp_path):
+    names = fake_names(30, bad={7})
+    outs = []
+    for jobs in (1, 2):
+        out = tmp_path / f"out{jobs}.jsonl"
+        batch.run_batch(ray_sum, names, {"scale": 3.0}, str(out), jobs=jobs, window=3,
+                        read=fake_read)
+        outs.append(out.read_bytes())
+    assert outs[0] == outs[1]
+    assert len(outs[0].splitlines()) == 30
+
+
+def test_resume_after_kill_has_no_duplicates(tmp_path):
+    """A run killed while writing record 6 left 5 whole lines and half of the 6th: resuming
+    cuts the half line, computes only the missing pairs and ends identical to a full run."""
+    names = fake_names(15, bad={2})
+    full = tmp_path / "full.jsonl"
+    batch.run_batch(ray_sum, names, {}, str(full), jobs=1, read=fake_read)
+    lines = full.read_bytes().splitlines(keepends=True)
+    killed = tmp_path / "killed.jsonl"
+    killed.write_bytes(b"".join(lines[:5]) + lines[5][: len(lines[5]) // 2])
+
+    ran = []
+    summary = batch.run_batch(ray_sum, names, {}, str(killed), jobs=1, resume=True,
+                              read=fake_read, on_record=lambda r: ran.append(r["input"]))
+    assert killed.read_bytes() == full.read_bytes()
+    assert ran == names[5:]
+    assert summary.skipped == 5
+    # before the kill: bad pair 2 and degenerate pair 4; after: the bug on pair 5
+    assert (summary.previous_failed, summary.errors, summary.failed) == (2, 1, 3)
+
+
+def test_resume_of_a_finished_run_does_nothing(tmp_path):
+    names = fake_names(4)
+    out = tmp_path / "out.jsonl"
+    batch.run_batch(ray_sum, names, {}, str(out), jobs=1, read=fake_read)
+    before = out.read_bytes()
+    summary = batch.run_batch(ray_sum, names, {}, str(out), jobs=1, resume=True,
+                              read=fake_read)
+    assert out.read_bytes() == before
+    assert (summary.done, summary.skipped, summary.failed) == (0, 4, 0)
+
+
+def test_resume_refuses_a_file_that_is_not_batch_output(tmp_path):
+    out = tmp_path / "out.jsonl"
+    out.write_text('{"input": "a"}\nnot json\n{"input": "b"}\n')
+    with pytest.raises(InputError, match=r"out.jsonl: line 2 is not a batch record"):
+        batch.read_previous(str(out))
+    assert out.read_text().count("\n") == 3  # left untouched
+
+
+def test_resume_needs_an_output_file():
+    with pytest.raises(InputError, match="--resume needs -o"):
+        batch.run_batch(ray_sum, fake_names(2), {}, "-", resume=True, read=fake_read)
+
+
+def test_dask_local_cluster_matches_jobs_1(tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    names = fake_names(20, bad={11})
+    ref = tmp_path / "ref.jsonl"
+    batch.run_batch(ray_sum, names, {"scale": 2.0}, str(ref), jobs=1, read=fake_read)
+    out = tmp_path / "dask.jsonl"
+    with distributed.LocalCluster(processes=False, n_workers=1, threads_per_worker=2,
+                                  dashboard_address=None) as cluster:
+        summary = batch.run_batch(ray_sum, names, {"scale": 2.0}, str(out),
+                                  scheduler=cluster.scheduler_address, window=4,
+                                  read=fake_read)
+    assert out.read_bytes() == ref.read_bytes()
+    assert summary.errors == 3  # bad pair 11, degenerate pair 4, the bug on pair 5
+
+
+def test_unreachable_scheduler_is_input_error():
+    pytest.importorskip("dask.distributed")
+    import dask
+
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        with pytest.raises(InputError, match="--scheduler tcp://127.0.0.1:9: cannot connect"):
+            list(batch.iter_records(ray_sum, fake_names(2), scheduler="tcp://127.0.0.1:9",
+                                    read=fake_read))
+
+
+# ---------------------------------------------------------------------------------------------
+# Inputs on disk: files, directories, globs, HDF5 groups (read by gencam_cli.io)
+
+
+def _random_pair(rng, n: int) -> CorrespondenceSet:
+    def view():
+        return RaySet.from_origins(rng.normal(size=(n, 3)), rng.normal(size=(n, 3)))
+
+    return CorrespondenceSet(view(), view())
+
+
+def ray_count(corr: CorrespondenceSet) -> dict:
+    """A per-pair task answering from the data as read: count and first origin."""
+    return {"n_rays": len(corr), "first_origin": corr.view1.origins[0]}
+
+
+@pytest.fixture
+def data_dir(tmp_path):
+    """data/a/pair{1,2,10}.csv, data/b.h5 with four groups, data/c.hdf5 with one set at its
+    root; pair sizes differ so that every record says which pair it read."""
+    from gencam_cli import io
+
+    rng = np.random.default_rng(7)
+    data = tmp_path / "data"
+    (data / "a").mkdir(parents=True)
+    sizes = {}
+    for k in (1, 2, 10):
+        path = str(data / "a" / f"pair{k}.csv")
+        io.write_correspondences(path, _random_pair(rng, 5 + k))
+        sizes[path] = 5 + k
+    for i, group in enumerate(["/seq1/pair0", "/seq1/pair2", "/seq1/pair10", "/seq2/pair0"]):
+        io.write_correspondences(str(data / "b.h5"), _random_pair(rng, 20 + i), group=group)
+        sizes[f"{data / 'b.h5'}:{group}"] = 20 + i
+    io.write_correspondences(str(data / "c.hdf5"), _random_pair(rng, 30))
+    sizes[str(data / "c.hdf5")] = 30
+    (data / "notes.txt").write_text("not a correspondence file\n")
+    return data, sizes
+
+
+class TestExpandInputs:
+    def test_directory_in_natural_order_with_every_group(self, data_dir):
+        data, sizes = data_dir
+        assert batch.expand_inputs([str(data)]) == list(sizes)
+
+    def test_quoted_glob_and_order_as_given(self, data_dir):
+        data, sizes = data_dir
+        names = batch.expand_inputs([str(data / "c.hdf5"), str(data / "a" / "pair*.csv")])
+        assert names == [str(data / "c.hdf5")] + [n for n in sizes if n.endswith(".csv")]
+
+    def test_explicit_group_and_duplicates_kept_once(self, data_dir):
+        data, _ = data_dir
+        one = f"{data / 'b.h5'}:/seq1/pair2"
+        names = batch.expand_inputs([one, str(data / "b.h5")])
+        assert names[0] == one and names.count(one) == 1 and len(names) == 4
+
+    @pytest.mark.parametrize("typed, message", [
+        ("missing.csv", r"missing.csv: no such file or directory"),
+        ("nothing*.csv", r"nothing\*.csv: no file matches this pattern"),
+        ("missing.h5:/g", r"missing.h5: no such file"),
+    ])
+    def test_bad_paths_are_input_errors(self, tmp_path, monkeypatch, typed, message):
+        monkeypatch.chdir(tmp_path)
+        with pytest.raises(InputError, match=message):
+            batch.expand_inputs([typed])
+
+    def test_stdin_only_alone(self, data_dir):
+        assert batch.expand_inputs(["-"]) == ["-"]
+        with pytest.raises(InputError, match="standard input cannot be combined"):
+            batch.expand_inputs(["-", str(data_dir[0])])
+
+    def test_empty_directory(self, tmp_path):
+        with pytest.raises(InputError, match="holds no correspondence file"):
+            batch.expand_inputs([str(tmp_path)])
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_corrupt_files_in_the_middle(data_dir, tmp_path, jobs):
+    """A CSV with a bad cell and an '.h5' that is not HDF5 each give their error record; every
+    other pair is read and answered, in input order."""
+    data, sizes = data_dir
+    bad_csv = data / "a" / "pair2.csv"
+    text = bad_csv.read_text().splitlines()
+    text[3] = "x" + text[3][1:]
+    bad_csv.write_text("\n".join(text) + "\n")
+    (data / "b0.h5").write_text("this is not HDF5\n")
+    names = batch.expand_inputs([str(data)])
+    assert str(data / "b0.h5") in names
+
+    out = tmp_path / "out.jsonl"
+    summary = batch.run_batch(ray_count, names, {}, str(out), jobs=jobs)
+    records = _lines(out)
+    assert [r["input"] for r in records] == names
+    broken = {r["input"]: r["error"] for r in records if "error" in r}
+    assert list(broken) == [str(bad_csv), str(data / "b0.h5")]
+    assert broken[str(bad_csv)].startswith(f"{bad_csv}: line 4")
+    assert "not an HDF5 file" in broken[str(data / "b0.h5")]
+    for r in records:
+        if "error" not in r:
+            assert r["n_rays"] == sizes[r["input"]]
+    assert summary.errors == 2 and summary.done == len(names)
