@@ -1,0 +1,319 @@
+r"""How well a pose makes ray correspondences meet: per-correspondence residuals and ``check``.
+
+For correspondence i, ray 1 ``L1 = (a1, b1)`` (view-1 frame) and ray 2 ``L2 = (a2, b2)``
+(view-2 frame) are scaled to unit directions (``|a| = 1``, :func:`plucker.normalize`), and ray 1
+is moved into view 2 by the pose ``X_2 = R X_1 + t`` (section 2):
+``L1' = (a1', b1') = (R a1, R b1 - [t]x R a1)``, its origin ``o1' = R o1 + t``.
+
+Algebraic residual (eq. 5), signed, one per correspondence::
+
+    r_alg = L2^T E_n L1 = a2 . b1' + b2 . a1'      with  E_n = [[-[t]x R, R], [R, 0]]
+
+(the reciprocal product of eq. 2 of L1' and L2). It is ``sin(phi) * d`` up to sign, where phi
+is the angle between the two lines and d their distance: in file units, and weak for
+near-parallel rays, which is why it is reported but not the residual to set limits on.
+
+Metric distance (CONVENTIONS' ``"distance"``), file units: the length of the common
+perpendicular of L1' and L2, :func:`plucker.distance`::
+
+    d = |a2 . b1' + b2 . a1'| / |a1' x a2|          (skew lines)
+    d = |(o2 - o1') x a1'|                            (parallel lines, sin(phi) < 1e-10)
+
+Angular residual, degrees: the angle, seen from where each ray is observed (its origin o, as
+the file gives it; for Plücker input the point of the line nearest the view's origin), between
+the ray and the point that best meets both rays. That point is the midpoint
+``P = (p1 + p2) / 2`` of the common perpendicular (:func:`plucker.closest_points`), so::
+
+    theta_i = atan2(|a_i x (P - o_i)|, |a_i . (P - o_i)|)     (i = 1, 2; o_1 := o1')
+
+the angle between line i and the segment from o_i to P, in [0, 90] degrees. Nearly parallel
+rays meet far away, where the midpoint is ill-conditioned: there the point at infinity on
+their bisector is the better meeting point, and each ray misses it by half the angle between
+the two lines::
+
+    theta_inf = phi / 2,    phi = atan2(|a1' x a2|, |a1' . a2|)
+
+For each correspondence the candidate with the smaller ``max(theta_1, theta_2)`` is kept
+(``at_infinity`` says which), and the correspondence's angular residual is
+``theta = max(theta_1, theta_2)``, the worse of the two views. A pixel-noise user reads it
+directly: a ray perturbed by sigma radians misses the point by about sigma. It is a ratio of
+lengths, so it is unchanged when the scene, the ray origins and t are scaled together (from
+metres to millimetres, or an estimate's unit t for a central camera whose ray origins are its
+centre); it is the residual to judge by when the pose's scale is undetermined.
+
+Lines are undirected in eq. 5, and so are these residuals. The ray directions of the file are
+used only for ``behind``: the correspondences whose meeting point lies behind the origin of
+either ray (``a_i . (P - o_i) < 0``; at infinity: ``a1' . a2 < 0``), evidence of a pose on the
+wrong side (cheirality), reported and not judged.
+
+Summaries (``rms``, ``median``, ``p90``, ``p99``, ``max``) are over |r_alg|, d and theta.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import plucker
+from .errors import InputError
+from .rays import CorrespondenceSet, Pose
+
+#: Percentiles reported in every summary besides the median and the max.
+PERCENTILES = (90, 99)
+
+# Rows per pass of :func:`residuals`: the ~30 temporaries of a chunk this size stay in the CPU
+# cache, which makes 1e6 correspondences about 1.6x faster than one pass over whole arrays.
+_CHUNK_ROWS = 16384
+
+_UNDETERMINED_SCALE_NOTE = (
+    "the pose's scale is undetermined (t is a unit vector): the distance residual is "
+    "meaningless and reported as null, the algebraic residual is in units of |t|; judge with "
+    "the angular residual")
+
+
+@dataclass(frozen=True, eq=False)
+class Residuals:
+    """Per-correspondence residuals of a pose, all arrays of shape (N,).
+
+    Attributes
+    ----------
+    algebraic : ndarray
+        Signed ``L2^T E_n L1`` with unit directions (eq. 5), file units.
+    distance : ndarray
+        Shortest distance between ray 1 moved into view 2 and ray 2, file units.
+    angle1_deg, angle2_deg : ndarray
+        Angle, at each ray's origin, between the ray and the best meeting point, degrees.
+    angle_deg : ndarray
+        ``max(angle1_deg, angle2_deg)``.
+    at_infinity : ndarray of bool
+        The best meeting point is the point at infinity of the rays' bisector.
+    behind : ndarray of bool
+        The meeting point lies behind the origin of ray 1 or ray 2 (directed rays).
+    """
+
+    algebraic: np.ndarray
+    distance: np.ndarray
+    angle1_deg: np.ndarray
+    angle2_deg: np.ndarray
+    angle_deg: np.ndarray
+    at_infinity: np.ndarray
+    behind: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.distance)
+
+
+def residuals(corr: CorrespondenceSet, pose: Pose) -> Residuals:
+    """Every residual of the module docstring for each correspondence, vectorised.
+
+    Parameters
+    ----------
+    corr : CorrespondenceSet
+        N correspondences, view 1 and view 2 each in its own frame.
+    pose : Pose
+        ``X_2 = R_2_1 @ X_1 + t_2_1``.
+
+    Returns
+    -------
+    Residuals
+        Arrays of shape (N,).
+    """
+    n = len(corr)
+    columns = [np.empty(n) for _ in range(5)] + [np.empty(n, dtype=bool) for _ in range(2)]
+    for start in range(0, n, _CHUNK_ROWS):
+        rows = slice(start, start + _CHUNK_ROWS)
+        parts = line_residuals(corr.view1.plucker[rows], corr.view1.origins[rows],
+                               corr.view2.plucker[rows], corr.view2.origins[rows],
+                               pose.R_2_1, pose.t_2_1)
+        for column, part in zip(columns, parts):
+            column[rows] = part
+    return Residuals(*columns)
+
+
+def line_residuals(L1_1, o1_1, L2_2, o2_2, R_2_1, t_2_1):
+    """The residuals of :class:`Residuals` from arrays, in its field order.
+
+    Parameters
+    ----------
+    L1_1, L2_2 : ndarray, shape (N, 6)
+        Rays of view 1 (view-1 frame) and view 2 (view-2 frame), paper Plücker (a, b).
+    o1_1, o2_2 : ndarray, shape (N, 3)
+        Where each ray is observed (a point on it), in its view's frame.
+    R_2_1 : ndarray, shape (3, 3)
+    t_2_1 : ndarray, shape (3,)
+        The pose, ``X_2 = R_2_1 @ X_1 + t_2_1``.
+
+    Returns
+    -------
+    tuple of ndarray, shape (N,)
+        algebraic, distance, angle1_deg, angle2_deg, angle_deg, at_infinity, behind.
+    """
+    L1_1 = plucker.normalize(L1_1)
+    L2_2 = plucker.normalize(L2_2)
+    # Ray 1 in view 2. Rotation keeps |a| = 1, so L2^T E_n L1 is the reciprocal product.
+    L1_2 = plucker.transform(L1_1, R_2_1, t_2_1)
+    algebraic = plucker.reciprocal(L1_2, L2_2)
+    distance = plucker.distance(L1_2, L2_2)
+
+    a1, a2 = L1_2[:, :3], L2_2[:, :3]
+    o1_2 = o1_1 @ R_2_1.T + t_2_1
+    p1, p2 = plucker.closest_points(L1_2, L2_2)
+    meet = 0.5 * (p1 + p2)
+    depth1, theta1 = _angle_to_point(o1_2, a1, meet)
+    depth2, theta2 = _angle_to_point(o2_2, a2, meet)
+
+    cos_phi = np.einsum("ij,ij->i", a1, a2)
+    sin_phi = plucker.norm(np.cross(a1, a2))
+    theta_inf = 0.5 * np.arctan2(sin_phi, np.abs(cos_phi))
+    at_infinity = theta_inf < np.maximum(theta1, theta2)
+    theta1 = np.where(at_infinity, theta_inf, theta1)
+    theta2 = np.where(at_infinity, theta_inf, theta2)
+    behind = np.where(at_infinity, cos_phi < 0, (depth1 < 0) | (depth2 < 0))
+
+    angle1_deg, angle2_deg = np.degrees(theta1), np.degrees(theta2)
+    return (algebraic, distance, angle1_deg, angle2_deg, np.maximum(angle1_deg, angle2_deg),
+            at_infinity, behind)
+
+
+def _angle_to_point(origins, directions, points):
+    """Signed depth of ``points`` along unit ``directions`` from ``origins``, and the angle
+    (radians, in [0, pi/2]) between each line and the segment origin -> point; (N, 3) -> (N,)."""
+    w = points - origins
+    depth = np.einsum("ij,ij->i", directions, w)
+    off_line = plucker.norm(np.cross(directions, w))
+    return depth, np.arctan2(off_line, np.abs(depth))
+
+
+def summarize(values: np.ndarray, percentiles=PERCENTILES) -> dict:
+    """``{"rms", "median", "p90", "p99", "max"}`` of ``values`` (N,), N >= 1."""
+    values = np.asarray(values, dtype=float)
+    q = np.percentile(values, [50, *percentiles, 100])
+    summary = {"rms": float(np.sqrt(np.mean(values ** 2))), "median": float(q[0])}
+    summary.update({f"p{p:g}": float(v) for p, v in zip(percentiles, q[1:-1])})
+    summary["max"] = float(q[-1])
+    return summary
+
+
+def inliers(res: Residuals, max_distance=None, max_angle_deg=None) -> np.ndarray:
+    """Boolean (N,): the correspondences within every given per-correspondence limit
+    (all True when none is given). A NaN residual is never within."""
+    inlier = np.ones(len(res), dtype=bool)
+    if max_distance is not None:
+        inlier &= res.distance <= max_distance
+    if max_angle_deg is not None:
+        inlier &= res.angle_deg <= max_angle_deg
+    return inlier
+
+
+def per_ray_table(res: Residuals, inlier: np.ndarray, scale_determined: bool = True) -> dict:
+    """The per-correspondence table written by ``gencam check --per-ray``: column name ->
+    array (N,), in column order. ``distance`` is left out when the scale is undetermined."""
+    table = {"index": np.arange(len(res)), "algebraic": res.algebraic}
+    if scale_determined:
+        table["distance"] = res.distance
+    table.update({"angle1_deg": res.angle1_deg, "angle2_deg": res.angle2_deg,
+                  "angle_deg": res.angle_deg, "at_infinity": res.at_infinity.astype(np.int64),
+                  "behind": res.behind.astype(np.int64), "inlier": inlier.astype(np.int64)})
+    return table
+
+
+def check(corr: CorrespondenceSet, pose: Pose, max_rms=None, max_distance=None,
+          max_angle_deg=None, max_rms_angle_deg=None, scale_determined: bool = True,
+          percentiles=PERCENTILES, return_per_ray: bool = False):
+    """Residual statistics of ``pose`` on ``corr``, judged against the given limits.
+
+    Parameters
+    ----------
+    corr : CorrespondenceSet
+        N >= 1 correspondences.
+    pose : Pose
+        ``X_2 = R_2_1 @ X_1 + t_2_1``, t in file units (or a unit vector, see
+        ``scale_determined``).
+    max_rms : float, optional
+        Limit on the RMS of the distance residual, file units.
+    max_distance : float, optional
+        Limit on every correspondence's distance residual, file units.
+    max_angle_deg : float, optional
+        Limit on every correspondence's angular residual, degrees.
+    max_rms_angle_deg : float, optional
+        Limit on the RMS of the angular residual, degrees.
+    scale_determined : bool
+        False for a pose whose ``t`` is only a direction (an estimate with
+        ``"determined": {"scale": false}``): the distance is then meaningless, reported as
+        ``null``, and a distance limit (``max_rms``, ``max_distance``) is an ``InputError``
+        rather than a verdict on a number that means nothing.
+    percentiles : sequence of float
+        Reported in each summary besides the median and the max.
+    return_per_ray : bool
+        Also return the :func:`per_ray_table` (with the inlier flag of the given limits).
+
+    Returns
+    -------
+    dict or (dict, dict)
+        JSON-ready: ``n_correspondences``, ``pose``, ``scale_determined``, the summaries
+        ``algebraic``, ``distance`` (null when the scale is undetermined), ``angle_deg``,
+        the counts ``at_infinity`` and ``behind``, ``limits`` (for each given limit its
+        ``limit``, the ``value`` judged, ``within`` for per-correspondence limits, ``pass``),
+        ``inliers`` (within every per-correspondence limit), ``pass`` (every limit holds; true
+        when none is given) and ``notes``.
+
+    Raises
+    ------
+    InputError
+        No correspondences, a negative or non-finite limit, or a distance limit on a pose of
+        undetermined scale.
+    """
+    where = f"{corr.name}: " if corr.name else ""
+    if len(corr) == 0:
+        raise InputError(f"{where}no correspondences to check")
+    limits_given = {"max_rms": max_rms, "max_distance": max_distance,
+                    "max_angle_deg": max_angle_deg, "max_rms_angle_deg": max_rms_angle_deg}
+    for key, value in limits_given.items():
+        if value is not None and not (math.isfinite(value) and value >= 0):
+            raise InputError(f"{where}{key} must be a finite number >= 0, got {value}")
+    if not scale_determined and (max_rms is not None or max_distance is not None):
+        raise InputError(
+            f"{where}a distance limit (max-rms, max-distance) cannot be judged: the pose's scale "
+            "is undetermined (\"determined\": {\"scale\": false}, t is a unit vector); "
+            "use an angular limit (max-angle) instead")
+
+    res = residuals(corr, pose)
+    distance = summarize(res.distance, percentiles) if scale_determined else None
+    angle = summarize(res.angle_deg, percentiles)
+    inlier = inliers(res, max_distance, max_angle_deg)
+
+    limits = {}
+    if max_rms is not None:
+        limits["max_rms"] = {"limit": max_rms, "value": distance["rms"],
+                             "pass": distance["rms"] <= max_rms}
+    if max_distance is not None:
+        within = int(np.count_nonzero(res.distance <= max_distance))
+        limits["max_distance"] = {"limit": max_distance, "value": distance["max"],
+                                  "within": within, "pass": within == len(res)}
+    if max_angle_deg is not None:
+        within = int(np.count_nonzero(res.angle_deg <= max_angle_deg))
+        limits["max_angle_deg"] = {"limit": max_angle_deg, "value": angle["max"],
+                                   "within": within, "pass": within == len(res)}
+    if max_rms_angle_deg is not None:
+        limits["max_rms_angle_deg"] = {"limit": max_rms_angle_deg, "value": angle["rms"],
+                                       "pass": angle["rms"] <= max_rms_angle_deg}
+
+    result = {
+        "n_correspondences": len(res),
+        "pose": pose.to_json(),
+        "scale_determined": bool(scale_determined),
+        "algebraic": summarize(np.abs(res.algebraic), percentiles),
+        "distance": distance,
+        "angle_deg": angle,
+        "at_infinity": int(np.count_nonzero(res.at_infinity)),
+        "behind": int(np.count_nonzero(res.behind)),
+        "limits": limits,
+        "inliers": int(np.count_nonzero(inlier)),
+        "pass": all(v["pass"] for v in limits.values()),
+        "notes": [] if scale_determined else [_UNDETERMINED_SCALE_NOTE],
+    }
+    if return_per_ray:
+        return result, per_ray_table(res, inlier, scale_determined)
+    return result
