@@ -255,15 +255,35 @@ def _pool_context():
     return context
 
 
-def iter_records(task: Callable[..., dict], names: Iterable[str], options: dict | None = None,
+def _error_record(task, name: str, message: str) -> dict:
+    return {"input": name, "error": message}
+
+
+def _calls(task, names, options, root, read) -> Iterator[tuple]:
+    """One ``(function, task, name, ...)`` call per pair; a pair whose per-pair options
+    cannot be made (e.g. no pose for it) gets its error record through the same queue."""
+    for name in names:
+        try:
+            opts = options(name) if callable(options) else (options or {})
+        except GencamError as e:
+            yield (_error_record, task, name, _one_line(e))
+            continue
+        yield (process_pair, task, name, opts, root, read)
+
+
+def iter_records(task: Callable[..., dict], names: Iterable[str], options=None,
                  jobs: int | None = 1, scheduler: str | None = None, window: int | None = None,
                  read: Callable | None = None) -> Iterator[dict]:
     """Run :func:`process_pair` over ``names``; yield the records in input order.
 
     Parameters
     ----------
-    task, options, read
+    task, read
         As in :func:`process_pair`.
+    options : dict or callable, optional
+        Keyword arguments for ``task``: one dict for every pair, or ``options(name) -> dict``
+        called here (in this process) for each pair, e.g. to give each pair its own pose; a
+        ``GencamError`` it raises becomes that pair's error record.
     names : iterable of str
         Pair names (:func:`expand_inputs`).
     jobs : int or None
@@ -280,7 +300,7 @@ def iter_records(task: Callable[..., dict], names: Iterable[str], options: dict 
     ------
     GencamError
         A worker process died (killed, out of memory): the records yielded so far are
-        complete; the message names the pairs that were in flight.
+        complete, and ``--resume`` goes on from there.
     InputError
         The Dask scheduler cannot be reached.
     """
@@ -290,11 +310,13 @@ def iter_records(task: Callable[..., dict], names: Iterable[str], options: dict 
     jobs = default_jobs() if jobs is None else jobs
     if jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {jobs}")
+    if hasattr(names, "__len__"):
+        jobs = min(jobs, max(len(names), 1))
     if jobs == 1:
-        for name in names:
-            yield process_pair(task, name, options, read=read)
+        for func, *args in _calls(task, names, options, None, read):
+            yield func(*args)
         return
-    calls = ((process_pair, task, name, options, None, read) for name in names)
+    calls = _calls(task, names, options, None, read)
     pool = ProcessPoolExecutor(jobs, mp_context=_pool_context())
     try:
         yield from _in_order(pool.submit, calls, window or 4 * jobs)
@@ -338,8 +360,7 @@ def _iter_dask(task, names, options, scheduler: str, window: int | None, read):
         raise InputError(f"--scheduler {scheduler}: cannot connect: {_one_line(e)}") from e
     with client:
         threads = sum(client.nthreads().values()) or 1
-        root = os.getcwd()
-        calls = ((process_pair, task, name, options, root, read) for name in names)
+        calls = _calls(task, names, options, os.getcwd(), read)
         yield from _in_order(_DaskSubmitter(client), calls, window or max(4 * threads, 16))
 
 
@@ -452,7 +473,7 @@ def _median_distance(record: dict):
     return None
 
 
-def run_batch(task: Callable[..., dict], names: Sequence[str], options: dict | None = None,
+def run_batch(task: Callable[..., dict], names: Sequence[str], options=None,
               output: str = "-", jobs: int | None = None, scheduler: str | None = None,
               resume: bool = False, window: int | None = None, read: Callable | None = None,
               on_start: Callable[["Summary"], None] | None = None,

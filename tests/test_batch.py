@@ -330,3 +330,21 @@ def test_corrupt_files_in_the_middle(data_dir, tmp_path, jobs):
         if "error" not in r:
             assert r["n_rays"] == sizes[r["input"]]
     assert summary.errors == 2 and summary.done == len(names)
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_per_pair_options_and_a_pair_without_them(jobs):
+    """Options may differ per pair; a pair whose options cannot be made gets an error record."""
+    names = fake_names(6)
+
+    def options(name):
+        k = int(name.rsplit("pair", 1)[1])
+        if k == 3:
+            raise InputError(f"poses.jsonl: no pose for {name}")
+        return {"scale": float(k)}
+
+    records = list(batch.iter_records(ray_sum, names, options, jobs=jobs, read=fake_read))
+    assert [r["input"] for r in records] == names
+    assert records[3] == {"input": names[3], "error": f"poses.jsonl: no pose for {names[3]}"}
+    for k in (0, 1, 2):
+        assert records[k] == expected_record(names[k], float(k))
