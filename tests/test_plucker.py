@@ -88,10 +88,11 @@ def test_distance_units_and_invariance():
 @pytest.mark.parametrize("angle", [0.0, 1e-14, 1e-9, 1e-6, 1e-3])
 def test_distance_parallel_and_nearly_parallel(angle):
     # Line 1 is the X axis (plane y = 0); line 2 lies in the plane y = 2.5, tilted by `angle`
-    # about Y: whatever the angle, parallel or not, the distance is 2.5.
+    # about Y through (0, 2.5, 0): whatever the angle, parallel or not, the distance is 2.5.
     L1 = plucker.from_origins(np.array([[0.0, 0.0, 0.0]]), np.array([[1.0, 0.0, 0.0]]))
     d2 = np.array([[np.cos(angle), 0.0, np.sin(angle)]])
-    L2 = plucker.from_origins(np.array([[7.0, 2.5, -1.0]]), d2)
+    L2 = plucker.from_origins(np.array([[7.0 - 7.0 * np.cos(angle), 2.5, -7.0 * np.sin(angle)]]),
+                              d2)
     assert plucker.distance(L1, L2)[0] == pytest.approx(2.5, rel=1e-6)
 
 
