@@ -207,20 +207,23 @@ def _rays_from_values(values: np.ndarray, form: str, camera, at) -> RaySet:
         i = _first(~np.any(values[:, 3:] != 0, axis=1))
         if i is not None:
             raise InputError(f"{at(i, None)}: zero-length direction (dx, dy, dz all 0)")
-        rays = RaySet.from_origins(values[:, :3], values[:, 3:], None)
+        with np.errstate(over="ignore", invalid="ignore"):   # overflow is reported below
+            rays = RaySet.from_origins(values[:, :3], values[:, 3:], None)
         derived, what = rays.plucker, "its Plücker coordinates d x o"
     else:
         i = _first(~np.any(values[:, :3] != 0, axis=1))
         if i is not None:
             raise InputError(f"{at(i, None)}: zero direction a (ax, ay, az all 0): a line at "
                              f"infinity is not a ray")
-        cosine = np.abs(plucker.plucker_residual(values))
+        with np.errstate(over="ignore", invalid="ignore"):
+            cosine = np.abs(plucker.plucker_residual(values))
         i = _first(~(cosine <= PLUCKER_TOL))
         if i is not None:
             raise InputError(
                 f"{at(i, None)}: not a line: |a.b|/(|a||b|) = {cosine[i]:.3g} exceeds "
                 f"{PLUCKER_TOL:g} (Plücker columns must hold the paper's (a, b) = (d, d x o))")
-        rays = RaySet.from_plucker(values, None)
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            rays = RaySet.from_plucker(values, None)
         derived, what = rays.origins, "its origin (b x a)/|a|^2"
     i = _first(~np.isfinite(derived).all(axis=1))
     if i is not None:
@@ -232,7 +235,7 @@ def _rays_from_values(values: np.ndarray, form: str, camera, at) -> RaySet:
         i = _first(~(np.isfinite(camera) & (camera == np.round(camera))
                      & (np.abs(camera) < 2.0**53)))
         if i is not None:
-            raise InputError(f"{at(i, 6)}: camera number {camera[i]!r} is not an integer")
+            raise InputError(f"{at(i, 6)}: camera number {float(camera[i])!r} is not an integer")
     return RaySet(rays.origins, rays.directions, rays.plucker, camera.astype(np.int64))
 
 
@@ -358,12 +361,13 @@ class _CsvFile:
             raise InputError(f"{self.name}: {e}") from None
         except UnicodeDecodeError:
             raise InputError(f"{self.name}: not a text (UTF-8) CSV file") from None
-        if every:
-            values = values[:, usecols]
         if len(values) == 0:
             raise InputError(f"{self.name}: no data rows after the header "
                              f"(line {self.header_line})")
-        return values
+        if every and values.shape[1] != len(self.header):
+            # numpy takes the field count from the first data row, not from the header.
+            self._diagnose(usecols, every)
+        return values[:, usecols] if every else values
 
     def _diagnose(self, usecols: list[int], every: bool) -> None:
         """Raise the InputError for the first malformed data line (called only on failure)."""
