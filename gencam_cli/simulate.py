@@ -1079,6 +1079,9 @@ def simulate(class1, class2=None, n=100, noise=0.0, noise_deg=0.0, outliers=0.0,
     Simulation
     """
     class2 = class1 if class2 is None else class2
+    if class2 == class1:
+        model2 = model1 if model2 is None else model2
+        options2 = options1 if options2 is None else options2
     _check_options(class1, class2, n, noise, noise_deg, outliers, scene, motion, rig_pairs)
     rng = np.random.default_rng(seed)
     same = class1 == class2 and model1 == model2 and options1 == options2
