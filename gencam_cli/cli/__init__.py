@@ -18,3 +18,6 @@ def main():
 
 
 # Each command lives in its own module; register it here.
+from .simulate import simulate_command  # noqa: E402
+
+main.add_command(simulate_command)
