@@ -73,6 +73,15 @@ _UNDETERMINED_SCALE_NOTE = (
     "the angular residual")
 
 
+def _notes(determined: dict) -> list[str]:
+    notes = [] if determined["scale"] else [_UNDETERMINED_SCALE_NOTE]
+    for part in ("rotation", "translation"):
+        if not determined[part]:
+            notes.append(f"the pose's {part} is undetermined: it is one member of a family of "
+                         f"poses that fit the data equally")
+    return notes
+
+
 @dataclass(frozen=True, eq=False)
 class Residuals:
     """Per-correspondence residuals of a pose, all arrays of shape (N,).
@@ -219,8 +228,8 @@ def per_ray_table(res: Residuals, inlier: np.ndarray, scale_determined: bool = T
     return table
 
 
-def check(corr: CorrespondenceSet, pose: Pose, max_rms=None, max_distance=None,
-          max_angle_deg=None, max_rms_angle_deg=None, scale_determined: bool = True,
+def check(corr: CorrespondenceSet, pose: Pose | str, max_rms=None, max_distance=None,
+          max_angle_deg=None, max_rms_angle_deg=None, determined: dict | None = None,
           percentiles=PERCENTILES, return_per_ray: bool = False):
     """Residual statistics of ``pose`` on ``corr``, judged against the given limits.
 
@@ -228,9 +237,9 @@ def check(corr: CorrespondenceSet, pose: Pose, max_rms=None, max_distance=None,
     ----------
     corr : CorrespondenceSet
         N >= 1 correspondences.
-    pose : Pose
+    pose : Pose or "truth"
         ``X_2 = R_2_1 @ X_1 + t_2_1``, t in file units (or a unit vector, see
-        ``scale_determined``).
+        ``determined``); ``"truth"`` checks the set's own ``corr.truth``.
     max_rms : float, optional
         Limit on the RMS of the distance residual, file units.
     max_distance : float, optional
@@ -239,11 +248,14 @@ def check(corr: CorrespondenceSet, pose: Pose, max_rms=None, max_distance=None,
         Limit on every correspondence's angular residual, degrees.
     max_rms_angle_deg : float, optional
         Limit on the RMS of the angular residual, degrees.
-    scale_determined : bool
-        False for a pose whose ``t`` is only a direction (an estimate with
-        ``"determined": {"scale": false}``): the distance is then meaningless, reported as
-        ``null``, and a distance limit (``max_rms``, ``max_distance``) is an ``InputError``
-        rather than a verdict on a number that means nothing.
+    determined : dict, optional
+        What the data fixed about ``pose``, as an ``estimate`` result says it:
+        ``{"rotation": bool, "translation": bool, "scale": bool}``; missing keys (or None)
+        mean determined. With ``"scale": False`` (t is only a direction, e.g. two central
+        views) the distance is meaningless: it is reported as ``null``, and a distance limit
+        (``max_rms``, ``max_distance``) is an ``InputError`` rather than a verdict on a
+        number that means nothing. An undetermined rotation or translation adds a note (the
+        pose is one member of a family that fits the data equally).
     percentiles : sequence of float
         Reported in each summary besides the median and the max.
     return_per_ray : bool
@@ -252,7 +264,7 @@ def check(corr: CorrespondenceSet, pose: Pose, max_rms=None, max_distance=None,
     Returns
     -------
     dict or (dict, dict)
-        JSON-ready: ``n_correspondences``, ``pose``, ``scale_determined``, the summaries
+        JSON-ready: ``n_correspondences``, ``pose``, ``determined``, the summaries
         ``algebraic``, ``distance`` (null when the scale is undetermined), ``angle_deg``,
         the counts ``at_infinity`` and ``behind``, ``limits`` (for each given limit its
         ``limit``, the ``value`` judged, ``within`` for per-correspondence limits, ``pass``),
@@ -262,10 +274,20 @@ def check(corr: CorrespondenceSet, pose: Pose, max_rms=None, max_distance=None,
     Raises
     ------
     InputError
-        No correspondences, a negative or non-finite limit, or a distance limit on a pose of
-        undetermined scale.
+        No correspondences, no truth for ``"truth"``, a negative or non-finite limit, or a
+        distance limit on a pose of undetermined scale.
     """
     where = f"{corr.name}: " if corr.name else ""
+    if isinstance(pose, str):
+        if pose != "truth":
+            raise InputError(f"pose must be a Pose or \"truth\", got {pose!r}")
+        if corr.truth is None:
+            raise InputError(f"{where}no truth to check against (an HDF5 'truth' group, or "
+                             f"NAME.truth.json beside a CSV file)")
+        pose = corr.truth
+    determined = {key: bool((determined or {}).get(key, True))
+                  for key in ("rotation", "translation", "scale")}
+    scale_determined = determined["scale"]
     if len(corr) == 0:
         raise InputError(f"{where}no correspondences to check")
     limits_given = {"max_rms": max_rms, "max_distance": max_distance,
@@ -303,7 +325,7 @@ def check(corr: CorrespondenceSet, pose: Pose, max_rms=None, max_distance=None,
     result = {
         "n_correspondences": len(res),
         "pose": pose.to_json(),
-        "scale_determined": bool(scale_determined),
+        "determined": determined,
         "algebraic": summarize(np.abs(res.algebraic), percentiles),
         "distance": distance,
         "angle_deg": angle,
@@ -312,7 +334,7 @@ def check(corr: CorrespondenceSet, pose: Pose, max_rms=None, max_distance=None,
         "limits": limits,
         "inliers": int(np.count_nonzero(inlier)),
         "pass": all(v["pass"] for v in limits.values()),
-        "notes": [] if scale_determined else [_UNDETERMINED_SCALE_NOTE],
+        "notes": _notes(determined),
     }
     if return_per_ray:
         return result, per_ray_table(res, inlier, scale_determined)

@@ -249,7 +249,8 @@ def noisy_scene(seed=0, n=300, sigma=1e-3):
     rng = np.random.default_rng(seed)
     corr, _, pose = scene(rng, n=n)
     o2 = corr.view2.origins + sigma * rng.normal(size=(n, 3))
-    return CorrespondenceSet(corr.view1, RaySet.from_origins(o2, corr.view2.directions)), pose
+    view2 = RaySet.from_origins(o2, corr.view2.directions)
+    return CorrespondenceSet(corr.view1, view2, truth=pose, name="noisy"), pose
 
 
 class TestCheck:
@@ -263,7 +264,8 @@ class TestCheck:
         assert result["angle_deg"] == rs.summarize(res.angle_deg)
         assert result["algebraic"] == rs.summarize(np.abs(res.algebraic))
         assert result["pose"] == pose.to_json()
-        assert result["scale_determined"] is True and result["notes"] == []
+        assert result["determined"] == {"rotation": True, "translation": True, "scale": True}
+        assert result["notes"] == []
         # Origins moved by sigma = 1e-3 per axis: the lines miss by about sigma.
         assert 3e-4 < result["distance"]["median"] < 3e-3
 
@@ -305,15 +307,29 @@ class TestCheck:
     def test_undetermined_scale(self):
         corr, pose = noisy_scene()
         unit = Pose(pose.R_2_1, pose.t_2_1 / np.linalg.norm(pose.t_2_1))
-        result, table = rs.check(corr, unit, max_angle_deg=90.0, scale_determined=False,
-                                 return_per_ray=True)
-        assert result["distance"] is None and result["scale_determined"] is False
+        result, table = rs.check(corr, unit, max_angle_deg=90.0,
+                                 determined={"scale": False}, return_per_ray=True)
+        assert result["distance"] is None
+        assert result["determined"] == {"rotation": True, "translation": True, "scale": False}
         assert "undetermined" in result["notes"][0]
         assert "distance" not in table
         assert result["pass"] is True
         for limit in ({"max_rms": 1.0}, {"max_distance": 1.0}):
             with pytest.raises(InputError, match="scale is undetermined"):
-                rs.check(corr, unit, scale_determined=False, **limit)
+                rs.check(corr, unit, determined={"scale": False}, **limit)
+
+    def test_undetermined_rotation_is_noted(self):
+        corr, pose = noisy_scene(n=20)
+        result = rs.check(corr, pose, determined={"rotation": False})
+        assert result["distance"] is not None
+        assert any("rotation is undetermined" in note for note in result["notes"])
+
+    def test_truth(self):
+        corr, pose = noisy_scene(n=20)
+        assert rs.check(corr, "truth") == rs.check(corr, pose)
+        bare = CorrespondenceSet(corr.view1, corr.view2, name="bare.csv")
+        with pytest.raises(InputError, match="bare.csv: no truth"):
+            rs.check(bare, "truth")
 
     @pytest.mark.parametrize("value", [-1.0, math.nan, math.inf])
     def test_bad_limit(self, value):
