@@ -21,3 +21,6 @@ def main():
 from .simulate import simulate_command  # noqa: E402
 
 main.add_command(simulate_command)
+from .check import check_command  # noqa: E402
+
+main.add_command(check_command)

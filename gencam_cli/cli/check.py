@@ -1,0 +1,109 @@
+"""``gencam check``: how well a pose makes the correspondences meet, judged against limits."""
+
+from __future__ import annotations
+
+import contextlib
+import io as _stringio
+import sys
+
+import click
+import numpy as np
+
+from .. import io, residuals
+from ..errors import InputError
+from ._common import handle_errors, write_json, write_text_atomic
+
+
+@click.command("check")
+@click.argument("correspondences", metavar="CORR")
+@click.option("--pose", "pose_path", required=True, metavar="POSE.json|truth",
+              help="The pose to check: a JSON object with R and t (an estimate result; - "
+                   "reads stdin), or 'truth' for the file's own truth.")
+@click.option("--max-rms", type=float, default=None, metavar="D",
+              help="Fail (exit 1) if the RMS ray-ray distance exceeds D (file units).")
+@click.option("--max-distance", type=float, default=None, metavar="D",
+              help="Fail if any correspondence's ray-ray distance exceeds D (file units).")
+@click.option("--max-angle", type=float, default=None, metavar="DEG",
+              help="Fail if any correspondence's angular residual exceeds DEG degrees.")
+@click.option("--max-rms-angle", type=float, default=None, metavar="DEG",
+              help="Fail if the RMS angular residual exceeds DEG degrees.")
+@click.option("--per-ray", default=None, metavar="OUT.csv",
+              help="Also write every correspondence's residuals and inlier flag as CSV.")
+@click.option("-o", "--output", default="-", show_default=True, metavar="OUT",
+              help="Where the JSON goes (- for stdout).")
+@handle_errors
+def check_command(correspondences, pose_path, max_rms, max_distance, max_angle, max_rms_angle,
+                  per_ray, output):
+    """Residuals of a pose on the correspondences in CORR, and whether they are within limits.
+
+    Prints the statistics (rms, median, p90, p99, max) of the ray-ray distance (file units),
+    the angular residual (degrees) and the algebraic residual of eq. 5, with the verdict
+    "pass"; exits 1 when a limit is exceeded (the JSON is printed anyway). For a pose whose
+    scale is undetermined ("determined": {"scale": false}, two central views) the distance is
+    null and only the angular limits can be judged: --max-rms/--max-distance are then a usage
+    error (exit 2).
+
+    \b
+    Examples:
+      gencam check rig.h5 --pose truth --max-distance 0.005
+      gencam estimate pair.csv | gencam check pair.csv --pose - --max-angle 0.1
+      gencam check pair.csv --pose est.json --max-rms 0.002 --per-ray residuals.csv
+    """
+    if correspondences == "-" and pose_path == "-":
+        raise click.UsageError("CORR and --pose cannot both read standard input")
+    if per_ray == "-" and output == "-":
+        raise click.UsageError("--per-ray - needs -o FILE: standard output carries the JSON")
+    corr = io.read_correspondences(correspondences)
+    pose, determined = ("truth", None) if pose_path == "truth" else _read_pose(pose_path)
+    result, table = residuals.check(corr, pose, max_rms=max_rms, max_distance=max_distance,
+                                    max_angle_deg=max_angle, max_rms_angle_deg=max_rms_angle,
+                                    determined=determined, return_per_ray=True)
+    if per_ray is not None:
+        write_text_atomic(_csv(table), per_ray)
+    write_json({"input": corr.name, "pose_source": pose_path, **result}, output)
+    if not result["pass"]:
+        failed = [f"{key} {limit['value']:.4g} > {limit['limit']:.4g}"
+                  + (f" ({len(corr) - limit['within']} of {len(corr)} over)"
+                     if "within" in limit else "")
+                  for key, limit in result["limits"].items() if not limit["pass"]]
+        click.echo(f"gencam: check failed: {corr.name}: {'; '.join(failed)}", err=True)
+        sys.exit(1)
+
+
+def _read_pose(path: str):
+    """The pose of a POSE.json (validated by io.read_pose) and its ``"determined"`` dict
+    (None when the object has none)."""
+    if path == "-":
+        text = sys.stdin.read()  # read once; io reads standard input for each call below
+        with _stdin(text):
+            obj = io.read_json("-")
+        with _stdin(text):
+            pose = io.read_pose("-")
+    else:
+        obj = io.read_json(path)
+        pose = io.read_pose(path)
+    determined = obj.get("determined")
+    if determined is not None and not isinstance(determined, dict):
+        raise InputError(f"{'<stdin>' if path == '-' else path}: \"determined\" must be an "
+                         f"object like {{\"scale\": false}}, got {determined!r}")
+    return pose, determined
+
+
+@contextlib.contextmanager
+def _stdin(text: str):
+    saved = sys.stdin
+    sys.stdin = _stringio.StringIO(text)
+    try:
+        yield
+    finally:
+        sys.stdin = saved
+
+
+def _csv(table: dict) -> str:
+    """The per-ray table as CSV text: integer columns as integers, residuals with 10
+    significant digits (diagnostics, not data to round-trip)."""
+    values = np.column_stack(list(table.values()))
+    fmt = ["%d" if np.issubdtype(col.dtype, np.integer) else "%.10g" for col in table.values()]
+    out = _stringio.StringIO()
+    np.savetxt(out, values, fmt=fmt, delimiter=",", header=",".join(table), comments="")
+    return out.getvalue()
