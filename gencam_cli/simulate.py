@@ -199,6 +199,7 @@ class _Model:
     depth = 5.0        # a typical scene distance (sets baselines)
     R_c_b = np.eye(3)  # canonical frame of the class, X_c = R_c_b X_b + t_c_b
     t_c_b = np.zeros(3)
+    look = np.array([0.0, 0.0, 1.0])  # the main viewing direction, seen from viewpoint()
 
     def through(self, points_b, cam):
         """Rays of sub-cameras ``cam`` (N,) through body points (N, 3): origins (N, 3),
@@ -218,16 +219,6 @@ class _Model:
     def scene(self, n, rng):
         """n candidate scene points (body frame) in the region the camera is meant to see."""
         raise NotImplementedError
-
-    def board_plane(self, rng):
-        """A planar board (calibration target) in the camera's scene: its centre (a visible
-        scene point), two unit in-plane axes and half its side."""
-        center = _visible_rays(self, 1, rng)[0][0]
-        view = _unit(center - self.viewpoint())
-        normal = _unit(view + 0.4 * _random_directions(rng, 1)[0])
-        e1 = _unit(np.cross(normal, _random_directions(rng, 1)[0]))
-        e2 = np.cross(normal, e1)
-        return center, e1, e2, 0.5 * np.linalg.norm(center - self.viewpoint())
 
     def viewpoint(self):
         return np.zeros(3)
@@ -292,7 +283,7 @@ class _Orthographic(_Model):
         return np.column_stack([xy, rng.uniform(*self.depth_range, n)])
 
     def viewpoint(self):
-        return np.array([0.0, 0.0, -5.0])
+        return np.array([0.0, 0.0, -2.0])
 
     def primitives(self):
         return _points_of({"direction": np.array([0.0, 0.0, 1.0])}, points=[[0, 0, 1, 0]])
@@ -368,6 +359,7 @@ class _SphereMirror(_Model):
     ``(0, 0, D)``. Reflected rays meet the Z axis (through pinhole and sphere centre)."""
 
     name, model = "axial", "sphere_mirror"
+    look = np.array([1.0, 0.0, 0.0])   # the mirror sees all round, except behind itself
 
     def __init__(self, radius=1.0, distance=4.0, scene_range=(2.5, 12.0)):
         if not distance > radius > 0:
@@ -436,6 +428,7 @@ class _EllipsoidMirror(_Model):
     off its axes (so the reflected rays have no common line: non_central)."""
 
     name, model = "non_central", "ellipsoid_mirror"
+    look = np.array([1.0, 0.0, 0.0])
 
     def __init__(self, semi_axes=(1.0, 0.75, 0.55), center=(0.35, -0.2, 4.0),
                  rotvec=(0.3, -0.2, 0.5), scene_range=(2.5, 12.0)):
@@ -513,6 +506,7 @@ class _CrossedSlits(_Model):
     the camera looks along +Y, past slit 2. Each ray is the line through X meeting both."""
 
     name, model = "x_slit", "crossed_slits"
+    look = np.array([0.0, 1.0, 0.0])
 
     def __init__(self, Y=1.0, angle_deg=60.0, depth=(3.0, 12.0)):
         a = np.radians(angle_deg)
@@ -550,6 +544,7 @@ class _Pushbroom(_Model):
     axis (the finite slit); each scan plane has normal ``(0, cos T, sin T)``."""
 
     name, model = "x_slit_infinite", "pushbroom"
+    look = np.array([1.0, 0.0, 0.0])
 
     def __init__(self, theta_deg=70.0, length=6.0, depth=(2.0, 10.0), half_fov_deg=40.0):
         t = np.radians(theta_deg)
@@ -574,7 +569,7 @@ class _Pushbroom(_Model):
         return np.column_stack([0 * s, 0 * s, s]) + d * rng.uniform(*self.depth_range, n)[:, None]
 
     def viewpoint(self):
-        return np.array([-3.0, 0.0, 0.0])
+        return np.array([-2.0, 0.0, 0.0])
 
     def primitives(self):
         return _points_of({"slits": [{"point": np.zeros(3), "direction": np.array([0, 0, 1.0])},
@@ -688,9 +683,6 @@ class _SingleRay(_Model):
     def scene(self, n, rng):
         return np.column_stack([np.zeros(n), np.zeros(n), rng.uniform(2.0, 10.0, n)])
 
-    def board_plane(self, rng):
-        raise InputError("a planar scene needs cameras that see a 3-D region, not single_ray")
-
     def primitives(self):
         return _points_of({"ray": {"point": np.zeros(3), "direction": np.array([0, 0, 1.0])}},
                           lines=[_line(np.zeros(3), [0, 0, 1])])
@@ -745,11 +737,6 @@ class _LineRig(_Model):
         pts = self.pinhole.scene(n, rng)
         pts[in_plane, 1] = 0.0    # the plane Y = 0, inside the line cameras' view
         return pts
-
-    def board_plane(self, rng):
-        if self.pinhole is None:
-            raise InputError(f"a planar scene needs cameras that see a 3-D region, not {self.name}")
-        return super().board_plane(rng)
 
     def primitives(self):
         plane = {"point": np.zeros(3), "normal": np.array([0.0, 1.0, 0.0])}
@@ -1000,13 +987,15 @@ class Simulation:
         return self.corr.truth
 
 
-def _random_motion(rng, kind, depth, degenerate):
-    """Camera 2's body in camera 1's body: ``X_b1 = R @ X_b2 + t``; 5 to 20 deg, baseline 0.1
-    to 0.3 of the scene depth. ``degenerate`` in {None, "planar", "screw"} keeps a plane Y = 0
-    (rotation about Y, translation in the plane) or the Z axis (rotation about and translation
-    along Z)."""
+def _random_motion(rng, kind, body1, body2, degenerate):
+    """Camera 2's body in camera 1's body, ``X_b1 = R @ X_b2 + t``: camera 2 looks where
+    camera 1 looks (its look direction turned onto camera 1's), from camera 1's viewpoint moved
+    by a baseline of 0.1 to 0.3 of the scene depth, turned by 5 to 20 deg about a random axis
+    through that viewpoint. ``degenerate`` in {None, "planar", "screw"} keeps the plane Y = 0
+    (rotation about Y, baseline in the plane) or the Z axis (rotation about and translation
+    along Z) of two degenerate cameras (whose supports are there, looking along +Z)."""
     angle = np.radians(rng.uniform(5.0, 20.0)) * rng.choice([-1.0, 1.0])
-    baseline = rng.uniform(0.1, 0.3) * depth
+    baseline = rng.uniform(0.1, 0.3) * max(body1.depth, body2.depth)
     if degenerate == "planar":
         axis, phi = np.array([0.0, 1.0, 0.0]), rng.uniform(0, 2 * np.pi)
         t = baseline * np.array([np.cos(phi), 0.0, np.sin(phi)])
@@ -1018,7 +1007,13 @@ def _random_motion(rng, kind, depth, degenerate):
         t = baseline * _random_directions(rng, 1)[0]
     if kind == "translation":
         angle = 0.0
-    return Rotation.from_rotvec(axis * angle).as_matrix(), t
+    R_align = np.eye(3)
+    if body1 is not body2 and not np.allclose(body1.look, body2.look):
+        R_align = Rotation.align_vectors([body1.look], [body2.look])[0].as_matrix()
+    R = Rotation.from_rotvec(axis * angle).as_matrix() @ R_align
+    if degenerate == "screw":
+        return R, t
+    return R, body1.viewpoint() + t - R @ body2.viewpoint()
 
 
 def _apply_noise(rays: RaySet, noise, noise_deg, rng) -> RaySet:
@@ -1094,10 +1089,13 @@ def simulate(class1, class2=None, n=100, noise=0.0, noise_deg=0.0, outliers=0.0,
     else:
         frame1 = _random_frame(rng, body1.depth)
         frame2 = frame1 if same else _random_frame(rng, body2.depth)
-    kind = None
-    if class1 in DEGENERATE or class2 in DEGENERATE:
+    if scene == "planar" and min(body1.support_dim, body2.support_dim) < 3:
+        raise InputError(f"a planar scene needs cameras that see a 3-D region, not "
+                         f"{class1 if body1.support_dim < 3 else class2}")
+    kind = None   # two degenerate views: a motion that keeps their support
+    if class1 in DEGENERATE and class2 in DEGENERATE:
         kind = "screw" if class1 == class2 == "single_ray" else "planar"
-    R_b1_b2, t_b1_b2 = _random_motion(rng, motion, max(body1.depth, body2.depth), kind)
+    R_b1_b2, t_b1_b2 = _random_motion(rng, motion, body1, body2, kind)
     if motion == "translation" and not same:
         # R_2_1 = R_v2_b2 R_b1_b2^T R_v1_b1^T must be I.
         frame2 = (frame1[0] @ R_b1_b2, frame2[1])
@@ -1141,7 +1139,13 @@ def _common_points(body1, body2, R_b1_b2, t_b1_b2, n, scene, rig_pairs, same, rn
     sources = [1] if body1.support_dim < body2.support_dim else \
         [2] if body2.support_dim < body1.support_dim else [1, 2]
     if scene == "planar":
-        board = body1.board_plane(rng)
+        # A board (calibration target) through a point both cameras see, facing camera 1
+        # within ~25 deg, half a scene distance wide.
+        center = _common_points(body1, body2, R_b1_b2, t_b1_b2, 1, "random", rig_pairs, same,
+                                rng)[0][0]
+        normal = _unit(_unit(center - body1.viewpoint()) + 0.4 * _random_directions(rng, 1)[0])
+        e1 = _unit(np.cross(normal, _random_directions(rng, 1)[0]))
+        board = center, e1, np.cross(normal, e1), 0.5 * np.linalg.norm(center - body1.viewpoint())
     got, count = [], 0
     for round_ in range(max_rounds):
         if count >= n:
