@@ -50,9 +50,9 @@ def check_command(correspondences, pose_path, max_rms, max_distance, max_angle, 
       gencam check pair.csv --pose est.json --max-rms 0.002 --per-ray residuals.csv
     """
     if correspondences == "-" and pose_path == "-":
-        raise click.UsageError("CORR and --pose cannot both read standard input")
+        raise InputError("CORR and --pose cannot both read standard input")
     if per_ray == "-" and output == "-":
-        raise click.UsageError("--per-ray - needs -o FILE: standard output carries the JSON")
+        raise InputError("--per-ray - needs -o FILE: standard output carries the JSON")
     corr = io.read_correspondences(correspondences)
     pose, determined = ("truth", None) if pose_path == "truth" else _read_pose(pose_path)
     result, table = residuals.check(corr, pose, max_rms=max_rms, max_distance=max_distance,
