@@ -1,0 +1,352 @@
+"""Minimal and non-minimal pose solvers for sampling: the generalized eigensolver.
+
+Why this solver
+---------------
+A RANSAC sample must be small: at 50 % outliers a 17-ray sample (the paper's linear minimum,
+Table 3) is all-inlier with probability 0.5^17 ~ 8e-6, an 8-ray one with 0.5^8 ~ 4e-3. The
+true minimal problem has 6 rays (Stewenius et al. 2005) but 64 complex solutions from a large
+Groebner-basis elimination template, which then need disambiguating on more data. We use
+instead the 8-ray *generalized eigensolver* of Kneip and Li (CVPR 2014, as in OpenGV and
+COLMAP): with 8 rays the pose is generically unique, so one local minimum is the answer, the
+solver is a few lines of batched numpy, and the same code serves a minimal sample and a whole
+inlier set (local optimisation in LO-RANSAC, the nonlinear solve of degenerate rig data).
+
+The maths in this project's convention
+--------------------------------------
+With the paper's Plücker lines ``L = (a, b)``, ``b = d x o`` (CONVENTIONS.md), eq. 5
+``L2^T [[-[t]x R, R], [R, 0]] L1 = 0`` expands to::
+
+    -a2 . (t x R a1) + a2 . R b1 + b2 . R a1 = 0
+    t . (a2 x R a1) + (a2 . R b1 + b2 . R a1) = 0        (a2.(t x p) = -t.(a2 x p))
+    [g_i(R); h_i(R)] . [t; 1] = 0,   g_i = a2 x R a1,   h_i = a2 . R b1 + b2 . R a1.
+
+``w_i = [g_i; h_i]`` is linear in ``r = vec(R)`` (row-major): ``w_i = C_i r`` with ``C_i``
+4 x 9 (:func:`constraint_coefficients`). At the true R every ``w_i`` is orthogonal to
+``[t; 1]``, so ``M(R) = sum_i w_i w_i^T`` (4 x 4) is singular. We minimise its smallest
+eigenvalue over R (rotation vector increments) by Levenberg-Marquardt: with ``v`` the unit
+eigenvector of the smallest eigenvalue, ``lambda = v^T M v = r^T Q_v r`` with
+``Q_v = sum_jk v_j v_k Q_jk`` and ``Q_jk = sum_i C_ij^T C_ik`` (9 x 9, precomputed once per
+ray set, so an iteration costs the same for 8 rays or 100,000). The gradient is exact
+(envelope theorem), the Hessian is the Gauss-Newton one with ``v`` held fixed (Kaufman's
+variable-projection approximation). Then ``t = v[:3] / v[3]``.
+
+When every ray of both views passes through its frame's origin (two central cameras in their
+canonical frames) all ``h_i`` vanish, the scale of t is undetermined, and the same machinery
+runs on the 3 x 3 block ``sum_i g_i g_i^T`` (Kneip's central eigensolver) with ``t`` a unit
+vector; its sign and the twisted-pair rotation are left for cheirality to decide, so that
+case returns four candidates per start.
+
+Starting rotations: the eigenvalue has local minima, so each problem starts from several
+rotations at once (all solved in one batch): the two rotations of the direction-only essential
+matrix (the classic 8-point algorithm on ``a1, a2``, exact for central rays and close when the
+rays' origins are small against the scene depth), the identity, and any the caller adds (the
+best pose so far, a linear estimate, a grid of rotations).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .plucker import skew
+
+#: Rays per RANSAC sample.
+SAMPLE_SIZE = 8
+
+# Levenberg-Marquardt settings of the eigenvalue minimisation: a step is accepted when it
+# lowers the eigenvalue; the damping then shrinks by 3, otherwise it grows by 10. 25 iterations
+# take a start within ~30 degrees of the answer to machine precision in the tests.
+_LM_ITERATIONS = 25
+_LM_DAMPING0 = 1e-3
+
+# Up to this many rays per set the solver forms residuals directly; above, it works on the
+# 9 x 9 quadratic forms, whose cost does not grow with the number of rays.
+_DIRECT_MAX_RAYS = 48
+
+# The generators of rotations: d(exp([w]x) R)/dw_l at w = 0 is [e_l]x R.
+_GENERATORS = skew(np.eye(3))
+
+
+def constraint_coefficients(L1: np.ndarray, L2: np.ndarray) -> np.ndarray:
+    """The matrices ``C_i`` with ``[g_i; h_i] = C_i @ vec(R)`` (eq. 5, module docstring).
+
+    Parameters
+    ----------
+    L1, L2 : ndarray, shape (..., 6)
+        Corresponding lines of view 1 and view 2, each in its own view frame.
+
+    Returns
+    -------
+    ndarray, shape (..., 4, 9)
+        Rows 0-2 give ``g = a2 x R a1``, row 3 gives ``h = a2 . R b1 + b2 . R a1``; columns
+        index ``R`` row-major (``R[j, k]`` is column ``3 j + k``).
+    """
+    a1, b1 = L1[..., :3], L1[..., 3:]
+    a2, b2 = L2[..., :3], L2[..., 3:]
+    C = np.empty(L1.shape[:-1] + (4, 3, 3))
+    # g_m = sum_jk [a2]x[m, j] R[j, k] a1[k]
+    C[..., :3, :, :] = skew(a2)[..., :, :, None] * a1[..., None, None, :]
+    # h = sum_jk R[j, k] (a2[j] b1[k] + b2[j] a1[k])
+    C[..., 3, :, :] = a2[..., :, None] * b1[..., None, :] + b2[..., :, None] * a1[..., None, :]
+    return C.reshape(L1.shape[:-1] + (4, 9))
+
+
+def quadratic_forms(C: np.ndarray, dim: int = 4) -> np.ndarray:
+    """``Q_jk = sum_i C_ij^T C_ik``, so that ``M(R)_jk = r^T Q_jk r``.
+
+    Parameters
+    ----------
+    C : ndarray, shape (..., n, 4, 9)
+        From :func:`constraint_coefficients`; the sum runs over the ray axis ``n``.
+    dim : int
+        4 for the full system, 3 for the central one (rows g only).
+
+    Returns
+    -------
+    ndarray, shape (..., dim, dim, 9, 9)
+    """
+    C = C[..., :dim, :]
+    return np.einsum("...ijn,...ikm->...jknm", C, C, optimize=True)
+
+
+def _system(Q: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """``M(R) = sum_i w_i w_i^T``, shape (S, K, d, d)."""
+    r = R.reshape(R.shape[:-2] + (9,))
+    return np.einsum("sjknm,sKn,sKm->sKjk", Q, r, r)
+
+
+def _tangent_basis(y: np.ndarray) -> np.ndarray:
+    """Two unit vectors orthogonal to each unit 3-vector y, shape (..., 3) -> (..., 3, 2)."""
+    helper = np.where((np.abs(y[..., :1]) < 0.9), [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+    b1 = np.cross(y, helper)
+    b1 /= np.linalg.norm(b1, axis=-1, keepdims=True)
+    return np.stack([b1, np.cross(y, b1)], axis=-1)
+
+
+def _cost(Q, R, y):
+    return np.einsum("...j,...jk,...k->...", y, _system(Q, R), y)
+
+
+def minimise_eigenvalue(Q_or_C: np.ndarray, R0: np.ndarray, iterations: int = _LM_ITERATIONS,
+                        dim: int = 4):
+    """Minimise the algebraic cost ``y^T M(R) y`` over R and y, all problems at once.
+
+    For d = 4, ``y = [t; 1]``; for d = 3 (central), ``y = t`` with ``|t| = 1``. At the
+    minimum over y alone the cost is (up to the normalisation of y) the smallest eigenvalue
+    of ``M(R)``. Levenberg-Marquardt runs jointly on the rotation increment and t: holding
+    the eigenvector fixed while stepping R (variable projection with Kaufman's Hessian)
+    converges only linearly here, because t and R are strongly coupled; the joint
+    Gauss-Newton step converges quadratically on noise-free data.
+
+    Parameters
+    ----------
+    Q_or_C : ndarray, shape (S, n, 4, 9) or (S, d, d, 9, 9)
+        Either the coefficients of S small ray sets (:func:`constraint_coefficients`; the
+        residuals are formed directly, cheapest for n up to a few dozen) or their quadratic
+        forms (:func:`quadratic_forms`; an iteration then costs the same for any n).
+    R0 : ndarray, shape (S, K, 3, 3)
+        K starting rotations (view 1 to view 2) per ray set; y starts at the smallest
+        eigenvector of ``M(R0)``.
+    iterations : int
+        Levenberg-Marquardt iterations.
+    dim : int
+        4, or 3 for the central system (used with coefficients; quadratic forms carry it).
+
+    Returns
+    -------
+    R : ndarray, shape (S, K, 3, 3)
+    eigenvalue : ndarray, shape (S, K)
+        The smallest eigenvalue of ``M(R)`` (0 for noise-free data at the true R).
+    eigenvector : ndarray, shape (S, K, d)
+        Its unit eigenvector, ``[t; 1]`` up to scale (d = 4) or the direction of t (d = 3).
+    """
+    forms = Q_or_C.ndim == 5
+    if forms:
+        model = _FormModel(Q_or_C)
+    else:
+        model = _DirectModel(Q_or_C[..., :dim, :])
+    d = model.d
+    R = np.array(R0, dtype=float)
+    S, K = R.shape[:2]
+    _, y = np.linalg.eigh(model.system(R))
+    y = y[..., :, 0]
+    if d == 4:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            y = y / y[..., 3:]
+        y = np.where(np.isfinite(y), y, [0.0, 0.0, 0.0, 1.0])
+    cost = model.cost(R, y)
+    damping = np.full((S, K), _LM_DAMPING0)
+    p = 6 if d == 4 else 5
+    eye = np.eye(p)
+    P4 = np.broadcast_to(np.eye(4)[:, :3], (S, K, 4, 3))
+    for _ in range(iterations):
+        # Free directions of y: t itself (d = 4), the tangent plane of the sphere (d = 3).
+        P = P4 if d == 4 else _tangent_basis(y)
+        dr = (_GENERATORS @ R[:, :, None]).reshape(S, K, 3, 9)
+        H, grad = model.normal_equations(R, y, dr, P)
+        diag = np.einsum("...ll->...l", H)
+        A = H + damping[..., None, None] * (diag[..., None] * eye + 1e-300 * eye)
+        with np.errstate(invalid="ignore"):
+            step = -np.linalg.solve(A, grad[..., None])[..., 0]
+        step = np.where(np.isfinite(step), step, 0.0)
+        R_new = Rotation.from_rotvec(step[..., :3].reshape(-1, 3)).as_matrix().reshape(
+            S, K, 3, 3) @ R
+        y_new = y + (P @ step[..., 3:, None])[..., 0]
+        if d == 3:
+            y_new /= np.linalg.norm(y_new, axis=-1, keepdims=True)
+        cost_new = model.cost(R_new, y_new)
+        better = cost_new < cost
+        R = np.where(better[..., None, None], R_new, R)
+        y = np.where(better[..., None], y_new, y)
+        cost = np.where(better, cost_new, cost)
+        damping = np.where(better, damping / 3.0, damping * 10.0)
+        # Stop when every problem has converged (its step keeps failing) or stalled at 0.
+        if np.all((damping > 1e6) | (cost <= 1e-28)):
+            break
+    w, V = np.linalg.eigh(model.system(R))
+    return R, w[..., 0], V[..., :, 0]
+
+
+class _DirectModel:
+    """Residuals ``e_i = y . C_i r`` of small ray sets; C (S, n, d, 9)."""
+
+    def __init__(self, C):
+        self.C = C[:, None]                                   # (S, 1, n, d, 9)
+        self.d = C.shape[-2]
+
+    def _w(self, R):
+        r = R.reshape(R.shape[:2] + (1, 9, 1))
+        return (self.C @ r)[..., 0]                           # (S, K, n, d)
+
+    def system(self, R):
+        w = self._w(R)
+        return np.swapaxes(w, -1, -2) @ w
+
+    def cost(self, R, y):
+        e = (self._w(R) @ y[..., None])[..., 0]
+        return np.einsum("...n,...n->...", e, e)
+
+    def normal_equations(self, R, y, dr, P):
+        w = self._w(R)                                        # (S, K, n, d)
+        e = (w @ y[..., None])[..., 0]                        # (S, K, n)
+        dw = self.C @ np.swapaxes(dr, -1, -2)[:, :, None]     # (S, K, n, d, 3)
+        J = np.concatenate([(np.swapaxes(dw, -1, -2) @ y[:, :, None, :, None])[..., 0],
+                            w @ P], axis=-1)                  # (S, K, n, p)
+        Jt = np.swapaxes(J, -1, -2)
+        return Jt @ J, (Jt @ e[..., None])[..., 0]
+
+
+class _FormModel:
+    """The same normal equations from the 9 x 9 quadratic forms; Q (S, d, d, 9, 9)."""
+
+    def __init__(self, Q):
+        self.Q = Q
+        self.d = Q.shape[1]
+
+    def system(self, R):
+        return _system(self.Q, R)
+
+    def cost(self, R, y):
+        return _cost(self.Q, R, y)
+
+    def normal_equations(self, R, y, dr, P):
+        Q = self.Q
+        r = R.reshape(R.shape[:2] + (9,))
+        M = _system(Q, R)
+        Qy = np.einsum("sjknm,sKj,sKk->sKnm", Q, y, y)
+        Qr = np.einsum("sjknm,sKm->sKjkn", Q, r)                # Q_jk r
+        grad = np.concatenate([np.einsum("sKn,sKnm,sKlm->sKl", r, Qy, dr),
+                               (np.swapaxes(P, -1, -2) @ (M @ y[..., None]))[..., 0]], axis=-1)
+        H_rr = np.einsum("sKln,sKnm,sKpm->sKlp", dr, Qy, dr)
+        # d e_i / d w_l = y . C_i dr_l and d e_i / d y_q = (C_i r) . P_q, so their products
+        # summed over i are y_j (dr_l . Q_jm r) P_mq.
+        H_ry = np.einsum("sKj,sKjmn,sKln,sKmq->sKlq", y, Qr, dr, P)
+        H_yy = np.swapaxes(P, -1, -2) @ M @ P
+        H = np.concatenate([np.concatenate([H_rr, H_ry], axis=-1),
+                            np.concatenate([np.swapaxes(H_ry, -1, -2), H_yy], axis=-1)],
+                           axis=-2)
+        return H, grad
+
+
+def essential_rotations(a1: np.ndarray, a2: np.ndarray) -> np.ndarray:
+    """The two rotations of the direction-only essential matrix, one per ray set.
+
+    Solves ``a2^T E a1 = 0`` (E = [t]x R, the central case of eq. 5) by least squares over the
+    rays, then decomposes E (Hartley and Zisserman, result 9.19).
+
+    Parameters
+    ----------
+    a1, a2 : ndarray, shape (S, n, 3)
+        Directions of corresponding rays, n >= 8.
+
+    Returns
+    -------
+    ndarray, shape (S, 2, 3, 3)
+    """
+    A = (a2[..., :, None] * a1[..., None, :]).reshape(a1.shape[:-1] + (9,))
+    # The null vector of A from the 9 x 9 normal matrix: cheap for any number of rays.
+    _, V = np.linalg.eigh(np.einsum("...ni,...nj->...ij", A, A))
+    E = V[..., :, 0].reshape(a1.shape[:-2] + (3, 3))
+    U, _, Vt = np.linalg.svd(E)
+    # E is known up to sign, so U and V can be made proper rotations independently.
+    U = U * np.sign(np.linalg.det(U))[..., None, None]
+    Vt = Vt * np.sign(np.linalg.det(Vt))[..., None, None]
+    W = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    return np.stack([U @ W @ Vt, U @ W.T @ Vt], axis=-3)
+
+
+def solve(L1: np.ndarray, L2: np.ndarray, R_starts: np.ndarray | None = None,
+          central: bool = False, iterations: int = _LM_ITERATIONS):
+    """Candidate poses of S ray sets (minimal samples or whole inlier sets), batched.
+
+    Parameters
+    ----------
+    L1, L2 : ndarray, shape (S, n, 6)
+        Corresponding lines (view 1, view 2), n >= 8, each in its view frame. Scale the
+        moments ``b`` to a length unit near 1 for conditioning (t comes back in that unit).
+    R_starts : ndarray, shape (K, 3, 3) or (S, K, 3, 3), optional
+        Starting rotations added to the two essential-matrix rotations and the identity.
+    central : bool
+        Every ray of both views passes through its origin (``b = 0``): solve the 3 x 3
+        system, t is a unit vector.
+    iterations : int
+        Levenberg-Marquardt iterations per start.
+
+    Returns
+    -------
+    R : ndarray, shape (S, K', 3, 3)
+        Candidate rotations ``R_2_1``: the best start per set (K' = 1), or for ``central``
+        the best start's rotation and its twisted pair, each with +t and -t (K' = 4).
+    t : ndarray, shape (S, K', 3)
+        Candidate translations ``t_2_1`` (``inf``/``nan`` where the system has no finite t).
+    eigenvalue : ndarray, shape (S, K')
+        The minimised smallest eigenvalue (the algebraic cost of the candidate).
+    """
+    L1 = np.asarray(L1, dtype=float)
+    L2 = np.asarray(L2, dtype=float)
+    S = L1.shape[0]
+    starts = [essential_rotations(L1[..., :3], L2[..., :3]),
+              np.broadcast_to(np.eye(3), (S, 1, 3, 3))]
+    if R_starts is not None:
+        R_starts = np.asarray(R_starts, dtype=float)
+        if R_starts.ndim == 3:
+            R_starts = np.broadcast_to(R_starts, (S,) + R_starts.shape)
+        starts.append(R_starts)
+    R0 = np.concatenate(starts, axis=1)
+    dim = 3 if central else 4
+    C = constraint_coefficients(L1, L2)
+    system = C if L1.shape[1] <= _DIRECT_MAX_RAYS else quadratic_forms(C, dim)
+    R, lam, v = minimise_eigenvalue(system, R0, iterations, dim)
+    best = np.argmin(lam, axis=1)
+    pick = np.arange(S)
+    R, lam, v = R[pick, best], lam[pick, best], v[pick, best]
+    if central:
+        t = v / np.linalg.norm(v, axis=-1, keepdims=True)
+        # The twisted pair: rotate by pi about t (Hartley and Zisserman, result 9.19).
+        Rt = Rotation.from_rotvec(np.pi * t).as_matrix() @ R
+        R_all = np.stack([R, R, Rt, Rt], axis=1)
+        t_all = np.stack([t, -t, t, -t], axis=1)
+        return R_all, t_all, np.repeat(lam[:, None], 4, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = v[:, :3] / v[:, 3:4]
+    return R[:, None], t[:, None], lam[:, None]

@@ -1,0 +1,461 @@
+"""Nonlinear refinement of a relative pose, its covariance and what the data determine.
+
+The error minimised
+-------------------
+Real rays come from pixels: their noise is angular, about each ray's origin (the pixel's
+centre of projection). The maximum-likelihood pose under i.i.d. Gaussian angular noise
+minimises, over the pose and one 3-D point per correspondence, the sum of the squared angles
+between each ray and the direction from its origin to the point. Eliminating the point to
+first order gives one residual per correspondence, in radians::
+
+    r_i = delta_i / sqrt(lambda1_i^2 + lambda2_i^2)
+
+where ``delta_i`` is the signed distance between ray 1 moved into view 2 and ray 2 (their
+reciprocal product, eq. 2 and 5, over the sine of their angle) and ``lambda1, lambda2`` are
+the distances from each ray's origin to its foot of the common perpendicular. (Put the point
+on the common perpendicular at distance u from ray 1: the angles are u / lambda1 and
+(delta - u) / lambda2, whose sum of squares is smallest, ``delta^2 / (lambda1^2 +
+lambda2^2)``, at ``u = delta lambda1^2 / (lambda1^2 + lambda2^2)``.) This is the
+two-view analogue of the Sampson error: a closed form, one residual per correspondence, no
+3-D points to carry, and it is unchanged when the scene, the ray origins and t are scaled
+together, so it is also the right error when the scale of t is undetermined. The ray-ray
+distance ``delta_i`` itself (``residual="distance"``, file units) weighs far rays more than
+near ones; it is available where a metric error is wanted and the scale is determined.
+``angle_rms`` below is ``r_i / sqrt(2)``: the RMS over the two rays of their angle to the
+optimal point, the per-ray angle a pixel-noise user thinks in.
+
+Origins are the file's (``RaySet.origins``); for Plücker input they are the points of the
+lines nearest the view's origin, which is where the angles are then measured.
+
+Parametrisation: ``R = exp([w]x) R0`` (a rotation vector, scipy's ``Rotation``) and
+``t = t0 + tau``. When the scale of t is undetermined (both views central in frames with the
+centre at the origin: every ray's moment is 0) t moves on the sphere ``|t| = |t0|``
+(two tangent coordinates), so |t| is kept. The Jacobian is analytic: the derivative of
+``delta_i`` exactly, the weights ``1 / (sine_i sqrt(lambda1^2 + lambda2^2))`` held fixed at
+the current pose (Gauss-Newton neglects terms of the order of the residual, like these).
+
+Covariance
+----------
+First order, ``cov = sigma^2 (J^T J)^+`` at the solution, for the local parameters
+``(w, t)`` with ``R_true = exp([w]x) R_hat`` (w in radians, view-2 frame) and t in file
+units. Noise model: the residuals ``r_i`` are independent, zero-mean Gaussian with one
+standard deviation sigma (i.e. the same angular noise on every ray of both views, inliers
+only), sigma estimated from the residuals as ``sqrt(sum r^2 / (m - p))``. It ignores the
+bias of the first-order elimination of the points and any outlier left in the set.
+
+Determinacy
+-----------
+The singular values of the column-normalised Jacobian at the solution are the evidence:
+directions with a singular value below ``NULL_TOL`` times the largest are undetermined by the
+data (the null space), and the result says which of rotation, translation and scale they
+touch. An undetermined pose is returned with that evidence, never presented as determined.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+
+from . import plucker
+from .errors import InputError
+from .rays import CorrespondenceSet, Pose
+
+#: A singular value of the column-normalised Jacobian below this share of the largest marks an
+#: undetermined direction. Exact invariances give ~1e-15; a genuinely determined but weak
+#: direction (a near-planar scene) stays well above 1e-8.
+NULL_TOL = 1e-7
+
+#: Rays whose moments are all below this share of the scene size pass through their frame's
+#: origin: a central view in its canonical frame.
+CENTRAL_TOL = 1e-12
+
+# Sines below this are treated as parallel rays (their distance is ill-conditioned).
+_MIN_SINE = 1e-12
+
+
+@dataclass(frozen=True, eq=False)
+class RayArrays:
+    """Corresponding rays prepared once for repeated residual evaluation.
+
+    Attributes
+    ----------
+    a1, b1, o1 : ndarray, shape (N, 3)
+        View 1: unit directions, moments (paper convention, ``b = a x o``), origins.
+    a2, b2, o2 : ndarray, shape (N, 3)
+        The same for view 2.
+    """
+
+    a1: np.ndarray
+    b1: np.ndarray
+    o1: np.ndarray
+    a2: np.ndarray
+    b2: np.ndarray
+    o2: np.ndarray
+
+    @classmethod
+    def from_correspondences(cls, corr: CorrespondenceSet) -> "RayArrays":
+        L1 = plucker.normalize(corr.view1.plucker)
+        L2 = plucker.normalize(corr.view2.plucker)
+        return cls(L1[:, :3], L1[:, 3:], corr.view1.origins, L2[:, :3], L2[:, 3:],
+                   corr.view2.origins)
+
+    def __len__(self) -> int:
+        return len(self.a1)
+
+    def subset(self, index) -> "RayArrays":
+        return RayArrays(*(x[index] for x in (self.a1, self.b1, self.o1, self.a2, self.b2,
+                                              self.o2)))
+
+    def size(self) -> float:
+        """A length scale of the rays' geometry: the RMS distance of origins from the frames'
+        origins (1 when every origin is at its frame's origin)."""
+        s = np.sqrt(np.mean(np.concatenate([self.o1, self.o2]) ** 2) * 3.0)
+        return float(s) if s > 0 else 1.0
+
+    def tables(self) -> dict:
+        """Per-ray coefficients that make residuals bilinear in ``(vec(R), t)`` (row-major
+        vec): ``g`` (N, 3, 9) with ``a2 x R a1 = g @ vec(R)``; ``h`` (N, 9) with
+        ``a2 . R b1 + b2 . R a1 = h @ vec(R)``; ``cos``: ``a2 . R a1``; ``po2``:
+        ``o2 . R a1``; ``o1a2``: ``a2 . R o1``; and the invariants ``a1o1 = a1 . o1``,
+        ``o2a2 = o2 . a2`` (N,). Computed once and cached."""
+        cached = self.__dict__.get("_tables")
+        if cached is None:
+            def outer(u, v):  # vec(u v^T): coefficient of R[j, k] is u[j] v[k]
+                return (u[:, :, None] * v[:, None, :]).reshape(len(u), 9)
+            g = (plucker.skew(self.a2)[:, :, :, None] * self.a1[:, None, None, :]).reshape(
+                len(self), 3, 9)
+            cached = {"g": g, "h": outer(self.a2, self.b1) + outer(self.b2, self.a1),
+                      "cos": outer(self.a2, self.a1), "po2": outer(self.o2, self.a1),
+                      "o1a2": outer(self.a2, self.o1),
+                      "a1o1": np.einsum("ij,ij->i", self.a1, self.o1),
+                      "o2a2": np.einsum("ij,ij->i", self.o2, self.a2)}
+            self.__dict__["_tables"] = cached
+        return cached
+
+    def central(self) -> bool:
+        """True when every ray of both views passes through its frame's origin."""
+        tol = CENTRAL_TOL * max(self.size(), 1.0)
+        return bool(np.all(np.abs(self.b1) <= tol) and np.all(np.abs(self.b2) <= tol))
+
+
+def ray_residuals(rays: RayArrays, R: np.ndarray, t: np.ndarray, kind: str = "angular",
+                  with_parts: bool = False):
+    """Residuals of poses, broadcast over leading axes of R and t.
+
+    Every quantity is bilinear in ``(vec(R), [t; 1])`` with per-ray coefficient tables
+    (:meth:`RayArrays.tables`), so many hypotheses are scored with a few matrix products.
+
+    Parameters
+    ----------
+    rays : RayArrays
+        N correspondences.
+    R : ndarray, shape (..., 3, 3)
+        ``R_2_1``.
+    t : ndarray, shape (..., 3)
+        ``t_2_1``, file units.
+    kind : {"angular", "distance"}
+        ``r_i`` of the module docstring (radians) or the signed ray-ray distance (file units).
+    with_parts : bool
+        Also return the weights and depths.
+
+    Returns
+    -------
+    r : ndarray, shape (..., N)
+    parts : dict, only with ``with_parts``
+        ``weight = 1 / (sine rho)`` (or ``1 / sine``), the depths ``lambda1, lambda2`` of the
+        feet of the common perpendicular along each ray from its origin (negative = behind).
+    """
+    R = np.asarray(R, dtype=float)
+    t = np.asarray(t, dtype=float)
+    lead = np.broadcast_shapes(R.shape[:-2], t.shape[:-1])
+    Rf = np.broadcast_to(R, lead + (3, 3)).reshape(-1, 9)            # (H, 9)
+    tf = np.broadcast_to(t, lead + (3,)).reshape(-1, 3)              # (H, 3)
+    T = rays.tables()
+    n = len(rays)
+    # numerator = a2 . (R b1 - t x R a1) + b2 . R a1 = h + t . g   (eq. 5, minimal.py)
+    g = (T["g"].reshape(n * 3, 9) @ Rf.T).reshape(n, 3, -1)           # (N, 3, H)
+    numerator = (T["h"] @ Rf.T + np.einsum("nmh,hm->nh", g, tf)).T    # (H, N)
+    cosine = Rf @ T["cos"].T                                          # a2 . R a1
+    sine = np.sqrt(np.maximum(1.0 - cosine * cosine, 0.0))
+    sine = np.maximum(sine, _MIN_SINE)
+    # w = R o1 + t - o2; e1 = (R a1) . w, e2 = a2 . w
+    Rt_t = np.einsum("hji,hj->hi", Rf.reshape(-1, 3, 3), tf)          # R^T t
+    e1 = T["a1o1"] + Rt_t @ rays.a1.T - Rf @ T["po2"].T
+    e2 = Rf @ T["o1a2"].T + tf @ rays.a2.T - T["o2a2"]
+    den = sine * sine
+    lam1 = (cosine * e2 - e1) / den
+    lam2 = (e2 - cosine * e1) / den
+    if kind == "angular":
+        rho = np.sqrt(lam1 * lam1 + lam2 * lam2)
+        rho = np.maximum(rho, 1e-12 * rays.size())
+        weight = 1.0 / (sine * rho)
+    elif kind == "distance":
+        weight = 1.0 / sine
+    else:
+        raise ValueError(f"Expected `kind` 'angular' or 'distance', got {kind!r}")
+    shape = lead + (n,)
+    r = (numerator * weight).reshape(shape)
+    if with_parts:
+        return r, {"weight": weight.reshape(shape), "lambda1": lam1.reshape(shape),
+                   "lambda2": lam2.reshape(shape)}
+    return r
+
+
+def residual_jacobian(rays: RayArrays, R: np.ndarray, t: np.ndarray, kind: str = "angular"):
+    """Residuals and their Jacobian with respect to ``(w, t)``, ``R = exp([w]x) R`` at w = 0.
+
+    Returns
+    -------
+    r : ndarray, shape (N,)
+    J : ndarray, shape (N, 6)
+        Columns: rotation vector (radians, view-2 frame), then t (file units).
+    """
+    r, parts = ray_residuals(rays, R, t, kind, with_parts=True)
+    weight = parts["weight"]
+    p, q = rays.a1 @ R.T, rays.b1 @ R.T
+    a2, b2 = rays.a2, rays.b2
+    # numerator = a2 . (q - t x p) + b2 . p with dp = w x p, dq = w x q, so
+    # d/dw = q x a2 + p x b2 - p x (a2 x t) and d/dt = a2 x p.
+    d_rot = np.cross(q, a2) + np.cross(p, b2) - np.cross(p, np.cross(a2, t))
+    d_t = np.cross(a2, p)
+    J = np.concatenate([d_rot, d_t], axis=1) * weight[:, None]
+    return r, J
+
+
+def _left_jacobian(w: np.ndarray) -> np.ndarray:
+    """``J_l(w)``: ``exp([w + dw]x) = exp([J_l dw]x) exp([w]x)`` to first order."""
+    theta = np.linalg.norm(w)
+    W = plucker.skew(w)
+    if theta < 1e-8:
+        return np.eye(3) + 0.5 * W
+    return (np.eye(3) + (1 - np.cos(theta)) / theta ** 2 * W
+            + (theta - np.sin(theta)) / theta ** 3 * W @ W)
+
+
+def tangent_basis(u: np.ndarray) -> np.ndarray:
+    """Two orthonormal vectors orthogonal to the unit vector u, as the columns of (3, 2)."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(u[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = np.cross(u, helper)
+    e1 /= np.linalg.norm(e1)
+    return np.column_stack([e1, np.cross(u, e1)])
+
+
+@dataclass(frozen=True, eq=False)
+class Refinement:
+    """The result of :func:`refine`.
+
+    Attributes
+    ----------
+    pose : Pose
+        The refined pose.
+    residual : str
+        "angular" (radians) or "distance" (file units).
+    cost_before, cost_after : float
+        ``0.5 * sum r_i^2`` at the start and at the solution (least_squares' cost without
+        the robust loss).
+    rms_before, rms_after : float
+        RMS of ``r_i / sqrt(2)`` in degrees (angular), or of ``r_i`` (distance).
+    n_used : int
+        Correspondences in the problem.
+    scale_fixed : bool
+        t was refined on the sphere ``|t| = |t0|`` (scale undetermined).
+    covariance : ndarray, shape (6, 6)
+        Of ``(w [rad], t [file units])`` (module docstring); zero rows for fixed directions.
+    std_rotation_deg, std_t : ndarray, shape (3,)
+        Square roots of the diagonal (rotation in degrees).
+    sigma : float
+        Estimated residual standard deviation (same unit as ``r_i``).
+    singular_values : ndarray
+        Of the column-normalised Jacobian at the solution (largest first).
+    null_space_dim : int
+        How many of them are below ``NULL_TOL`` times the largest.
+    determined : dict
+        ``{"rotation", "translation", "scale"}`` booleans from the null space.
+    nfev : int
+    status : int
+        least_squares' status (> 0 converged).
+    """
+
+    pose: Pose
+    residual: str
+    cost_before: float
+    cost_after: float
+    rms_before: float
+    rms_after: float
+    n_used: int
+    scale_fixed: bool
+    covariance: np.ndarray
+    std_rotation_deg: np.ndarray
+    std_t: np.ndarray
+    sigma: float
+    singular_values: np.ndarray
+    null_space_dim: int
+    determined: dict
+    nfev: int
+    status: int
+
+    def to_json(self) -> dict:
+        unit = "deg" if self.residual == "angular" else "file units"
+        return {
+            "residual": self.residual,
+            "cost_before": self.cost_before,
+            "cost_after": self.cost_after,
+            "rms_before": self.rms_before,
+            "rms_after": self.rms_after,
+            "rms_unit": unit,
+            "n_used": self.n_used,
+            "scale_fixed": self.scale_fixed,
+            "std": {"rotation_deg": self.std_rotation_deg.tolist(), "t": self.std_t.tolist()},
+            "covariance": self.covariance.tolist(),
+            "sigma": self.sigma,
+            "jacobian_singular_values": self.singular_values.tolist(),
+            "null_space_dim": self.null_space_dim,
+            "determined": dict(self.determined),
+            "nfev": self.nfev,
+        }
+
+
+def _rms(r, kind):
+    if len(r) == 0:
+        return float("nan")
+    if kind == "angular":
+        return float(np.degrees(np.sqrt(np.mean(r * r) / 2.0)))
+    return float(np.sqrt(np.mean(r * r)))
+
+
+def refine(corr: CorrespondenceSet | RayArrays, pose: Pose, residual: str = "angular",
+           loss: str = "linear", f_scale: float = 1.0, fix_scale: bool | None = None,
+           max_nfev: int | None = None) -> Refinement:
+    """Refine ``pose`` by nonlinear least squares on the geometric error of the module
+    docstring, with its covariance and determinacy.
+
+    Parameters
+    ----------
+    corr : CorrespondenceSet or RayArrays
+        The correspondences to fit (the inliers; N >= 1).
+    pose : Pose
+        Starting pose ``X_2 = R_2_1 X_1 + t_2_1``.
+    residual : {"angular", "distance"}
+        The error (module docstring).
+    loss : str
+        ``scipy.optimize.least_squares`` loss ("linear", "huber", "soft_l1", "cauchy", ...).
+    f_scale : float
+        Inlier scale of a robust loss, in the residual's unit (radians for angular).
+    fix_scale : bool, optional
+        Keep |t| (refine t on the sphere). Default: when both views are central in frames
+        with the centre at the origin (all moments 0), where the scale is undetermined.
+    max_nfev : int, optional
+        Limit on residual evaluations.
+
+    Returns
+    -------
+    Refinement
+    """
+    rays = corr if isinstance(corr, RayArrays) else RayArrays.from_correspondences(corr)
+    if len(rays) == 0:
+        raise InputError("no correspondences to refine on")
+    R0 = np.asarray(pose.R_2_1, dtype=float)
+    t0 = np.asarray(pose.t_2_1, dtype=float)
+    if fix_scale is None:
+        fix_scale = rays.central()
+    norm_t0 = float(np.linalg.norm(t0))
+    if fix_scale and norm_t0 == 0:
+        raise InputError("cannot keep |t| on the sphere: the starting t is zero")
+    u0 = t0 / norm_t0 if fix_scale else None
+    B0 = tangent_basis(u0) if fix_scale else None
+
+    def unpack(x):
+        R = Rotation.from_rotvec(x[:3]).as_matrix() @ R0
+        if fix_scale:
+            v = t0 + B0 @ x[3:]
+            return R, norm_t0 * v / np.linalg.norm(v), v
+        return R, t0 + x[3:], None
+
+    def fun(x):
+        R, t, _ = unpack(x)
+        return ray_residuals(rays, R, t, residual)
+
+    def jac(x):
+        R, t, v = unpack(x)
+        _, J = residual_jacobian(rays, R, t, residual)
+        Jw = J[:, :3] @ _left_jacobian(x[:3])
+        if fix_scale:
+            nv = np.linalg.norm(v)
+            u = v / nv
+            dt = norm_t0 / nv * (np.eye(3) - np.outer(u, u)) @ B0
+            return np.concatenate([Jw, J[:, 3:] @ dt], axis=1)
+        return np.concatenate([Jw, J[:, 3:]], axis=1)
+
+    x0 = np.zeros(5 if fix_scale else 6)
+    r0 = fun(x0)
+    if not np.all(np.isfinite(r0)):
+        raise InputError("the starting pose gives non-finite residuals (rays parallel to "
+                         "their counterparts or at infinity)")
+    if len(r0) >= len(x0):
+        sol = least_squares(fun, x0, jac=jac, method="trf", loss=loss, f_scale=f_scale,
+                            x_scale="jac", max_nfev=max_nfev, xtol=1e-12, ftol=1e-12,
+                            gtol=1e-12)
+        x, nfev, status = sol.x, int(sol.nfev), int(sol.status)
+    else:  # fewer equations than unknowns: nothing to refine, only the evidence below
+        x, nfev, status = x0, 1, 0
+    R, t, _ = unpack(x)
+    R = Rotation.from_matrix(R).as_matrix()  # re-orthonormalise
+    r1, J = residual_jacobian(rays, R, t, residual)
+    if fix_scale:
+        B = tangent_basis(t / np.linalg.norm(t))
+        J = np.concatenate([J[:, :3], J[:, 3:] @ B], axis=1)
+    evidence = _determinacy(J, fix_scale)
+    cov_local = evidence.pop("covariance_unit") * _sigma2(r1, J.shape[1] - evidence[
+        "null_space_dim"])
+    if fix_scale:
+        T = np.zeros((6, 5))
+        T[:3, :3] = np.eye(3)
+        T[3:, 3:] = B
+        cov = T @ cov_local @ T.T
+    else:
+        cov = cov_local
+    std = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    return Refinement(
+        pose=Pose(R, t), residual=residual,
+        cost_before=float(0.5 * r0 @ r0), cost_after=float(0.5 * r1 @ r1),
+        rms_before=_rms(r0, residual), rms_after=_rms(r1, residual), n_used=len(rays),
+        scale_fixed=bool(fix_scale), covariance=cov,
+        std_rotation_deg=np.degrees(std[:3]), std_t=std[3:],
+        sigma=float(np.sqrt(_sigma2(r1, J.shape[1] - evidence["null_space_dim"]))),
+        singular_values=evidence["singular_values"], null_space_dim=evidence["null_space_dim"],
+        determined=evidence["determined"], nfev=nfev, status=status)
+
+
+def _sigma2(r, p):
+    dof = len(r) - p
+    return float(r @ r / dof) if dof > 0 else float("nan")
+
+
+def _determinacy(J: np.ndarray, scale_fixed: bool) -> dict:
+    """Null space of the Jacobian (columns: 3 rotation, then 3 or 2 translation).
+
+    Columns are normalised first so that the verdict does not depend on units (radians
+    against metres or millimetres).
+    """
+    norms = np.linalg.norm(J, axis=0)
+    safe = np.where(norms > 0, norms, 1.0)
+    _, s, Vt = np.linalg.svd(J / safe, full_matrices=False)
+    top = s[0] if len(s) and s[0] > 0 else 1.0
+    null = s < NULL_TOL * top
+    n_null = int(np.count_nonzero(null)) + max(J.shape[1] - len(s), 0)
+    null_vectors = Vt[null]
+    rot_free = bool(np.any(np.linalg.norm(null_vectors[:, :3], axis=1) > 1e-3))
+    t_free = bool(np.any(np.linalg.norm(null_vectors[:, 3:], axis=1) > 1e-3))
+    # Covariance of the determined part: pseudo-inverse over the non-null singular values,
+    # undoing the column normalisation.
+    keep = ~null
+    inv = (Vt[keep].T / s[keep] ** 2) @ Vt[keep]
+    cov_unit = inv / np.outer(safe, safe)
+    determined = {"rotation": not rot_free and J.shape[0] >= J.shape[1],
+                  "translation": not t_free and J.shape[0] >= J.shape[1],
+                  "scale": not scale_fixed and not t_free and J.shape[0] >= J.shape[1]}
+    return {"singular_values": s, "null_space_dim": n_null, "determined": determined,
+            "covariance_unit": cov_unit}
