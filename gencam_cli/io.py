@@ -367,7 +367,9 @@ class _CsvFile:
         if every and values.shape[1] != len(self.header):
             # numpy takes the field count from the first data row, not from the header.
             self._diagnose(usecols, every)
-        return values[:, usecols] if every else values
+        if every and usecols != list(range(len(usecols))):
+            values = values[:, usecols]
+        return values
 
     def _diagnose(self, usecols: list[int], every: bool) -> None:
         """Raise the InputError for the first malformed data line (called only on failure)."""
@@ -500,7 +502,10 @@ def _open_h5(file: str):
     except OSError as e:
         raise InputError(f"{file}: cannot open as HDF5: {e}") from None
     with f:
-        yield f
+        try:
+            yield f
+        except OSError as e:                             # a corrupt dataset, a broken link
+            raise InputError(f"{file}: cannot read HDF5 data: {e}") from None
 
 
 def _h5_group(f: h5py.File, file: str, group: str | None) -> h5py.Group:
@@ -581,6 +586,16 @@ def _h5_rays(g: h5py.Group, file: str) -> RaySet:
         return f"{where}/{datasets[column]}: row {row}, column {columns[column]}"
 
     return _rays_from_values(values, form, camera, at)
+
+
+def _h5_row_count(g: h5py.Group) -> int | None:
+    """The number of rays a ray-set group declares (from a dataset's shape, without reading
+    it), or None if it has no ray dataset."""
+    for key in ("plucker", "origins", "directions"):
+        obj = g.get(key)
+        if isinstance(obj, h5py.Dataset) and obj.ndim:
+            return obj.shape[0]
+    return None
 
 
 def _is_correspondence_group(obj) -> bool:
@@ -676,7 +691,14 @@ def read_rays(path: str, group: str | None = None, view: int | None = None) -> R
                                  f"correspondences; there is no view 2")
             return _h5_rays(g, file)
         if _is_correspondence_group(g):
-            return _h5_rays(g[f"view{view or 1}"], file)
+            v = view or 1
+            rays = _h5_rays(g[f"view{v}"], file)
+            # The other view is not read, but a set whose views differ in length is broken.
+            other = _h5_row_count(g[f"view{3 - v}"])
+            if other is not None and other != len(rays):
+                raise InputError(f"{_h5_location(g, file)}: views of unequal length: view{v} "
+                                 f"has {len(rays)} rays, view{3 - v} has {other}")
+            return rays
         raise InputError(f"{_h5_location(g, file)}: holds neither a ray set (origins and "
                          f"directions, or plucker) nor a correspondence set (view1, view2)"
                          f"{_h5_hint(f)}")
@@ -773,8 +795,12 @@ def read_pose(path: str) -> Pose:
         Missing R or t, wrong shapes, non-numeric or non-finite entries, or R not a rotation
         (``max|R^T R - I|`` above :data:`ROTATION_TOL`, or a reflection).
     """
-    where = _display(path)
-    obj = read_json(path)
+    return pose_from_json(read_json(path), _display(path))
+
+
+def pose_from_json(obj: dict, where: str) -> Pose:
+    """The Pose of a JSON object already read (e.g. by :func:`read_json`), checked as
+    :func:`read_pose` checks it; ``where`` names its source in messages."""
     for key in ("R", "t"):
         if key not in obj:
             raise InputError(f"{where}: no key {key!r} (a pose needs \"R\" and \"t\")")

@@ -644,3 +644,20 @@ def test_missing_pose_file_and_bad_truth_json(tmp_path):
     write_json(tmp_path, {"R": R_OK}, name="c.truth.json")
     with pytest.raises(InputError, match=r"c.truth.json: no key 't'"):
         gio.read_correspondences(path)
+
+
+def test_pose_from_a_json_object_already_read():
+    pose = random_pose(np.random.default_rng(22))
+    got = gio.pose_from_json({**pose.to_json(), "determined": {"scale": False}}, "est.json")
+    assert_same_bits(got.R_2_1, pose.R_2_1)
+    with pytest.raises(InputError, match=r"^est.json: R is a reflection"):
+        gio.pose_from_json({"R": (-np.eye(3)).tolist(), "t": [0, 0, 0]}, "est.json")
+
+
+def test_read_rays_of_view_1_still_rejects_views_of_unequal_length(tmp_path):
+    path = h5(tmp_path, lambda f: corr_file(f, 4, 5))
+    with pytest.raises(InputError, match=r"bad.h5:/p: views of unequal length: view1 has 4 "
+                                         r"rays, view2 has 5"):
+        gio.read_rays(path, "p")
+    with pytest.raises(InputError, match=r"view2 has 5 rays, view1 has 4"):
+        gio.read_rays(path, "p", view=2)

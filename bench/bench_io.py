@@ -1,0 +1,54 @@
+"""Ray file I/O: read and write times and peak memory of correspondence sets, CSV and HDF5.
+
+Random rays (uniform origins, Gaussian directions) in both forms; I/O speed does not depend on
+the camera model. Times are the best of a few runs; peak memory is tracemalloc's during one run
+(numpy and Python allocations; h5py's C buffers are not traced).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+
+import numpy as np
+
+from bench._util import measure, print_table
+from gencam_cli import io as gio
+from gencam_cli.rays import CorrespondenceSet, Pose, RaySet
+
+SIZES = (10_000, 100_000, 1_000_000)
+FORMATS = (("csv", "origins"), ("csv", "plucker"), ("h5", "origins"), ("h5", "plucker"))
+
+
+def random_correspondences(n: int, seed: int = 0) -> CorrespondenceSet:
+    rng = np.random.default_rng(seed)
+
+    def view():
+        return RaySet.from_origins(rng.uniform(-1, 1, (n, 3)), rng.normal(size=(n, 3)))
+
+    return CorrespondenceSet(view(), view(), Pose(np.eye(3), np.zeros(3)))
+
+
+def main() -> None:
+    rows = []
+    with tempfile.TemporaryDirectory() as directory:
+        for n in SIZES:
+            corr = random_correspondences(n)
+            repeat = 3 if n < 1_000_000 else 1
+            for ext, form in FORMATS:
+                path = os.path.join(directory, f"pairs_{n}_{form}.{ext}")
+                _, t_write, mem_write = measure(gio.write_correspondences, path, corr, form,
+                                                repeat=repeat)
+                back, t_read, mem_read = measure(gio.read_correspondences, path, repeat=repeat)
+                assert len(back) == n
+                size = os.path.getsize(path) / 2**20
+                rows.append([f"{n:,}", ext, form, f"{size:.1f}", t_write, t_read,
+                             f"{n / t_read / 1e6:.2f}", f"{mem_write:.0f}", f"{mem_read:.0f}"])
+                os.remove(path)
+    print_table("read_correspondences / write_correspondences (best of 3; 1 at 1e6)",
+                ["pairs", "format", "form", "file MiB", "write s", "read s", "read Mpairs/s",
+                 "write peak MiB", "read peak MiB"], rows)
+
+
+if __name__ == "__main__":
+    main()
