@@ -824,7 +824,12 @@ def _atomic_path(path: str, copy_existing: bool = False):
     of an HDF5 file). The result gets the mode of the file it replaces, else the umask's.
     """
     directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".gencam-", suffix=".tmp")
+    if os.path.isdir(path):
+        raise InputError(f"{path}: is a directory; give a file name to write")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=directory, prefix=".gencam-", suffix=".tmp")
+    except OSError as e:
+        raise InputError(f"{path}: cannot write: {e.strerror or e}") from None
     os.close(fd)
     try:
         if os.path.exists(path):
@@ -838,10 +843,11 @@ def _atomic_path(path: str, copy_existing: bool = False):
         yield tmp
         os.chmod(tmp, mode)
         os.replace(tmp, path)
-    except BaseException:
+    except OSError as e:                                 # disk full, permissions, ...
+        raise InputError(f"{path}: cannot write: {e.strerror or e}") from None
+    finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
-        raise
 
 
 def _check_form(form: str) -> None:
@@ -855,28 +861,29 @@ def _form_values(rays: RaySet, form: str) -> np.ndarray:
     return np.concatenate([rays.origins, rays.directions], axis=1)
 
 
-def _write_csv_table(path: str, columns: list[str], values: np.ndarray, integer: list[bool]):
-    """Header plus rows, floats as %.17g and integer columns as %d, to ``path`` or stdout.
+def _write_csv_table(out, columns: list[str], values: np.ndarray, integer: list[bool]):
+    """Header plus rows to the text stream ``out``: floats as %.17g, integer columns as %d.
 
     Each chunk of rows is formatted by one ``%`` operation on a repeated row format (C speed,
     no Python loop per row).
     """
     row = ",".join("%d" if k else CSV_FLOAT for k in integer) + "\n"
-    header = ",".join(columns) + "\n"
+    out.write(",".join(columns) + "\n")
+    for start in range(0, len(values), _CSV_CHUNK_ROWS):
+        chunk = values[start:start + _CSV_CHUNK_ROWS]
+        out.write((row * len(chunk)) % tuple(chunk.ravel().tolist()))
 
-    def write(out):
-        out.write(header)
-        for start in range(0, len(values), _CSV_CHUNK_ROWS):
-            chunk = values[start:start + _CSV_CHUNK_ROWS]
-            out.write((row * len(chunk)) % tuple(chunk.ravel().tolist()))
 
+@contextlib.contextmanager
+def _csv_output(path: str):
+    """A text stream to write CSV into: stdout for '-', else an atomically replaced file."""
     if path == "-":
-        write(sys.stdout)
+        yield sys.stdout
         sys.stdout.flush()
         return
     with _atomic_path(path) as tmp:
         with open(tmp, "w", encoding="utf-8", newline="\n") as out:
-            write(out)
+            yield out
 
 
 def _view_table(rays: RaySet, form: str, suffix: str, camera_column: str):
@@ -944,7 +951,8 @@ def write_rays(path: str, rays: RaySet, form: str = "origins", group: str | None
     if group is not None:
         raise InputError(f"{_display(file)}: groups apply only to HDF5 output (.h5, .hdf5)")
     columns, parts, integer = _view_table(rays, form, "", "camera")
-    _write_csv_table(file, columns, np.concatenate(parts, axis=1), integer)
+    with _csv_output(file) as out:
+        _write_csv_table(out, columns, np.concatenate(parts, axis=1), integer)
 
 
 def write_correspondences(path: str, corr: CorrespondenceSet, form: str = "origins",
@@ -988,13 +996,17 @@ def write_correspondences(path: str, corr: CorrespondenceSet, form: str = "origi
     columns = columns1[:6] + columns2[:6] + columns1[6:] + columns2[6:]
     parts = parts1[:1] + parts2[:1] + parts1[1:] + parts2[1:]
     integer = integer1[:6] + integer2[:6] + integer1[6:] + integer2[6:]
-    if file != "-":
+    with _csv_output(file) as out:
+        _write_csv_table(out, columns, np.concatenate(parts, axis=1), integer)
+        if file == "-":
+            return
+        # Both files are complete before either is renamed into place: the truth goes in
+        # first, then the CSV (on leaving the outer block).
         truth_file = truth_path(file)
         if corr.truth is not None:
             with _atomic_path(truth_file) as tmp:
-                with open(tmp, "w", encoding="utf-8") as out:
-                    json.dump(corr.truth.to_json(), out, indent=2)
-                    out.write("\n")
+                with open(tmp, "w", encoding="utf-8") as truth_out:
+                    json.dump(corr.truth.to_json(), truth_out, indent=2)
+                    truth_out.write("\n")
         elif os.path.exists(truth_file):
             os.remove(truth_file)
-    _write_csv_table(file, columns, np.concatenate(parts, axis=1), integer)

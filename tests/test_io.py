@@ -661,3 +661,13 @@ def test_read_rays_of_view_1_still_rejects_views_of_unequal_length(tmp_path):
         gio.read_rays(path, "p")
     with pytest.raises(InputError, match=r"view2 has 5 rays, view1 has 4"):
         gio.read_rays(path, "p", view=2)
+
+
+def test_unwritable_targets_are_input_errors_naming_the_target(tmp_path):
+    rays = random_rays(np.random.default_rng(23), 2)
+    target = str(tmp_path / "missing_dir" / "r.csv")
+    with pytest.raises(InputError, match=rf"^{target}: cannot write: No such file or directory"):
+        gio.write_rays(target, rays)
+    with pytest.raises(InputError, match=r"is a directory; give a file name"):
+        gio.write_correspondences(str(tmp_path), random_corr(np.random.default_rng(24)))
+    assert os.listdir(tmp_path) == []
