@@ -127,6 +127,17 @@ def split_path(path: str, group: str | None = None) -> tuple[str, str | None]:
     return file, (None if joined in ("/", "//") else joined)
 
 
+def _read_stdin() -> str:
+    """All of standard input as text (UTF-8, a byte-order mark dropped)."""
+    stream = getattr(sys.stdin, "buffer", None)
+    if stream is None:                                   # already text (e.g. io.StringIO)
+        return sys.stdin.read()
+    try:
+        return stream.read().decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise InputError(f"{_STDIN_NAME}: not text (UTF-8)") from None
+
+
 def _display(file: str) -> str:
     return _STDIN_NAME if file == "-" else file
 
@@ -295,7 +306,7 @@ class _CsvFile:
     def __init__(self, file: str):
         self.file = file
         self.name = _display(file)
-        self._text = sys.stdin.read() if file == "-" else None
+        self._text = _read_stdin() if file == "-" else None
         self._line_numbers = None
         self.header_line, self.header = self._read_header()
 
@@ -438,9 +449,12 @@ def _csv_layout(csv: _CsvFile) -> str:
         raise InputError(f"{csv.name}: mixes one-ray-set columns (ox.. or ax..) with "
                          f"correspondence columns (ox1.. or ax1..)")
     if not (plain or paired):
+        hint = ""
+        if len(csv.header) == 1 and any(sep in csv.header[0] for sep in ";\t "):
+            hint = "; columns must be separated by commas"
         raise InputError(f"{csv.name}: line {csv.header_line}: no ray columns: need "
                          f"ox,oy,oz,dx,dy,dz or ax,ay,az,bx,by,bz (one ray set), or the same "
-                         f"with suffixes 1 and 2 (correspondences)")
+                         f"with suffixes 1 and 2 (correspondences){hint}")
     return "rays" if plain else "correspondences"
 
 
@@ -760,7 +774,7 @@ def read_json(path: str) -> dict:
     name = _display(path)
     try:
         if path == "-":
-            text = sys.stdin.read()
+            text = _read_stdin()
         else:
             with open(path, encoding="utf-8") as f:
                 text = f.read()

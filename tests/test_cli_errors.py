@@ -178,3 +178,9 @@ def test_simulate_into_a_group_of_a_file_that_is_not_hdf5(tmp_path):
     result = run(["simulate", "--class1", "central", "--n", "20", "-o", f"{path}:/pair0"])
     assert_one_line_error(result, str(path), "is not HDF5")
     assert path.read_text() == "my notes\n"
+
+
+@pytest.mark.parametrize("command", REGISTERED)
+def test_binary_standard_input(pose_file, command):
+    result = run(READERS[command]("-", pose_file), input=b"\xff\xfe\x00\x81 not text")
+    assert_one_line_error(result, "<stdin>: not text (UTF-8)")

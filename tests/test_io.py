@@ -166,6 +166,14 @@ def test_csv_columns_in_any_order_with_comments_blank_lines_and_unknown_columns(
     assert rays.camera.dtype == np.int64
 
 
+def test_csv_with_byte_order_mark_and_windows_line_ends(tmp_path):
+    path = tmp_path / "win.csv"
+    path.write_bytes(b"\xef\xbb\xbfox,oy,oz,dx,dy,dz\r\n# c\r\n1,2,3,4,5,6\r\n0,0,0,0,0,1\r\n")
+    rays = gio.read_rays(str(path))
+    np.testing.assert_array_equal(rays.origins, [[1, 2, 3], [0, 0, 0]])
+    np.testing.assert_array_equal(rays.directions, [[4, 5, 6], [0, 0, 1]])
+
+
 def test_csv_plucker_columns_mean_the_papers_a_b(tmp_path):
     o, d = np.array([[1.0, 2, 3]]), np.array([[0.0, 0, 2]])
     L = np.concatenate([d, np.cross(d, o)], axis=1)          # b = d x o (paper, eq. 1)
@@ -381,7 +389,8 @@ def test_written_files_follow_the_umask_not_mkstemp(tmp_path):
     (ORIGIN_HEADER + "# c\n\n", r"no data rows"),
     ("ox,oy,oz,dx,dy\n" + "0,0,0,0,1\n", r"missing column dz \(the ray set has ox,oy,oz,dx,dy\)"),
     ("ox,oy,ax,ay,az,bx,by,bz\n", r"both origin/direction columns \(ox,oy\) and Plücker"),
-    ("x,y,z\n1,2,3\n", r"line 1: no ray columns: need ox,oy,oz,dx,dy,dz or ax"),
+    ("x,y,z\n1,2,3\n", r"line 1: no ray columns: need ox,oy,oz,dx,dy,dz or ax.*\)$"),
+    ("ox;oy;oz;dx;dy;dz\n1;2;3;4;5;6\n", r"columns must be separated by commas$"),
     ("ox,oy,oz,dx,dy,dz,ox\n", r"line 1: column ox appears 2 times"),
     ("ox,oy,oz,dx,dy,dz,ox1\n", r"mixes one-ray-set columns"),
     (ORIGIN_HEADER + GOOD_ROW + "# c\n\n0,0,abc,0,0,1\n",
