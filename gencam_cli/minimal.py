@@ -58,6 +58,7 @@ SAMPLE_SIZE = 8
 # take a start within ~30 degrees of the answer to machine precision in the tests.
 _LM_ITERATIONS = 25
 _LM_DAMPING0 = 1e-3
+_LM_RTOL = 1e-10
 
 # Up to this many rays per set the solver forms residuals directly; above, it works on the
 # 9 x 9 quadratic forms, whose cost does not grow with the number of rays.
@@ -198,10 +199,12 @@ def minimise_eigenvalue(Q_or_C: np.ndarray, R0: np.ndarray, iterations: int = _L
         better = cost_new < cost
         R = np.where(better[..., None, None], R_new, R)
         y = np.where(better[..., None], y_new, y)
+        small = better & (cost - cost_new <= _LM_RTOL * cost)
         cost = np.where(better, cost_new, cost)
         damping = np.where(better, damping / 3.0, damping * 10.0)
-        # Stop when every problem has converged (its step keeps failing) or stalled at 0.
-        if np.all((damping > 1e6) | (cost <= 1e-28)):
+        # Stop when every problem has converged: its last step gained almost nothing, its
+        # steps keep failing, or its cost is at rounding level.
+        if np.all(small | (damping > 1e5) | (cost <= 1e-28)):
             break
     w, V = np.linalg.eigh(model.system(R))
     return R, w[..., 0], V[..., :, 0]
@@ -296,7 +299,7 @@ def essential_rotations(a1: np.ndarray, a2: np.ndarray) -> np.ndarray:
 
 
 def solve(L1: np.ndarray, L2: np.ndarray, R_starts: np.ndarray | None = None,
-          central: bool = False, iterations: int = _LM_ITERATIONS):
+          central: bool = False, iterations: int = _LM_ITERATIONS, best_only: bool = True):
     """Candidate poses of S ray sets (minimal samples or whole inlier sets), batched.
 
     Parameters
@@ -311,12 +314,18 @@ def solve(L1: np.ndarray, L2: np.ndarray, R_starts: np.ndarray | None = None,
         system, t is a unit vector.
     iterations : int
         Levenberg-Marquardt iterations per start.
+    best_only : bool
+        Return only the start with the smallest eigenvalue. Otherwise every start's
+        solution is a candidate: the eigenvalue cannot tell the true pose from a spurious
+        exact solution with t at infinity (``v[3] = 0``, e.g. a locally central rig above a
+        plane), which the geometric score of the caller can.
 
     Returns
     -------
     R : ndarray, shape (S, K', 3, 3)
-        Candidate rotations ``R_2_1``: the best start per set (K' = 1), or for ``central``
-        the best start's rotation and its twisted pair, each with +t and -t (K' = 4).
+        Candidate rotations ``R_2_1``: the best start per set (K' = 1) or every start
+        (K' = K); for ``central`` each rotation and its twisted pair, each with +t and -t
+        (4 times as many).
     t : ndarray, shape (S, K', 3)
         Candidate translations ``t_2_1`` (``inf``/``nan`` where the system has no finite t).
     eigenvalue : ndarray, shape (S, K')
@@ -337,16 +346,17 @@ def solve(L1: np.ndarray, L2: np.ndarray, R_starts: np.ndarray | None = None,
     C = constraint_coefficients(L1, L2)
     system = C if L1.shape[1] <= _DIRECT_MAX_RAYS else quadratic_forms(C, dim)
     R, lam, v = minimise_eigenvalue(system, R0, iterations, dim)
-    best = np.argmin(lam, axis=1)
-    pick = np.arange(S)
-    R, lam, v = R[pick, best], lam[pick, best], v[pick, best]
+    if best_only:
+        best = np.argmin(lam, axis=1)
+        pick = np.arange(S)
+        R, lam, v = R[pick, best][:, None], lam[pick, best][:, None], v[pick, best][:, None]
     if central:
         t = v / np.linalg.norm(v, axis=-1, keepdims=True)
         # The twisted pair: rotate by pi about t (Hartley and Zisserman, result 9.19).
-        Rt = Rotation.from_rotvec(np.pi * t).as_matrix() @ R
-        R_all = np.stack([R, R, Rt, Rt], axis=1)
-        t_all = np.stack([t, -t, t, -t], axis=1)
-        return R_all, t_all, np.repeat(lam[:, None], 4, axis=1)
+        Rt = Rotation.from_rotvec(np.pi * t.reshape(-1, 3)).as_matrix().reshape(R.shape) @ R
+        R_all = np.concatenate([R, R, Rt, Rt], axis=1)
+        t_all = np.concatenate([t, -t, t, -t], axis=1)
+        return R_all, t_all, np.tile(lam, (1, 4))
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = v[:, :3] / v[:, 3:4]
-    return R[:, None], t[:, None], lam[:, None]
+        t = v[..., :3] / v[..., 3:4]
+    return R, t, lam

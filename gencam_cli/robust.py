@@ -40,7 +40,7 @@ import numpy as np
 
 from . import minimal
 from .errors import InputError
-from .rays import CorrespondenceSet, Pose
+from .rays import CorrespondenceSet, Pose, RaySet
 from .refine import RayArrays, ray_residuals, refine
 
 #: Default angular threshold when none is given (degrees): about 3 sigma for 1 px of noise
@@ -49,6 +49,19 @@ DEFAULT_THRESHOLD_DEG = 0.35
 
 #: Local optimisation refines on at most this many inliers (a random subset beyond).
 LO_MAX_RAYS = 2000
+
+#: Correspondences of the preemptive probe set, and candidates per batch scored on all.
+PROBE_SIZE = 256
+FULL_SCORES = 8
+
+#: Distinct hypotheses kept (and locally optimised at the end).
+POOL_SIZE = 3
+
+# Hypotheses whose rotations differ by less than ~0.8 deg are the same for the pool.
+_SAME_ROTATION_COS = np.cos(np.radians(0.8))
+
+# Depths below this share of the rays' size count as at the origin, not in front.
+_FRONT_EPS = 1e-6
 
 # Residual evaluations per scoring chunk (hypotheses x correspondences): bounds memory.
 _CHUNK = 1_500_000
@@ -99,6 +112,20 @@ class RansacResult:
         return out
 
 
+def _in_front(parts, rays) -> np.ndarray:
+    """Meeting point strictly in front of both rays' origins. A point at an origin (depth
+    ~0) is not in front: a motion that makes every pair of rays meet at a camera's centre
+    (t = 0 with a rotation about a rig's axis) explains nothing."""
+    eps = _FRONT_EPS * rays.size()
+    return (parts["lambda1"] > eps) & (parts["lambda2"] > eps)
+
+
+def _front_share(rays, R, t) -> np.ndarray:
+    """Share of correspondences in front of both rays for each pose, (H,)."""
+    _, parts = ray_residuals(rays, R, t, "distance", with_parts=True)
+    return np.mean(_in_front(parts, rays), axis=-1)
+
+
 def required_iterations(inlier_share: float, confidence: float,
                         sample_size: int = minimal.SAMPLE_SIZE) -> float:
     """Samples needed to draw one all-inlier sample with probability ``confidence``."""
@@ -135,7 +162,7 @@ class _Scorer:
         if self.kind == "angular":
             r = r / math.sqrt(2.0)
         if self.cheirality:
-            r = np.where((parts["lambda1"] > 0) & (parts["lambda2"] > 0), r, np.inf)
+            r = np.where(_in_front(parts, self.rays), r, np.inf)
         return np.where(np.isfinite(r), r, np.inf)
 
     def scores(self, R, t):
@@ -224,41 +251,77 @@ def ransac(corr: CorrespondenceSet, threshold: float | None = None,
     extra = None if R_starts is None else np.asarray(R_starts, dtype=float).reshape(-1, 3, 3)
 
     rng = np.random.default_rng(seed)
-    best_pose, best_score, best_count = None, math.inf, 0
+    # Preemptive scoring: every candidate is scored on a fixed random subset first, and only
+    # the most promising few of each batch on all correspondences.
+    probe = scorer if n <= PROBE_SIZE else _Scorer(
+        rays.subset(np.sort(rng.choice(n, PROBE_SIZE, replace=False))), kind, thr,
+        cheirality or central)
+    pool = []                     # the best distinct hypotheses: (score, count, pose)
+    best_count = 0
     drawn, lo_runs = 0, 0
     needed = math.inf
     while drawn < min(needed, max_iterations):
         count = int(min(batch_size, max_iterations - drawn))
         idx = _draw_samples(rng, n, count, m)
         starts = extra
-        if best_pose is not None:
-            starts = best_pose.R_2_1[None] if starts is None else np.concatenate(
-                [starts, best_pose.R_2_1[None]])
-        R, t, _ = minimal.solve(L1[idx], L2[idx], starts, central=central)
+        if pool:
+            starts = pool[0][2].R_2_1[None] if starts is None else np.concatenate(
+                [starts, pool[0][2].R_2_1[None]])
+        R, t, _ = minimal.solve(L1[idx], L2[idx], starts, central=central, best_only=False)
         R, t = R.reshape(-1, 3, 3), t.reshape(-1, 3) * size
         ok = np.all(np.isfinite(t), axis=1)
         drawn += count
         if not ok.any():
             continue
         R, t = R[ok], t[ok]
+        if probe is not scorer:
+            top = np.argsort(probe.scores(R, t)[0], kind="stable")[:FULL_SCORES]
+            R, t = R[top], t[top]
         scores, counts = scorer.scores(R, t)
-        k = int(np.argmin(scores))
-        if scores[k] < best_score:
-            best_pose, best_score, best_count = Pose(R[k], t[k]), float(scores[k]), int(counts[k])
-            if local_optimization and best_count >= m:
-                best_pose, best_score, best_count = _local_optimization(
-                    rays, scorer, best_pose, best_score, best_count, kind, rng)
+        for k in np.argsort(scores, kind="stable")[:POOL_SIZE]:
+            if pool and len(pool) >= POOL_SIZE and scores[k] >= pool[-1][0]:
+                break
+            improves = not pool or scores[k] < pool[0][0]
+            pose = Pose(R[k], t[k])
+            entry = (float(scores[k]), int(counts[k]), pose)
+            if improves and local_optimization and counts[k] >= m:
+                entry = _local_optimization(rays, scorer, *entry, kind, rng)
                 lo_runs += 1
-            needed = required_iterations(best_count / n, confidence)
-    if best_pose is None:
+            pool = _add_to_pool(pool, entry)
+        best_count = pool[0][1] if pool else 0
+        needed = required_iterations(best_count / n, confidence)
+    if not pool:
         raise InputError(f"{where}no finite pose from any of {drawn} samples")
+    # The runners-up get their local optimisation too: on degenerate data (a locally central
+    # rig above a plane) a spurious solution can score close to the true one until refined.
+    if local_optimization:
+        pool = [_local_optimization(rays, scorer, *e, kind, rng) if i else e
+                for i, e in enumerate(pool)]
+        lo_runs += len(pool) - 1
+        pool.sort(key=lambda e: e[0])
+    best_pose = pool[0][2]
     inliers, score = scorer.inliers(best_pose)
     return RansacResult(best_pose, inliers, int(inliers.sum()), drawn, score, kind,
                         float(value), central, lo_runs)
 
 
-def _local_optimization(rays, scorer, pose, score, count, kind, rng, rounds: int = 2):
-    """Refine the hypothesis on its inliers (Gauss-Newton, few steps) and re-score."""
+def _add_to_pool(pool, entry):
+    """Insert ``(score, count, pose)``, keeping the POOL_SIZE best with distinct rotations."""
+    R = entry[2].R_2_1
+    for i, (_, _, other) in enumerate(pool):
+        cos = (np.trace(other.R_2_1.T @ R) - 1.0) / 2.0
+        if cos > _SAME_ROTATION_COS:
+            if entry[0] < pool[i][0]:
+                pool = pool[:i] + pool[i + 1:]
+                break
+            return pool
+    pool = sorted(pool + [entry], key=lambda e: e[0])
+    return pool[:POOL_SIZE]
+
+
+def _local_optimization(rays, scorer, score, count, pose, kind, rng, rounds: int = 2):
+    """Refine the hypothesis on its inliers (Gauss-Newton, few steps) and re-score;
+    ``(score, count, pose)`` in and out."""
     for _ in range(rounds):
         inl, _ = scorer.inliers(pose)
         idx = np.flatnonzero(inl)
@@ -274,4 +337,175 @@ def _local_optimization(rays, scorer, pose, score, count, kind, rng, rounds: int
         if not new_score < score:
             break
         pose, score, count = new, new_score, int(new_inl.sum())
-    return pose, score, count
+    return score, count, pose
+
+
+def to_canonical(corr: CorrespondenceSet, fit1, fit2) -> CorrespondenceSet:
+    """The correspondences in the canonical frames of two fitted classes.
+
+    Rays of a central view are projected onto its class (through the centre: ``b = 0``), so
+    that both views central means every moment is exactly 0 and the scale is fixed on the
+    sphere; other views keep their rays and origins, moved rigidly.
+
+    Parameters
+    ----------
+    corr : CorrespondenceSet
+        View frames.
+    fit1, fit2 : classes.ClassFit
+        The classes of view 1 and view 2 (``R_c_v, t_c_v``: ``X_c = R_c_v X_v + t_c_v``).
+    """
+    views = []
+    for rays, fit in ((corr.view1, fit1), (corr.view2, fit2)):
+        moved = rays.transformed(fit.R_c_v, fit.t_c_v)
+        if fit.name == "central":
+            L = moved.plucker.copy()
+            L[:, 3:] = 0.0
+            moved = RaySet.from_plucker(L, rays.camera)
+        views.append(moved)
+    truth = None
+    if corr.truth is not None:
+        truth = Pose(*canonical_pose(corr.truth.R_2_1, corr.truth.t_2_1, fit1, fit2))
+    return CorrespondenceSet(views[0], views[1], truth, corr.name)
+
+
+def canonical_pose(R_2_1, t_2_1, fit1, fit2):
+    """``(R_c, t_c)`` with ``X_c2 = R_c X_c1 + t_c`` from the view-frame pose."""
+    R_c = fit2.R_c_v @ R_2_1 @ fit1.R_c_v.T
+    return R_c, fit2.R_c_v @ t_2_1 + fit2.t_c_v - R_c @ fit1.t_c_v
+
+
+def view_pose(R_c, t_c, fit1, fit2) -> Pose:
+    """The view-frame pose ``X_2 = R X_1 + t`` from the canonical one (inverse of
+    :func:`canonical_pose`): ``R = R2^T R_c R1``, ``t = R2^T (t_c + R_c t1 - t2)``."""
+    R = fit2.R_c_v.T @ R_c @ fit1.R_c_v
+    return Pose(R, fit2.R_c_v.T @ (t_c + R_c @ fit1.t_c_v - fit2.t_c_v))
+
+
+#: A distinct solution whose cost is within this factor of the best's fits as well.
+AMBIGUITY_RATIO = 1.5
+# Costs below this per correspondence are rounding noise (0.5 r^2, radians^2).
+_COST_FLOOR = 1e-24
+
+#: Candidates of :func:`solve_global` refined geometrically (the distinct ones with the
+#: smallest algebraic cost).
+GLOBAL_CANDIDATES = 6
+
+
+def global_starts(R_extra=None) -> np.ndarray:
+    """Starting rotations that cover SO(3): the 24 rotations of the cube, each also turned
+    by 45 degrees about (1, 1, 1), plus any given, shape (K, 3, 3)."""
+    from scipy.spatial.transform import Rotation
+
+    cube = Rotation.create_group("O")
+    turn = Rotation.from_rotvec(np.radians(45.0) * np.ones(3) / np.sqrt(3.0))
+    starts = [cube.as_matrix(), (cube * turn).as_matrix()]
+    if R_extra is not None:
+        starts.append(np.asarray(R_extra, dtype=float).reshape(-1, 3, 3))
+    return np.concatenate(starts)
+
+
+def solve_global(corr: CorrespondenceSet, R_extra=None, residual: str = "angular",
+                 cheirality: bool = True):
+    """The pose from all correspondences (assumed inliers) without a linear estimate.
+
+    For data whose linear system is rank-deficient although the pose is unique (a rig whose
+    correspondences are all within one camera, or all across cameras, above a plane): the
+    generalized eigensolver runs on every correspondence at once from 48 rotations spread over
+    SO(3) (plus ``R_extra``), the distinct solutions with the smallest algebraic cost are
+    refined on the geometric error (:func:`refine.refine`), and the one with the smallest
+    cost among those with most correspondences in front of both rays wins. What the data
+    determine is then read off the refined Jacobian.
+
+    Parameters
+    ----------
+    corr : CorrespondenceSet
+        N >= 8 correspondences.
+    R_extra : ndarray, shape (K, 3, 3), optional
+        More starting rotations (a linear estimate's, a prior).
+    residual : {"angular", "distance"}
+    cheirality : bool
+        Prefer solutions that put the meeting points in front of the rays (module docstring).
+
+    Returns
+    -------
+    GlobalSolution
+        The winner with its determinacy evidence, and any distinct solution that fits as
+        well.
+    """
+    where = f"{corr.name}: " if corr.name else ""
+    if len(corr) < minimal.SAMPLE_SIZE:
+        raise InputError(f"{where}the nonlinear solve needs at least {minimal.SAMPLE_SIZE} "
+                         f"correspondences, got {len(corr)}")
+    rays = RayArrays.from_correspondences(corr)
+    central = rays.central()
+    size = 1.0 if central else rays.size()
+    L1 = np.concatenate([rays.a1, rays.b1 / size], axis=1)[None]
+    L2 = np.concatenate([rays.a2, rays.b2 / size], axis=1)[None]
+    R, t, lam = minimal.solve(L1, L2, global_starts(R_extra), central=central,
+                              best_only=False)
+    R, t, lam = R[0], t[0] * size, lam[0]
+    finite = np.all(np.isfinite(t), axis=1)
+    R, t, lam = R[finite], t[finite], lam[finite]
+    # Candidates in order of the share of correspondences in front of both rays (spurious
+    # exact solutions make every pair meet at a ray origin, e.g. t = 0 and a rotation about
+    # a stereo rig's axis), then of algebraic cost.
+    front = _front_share(rays, R, t) if (cheirality or central) else np.ones(len(R))
+    chosen = []
+    for k in np.lexsort((lam, -np.round(front, 2))):
+        if any((np.trace(R[j].T @ R[k]) - 1) / 2 > _SAME_ROTATION_COS for j in chosen):
+            continue
+        chosen.append(k)
+        if len(chosen) == GLOBAL_CANDIDATES:
+            break
+    if not chosen:
+        raise InputError(f"{where}no finite pose from the nonlinear solve")
+    solved = []
+    for k in chosen:
+        try:
+            ref = refine(rays, Pose(R[k], t[k]), residual=residual)
+        except InputError:
+            continue
+        share = float(_front_share(rays, ref.pose.R_2_1[None], ref.pose.t_2_1[None])[0])
+        key = (-round(share, 2) if (cheirality or central) else 0.0, ref.cost_after)
+        solved.append((key, ref))
+    if not solved:
+        raise InputError(f"{where}no finite pose from the nonlinear solve")
+    solved.sort(key=lambda e: e[0])
+    (front_key, cost), best = solved[0]
+    # Other local minima that fit as well (within AMBIGUITY_RATIO of the cost, as many rays
+    # in front, a distinct rotation): the data do not choose between them, e.g. the
+    # two-fold ambiguity of central views of a plane.
+    alternatives = []
+    for (fk, c), ref in solved[1:]:
+        if fk <= front_key + 0.01 and c <= AMBIGUITY_RATIO * cost + _COST_FLOOR * len(rays):
+            if all((np.trace(a.pose.R_2_1.T @ ref.pose.R_2_1) - 1) / 2 <= _SAME_ROTATION_COS
+                   for a in [best] + alternatives):
+                alternatives.append(ref)
+    return GlobalSolution(best, alternatives)
+
+
+@dataclass(frozen=True, eq=False)
+class GlobalSolution:
+    """The result of :func:`solve_global`.
+
+    Attributes
+    ----------
+    refinement : refine.Refinement
+        The best solution, with its Jacobian evidence (a continuum of solutions shows as a
+        null space there).
+    alternatives : list of refine.Refinement
+        Distinct solutions that fit as well (a discrete ambiguity the Jacobian cannot show).
+    """
+
+    refinement: "object"
+    alternatives: list
+
+    @property
+    def unique(self) -> bool:
+        return not self.alternatives and self.refinement.null_space_dim == 0
+
+    def to_json(self) -> dict:
+        return {"unique": self.unique,
+                "null_space_dim": self.refinement.null_space_dim,
+                "alternatives": [{**a.pose.to_json(), "cost": a.cost_after,
+                                  "rms": a.rms_after} for a in self.alternatives]}
