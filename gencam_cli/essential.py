@@ -1,0 +1,307 @@
+r"""Reduced essential matrices of every camera class (paper sections 5-6, Table 3) and their
+linear estimation.
+
+For views of classes with bases ``B1`` (6 x k1) and ``B2`` (6 x k2) in their canonical frames
+(``classes.ClassFit``), eq. 5 ``L2^T E_n L1 = 0`` becomes ``l2^T E l1 = 0`` for the reduced
+coordinates ``l`` (``L_c = B l``), with the *reduced essential matrix*::
+
+    E = B2^T E_n(R_c, t_c) B1,        E_n = [[-[t]x R, R], [R, 0]]          (k2 x k1)
+
+where ``(R_c, t_c)`` is the pose between the canonical frames. The entries of E are linear in
+the 18-vector of the pose::
+
+    v = (vec(-[t]x R), vec(R))          (row-major vec: v[3 i + j] = (-[t]x R)[i, j])
+
+``vec(E) = M v`` (:func:`essential_map`). The rank r of M is the number of unknowns of the
+linear estimate and r - 1 its minimal number of correspondences: Table 3 comes out of the
+bases, it is not typed in (non_central 17, axial 16, axial_infinite 11, x_slit 13,
+x_slit_infinite 10, central 8, central_infinite 4; mixed pairs alike, e.g. central with axial
+3 x 5: 14).
+
+Linear estimation works in M's r-dimensional range: with ``M = U_r S_r V_r^T`` and
+``w = S_r V_r^T v`` (so ``vec(E) = U_r w``), each correspondence gives one row
+``kron(l2, l1)^T U_r`` of the design matrix D (N x r) and ``D w = 0``. One code path serves
+every class and every mixed pair.
+
+Conditioning: each view is moved, inside its canonical frame, by a translation that keeps the
+class's canonical form (the subspace of allowed translations is computed from the basis: all of
+R^3 for non_central, the Z axis for axial, none for central and x_slit, ...) to the point
+nearest its rays, and both views are scaled by one common length (a similarity between the two
+views would not be a rigid pose). Lengths inside the bases (x_slit ``W, Y``, the linear
+complex's pitch) scale with it. Lines are scaled to unit direction, so each row of D is the
+algebraic residual of eq. 5 in the normalised units.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import plucker
+from .classes import ClassFit
+
+#: Names of the six Plücker coordinates, for labelling reduced matrices.
+COORD_NAMES = ("a1", "a2", "a3", "b1", "b2", "b3")
+
+# Rows per chunk when accumulating the design matrix: a chunk's kron rows (chunk x k1 k2 <= 36
+# floats) and design rows (chunk x r <= 18) stay a few MB.
+_CHUNK_ROWS = 32768
+
+# Relative singular value below which a direction of the map M is taken as invisible: M's
+# entries are sums of a few products of basis entries (O(1) after conditioning), so structural
+# zeros come out at ~1e-16 and genuine entries at >~1e-3 even for nearly degenerate slits.
+_MAP_RANK_TOL = 1e-10
+
+
+def pose_vector(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """The 18-vector ``v = (vec(-[t]x R), vec(R))`` (row-major vec) of a pose."""
+    R = np.asarray(R, dtype=float)
+    return np.concatenate([(-plucker.skew(np.asarray(t, float)) @ R).ravel(), R.ravel()])
+
+
+def essential_full(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """The 6 x 6 ``E_n = [[-[t]x R, R], [R, 0]]`` of eq. 6."""
+    return _en_from_vector(pose_vector(R, t))
+
+
+def _en_from_vector(v: np.ndarray) -> np.ndarray:
+    A, R = v[:9].reshape(3, 3), v[9:].reshape(3, 3)
+    return np.block([[A, R], [R, np.zeros((3, 3))]])
+
+
+def reduced_essential(R_c: np.ndarray, t_c: np.ndarray, B1: np.ndarray, B2: np.ndarray):
+    """``E = B2^T E_n(R_c, t_c) B1`` (k2 x k1): the reduced essential matrix of two classes,
+    for the pose ``X_c2 = R_c X_c1 + t_c`` between their canonical frames."""
+    return B2.T @ essential_full(R_c, t_c) @ B1
+
+
+def canonical_pose(R_2_1, t_2_1, fit1: ClassFit, fit2: ClassFit):
+    """The pose between the canonical frames, ``X_c2 = R_c X_c1 + t_c``, from the pose between
+    the view frames: ``R_c = R2 R R1^T``, ``t_c = R2 t + t2 - R_c t1``."""
+    R_c = fit2.R_c_v @ R_2_1 @ fit1.R_c_v.T
+    return R_c, fit2.R_c_v @ t_2_1 + fit2.t_c_v - R_c @ fit1.t_c_v
+
+
+def essential_map(B1: np.ndarray, B2: np.ndarray) -> np.ndarray:
+    """M, (k2 k1) x 18, with ``vec(B2^T E_n B1) = M v`` (row-major vec of E, v as in
+    :func:`pose_vector`)."""
+    k1, k2 = B1.shape[1], B2.shape[1]
+    M = np.empty((k2 * k1, 18))
+    for j in range(18):
+        M[:, j] = (B2.T @ _en_from_vector(np.eye(18)[j]) @ B1).ravel()
+    return M
+
+
+@dataclass(frozen=True, eq=False)
+class EssentialMap:
+    """The linear map from the pose vector v to a reduced essential matrix, factored.
+
+    Attributes
+    ----------
+    M : ndarray, shape (k2 k1, 18)
+        ``vec(E) = M v``.
+    U : ndarray, shape (k2 k1, r)
+        Orthonormal basis of M's range: ``vec(E) = U w``.
+    Mw : ndarray, shape (r, 18)
+        ``w = Mw v`` (``= S_r V_r^T``): the coordinates of E in U.
+    null : ndarray, shape (18, 18 - r)
+        Orthonormal basis of M's null space: the parts of v no correspondence can see.
+    singular_values : ndarray, shape (min(k2 k1, 18),)
+        Of M, descending.
+    """
+
+    M: np.ndarray
+    U: np.ndarray
+    Mw: np.ndarray
+    null: np.ndarray
+    singular_values: np.ndarray
+    shape: tuple
+
+    @property
+    def rank(self) -> int:
+        """r, the number of unknowns of the linear estimate (up to scale: r - 1 dof)."""
+        return self.U.shape[1]
+
+    @property
+    def n_min(self) -> int:
+        """r - 1, the minimal number of correspondences for the linear estimate."""
+        return self.rank - 1
+
+    @property
+    def rotation_visible(self) -> bool:
+        """Whether E sees R apart from ``-[t]x R`` (false only for two central views)."""
+        return bool(np.abs(self.Mw[:, 9:]).max() > _MAP_RANK_TOL * np.abs(self.Mw).max())
+
+
+def factor_map(B1: np.ndarray, B2: np.ndarray) -> EssentialMap:
+    """Factor :func:`essential_map` by SVD: its rank, range and null space."""
+    M = essential_map(B1, B2)
+    U, s, Vt = np.linalg.svd(M)
+    r = int(np.count_nonzero(s > _MAP_RANK_TOL * s[0]))
+    return EssentialMap(M, U[:, :r], s[:r, None] * Vt[:r], Vt[r:].T, s,
+                        (B2.shape[1], B1.shape[1]))
+
+
+def map_rank(fit1: ClassFit, fit2: ClassFit) -> int:
+    """Rank of the map v -> E for two classes: the number of unknowns (minimum + 1)."""
+    return factor_map(fit1.basis, fit2.basis).rank
+
+
+# --- conditioning -------------------------------------------------------------------------
+
+
+def allowed_translations(basis: np.ndarray) -> np.ndarray:
+    """Orthonormal basis (3 x d) of the translations that keep a class's canonical subspace.
+
+    A translation delta moves a line ``(a, b)`` to ``(a, b - delta x a)``; it keeps
+    ``span(basis)`` when ``(I - P) (0, -delta x a) = 0`` for every ``a`` of the basis (P the
+    projector on the span). That is linear in delta; its null space is the answer.
+    """
+    Q, _ = np.linalg.qr(basis)
+    perp = np.eye(6) - Q @ Q.T
+    cols = []
+    for k in range(3):
+        moved = np.zeros((6, basis.shape[1]))
+        moved[3:] = -np.cross(np.eye(3)[k], basis[:3].T).T
+        cols.append((perp @ moved).ravel())
+    A = np.column_stack(cols)
+    _, s, Vt = np.linalg.svd(A)
+    tol = 1e-12 * max(1.0, np.abs(A).max())
+    rank = int(np.count_nonzero(s > tol))
+    return Vt[rank:].T
+
+
+def nearest_point(lines: np.ndarray) -> np.ndarray:
+    """The point minimising the sum of squared distances to the lines (N, 6); the minimum-norm
+    one when it is not unique (e.g. parallel rays)."""
+    L = plucker.normalize(lines)
+    a = L[:, :3]
+    o = np.cross(L[:, 3:], a)  # the point of each line nearest the origin (|a| = 1)
+    # sum (I - a a^T) p = sum (I - a a^T) o = sum o (o . a = 0)
+    A = len(a) * np.eye(3) - a.T @ a
+    p, *_ = np.linalg.lstsq(A, o.sum(axis=0), rcond=1e-12)
+    return p
+
+
+@dataclass(frozen=True, eq=False)
+class Conditioning:
+    """A view's normalised frame inside its canonical frame: ``X_n = (X_c - delta) / scale``.
+
+    ``basis`` is the class's basis in the normalised frame (its lengths divided by scale), with
+    ``basis[coords] = I`` so the reduced coordinates stay ``l = L_n[coords]``.
+    """
+
+    delta: np.ndarray
+    scale: float
+    basis: np.ndarray
+    coords: tuple
+    canonical_basis: np.ndarray
+
+    def lines(self, lines_c: np.ndarray) -> np.ndarray:
+        """Canonical lines (N, 6) in the normalised frame, scaled to unit direction."""
+        L = plucker.transform(lines_c, np.eye(3), -self.delta)
+        L[:, 3:] /= self.scale
+        return plucker.normalize(L)
+
+    def reduce(self, lines_c: np.ndarray) -> np.ndarray:
+        return self.lines(lines_c)[:, list(self.coords)]
+
+    def reduce_map(self) -> np.ndarray:
+        """T (k x k) with ``l_n = T l_c`` for lines of the class (before unit scaling)."""
+        M = plucker.line_motion(np.eye(3), -self.delta)
+        M[3:] /= self.scale
+        return (M @ self.canonical_basis)[list(self.coords)]
+
+
+def conditioning(fit1: ClassFit, fit2: ClassFit, lines1_c: np.ndarray, lines2_c: np.ndarray):
+    """The normalised frames of both views (:class:`Conditioning`), from canonical lines."""
+    deltas, sq = [], []
+    for fit, L in ((fit1, lines1_c), (fit2, lines2_c)):
+        T = allowed_translations(fit.basis)
+        delta = T @ (T.T @ nearest_point(L)) if T.shape[1] else np.zeros(3)
+        Ln = plucker.normalize(plucker.transform(L, np.eye(3), -delta))
+        deltas.append(delta)
+        sq.append(np.mean(np.einsum("ij,ij->i", Ln[:, 3:], Ln[:, 3:])))
+    nonzero = [q for q in sq if q > 0]
+    scale = float(np.sqrt(np.mean(nonzero))) if nonzero else 1.0
+    if not (np.isfinite(scale) and scale > 0):
+        scale = 1.0
+    out = []
+    S = np.concatenate([np.ones(3), np.full(3, 1.0 / scale)])
+    for fit, delta in zip((fit1, fit2), deltas):
+        SB = S[:, None] * fit.basis
+        basis = SB / SB[list(fit.coords)].diagonal()[None, :]
+        out.append(Conditioning(delta, scale, basis, tuple(fit.coords), fit.basis))
+    return out[0], out[1]
+
+
+def similarity_pose(R_n, t_n, fit1: ClassFit, cond1: Conditioning, fit2: ClassFit,
+                    cond2: Conditioning):
+    """The view-frame pose ``(R_2_1, t_2_1)`` from the pose between the normalised frames.
+
+    With ``X_n = (R_c_v X_v + t_c_v - delta) / s`` in both views and ``X_n2 = R_n X_n1 + t_n``:
+    ``R = R2^T R_n R1``, ``t = R2^T (R_n (t1 - delta1) + s t_n - t2 + delta2)``.
+    """
+    R1, t1, R2, t2 = fit1.R_c_v, fit1.t_c_v, fit2.R_c_v, fit2.t_c_v
+    R = R2.T @ R_n @ R1
+    t = R2.T @ (R_n @ (t1 - cond1.delta) + cond1.scale * t_n - t2 + cond2.delta)
+    return R, t
+
+
+def normalised_pose(R_2_1, t_2_1, fit1, cond1, fit2, cond2):
+    """Inverse of :func:`similarity_pose`: the pose between the normalised frames."""
+    R_c, t_c = canonical_pose(R_2_1, t_2_1, fit1, fit2)
+    return R_c, (t_c - cond2.delta + R_c @ cond1.delta) / cond1.scale
+
+
+# --- the linear solve ---------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class LinearSolution:
+    """The linear system ``D w = 0`` solved: singular values and right singular vectors of D.
+
+    Attributes
+    ----------
+    singular_values : ndarray, shape (r,)
+        Of the design matrix D (N x r), descending, in the normalised units.
+    vectors : ndarray, shape (r, r)
+        Columns are the right singular vectors, in the order of ``singular_values`` (the last
+        is the least-squares solution ``w``).
+    n : int
+        Number of rows (correspondences).
+    """
+
+    singular_values: np.ndarray
+    vectors: np.ndarray
+    n: int
+
+
+def design_rows(l1: np.ndarray, l2: np.ndarray, U: np.ndarray) -> np.ndarray:
+    """Rows ``kron(l2, l1)^T U`` of the design matrix, (N, r)."""
+    K = (l2[:, :, None] * l1[:, None, :]).reshape(len(l1), -1)
+    return K @ U
+
+
+def solve_linear(l1: np.ndarray, l2: np.ndarray, emap: EssentialMap,
+                 chunk_rows: int = _CHUNK_ROWS) -> LinearSolution:
+    """Least-squares null vectors of ``D w = 0`` for reduced coordinates l1 (N, k1), l2 (N, k2).
+
+    D is never built whole: its rows are made a chunk at a time and folded into the r x r
+    triangular factor of a QR decomposition (``R^T R = D^T D``), whose SVD gives D's singular
+    values and right singular vectors to full accuracy (unlike an eigen-decomposition of the
+    normal matrix ``D^T D``, which would square the condition number and lose the small
+    singular values that are the whole point). Memory: one chunk of N x k1 k2 and N x r rows.
+    """
+    n = len(l1)
+    r = emap.rank
+    Rf = np.zeros((0, r))
+    for start in range(0, n, chunk_rows):
+        D = design_rows(l1[start:start + chunk_rows], l2[start:start + chunk_rows], emap.U)
+        Rf = np.linalg.qr(np.vstack([Rf, D]), mode="r")
+    _, s, Vt = np.linalg.svd(Rf)
+    if len(s) < r:  # fewer rows than unknowns: the missing singular values are zeros
+        s = np.concatenate([s, np.zeros(r - len(s))])
+        _, _, Vt = np.linalg.svd(np.vstack([Rf, np.zeros((r - Rf.shape[0], r))]))
+    return LinearSolution(s, Vt.T, n)

@@ -1,0 +1,431 @@
+"""The relative pose of two views of general cameras from ray correspondences (sections 4-6).
+
+``estimate(corr)`` is the library call behind ``gencam estimate``: it picks each view's camera
+class (classifying that view's rays, or a forced model, or given fits), moves the rays into
+the classes' canonical frames, estimates the reduced essential matrix linearly
+(:mod:`essential`), extracts R and t (:mod:`extract`), and expresses the pose in the input
+frames, saying what the data determine and why.
+
+``estimate_linear(corr, fit1, fit2)`` is its linear core, for callers that choose the classes
+themselves or work on subsets (robust estimation): one pass over the rays, no side effects.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import classes, essential, extract, plucker
+from .classes import ClassFit
+from .errors import DegenerateError, InputError
+from .rays import CorrespondenceSet, Pose
+
+#: Relative singular value of the design matrix (over the largest) at or below which a
+#: direction is a null direction: noise-free data put structural null directions at ~1e-15
+#: and the smallest genuine one well above 1e-8 (after conditioning).
+NULL_TOL = 1e-8
+
+# Correspondences used by the cheirality test (a seeded subsample beyond this).
+_FRONT_SAMPLE = 1000
+
+
+@dataclass(frozen=True, eq=False)
+class LinearEstimate:
+    """The linear estimate of the pose and its evidence.
+
+    Attributes
+    ----------
+    pose : Pose
+        ``X_2 = R_2_1 X_1 + t_2_1`` in the input frames. When the scale is undetermined t is
+        scaled so that the translation between the views' canonical origins (the centres of
+        central views) has unit length: for centres at the view origins, a unit vector.
+    determined : dict
+        ``{"rotation", "translation", "scale"}`` booleans (CONVENTIONS.md).
+    fit1, fit2 : ClassFit
+        The classes used, with their canonical frames.
+    n, n_min, unknowns : int
+        Correspondences used, the minimum for these classes (``unknowns - 1``) and the rank of
+        the map from the pose vector to the reduced matrix.
+    null_dim : int
+        Dimension of the design matrix's (numerical) null space: 1 for a unique matrix.
+    singular_values : ndarray
+        Of the design matrix, descending, relative to the largest.
+    E : ndarray, shape (k2, k1)
+        The reduced essential matrix of the pose, canonical frames and file units
+        (``B2^T E_n(R_c, t_c) B1``).
+    E_linear : ndarray, shape (k2, k1)
+        The linear estimate in the same frames, scaled to match E.
+    extraction : extract.Extraction
+        Normalised-frame pose and the evidence of the extraction.
+    """
+
+    pose: Pose
+    determined: dict
+    fit1: ClassFit
+    fit2: ClassFit
+    n: int
+    n_min: int
+    unknowns: int
+    null_dim: int
+    singular_values: np.ndarray
+    E: np.ndarray
+    E_linear: np.ndarray
+    extraction: extract.Extraction
+
+    def to_json(self) -> dict:
+        k2, k1 = self.E.shape
+        names1 = [essential.COORD_NAMES[i] for i in self.fit1.coords]
+        names2 = [essential.COORD_NAMES[i] for i in self.fit2.coords]
+        rel = float(np.linalg.norm(self.E_linear - self.E) / max(np.linalg.norm(self.E),
+                                                                 1e-300))
+        return {
+            "essential": {
+                "matrix": self.E.tolist(), "shape": [k2, k1],
+                "rows": names2, "columns": names1,
+                "frames": "canonical (frames.view1, frames.view2), file units",
+                "note": "l2^T E l1 = 0 for the reduced coordinates l = L_c[coords] "
+                        "(E = B2^T E_n B1, eq. 5)",
+                "linear": self.E_linear.tolist(), "linear_relative_difference": rel,
+            },
+            "frames": {"view1": self.fit1.to_json(), "view2": self.fit2.to_json()},
+            "n_correspondences": self.n, "n_min": self.n_min,
+            "linear_system": {
+                "unknowns": self.unknowns, "rank": self.unknowns - self.null_dim,
+                "null_dim": self.null_dim,
+                "smallest_singular_values": self.singular_values[-4:].tolist(),
+                "singular_values": self.singular_values.tolist(),
+                "relative_to": "the largest singular value of the conditioned design matrix",
+            },
+            "extraction": self.extraction.evidence,
+        }
+
+
+def _class_label(fit1: ClassFit, fit2: ClassFit) -> str:
+    n1, n2 = fit1.name, fit2.name
+    return n1 if n1 == n2 else f"{n1}/{n2}"
+
+
+def _front_test(L1n, o1n, L2n, o2n, rng):
+    """``front(R, t)``: the share of (a subsample of) correspondences whose rays, under the
+    normalised-frame pose, meet in front of both origins (cheirality)."""
+    n = len(L1n)
+    if n > _FRONT_SAMPLE:
+        idx = rng.choice(n, _FRONT_SAMPLE, replace=False)
+        L1n, o1n, L2n, o2n = L1n[idx], o1n[idx], L2n[idx], o2n[idx]
+
+    def front(R, t):
+        L1 = plucker.transform(L1n, R, t)
+        o1 = o1n @ R.T + t
+        p1, p2 = plucker.closest_points(L1, L2n)
+        d1 = np.einsum("ij,ij->i", p1 - o1, L1[:, :3])
+        d2 = np.einsum("ij,ij->i", p2 - o2n, L2n[:, :3])
+        # Meeting at an origin (depth ~0) is not in front: the identity motion of a
+        # locally-central rig makes every pair of rays meet at its camera's centre.
+        return float(np.mean((d1 > 1e-6) & (d2 > 1e-6)))
+
+    return front
+
+
+def _normalised_origins(rays, fit: ClassFit, cond: essential.Conditioning, lines_n):
+    """Ray origins in the normalised frame: the centre (origin) for a central view, else the
+    given origins moved onto the normalised lines."""
+    if fit.name == "central":
+        return np.zeros((len(lines_n), 3))
+    o = (rays.origins @ fit.R_c_v.T + fit.t_c_v - cond.delta) / cond.scale
+    return o
+
+
+def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
+                    R_init=None, seed: int = 0) -> LinearEstimate:
+    """The linear estimate of the pose for given classes of the two views.
+
+    Parameters
+    ----------
+    corr : CorrespondenceSet
+        N correspondences (view frames, file units).
+    fit1, fit2 : ClassFit
+        The classes of view 1 and view 2 with their canonical frames (``classes.fit_class``,
+        ``classes.classify(...).fit``, or constructors such as ``classes.axial(p, u)``).
+    R_init : ndarray, shape (3, 3), optional
+        A rotation ``R_2_1`` to start the extraction from besides its own search.
+    seed : int
+        Seeds the cheirality subsample.
+
+    Returns
+    -------
+    LinearEstimate
+
+    Raises
+    ------
+    InputError
+        Fewer correspondences than the classes need.
+    """
+    emap_c = essential.factor_map(fit1.basis, fit2.basis)
+    n = len(corr)
+    if n < emap_c.n_min:
+        where = f"{corr.name}: " if corr.name else ""
+        raise InputError(f"{where}model {_class_label(fit1, fit2)} needs at least "
+                         f"{emap_c.n_min} correspondences, got {n}")
+    L1c = fit1.canonical_lines(corr.view1.plucker)
+    L2c = fit2.canonical_lines(corr.view2.plucker)
+    cond1, cond2 = essential.conditioning(fit1, fit2, L1c, L2c)
+    emap = essential.factor_map(cond1.basis, cond2.basis)
+    L1n, L2n = cond1.lines(L1c), cond2.lines(L2c)
+    l1, l2 = L1n[:, list(cond1.coords)], L2n[:, list(cond2.coords)]
+    sol = essential.solve_linear(l1, l2, emap)
+
+    s = sol.singular_values
+    rel = s / s[0] if s[0] > 0 else s
+    null_dim = max(1, int(np.count_nonzero(rel <= NULL_TOL)))
+    W = sol.vectors[:, -null_dim:]
+
+    rng = np.random.default_rng(seed)
+    front = _front_test(L1n, _normalised_origins(corr.view1, fit1, cond1, L1n), L2n,
+                        _normalised_origins(corr.view2, fit2, cond2, L2n), rng)
+    R_init_n = None
+    if R_init is not None:
+        R_init_n = fit2.R_c_v @ np.asarray(R_init, float) @ fit1.R_c_v.T
+    ext = extract.extract(emap, W, front, R_init_n)
+
+    t_n = ext.t
+    if not ext.determined["scale"]:
+        t_n = t_n / (np.linalg.norm(t_n) * cond1.scale) if np.linalg.norm(t_n) > 0 else t_n
+    R, t = essential.similarity_pose(ext.R, t_n, fit1, cond1, fit2, cond2)
+    R_c, t_c = essential.canonical_pose(R, t, fit1, fit2)
+    E = essential.reduced_essential(R_c, t_c, fit1.basis, fit2.basis)
+    E_lin = (emap.U @ W[:, -1]).reshape(emap.shape)
+    E_lin = cond2.reduce_map().T @ E_lin @ cond1.reduce_map()
+    E_lin *= np.vdot(E_lin, E) / max(np.vdot(E_lin, E_lin), 1e-300)
+    return LinearEstimate(Pose(R, t), dict(ext.determined), fit1, fit2, n, emap.n_min,
+                          emap.rank, null_dim, rel, E, E_lin, ext)
+
+
+@dataclass(frozen=True, eq=False)
+class EstimateResult:
+    """What ``gencam estimate`` reports.
+
+    Attributes
+    ----------
+    pose : Pose
+    determined : dict
+        ``{"rotation", "translation", "scale"}`` (CONVENTIONS.md).
+    model : dict
+        ``{"view1": class, "view2": class}``.
+    linear : LinearEstimate
+        The estimate and its evidence.
+    residuals : dict or None
+        ``residuals.check`` of the pose on the correspondences.
+    warnings : list of str
+    """
+
+    pose: Pose
+    determined: dict
+    model: dict
+    linear: LinearEstimate
+    residuals: dict | None = None
+    warnings: list = field(default_factory=list)
+
+    def to_json(self) -> dict:
+        out = {**self.pose.to_json(), "model": dict(self.model),
+               "determined": dict(self.determined)}
+        out.update(self.linear.to_json())
+        if self.residuals is not None:
+            out["residuals"] = self.residuals
+        out["warnings"] = list(self.warnings)
+        return out
+
+
+def _model_name(fit: ClassFit) -> str:
+    return "non_central" if fit.name == classes.LINEAR_COMPLEX else fit.name
+
+
+def _fits_for(corr, model, model1, model2, fits, tol):
+    """(fit1, fit2, how): the classes of both views and how they were chosen."""
+    if fits is not None:
+        fit1, fit2 = fits
+        return fit1, fit2, "given"
+    names = (model1 or model, model2 or model)
+    out = []
+    for rays, name, view in ((corr.view1, names[0], 1), (corr.view2, names[1], 2)):
+        if name is not None:
+            out.append(classes.non_central() if name == "non_central"
+                       else classes.fit_class(rays, name))
+            continue
+        c = classes.classify(rays, tol)
+        if c.fit is None:
+            where = f"{corr.name}: " if corr.name else ""
+            raise DegenerateError(
+                f"{where}the rays of view {view} are of the degenerate class {c.name} "
+                f"(Table 1): no essential matrix, no pose from them alone",
+                evidence={"view": view, "class": c.name, "null_dim": c.null_dim,
+                          "singular_values": c.singular_values.tolist()})
+        out.append(c.fit)
+    how = "forced" if any(names) else "classified"
+    return out[0], out[1], how
+
+
+def estimate(corr: CorrespondenceSet, model: str | None = None, fits=None, strict=False,
+             model1: str | None = None, model2: str | None = None, tol: float | None = None,
+             seed: int = 0) -> EstimateResult:
+    """Estimate the pose ``X_2 = R X_1 + t`` of two views from ray correspondences.
+
+    Parameters
+    ----------
+    corr : CorrespondenceSet
+        N correspondences, each view in its own frame (file units).
+    model : str, optional
+        Force this class (:data:`classes.MODEL_CLASSES`) for both views.
+    fits : (ClassFit, ClassFit), optional
+        The views' classes with their canonical frames (e.g. from a classify result of the
+        whole camera); overrides ``model``.
+    strict : bool
+        Raise :class:`DegenerateError` (exit 1) instead of answering with a warning when the
+        data cannot determine what the model asks (a model more general than the data, a
+        degenerate configuration).
+    model1, model2 : str, optional
+        Force a class per view (mixed pairs).
+    tol : float, optional
+        Tolerance of :func:`classes.classify` (file units) when classifying the views.
+    seed : int
+        Seeds the subsamples.
+
+    Returns
+    -------
+    EstimateResult
+    """
+    from . import residuals as residuals_mod
+
+    fit1, fit2, how = _fits_for(corr, model, model1, model2, fits, tol)
+    warnings = []
+    lin = estimate_linear(corr, fit1, fit2, seed=seed)
+
+    if lin.null_dim > 1 and how != "classified":
+        better = _more_specific(corr, fit1, fit2, tol)
+        if better is not None:
+            b1, b2 = better
+            msg = (f"model {_class_label(fit1, fit2)} is more general than the data "
+                   f"(null space of dimension {lin.null_dim}, section 3): the rays are "
+                   f"{_class_label(b1, b2)}; estimated with that model")
+            lin2 = estimate_linear(corr, b1, b2, seed=seed)
+            result = _result(corr, lin2, [msg], residuals_mod)
+            if strict:
+                raise DegenerateError(msg, evidence=_evidence(lin), result=result.to_json())
+            return result
+
+    if not all(lin.determined.values()) or lin.null_dim > 1:
+        undetermined = [k for k, v in lin.determined.items() if not v]
+        if lin.null_dim > 1:
+            warnings.append(f"the linear system has a null space of dimension {lin.null_dim} "
+                            f"(rank {lin.unknowns - lin.null_dim} of {lin.unknowns}): "
+                            + ("the pose was recovered from that solution space"
+                               if not undetermined else "the data do not fix the pose"))
+        if undetermined and _expected_undetermined(lin) != set(undetermined):
+            msg = (f"the data do not determine the {', '.join(undetermined)} of the pose "
+                   f"(model {_class_label(fit1, fit2)})")
+            warnings.append(msg)
+            if strict:
+                result = _result(corr, lin, warnings, residuals_mod)
+                raise DegenerateError(msg, evidence=_evidence(lin), result=result.to_json())
+    return _result(corr, lin, warnings, residuals_mod)
+
+
+def _expected_undetermined(lin: LinearEstimate) -> set:
+    """What no data can determine for these classes: the scale of two central views, the
+    rotation and translation of two central_infinite views, ..."""
+    names = {lin.fit1.name, lin.fit2.name}
+    if names == {"central"}:
+        return {"scale"}
+    return {k for k, v in _structural(lin.fit1, lin.fit2).items() if not v}
+
+
+def _structural(fit1: ClassFit, fit2: ClassFit) -> dict:
+    """What an exact reduced matrix of these classes determines (a random pose, no noise)."""
+    rng = np.random.default_rng(1)
+    emap = essential.factor_map(fit1.basis, fit2.basis)
+    from scipy.spatial.transform import Rotation
+    R = Rotation.random(random_state=rng).as_matrix()
+    t = rng.normal(size=3)
+    w = emap.Mw @ essential.pose_vector(R, t)
+    ext = extract.extract(emap, (w / np.linalg.norm(w))[:, None], None, R[None])
+    return ext.determined
+
+
+def _more_specific(corr, fit1, fit2, tol):
+    """Classes of the views' rays when more specific than the given ones, else None."""
+    b1 = classes.classify(corr.view1, tol).fit
+    b2 = classes.classify(corr.view2, tol).fit
+    if b1 is None or b2 is None:
+        return None
+    k_old = fit1.dim + fit2.dim
+    if b1.dim + b2.dim < k_old and b1.dim <= fit1.dim and b2.dim <= fit2.dim:
+        return b1, b2
+    return None
+
+
+def _evidence(lin: LinearEstimate) -> dict:
+    return {"null_dim": lin.null_dim, "unknowns": lin.unknowns,
+            "smallest_singular_values": lin.singular_values[-4:].tolist(),
+            "determined": dict(lin.determined)}
+
+
+def _result(corr, lin: LinearEstimate, warnings, residuals_mod) -> EstimateResult:
+    res = residuals_mod.check(corr, lin.pose, determined=lin.determined)
+    model = {"view1": _model_name(lin.fit1), "view2": _model_name(lin.fit2)}
+    return EstimateResult(lin.pose, dict(lin.determined), model, lin, res, list(warnings))
+
+
+def fit_from_json(obj: dict, where: str = "") -> ClassFit:
+    """The ClassFit of a ``gencam classify`` result (or ``ClassFit.to_json()``): the class
+    and its primitive in the view frame, rebuilt with the canonical constructors of
+    :mod:`classes`.
+
+    Raises
+    ------
+    InputError
+        Not a classify result of a class with an essential matrix, or a primitive missing or
+        malformed (the message names ``where``, e.g. the file).
+    """
+    prefix = f"{where}: " if where else ""
+    name = obj.get("class") if isinstance(obj, dict) else None
+    if name in classes.DEGENERATE_CLASSES:
+        raise InputError(f"{prefix}class {name} is a degenerate class of Table 1: no essential "
+                         f"matrix, no pose from it")
+    if name not in classes.MODEL_CLASSES:
+        raise InputError(f"{prefix}expected a classify result with \"class\" one of "
+                         f"{', '.join(classes.MODEL_CLASSES)}, got {name!r}")
+
+    def vec(*keys):
+        value = obj
+        for key in keys:
+            if not isinstance(value, (dict, list)) or (isinstance(value, dict)
+                                                        and key not in value):
+                raise InputError(f"{prefix}class {name}: missing {'.'.join(map(str, keys))}")
+            value = value[key]
+        try:
+            out = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError(f"{prefix}class {name}: {'.'.join(map(str, keys))} is not "
+                             f"numeric") from None
+        if out.ndim != 1 or not np.all(np.isfinite(out)):
+            raise InputError(f"{prefix}class {name}: {'.'.join(map(str, keys))} must be a "
+                             f"finite vector, got {value!r}")
+        return out
+
+    if name == "central":
+        return classes.central(vec("center"))
+    if name == "central_infinite":
+        return classes.central_infinite(vec("direction"))
+    if name == "axial":
+        return classes.axial(vec("axis", "point"), vec("axis", "direction"))
+    if name == "axial_infinite":
+        return classes.axial_infinite(vec("plane_normal"))
+    if name == "x_slit":
+        return classes.x_slit((vec("slits", 0, "point"), vec("slits", 0, "direction")),
+                              (vec("slits", 1, "point"), vec("slits", 1, "direction")))
+    if name == "x_slit_infinite":
+        return classes.x_slit_infinite((vec("slits", 0, "point"), vec("slits", 0, "direction")),
+                                       vec("slits", 1, "plane_normal"))
+    if obj.get("linear_complex"):
+        return classes.linear_complex(vec("complex"))
+    return classes.non_central()

@@ -1,0 +1,305 @@
+r"""R and t from an estimated reduced essential matrix, and what the data determine.
+
+The linear solve (:mod:`essential`) gives the reduced matrix E, or a subspace of candidates
+``span(W)`` when the design matrix has a multi-dimensional null space (a locally-central rig, a
+planar scene), in the coordinates ``w`` of M's range (``w = Mw v``). The pose is the rotation R
+and translation t whose structured matrix ``lambda Mw v(R, t)`` is nearest that estimate, with
+``v = (vec(-[t]x R), vec(R))``: the paper's section 6.5 (R by SVD from the block holding R, its
+scale lambda, then t by linear least squares) generalised to every class and mixed pair.
+
+For a fixed R the structured matrix is linear in ``(tau, lambda) = (lambda t, lambda)``::
+
+    Mw v(R, t) lambda = J(R) tau + c(R) lambda,   J(R)[:, k] = Mw vec(-[e_k]x R),  c(R) = Mw (0, vec R)
+
+so the misfit, minimised over ``(tau, lambda)`` and over the unit ``y`` of ``W y``, is a
+function of R alone (variable projection)::
+
+    f(R)^2 = lambda_min( W^T (I - P(R)) W ),    P(R) the projector on the columns of [J(R), c(R)]
+
+f is evaluated on a fixed grid of rotations at once (batched SVDs), the best few distinct
+minima are polished by ``scipy.optimize.least_squares`` on the rotation vector, and the best
+is kept; minima that fit equally well (two central views: the twisted pair and the sign of t;
+a locally-central rig: the identity motion, which makes every ray of a camera meet its twin at
+the camera centre) are told apart by cheirality (rays must meet in front of both views).
+
+Then the null space of ``[J(R), c(R), -W]`` says what is determined: its dimension and its
+``tau`` and ``lambda`` components give the free directions of t and whether its length is
+fixed; the Jacobian of the polished misfit says whether R is (a one-parameter family for two
+central_infinite views).
+
+Two central views are the classic case (the paper's ``E_cf = -[t]x R``): E is decomposed by
+SVD into its four (R, t) candidates and cheirality picks one; t is a unit vector.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+
+from . import plucker
+from .essential import EssentialMap
+
+# Rotations of the search grid (deterministic: a fixed seed), the number of distinct minima
+# polished, and how far apart (radians) two minima must be to count as distinct.
+_GRID_SIZE = 2048
+_N_POLISH = 5
+_MAX_STARTS = 40
+# Share of correspondences in front of both views above which a minimum is accepted without
+# searching further.
+_IN_FRONT = 0.9
+_DISTINCT_START = np.radians(25.0)
+_SAME_SOLUTION = 1e-6
+# Function evaluations of the first, rough polish of every start.
+_ROUGH_NFEV = 24
+# Relative singular value below which a direction is undetermined (noise-free data gives
+# ~1e-15; a determined direction of noisy data is O(1)).
+_RANK_TOL = 1e-7
+
+
+@lru_cache(maxsize=1)
+def _grid() -> np.ndarray:
+    return Rotation.random(_GRID_SIZE, random_state=np.random.default_rng(20050124)).as_matrix()
+
+
+@dataclass(frozen=True, eq=False)
+class Extraction:
+    """The pose recovered from an estimated reduced matrix, in the normalised frames.
+
+    Attributes
+    ----------
+    R, t : ndarray, shapes (3, 3), (3,)
+        ``X_n2 = R X_n1 + t``; t is a unit vector when ``determined["scale"]`` is false.
+    determined : dict
+        ``rotation``, ``translation`` (its direction), ``scale`` (its length), booleans.
+    misfit : float
+        ``min |lambda Mw v(R, t) - W y|`` with ``|y| = 1``: 0 for an exact essential matrix.
+    evidence : dict
+        JSON-ready: singular values behind each verdict, free directions of t (normalised
+        frame of view 2), the number of equally good solutions and how they were told apart.
+    """
+
+    R: np.ndarray
+    t: np.ndarray
+    determined: dict
+    misfit: float
+    evidence: dict = field(default_factory=dict)
+
+
+class _Structure:
+    """J(R), c(R) of the module docstring, batched over rotations."""
+
+    def __init__(self, emap: EssentialMap):
+        Mw = emap.Mw
+        self.Mw = Mw
+        # vec(-[e_k]x R) = kron(-[e_k]x, I3) vec(R) for row-major vec.
+        self.G = np.stack([Mw[:, :9] @ np.kron(-plucker.skew(np.eye(3)[k]), np.eye(3))
+                           for k in range(3)])  # (3, r, 9)
+        self.Mr = Mw[:, 9:]  # (r, 9)
+        H = self.H(Rotation.random(random_state=np.random.default_rng(7)).as_matrix()[None])[0]
+        s = np.linalg.svd(H, compute_uv=False)
+        # The rank of [J, c] at a generic rotation (3 for two central views: c = 0).
+        self.q = int(np.count_nonzero(s > 1e-10 * s[0]))
+
+    def H(self, Rs: np.ndarray) -> np.ndarray:
+        """[J(R), c(R)], shape (n, r, 4), for rotations (n, 3, 3)."""
+        Rv = Rs.reshape(len(Rs), 9)
+        J = np.einsum("kri,ni->nrk", self.G, Rv)
+        c = Rv @ self.Mr.T
+        return np.concatenate([J, c[:, :, None]], axis=2)
+
+    def misfit(self, Rs: np.ndarray, W: np.ndarray):
+        """f(R) for rotations (n, 3, 3) and the best unit y (n, m) of each."""
+        U, _, _ = np.linalg.svd(self.H(Rs), full_matrices=False)
+        Uq = U[:, :, :self.q]
+        perp = W[None] - Uq @ np.einsum("nrq,rm->nqm", Uq, W)
+        gram = np.einsum("nrm,nrp->nmp", perp, perp)
+        vals, vecs = np.linalg.eigh(gram)
+        return np.sqrt(np.maximum(vals[:, 0], 0.0)), vecs[:, :, 0]
+
+    def residual(self, R: np.ndarray, W: np.ndarray, y: np.ndarray) -> np.ndarray:
+        U, _, _ = np.linalg.svd(self.H(R[None])[0], full_matrices=False)
+        Uq = U[:, :self.q]
+        Wy = W @ y
+        return Wy - Uq @ (Uq.T @ Wy)
+
+
+def _polish(struct: _Structure, W: np.ndarray, R0: np.ndarray, y0: np.ndarray,
+            max_nfev: int | None = None):
+    """least_squares on (rotation vector, y) from R0: the polished R, y, misfit, Jacobian."""
+    m = W.shape[1]
+
+    def fun(x):
+        R = Rotation.from_rotvec(x[:3]).as_matrix() @ R0
+        if m == 1:
+            return struct.residual(R, W, np.ones(1))
+        y = x[3:]
+        return np.concatenate([struct.residual(R, W, y), [y @ y - 1.0]])
+
+    x0 = np.concatenate([np.zeros(3), y0]) if m > 1 else np.zeros(3)
+    n_res = W.shape[0] + (m > 1)
+    method = "lm" if n_res >= len(x0) else "trf"
+    sol = least_squares(fun, x0, method=method, xtol=1e-12, ftol=1e-12, gtol=1e-12,
+                        max_nfev=max_nfev or 100 * (len(x0) + 1))
+    R = Rotation.from_rotvec(sol.x[:3]).as_matrix() @ R0
+    y = sol.x[3:] / np.linalg.norm(sol.x[3:]) if m > 1 else np.ones(1)
+    f = np.linalg.norm(struct.residual(R, W, y))
+    return R, y, f, sol.jac
+
+
+def _nearest_rotation(A: np.ndarray) -> np.ndarray:
+    """The rotation nearest ``lambda A`` for the best scale lambda of either sign (the paper's
+    section 6.5, step 1: ``R = U V^T`` from the SVD, times -1 if its determinant is -1)."""
+    U, _, Vt = np.linalg.svd(A)
+    R = U @ Vt
+    return -R if np.linalg.det(R) < 0 else R
+
+
+def _angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
+    return float(np.linalg.norm(Rotation.from_matrix(Ra @ Rb.T).as_rotvec()))
+
+
+def _starts(struct, W, R_init):
+    """The given initial rotations and the grid's distinct minima (best first), to polish."""
+    inits = np.zeros((0, 3, 3)) if R_init is None else np.asarray(R_init, float).reshape(-1, 3, 3)
+    grid = np.concatenate([inits, _grid()])
+    f, Y = struct.misfit(grid, W)
+    chosen = list(range(len(inits)))
+    for i in np.argsort(f[len(inits):]) + len(inits):
+        if len(chosen) >= len(inits) + _MAX_STARTS:
+            break
+        if all(_angle(grid[i], grid[j]) > _DISTINCT_START for j in chosen):
+            chosen.append(i)
+    return [(grid[i], Y[i]) for i in chosen]
+
+
+def _translation(struct: _Structure, W: np.ndarray, R: np.ndarray, y: np.ndarray, misfit):
+    """(tau, lambda) for R from the null space of [J, c, -W]; what of t is determined."""
+    H = np.concatenate([struct.H(R[None])[0], -W], axis=1)  # (r, 4 + m)
+    _, s, Vt = np.linalg.svd(H)
+    s_full = np.concatenate([s, np.zeros(H.shape[1] - len(s))])
+    tol = max(_RANK_TOL * s_full[0], 10.0 * s_full[-1])
+    Z = Vt[s_full <= tol].T if np.any(s_full <= tol) else Vt[-1:].T  # (4 + m, d)
+    z = Vt[-1]
+    Zt = Z[:3]
+    st = np.linalg.svd(Zt, compute_uv=False) if Zt.size else np.zeros(1)
+    rank_t = int(np.count_nonzero(st > 1e-6 * max(np.abs(Z).max(), 1e-300)))
+    scale_ok = Z.shape[1] == 1 and abs(z[3]) > 1e-9 * np.linalg.norm(z)
+    if scale_ok:
+        t = z[:3] / z[3]
+    else:
+        # Length unknown: the direction of the tau components (the first left singular
+        # vector of Z's tau rows), a unit vector; its sign is chosen by cheirality.
+        Ut, _, _ = np.linalg.svd(Zt)
+        t = Ut[:, 0] if np.linalg.norm(Zt) > 0 else np.zeros(3)
+    free = []
+    if rank_t >= 2:
+        Ut, _, _ = np.linalg.svd(Zt)
+        free = Ut[:, 1:rank_t].T.tolist() if scale_ok else Ut[:, :rank_t].T.tolist()
+    determined = {"translation": rank_t <= 1 and bool(np.linalg.norm(t) > 0 or scale_ok),
+                  "scale": bool(scale_ok and rank_t <= 1)}
+    return t, determined, {"singular_values": s_full.tolist(), "null_dim": int(Z.shape[1]),
+                           "free_directions": free}
+
+
+def extract(emap: EssentialMap, W: np.ndarray, front=None, R_init=None) -> Extraction:
+    """The pose nearest the estimated reduced matrix (or subspace of them) ``span(W)``.
+
+    Parameters
+    ----------
+    emap : EssentialMap
+        The factored map v -> E of the two (normalised) classes.
+    W : ndarray, shape (r, m)
+        Orthonormal basis of the estimated solutions, in M's range coordinates (m = 1: the
+        estimated matrix itself).
+    front : callable, optional
+        ``front(R, t) -> float``: the share of correspondences whose rays meet in front of both
+        views under the normalised-frame pose (R, t); breaks ties between equally good minima.
+    R_init : ndarray, shape (3, 3) or (n, 3, 3), optional
+        Extra starting rotations (normalised frames), e.g. a robust stage's hypothesis.
+
+    Returns
+    -------
+    Extraction
+    """
+    W = np.asarray(W, dtype=float).reshape(emap.rank, -1)
+    struct = _Structure(emap)
+    if not emap.rotation_visible and W.shape[1] == 1:
+        return _extract_central(emap, struct, W, front)
+
+    # Where E sees all of R (its block in v is untouched by M's null space), the minimum-norm
+    # pose vector holds lambda R itself: the nearest rotation (section 6.5) is the only start.
+    # Elsewhere the grid's distinct minima, best first, in batches: a few steps from each,
+    # then to convergence from those that lead, until an equally good minimum has its rays
+    # meeting in front (the spurious minima of rigs, where rays meet at the camera centres, fit
+    # as well as the true one and are told apart only by cheirality).
+    starts = None
+    if W.shape[1] == 1 and R_init is None and np.abs(emap.null[9:]).max(initial=0.0) < 1e-12:
+        starts = [(_nearest_rotation((np.linalg.pinv(emap.Mw) @ W[:, 0])[9:].reshape(3, 3)),
+                   np.ones(1))]
+    starts = starts or _starts(struct, W, R_init)
+    solutions, scored, lead = [], [], np.inf
+    for first in range(0, len(starts), _N_POLISH):
+        rough = [_polish(struct, W, R0, y0, max_nfev=_ROUGH_NFEV)
+                 for R0, y0 in starts[first:first + _N_POLISH]]
+        lead = min(lead, min(S[2] for S in rough))
+        for R0, y0, f0, _ in rough:
+            if f0 > 10.0 * lead + 1e-8 or any(_angle(R0, S[0]) < 1e-3 for S in solutions):
+                continue
+            R, y, f, jac = _polish(struct, W, R0, y0)
+            if not any(_angle(R, S[0]) < _SAME_SOLUTION for S in solutions):
+                solutions.append((R, y, f, jac))
+        solutions.sort(key=lambda S: S[2])
+        best = solutions[0][2]
+        ties = [S for S in solutions if S[2] <= 2.0 * best + 1e-10]
+        scored = []
+        for R, y, f, jac in ties:
+            t, det_t, ev_t = _translation(struct, W, R, y, f)
+            signs = (1.0, -1.0) if not det_t["scale"] else (1.0,)
+            for sign in signs:
+                score = front(R, sign * t) if front is not None else 1.0
+                scored.append((score, -f, R, sign * t, det_t, ev_t, jac))
+        scored.sort(key=lambda S: (S[0], S[1]), reverse=True)
+        if scored[0][0] >= _IN_FRONT:
+            break
+    score, neg_f, R, t, det_t, ev_t, jac = scored[0]
+    # Equally good minima that cheirality cannot tell apart leave R ambiguous.
+    rivals = [S for S in scored[1:] if S[0] >= score - 0.02 and _angle(S[2], R) > 1e-3]
+
+    sj = np.linalg.svd(jac, compute_uv=False)
+    rot_rank = int(np.count_nonzero(sj > _RANK_TOL * max(sj[0], 1e-300)))
+    rotation = rot_rank == jac.shape[1] and not rivals
+    determined = {"rotation": bool(rotation), "translation": bool(det_t["translation"]),
+                  "scale": bool(det_t["scale"])}
+    evidence = {"misfit": float(-neg_f), "jacobian_singular_values": sj.tolist(),
+                "translation_system": ev_t, "minima": len(solutions),
+                "equal_minima": len(scored), "in_front": float(score),
+                "ambiguous_rotations": len(rivals)}
+    return Extraction(R, t, determined, float(-neg_f), evidence)
+
+
+def _extract_central(emap: EssentialMap, struct: _Structure, W: np.ndarray, front):
+    """Two central views: E = -[t]x R up to scale; the classic SVD decomposition."""
+    E = (emap.U @ W[:, 0]).reshape(3, 3)
+    U, s, Vt = np.linalg.svd(E)
+    if np.linalg.det(U) < 0:
+        U = -U
+    if np.linalg.det(Vt) < 0:
+        Vt = -Vt
+    Wz = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    candidates = []
+    for R in (U @ Wz @ Vt, U @ Wz.T @ Vt):
+        for t in (U[:, 2], -U[:, 2]):
+            score = front(R, t) if front is not None else 1.0
+            candidates.append((score, R, t))
+    candidates.sort(key=lambda C: C[0], reverse=True)
+    score, R, t = candidates[0]
+    f = np.linalg.norm(struct.residual(R, W, np.ones(1)))
+    rivals = [C for C in candidates[1:] if C[0] >= score - 0.02]
+    return Extraction(R, t, {"rotation": not rivals, "translation": not rivals, "scale": False},
+                      float(f), {"misfit": float(f), "essential_singular_values": s.tolist(),
+                                 "in_front": float(score), "equal_minima": 4,
+                                 "ambiguous_rotations": len(rivals)})

@@ -1,0 +1,256 @@
+"""The linear estimate of every class and mixed pair (estimate.py, extract.py): exact at the
+minimal count, errors falling with N under noise, covariant under units and frames, the rig
+cases recovered, degeneracies reported."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+from scipy.spatial.transform import Rotation
+
+from gencam_cli import classes, essential, simulate
+from gencam_cli.errors import DegenerateError, InputError
+from gencam_cli.estimate import estimate, estimate_linear, fit_from_json
+from gencam_cli.rays import CorrespondenceSet, Pose
+
+CLASSES = ("non_central", "axial", "axial_infinite", "x_slit", "x_slit_infinite", "central",
+           "linear_complex")
+MIXED = (("central", "axial"), ("central", "non_central"), ("axial", "x_slit"),
+         ("x_slit_infinite", "axial"), ("non_central", "axial_infinite"),
+         ("central", "x_slit"))
+
+
+def true_fit(camera):
+    """The ClassFit of a simulated camera's true primitives."""
+    name = camera.name
+    obj = {"class": "non_central" if name == "linear_complex" else name,
+           "linear_complex": name == "linear_complex", **camera.primitives}
+    return fit_from_json(obj)
+
+
+def rotation_error_deg(R, R_true):
+    return np.degrees(np.linalg.norm(Rotation.from_matrix(R @ R_true.T).as_rotvec()))
+
+
+def translation_error(lin, truth):
+    """Relative error of t; for an undetermined scale, of the direction of the baseline between
+    the canonical origins (the centres), which is what the data fix."""
+    if lin.determined["scale"]:
+        return np.linalg.norm(lin.pose.t_2_1 - truth.t_2_1) / np.linalg.norm(truth.t_2_1)
+    _, tc = essential.canonical_pose(lin.pose.R_2_1, lin.pose.t_2_1, lin.fit1, lin.fit2)
+    _, tc_true = essential.canonical_pose(truth.R_2_1, truth.t_2_1, lin.fit1, lin.fit2)
+    return np.linalg.norm(tc / np.linalg.norm(tc) - tc_true / np.linalg.norm(tc_true))
+
+
+def minimal_case(class1, class2, seed):
+    fit_probe = simulate.simulate(class1, class2, n=30, seed=seed)
+    f1, f2 = true_fit(fit_probe.camera1), true_fit(fit_probe.camera2)
+    n_min = essential.factor_map(f1.basis, f2.basis).n_min
+    sim = simulate.simulate(class1, class2, n=n_min, seed=seed)
+    return sim, true_fit(sim.camera1), true_fit(sim.camera2), n_min
+
+
+@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("cls", CLASSES)
+def test_noise_free_minimal_count_is_exact(cls, seed):
+    sim, f1, f2, n_min = minimal_case(cls, cls, seed)
+    lin = estimate_linear(sim.corr, f1, f2)
+    assert lin.n == n_min == lin.n_min
+    assert lin.null_dim == 1
+    assert lin.determined == {"rotation": True, "translation": True,
+                              "scale": cls != "central"}
+    assert rotation_error_deg(lin.pose.R_2_1, sim.truth.R_2_1) < 1e-8
+    assert translation_error(lin, sim.truth) < 1e-8
+
+
+@pytest.mark.parametrize("seed", range(2))
+@pytest.mark.parametrize("pair", MIXED, ids=lambda p: f"{p[0]}-{p[1]}")
+def test_noise_free_minimal_count_mixed_pairs(pair, seed):
+    sim, f1, f2, n_min = minimal_case(*pair, seed)
+    lin = estimate_linear(sim.corr, f1, f2)
+    assert lin.E.shape == (f2.dim, f1.dim)
+    assert all(lin.determined.values())
+    assert rotation_error_deg(lin.pose.R_2_1, sim.truth.R_2_1) < 1e-8
+    assert translation_error(lin, sim.truth) < 1e-8
+
+
+def test_central_central_unit_baseline_and_cheirality():
+    sim = simulate.simulate("central", n=60, seed=4)
+    lin = estimate_linear(sim.corr, true_fit(sim.camera1), true_fit(sim.camera2))
+    _, tc = essential.canonical_pose(lin.pose.R_2_1, lin.pose.t_2_1, lin.fit1, lin.fit2)
+    assert np.linalg.norm(tc) == pytest.approx(1.0, abs=1e-12)
+    assert lin.determined == {"rotation": True, "translation": True, "scale": False}
+    assert lin.extraction.evidence["in_front"] == 1.0
+    assert rotation_error_deg(lin.pose.R_2_1, sim.truth.R_2_1) < 1e-9
+
+
+def test_central_infinite_reports_the_rotation_family():
+    sim = simulate.simulate("central_infinite", n=40, seed=2)
+    lin = estimate_linear(sim.corr, true_fit(sim.camera1), true_fit(sim.camera2))
+    assert lin.n_min == 4
+    assert not lin.determined["rotation"] and not lin.determined["translation"]
+    # The member returned fits the data exactly all the same.
+    assert np.abs(residual_alg(sim.corr, lin.pose)).max() < 1e-10
+
+
+def residual_alg(corr, pose):
+    from gencam_cli import plucker
+    from gencam_cli.plucker import normalize
+    L1 = plucker.transform(normalize(corr.view1.plucker), pose.R_2_1, pose.t_2_1)
+    return plucker.reciprocal(L1, normalize(corr.view2.plucker))
+
+
+@pytest.mark.parametrize("cls", ("non_central", "axial", "x_slit", "central"))
+def test_errors_fall_as_n_grows(cls):
+    errs = []
+    for n in (60, 2000):
+        e = []
+        for seed in range(3):
+            sim = simulate.simulate(cls, n=n, seed=seed, noise_deg=0.02)
+            lin = estimate_linear(sim.corr, true_fit(sim.camera1), true_fit(sim.camera2))
+            e.append(rotation_error_deg(lin.pose.R_2_1, sim.truth.R_2_1))
+        errs.append(np.median(e))
+    assert errs[1] < 0.5 * errs[0]
+    assert errs[1] < 0.5  # degrees, at 0.02 deg of ray noise
+
+
+@pytest.mark.parametrize("cls", CLASSES)
+def test_noisy_estimate_is_bounded_against_truth(cls):
+    sim = simulate.simulate(cls, n=1000, seed=11, noise_deg=0.01)
+    lin = estimate_linear(sim.corr, true_fit(sim.camera1), true_fit(sim.camera2))
+    assert rotation_error_deg(lin.pose.R_2_1, sim.truth.R_2_1) < 1.0
+    assert translation_error(lin, sim.truth) < 0.2
+
+
+def test_too_few_correspondences_is_an_input_error():
+    sim = simulate.simulate("axial", n=15, seed=0)
+    with pytest.raises(InputError, match="model axial needs at least 16 correspondences, got 15"):
+        estimate_linear(sim.corr, true_fit(sim.camera1), true_fit(sim.camera2))
+
+
+# --- covariance ---------------------------------------------------------------------------
+
+
+def _scaled(corr, k):
+    from gencam_cli.rays import RaySet
+    v1 = RaySet.from_origins(corr.view1.origins * k, corr.view1.directions)
+    v2 = RaySet.from_origins(corr.view2.origins * k, corr.view2.directions)
+    return CorrespondenceSet(v1, v2)
+
+
+@pytest.mark.parametrize("cls", ("non_central", "x_slit", "axial"))
+def test_units_scale_t_and_nothing_else(cls):
+    sim = simulate.simulate(cls, n=300, seed=3, noise_deg=0.05)
+    base = estimate(sim.corr, model=cls)
+    mm = estimate(_scaled(sim.corr, 1000.0), model=cls)
+    np.testing.assert_allclose(mm.pose.R_2_1, base.pose.R_2_1, atol=1e-9)
+    np.testing.assert_allclose(mm.pose.t_2_1, 1000.0 * base.pose.t_2_1, rtol=1e-7)
+
+
+@settings(max_examples=8, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.sampled_from(("non_central", "axial", "central")))
+def test_rigid_change_of_a_view_frame_changes_the_pose_accordingly(seed, cls):
+    rng = np.random.default_rng(seed)
+    sim = simulate.simulate(cls, n=200, seed=seed % 1000, noise_deg=0.03)
+    Rb = Rotation.random(random_state=rng).as_matrix()
+    tb = rng.normal(size=3) * 5
+    moved = CorrespondenceSet(sim.corr.view1, sim.corr.view2.transformed(Rb, tb))
+    base = estimate(sim.corr, model=cls)
+    new = estimate(moved, model=cls)
+    # X_2' = Rb X_2 + tb = (Rb R) X_1 + (Rb t + tb)
+    np.testing.assert_allclose(new.pose.R_2_1, Rb @ base.pose.R_2_1, atol=1e-8)
+    if cls != "central":
+        np.testing.assert_allclose(new.pose.t_2_1, Rb @ base.pose.t_2_1 + tb, atol=1e-7)
+    else:
+        _, tc0 = essential.canonical_pose(base.pose.R_2_1, base.pose.t_2_1, base.linear.fit1,
+                                          base.linear.fit2)
+        _, tc1 = essential.canonical_pose(new.pose.R_2_1, new.pose.t_2_1, new.linear.fit1,
+                                          new.linear.fit2)
+        # The canonical frames differ by the rotation of the view frame only for central.
+        Rc = new.linear.fit2.R_c_v @ Rb @ base.linear.fit2.R_c_v.T
+        np.testing.assert_allclose(tc1, Rc @ tc0, atol=1e-8)
+
+
+# --- rigs ---------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("pairs", ("cross", "same", "any"))
+def test_stereo_pair_is_axial(pairs):
+    sim = simulate.simulate("axial", n=80, seed=5, model1="stereo", rig_pairs=pairs)
+    result = estimate(sim.corr)
+    assert result.model == {"view1": "axial", "view2": "axial"}
+    assert all(result.determined.values())
+    assert rotation_error_deg(result.pose.R_2_1, sim.truth.R_2_1) < 1e-8
+    assert translation_error(result.linear, sim.truth) < 1e-8
+
+
+def test_locally_central_rig_recovered_from_the_rank_16_system():
+    sim = simulate.simulate("non_central", n=80, seed=6, rig_pairs="same")
+    lin = estimate_linear(sim.corr, classes.non_central(), classes.non_central())
+    assert lin.null_dim == 2 and lin.unknowns == 18  # rank 16 (Li, Hartley, Kim 2008)
+    assert all(lin.determined.values())
+    assert rotation_error_deg(lin.pose.R_2_1, sim.truth.R_2_1) < 1e-8
+    assert translation_error(lin, sim.truth) < 1e-8
+
+
+def test_locally_central_rig_in_pure_translation_has_no_scale():
+    sim = simulate.simulate("non_central", n=80, seed=6, rig_pairs="same", motion="translation")
+    lin = estimate_linear(sim.corr, classes.non_central(), classes.non_central())
+    assert lin.null_dim >= 2
+    assert lin.determined["rotation"] and lin.determined["translation"]
+    assert not lin.determined["scale"]
+    assert rotation_error_deg(lin.pose.R_2_1, sim.truth.R_2_1) < 1e-8
+    t, tt = lin.pose.t_2_1, sim.truth.t_2_1
+    assert abs(abs(t @ tt) / (np.linalg.norm(t) * np.linalg.norm(tt)) - 1) < 1e-10
+
+
+def test_axial_locally_central_rig_stereo_tracked_over_time():
+    sim = simulate.simulate("axial", n=80, seed=7, model1="stereo", rig_pairs="same")
+    lin = estimate_linear(sim.corr, true_fit(sim.camera1), true_fit(sim.camera2))
+    assert lin.null_dim >= 2
+    assert all(lin.determined.values())
+    assert rotation_error_deg(lin.pose.R_2_1, sim.truth.R_2_1) < 1e-8
+    assert translation_error(lin, sim.truth) < 1e-8
+
+
+# --- degeneracies -------------------------------------------------------------------------
+
+
+def test_forced_model_more_general_than_the_data_answers_with_the_right_class():
+    sim = simulate.simulate("central", n=60, seed=8)
+    result = estimate(sim.corr, model="non_central")
+    assert result.model == {"view1": "central", "view2": "central"}
+    assert any("more general than the data" in w for w in result.warnings)
+    assert rotation_error_deg(result.pose.R_2_1, sim.truth.R_2_1) < 1e-8
+    with pytest.raises(DegenerateError, match="more general than the data") as info:
+        estimate(sim.corr, model="non_central", strict=True)
+    assert info.value.evidence["null_dim"] > 1
+    assert info.value.result["model"] == {"view1": "central", "view2": "central"}
+
+
+def test_axial_data_under_a_non_central_model():
+    sim = simulate.simulate("axial", n=60, seed=9)
+    result = estimate(sim.corr, model="non_central")
+    assert result.model == {"view1": "axial", "view2": "axial"}
+    assert rotation_error_deg(result.pose.R_2_1, sim.truth.R_2_1) < 1e-8
+
+
+def test_linear_complex_uses_its_reduced_system():
+    sim = simulate.simulate("linear_complex", n=60, seed=10)
+    # The 17-point system is degenerate on these rays ...
+    lin17 = estimate_linear(sim.corr, classes.non_central(), classes.non_central())
+    assert lin17.null_dim >= 2
+    # ... and the classified linear complex gives the 16-point system.
+    result = estimate(sim.corr)
+    assert result.linear.fit1.name == classes.LINEAR_COMPLEX
+    assert result.linear.n_min == 16 and result.linear.null_dim == 1
+    assert rotation_error_deg(result.pose.R_2_1, sim.truth.R_2_1) < 1e-8
+
+
+def test_planar_scene_is_detected():
+    sim = simulate.simulate("central", n=60, seed=12, scene="planar")
+    lin = estimate_linear(sim.corr, true_fit(sim.camera1), true_fit(sim.camera2))
+    assert lin.null_dim == 3  # as for the classic 8-point method
+    result = estimate(sim.corr)
+    assert any("planar" in w for w in result.warnings)
+    with pytest.raises(DegenerateError, match="planar"):
+        estimate(sim.corr, strict=True)
