@@ -24,3 +24,6 @@ main.add_command(simulate_command)
 from .check import check_command  # noqa: E402
 
 main.add_command(check_command)
+from .estimate import estimate_command  # noqa: E402
+
+main.add_command(estimate_command)
