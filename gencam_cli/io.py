@@ -127,13 +127,18 @@ def split_path(path: str, group: str | None = None) -> tuple[str, str | None]:
     return file, (None if joined in ("/", "//") else joined)
 
 
-def _read_stdin() -> str:
-    """All of standard input as text (UTF-8, a byte-order mark dropped)."""
+def _stdin_bytes() -> bytes:
+    """All of standard input, as bytes."""
     stream = getattr(sys.stdin, "buffer", None)
     if stream is None:                                   # already text (e.g. io.StringIO)
-        return sys.stdin.read()
+        return sys.stdin.read().encode("utf-8")
+    return stream.read()
+
+
+def _read_stdin() -> str:
+    """All of standard input as text (UTF-8, a byte-order mark dropped)."""
     try:
-        return stream.read().decode("utf-8-sig")
+        return _stdin_bytes().decode("utf-8-sig")
     except UnicodeDecodeError:
         raise InputError(f"{_STDIN_NAME}: not text (UTF-8)") from None
 
@@ -306,14 +311,16 @@ class _CsvFile:
     def __init__(self, file: str):
         self.file = file
         self.name = _display(file)
-        self._text = _read_stdin() if file == "-" else None
+        # Standard input is kept as bytes and decoded as it is parsed: as str (or in an
+        # io.StringIO, 4 bytes a character) a large CSV would take several times its size.
+        self._stdin = _stdin_bytes() if file == "-" else None
         self._line_numbers = None
         self.header_line, self.header = self._read_header()
 
     def lines(self):
         """The file's lines, from the first (for the header scan and error diagnosis)."""
-        if self._text is not None:
-            return io.StringIO(self._text)
+        if self._stdin is not None:
+            return io.TextIOWrapper(io.BytesIO(self._stdin), encoding="utf-8-sig")
         return open(self.file, encoding="utf-8-sig")
 
     def _read_header(self):
@@ -333,7 +340,9 @@ class _CsvFile:
                             f"columns (e.g. ox,oy,oz,dx,dy,dz), got data {content[:40]!r}")
                     return number, cells
         except UnicodeDecodeError:
-            raise InputError(f"{self.name}: not a text (UTF-8) CSV file, nor HDF5") from None
+            what = "not text (UTF-8)" if self._stdin is not None else \
+                "not a text (UTF-8) CSV file, nor HDF5"
+            raise InputError(f"{self.name}: {what}") from None
         hint = ""
         if commented is not None:
             hint = (f" (line {commented} looks like a header written as a '#' comment, as "
@@ -360,18 +369,19 @@ class _CsvFile:
         usecols = [self.index(c) for c in columns]
         # All-known columns: read every field so that numpy also checks each row's field count.
         every = sorted(usecols) == list(range(len(self.header)))
-        source = io.StringIO(self._text) if self._text is not None else self.file
+        source = self.lines() if self._stdin is not None else self.file
         try:
             with warnings.catch_warnings():
                 warnings.filterwarnings("ignore", message=".*input contained no data")
                 values = np.loadtxt(source, dtype=np.float64, delimiter=",", comments="#",
                                     skiprows=self.header_line, ndmin=2, encoding="utf-8-sig",
                                     usecols=None if every else usecols)
+        except UnicodeDecodeError:                       # a ValueError too: caught first
+            raise InputError(f"{self.name}: line {self._first_undecodable_line()}: not text "
+                             f"(UTF-8)") from None
         except ValueError as e:
             self._diagnose(usecols, every)
             raise InputError(f"{self.name}: {e}") from None
-        except UnicodeDecodeError:
-            raise InputError(f"{self.name}: not a text (UTF-8) CSV file") from None
         if len(values) == 0:
             raise InputError(f"{self.name}: no data rows after the header "
                              f"(line {self.header_line})")
@@ -399,6 +409,17 @@ class _CsvFile:
                         raise InputError(
                             f"{self.name}: line {number}, column {self.header[k]}: cannot "
                             f"read {fields[k].strip()!r} as a number")
+
+    def _first_undecodable_line(self) -> int | str:
+        """The 1-based number of the first line that is not UTF-8 (error path only)."""
+        binary = io.BytesIO(self._stdin) if self._stdin is not None else open(self.file, "rb")
+        with binary:
+            for number, line in enumerate(binary, start=1):
+                try:
+                    line.decode("utf-8")
+                except UnicodeDecodeError:
+                    return number
+        return "?"
 
     def line_of(self, row: int) -> int:
         """The 1-based file line of data row ``row`` (computed on the first error only)."""

@@ -470,6 +470,13 @@ def test_missing_unreadable_and_binary_files(tmp_path):
         gio.correspondence_groups(str(tmp_path / "r.csv"))
 
 
+def test_bytes_that_are_not_utf8_after_the_first_chunk(tmp_path):
+    path = tmp_path / "late.csv"
+    path.write_bytes((ORIGIN_HEADER + GOOD_ROW * 5000).encode() + b"\xff,0,0,0,0,1\n")
+    with pytest.raises(InputError, match=r"late.csv: line 5002: not text \(UTF-8\)$"):
+        gio.read_rays(str(path))
+
+
 @pytest.mark.skipif(os.geteuid() == 0, reason="root reads files regardless of their mode")
 def test_unreadable_file(tmp_path):
     path = write_text(tmp_path / "r.csv", ORIGIN_HEADER + GOOD_ROW)
