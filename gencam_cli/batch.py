@@ -242,16 +242,27 @@ def _in_order(submit, calls: Iterator[tuple], window: int) -> Iterator:
         yield result
 
 
-def _pool_context():
-    """Worker processes forked from a clean server that has imported gencam once.
+#: What every worker needs: imported once in the server that forks the workers.
+_WORKER_MODULES = ("gencam_cli.batch", "gencam_cli.io", "gencam_cli.estimate",
+                   "gencam_cli.residuals")
+
+
+def _pool_context(task):
+    """Worker processes forked from a clean server that has imported gencam and the task's
+    module once, so that no worker pays those imports again.
 
     ``forkserver`` rather than plain ``fork``: the parent may be running threads (the progress
-    bar's refresh thread, a Dask client), and forking a threaded process can deadlock.
+    bar's refresh thread, a Dask client), and forking a threaded process can deadlock. As with
+    every start method but ``fork``, a script that runs a batch needs the
+    ``if __name__ == "__main__":`` guard.
     """
     if "forkserver" not in multiprocessing.get_all_start_methods():
         return multiprocessing.get_context("spawn")
     context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload(["gencam_cli.batch", "gencam_cli.io"])
+    # Takes effect when this process starts its server, i.e. for its first pool; a module
+    # that cannot be imported there is skipped (its workers then import it themselves).
+    context.set_forkserver_preload(list(_WORKER_MODULES)
+                                   + [getattr(task, "__module__", "gencam_cli.batch")])
     return context
 
 
@@ -317,7 +328,7 @@ def iter_records(task: Callable[..., dict], names: Iterable[str], options=None,
             yield func(*args)
         return
     calls = _calls(task, names, options, None, read)
-    pool = ProcessPoolExecutor(jobs, mp_context=_pool_context())
+    pool = ProcessPoolExecutor(jobs, mp_context=_pool_context(task))
     try:
         yield from _in_order(pool.submit, calls, window or 4 * jobs)
     except BrokenProcessPool as e:
@@ -408,12 +419,9 @@ def read_previous(path: str) -> Previous:
                 break
             if line.strip():
                 try:
-                    record = json.loads(line)
-                except ValueError:
-                    record = None
-                if not isinstance(record, dict) or "input" not in record:
-                    raise InputError(f"{path}: line {lineno} is not a batch record "
-                                     "(a JSON object with \"input\"); cannot resume into it")
+                    record = _parse_record(line, path, lineno)
+                except InputError as e:
+                    raise InputError(f"{e}; cannot resume into it") from None
                 previous.names.add(record["input"])
                 previous.failed += is_failure(record)
             good_end += len(line)
@@ -529,3 +537,177 @@ def run_batch(task: Callable[..., dict], names: Sequence[str], options=None,
         if close:
             out.close()
     return summary
+
+
+# ---------------------------------------------------------------------------------------------
+# The per-pair tasks of the commands
+
+
+def estimate_pair(corr, shared_from=None, **options) -> dict:
+    """The per-pair task of ``gencam estimate``: :func:`gencam_cli.estimate.estimate` as JSON.
+
+    ``options`` go to ``estimate`` (``model``, ``fits``, ``strict``, ``tol``, ...).
+    ``shared_from`` lists the pairs whose rays classified the cameras for the whole batch
+    (:func:`shared_fits`); the record says so as ``"model_shared_from"``.
+    """
+    from .estimate import estimate
+
+    result = estimate(corr, **options).to_json()
+    if shared_from is not None:
+        result["model_shared_from"] = list(shared_from)
+    return result
+
+
+def shared_fits(names: Sequence[str], tol: float | None = None, n_pairs: int = 3,
+                read: Callable | None = None):
+    """Classify each camera of a one-rig batch once, from the rays of its first pairs.
+
+    Every pair of a batch recorded by one rig has view 1's rays in that rig's frame, and view
+    2's too (the rig, moved), so the rays of the first ``n_pairs`` readable pairs together
+    classify each view better than any one pair, and the batch need not classify again.
+
+    Returns
+    -------
+    fits : (ClassFit, ClassFit)
+        The classes of views 1 and 2, for ``estimate(..., fits=fits)``.
+    used : list of str
+        The pairs whose rays were used.
+
+    Raises
+    ------
+    InputError
+        None of the pairs can be read (the first error is named).
+    DegenerateError
+        A view's rays are of a degenerate class of Table 1.
+    """
+    import numpy as np
+
+    from .classes import classify
+    from .rays import RaySet
+
+    if read is None:
+        from .io import read_correspondences as read
+    used, views, first_error = [], ([], []), None
+    for name in names:
+        try:
+            corr = read(name)
+        except GencamError as e:
+            first_error = first_error or e
+            continue
+        used.append(name)
+        views[0].append(corr.view1.plucker)
+        views[1].append(corr.view2.plucker)
+        if len(used) == n_pairs:
+            break
+    if not used:
+        raise InputError(f"cannot classify the rig: no pair could be read ({first_error})")
+    fits = []
+    for view, lines in enumerate(views, start=1):
+        c = classify(RaySet.from_plucker(np.concatenate(lines)), tol)
+        if c.fit is None:
+            raise DegenerateError(
+                f"the rays of view {view} of {', '.join(used)} are of the degenerate class "
+                f"{c.name} (Table 1): no essential matrix, no pose from them alone",
+                evidence={"view": view, "class": c.name, "null_dim": c.null_dim,
+                          "singular_values": c.singular_values.tolist()})
+        fits.append(c.fit)
+    return tuple(fits), used
+
+
+def check_pair(corr, pose="truth", pose_source=None, **limits) -> dict:
+    """The per-pair task of ``gencam check``: :func:`gencam_cli.residuals.check` of one pair.
+
+    Parameters
+    ----------
+    corr : CorrespondenceSet
+    pose : "truth" or dict
+        The pair's own truth, or a POSE.json object (``"R"``, ``"t"``, optional
+        ``"determined"``), validated by :func:`gencam_cli.io.pose_from_json`.
+    pose_source : str, optional
+        Where the pose came from, echoed as ``"pose_source"``.
+    **limits
+        ``max_rms``, ``max_distance``, ``max_angle_deg``, ``max_rms_angle_deg``.
+    """
+    from . import io, residuals
+
+    determined = None
+    if not isinstance(pose, str):
+        determined = pose.get("determined")
+        pose = io.pose_from_json(pose, f"{pose_source}: pose of {corr.name}")
+    result = residuals.check(corr, pose, determined=determined, **limits)
+    return {"pose_source": pose_source, **result}
+
+
+class PoseTable:
+    """The poses of a batch ``estimate`` output (JSON Lines), by input name, kept compactly
+    (12 floats and the ``"determined"`` flags per pair) so that a million fit in memory.
+
+    ``table(name)`` is the per-pair options function for :func:`check_pair`.
+    """
+
+    def __init__(self, path: str, records: Iterable[dict], **limits):
+        import numpy as np
+
+        self.path, self.limits = path, limits
+        self.index, self.failed, rows, self.determined = {}, {}, [], []
+        for record in records:
+            name = record["input"]
+            if "error" in record:
+                self.failed[name] = record["error"]
+                continue
+            try:
+                row = np.concatenate([np.asarray(record["R"], dtype=float).ravel(),
+                                      np.asarray(record["t"], dtype=float).ravel()])
+            except (KeyError, TypeError, ValueError):
+                row = None
+            if row is None or row.shape != (12,):
+                raise InputError(f"{path}: the record of {name} has no pose (\"R\" 3 x 3 and "
+                                 f"\"t\" 3)")
+            self.index[name] = len(rows)
+            rows.append(row)
+            self.determined.append(record.get("determined"))
+        self.poses = np.array(rows, dtype=float).reshape(-1, 12)
+
+    def __call__(self, name: str) -> dict:
+        if name not in self.index:
+            if name in self.failed:
+                raise InputError(f"{self.path}: no pose for {name}: its estimate failed "
+                                 f"({self.failed[name]})")
+            raise InputError(f"{self.path}: no pose for {name}")
+        row = self.poses[self.index[name]]
+        pose = {"R": row[:9].reshape(3, 3).tolist(), "t": row[9:].tolist()}
+        if self.determined[self.index[name]] is not None:
+            pose["determined"] = self.determined[self.index[name]]
+        return {"pose": pose, "pose_source": self.path, **self.limits}
+
+
+def _parse_record(line, path: str, lineno: int) -> dict:
+    try:
+        record = json.loads(line)
+    except ValueError:
+        record = None
+    if not isinstance(record, dict) or "input" not in record:
+        raise InputError(f"{path}: line {lineno} is not a batch record (a JSON object with "
+                         f"\"input\")")
+    return record
+
+
+def iter_jsonl(path: str, text: str | None = None) -> Iterator[dict]:
+    """The records of a JSON Lines batch output (``text``, if given, instead of the file).
+
+    Raises
+    ------
+    InputError
+        A line that is not a JSON object with ``"input"`` (named by its line number).
+    """
+    if text is None:
+        with open(path, encoding="utf-8") as f:  # line by line: outputs can be gigabytes
+            yield from _records(path, f)
+    else:
+        yield from _records(path, text.splitlines())
+
+
+def _records(path, lines):
+    for lineno, line in enumerate(lines, start=1):
+        if line.strip():
+            yield _parse_record(line, path, lineno)

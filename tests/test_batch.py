@@ -348,3 +348,72 @@ def test_per_pair_options_and_a_pair_without_them(jobs):
     assert records[3] == {"input": names[3], "error": f"poses.jsonl: no pose for {names[3]}"}
     for k in (0, 1, 2):
         assert records[k] == expected_record(names[k], float(k))
+
+
+# ---------------------------------------------------------------------------------------------
+# The command-line glue shared by estimate and check (cli/_batch.py), on a stand-in command
+
+
+def _stand_in_command():
+    import click
+
+    from gencam_cli.cli import _batch
+    from gencam_cli.cli._common import handle_errors
+
+    @click.command()
+    @click.argument("inputs", nargs=-1, required=True)
+    @click.option("-o", "--output", default="-")
+    @_batch.batch_options
+    @handle_errors
+    def command(inputs, output, jobs, scheduler, resume, progress, jsonl):
+        names = batch.expand_inputs(inputs)
+        if _batch.wants_batch(names, output, jsonl, resume):
+            _batch.run_many(ray_count, names, {}, output, jobs=jobs, scheduler=scheduler,
+                            resume=resume, progress=progress)
+        else:
+            click.echo(json.dumps({"single": names[0]}))
+
+    return command
+
+
+class TestCommandGlue:
+    def run(self, *args):
+        from click.testing import CliRunner
+
+        return CliRunner().invoke(_stand_in_command(), [str(a) for a in args])
+
+    def test_many_inputs_give_json_lines_on_stdout_and_a_summary_on_stderr(self, data_dir):
+        data, sizes = data_dir
+        result = self.run(data, "--jobs", "2", "--progress")
+        assert result.exit_code == 0, result.output
+        records = [json.loads(line) for line in result.stdout.splitlines()]
+        assert [r["input"] for r in records] == list(sizes)
+        assert [r["n_rays"] for r in records] == list(sizes.values())
+        assert "gencam batch" in result.stderr and "pairs" in result.stderr
+
+    def test_one_input_stays_single_unless_asked(self, data_dir, tmp_path):
+        data, _ = data_dir
+        one = data / "c.hdf5"
+        assert json.loads(self.run(one).stdout) == {"single": str(one)}
+        for extra in (["--jsonl"], ["-o", tmp_path / "o.jsonl"]):
+            result = self.run(one, *extra)
+            assert result.exit_code == 0
+        assert _lines(tmp_path / "o.jsonl")[0]["input"] == str(one)
+
+    def test_a_bad_pair_exits_1_with_a_one_line_error(self, data_dir):
+        data, _ = data_dir
+        (data / "b0.h5").write_text("this is not HDF5\n")
+        result = self.run(data)
+        assert result.exit_code == 1
+        records = [json.loads(line) for line in result.stdout.splitlines()]
+        assert sum("error" in r for r in records) == 1
+        assert f"gencam: error: {data / 'b0.h5'}: not an HDF5 file" in result.stderr
+        assert "Traceback" not in result.stderr
+
+    def test_usage_errors_exit_2(self, data_dir, tmp_path):
+        data, _ = data_dir
+        for args, message in [((data, "--resume"), "--resume needs -o"),
+                              ((tmp_path / "missing.csv",), "missing.csv: no such file")]:
+            result = self.run(*args)
+            assert result.exit_code == 2
+            assert message in result.stderr and len(result.stderr.splitlines()) == 1

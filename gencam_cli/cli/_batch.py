@@ -84,9 +84,6 @@ def _print_summary(console: Console, summary: batch.Summary, total: int) -> None
     if median is not None:
         table.add_row("median of median distances", f"{median:.4g}")
     console.print(table)
-    for name, error in summary.first_errors:
-        console.print(f"  {_error_line({'input': name, 'error': error})}", markup=False,
-                      highlight=False)
 
 
 def run_many(task, names, options: dict, output: str | None, jobs: int | None,
@@ -108,7 +105,8 @@ def run_many(task, names, options: dict, output: str | None, jobs: int | None,
             if batch.is_failure(record):
                 failed += 1
                 if "error" in record:
-                    bar.console.print(_error_line(record), markup=False, highlight=False)
+                    bar.console.print(_error_line(record), markup=False, highlight=False,
+                                      soft_wrap=True)
             bar.update(bar_task, advance=1, failed=failed)
 
         def on_start(summary):
@@ -120,3 +118,62 @@ def run_many(task, names, options: dict, output: str | None, jobs: int | None,
     _print_summary(console, summary, len(names))
     if summary.failed:
         sys.exit(1)
+
+
+same_rig_option = click.option(
+    "--same-rig", is_flag=True,
+    help="Every input comes from one rig: classify each camera once, from the rays of the "
+         "first pairs, and reuse it for all (the records say which pairs).")
+
+
+def estimate_many(names, output, batch_args: dict, same_rig: bool = False, **options) -> None:
+    """``gencam estimate`` over many pairs; ``options`` go to ``estimate`` for every pair.
+
+    With ``same_rig`` (and no classes given) both views are classified once from the first
+    pairs (:func:`gencam_cli.batch.shared_fits`) instead of once per pair.
+    """
+    if same_rig:
+        if options.get("fits") is not None or any(
+                options.get(k) for k in ("model", "model1", "model2")):
+            raise click.UsageError("--same-rig classifies the rig itself: give it without "
+                                   "--model/--model1/--model2/--classify1/--classify2")
+        fits, used = batch.shared_fits(names, options.get("tol"))
+        click.echo(f"gencam: classes shared by the batch: view 1 {fits[0].name}, view 2 "
+                   f"{fits[1].name} (from {', '.join(used)})", err=True)
+        options = {**options, "fits": fits, "shared_from": used}
+    run_many(batch.estimate_pair, names, options, output, **batch_args)
+
+
+def check_many(names, pose_path: str, output, batch_args: dict, **limits) -> None:
+    """``gencam check`` over many pairs, each against ``pose_path``: ``truth`` (its own),
+    one POSE.json for all, or a batch estimate's JSON Lines (``.jsonl``, or JSON Lines on
+    stdin): each pair against the pose estimated for it."""
+    from .. import io
+
+    if pose_path == "truth":
+        options = {"pose": "truth", "pose_source": "truth", **limits}
+    elif pose_path == "-" or pose_path.endswith(".jsonl"):
+        text = sys.stdin.read() if pose_path == "-" else None
+        single = _single_json(text) if text is not None else None
+        if single is not None:
+            io.pose_from_json(single, "<stdin>")  # a bad pose is bad usage: exit 2 now
+            options = {"pose": single, "pose_source": "-", **limits}
+        else:
+            where = "<stdin>" if pose_path == "-" else pose_path
+            options = batch.PoseTable(where, batch.iter_jsonl(where, text), **limits)
+    else:
+        obj = io.read_json(pose_path)
+        io.pose_from_json(obj, pose_path)
+        options = {"pose": obj, "pose_source": pose_path, **limits}
+    run_many(batch.check_pair, names, options, output, **batch_args)
+
+
+def _single_json(text: str):
+    """The object if ``text`` is one JSON object (a POSE.json), else None (JSON Lines)."""
+    import json
+
+    try:
+        obj = json.loads(text)
+    except ValueError:
+        return None
+    return obj if isinstance(obj, dict) else None
