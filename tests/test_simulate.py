@@ -410,3 +410,31 @@ def test_command_bad_options_exit_2_with_one_line(args, word):
     assert r.stdout == ""
     err = r.stderr.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("gencam: error:") and word in err[0]
+
+
+# --- sample_data ------------------------------------------------------------------------------
+
+def test_sample_data_is_what_the_generator_writes(tmp_path):
+    """The committed sample_data/ regenerates byte for byte (so it never drifts from the code),
+    stays small, and every correspondence file reads back with its truth."""
+    import os
+    from pathlib import Path
+    from gencam_cli import sample_data
+
+    repo = Path(__file__).resolve().parents[1] / "sample_data"
+    written = sample_data.write_all(str(tmp_path))
+    total = 0
+    for path in written:
+        rel = os.path.relpath(path, tmp_path)
+        assert (repo / rel).read_bytes() == Path(path).read_bytes(), rel
+        total += os.path.getsize(path)
+    assert total < 5 * 2 ** 20
+    for entry in sample_data.FILES:
+        if entry.rays:
+            assert len(io.read_rays(str(tmp_path / entry.path))) == entry.n
+            continue
+        corr = io.read_correspondences(str(tmp_path / entry.path))
+        assert len(corr) == entry.n and corr.truth is not None
+        if entry.noise == entry.noise_deg == 0 and not entry.kwargs.get("outliers"):
+            L1, L2 = plucker.normalize(corr.view1.plucker), plucker.normalize(corr.view2.plucker)
+            assert np.abs(np.einsum("ni,ij,nj->n", L2, E_n(corr.truth), L1)).max() < TOL
