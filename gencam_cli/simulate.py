@@ -898,13 +898,22 @@ class SimCamera:
         return X_b @ self.R_v_b.T + self.t_v_b
 
 
+def _batch_size(missing, drawn, kept):
+    """Candidates to draw for ``missing`` more points, from the share kept so far (rejection
+    sampling: draw a little more than the expected need, at least 64)."""
+    share = max(kept / drawn, 0.02) if drawn else 0.5
+    return max(int(1.2 * missing / share) + 16, 64)
+
+
 def _visible_rays(body, n, rng, max_rounds=200):
     """Scene points the body sees and their rays: (X_b, o_b, d_b, cam), each of length n."""
-    got, count = [], 0
+    got, count, drawn = [], 0, 0
     for _ in range(max_rounds):
         if count >= n:
             break
-        X = body.scene(max(2 * (n - count), 64), rng)
+        m = _batch_size(n - count, drawn, count)
+        drawn += m
+        X = body.scene(m, rng)
         cam = body.choose(X, rng)
         o, d, ok = body.through(X, cam)
         got.append((X[ok], o[ok], d[ok], cam[ok]))
@@ -1146,11 +1155,12 @@ def _common_points(body1, body2, R_b1_b2, t_b1_b2, n, scene, rig_pairs, same, rn
         normal = _unit(_unit(center - body1.viewpoint()) + 0.4 * _random_directions(rng, 1)[0])
         e1 = _unit(np.cross(normal, _random_directions(rng, 1)[0]))
         board = center, e1, np.cross(normal, e1), 0.5 * np.linalg.norm(center - body1.viewpoint())
-    got, count = [], 0
+    got, count, drawn = [], 0, 0
     for round_ in range(max_rounds):
         if count >= n:
             break
-        m = max(2 * (n - count), 64)
+        m = _batch_size(n - count, drawn, count)
+        drawn += m
         src = sources[round_ % len(sources)]
         if scene == "planar":
             center, e1, e2, half = board
