@@ -7,7 +7,9 @@ the camera model. Times are the best of a few runs; peak memory is tracemalloc's
 
 from __future__ import annotations
 
+import io
 import os
+import sys
 import tempfile
 
 import numpy as np
@@ -29,6 +31,16 @@ def random_correspondences(n: int, seed: int = 0) -> CorrespondenceSet:
     return CorrespondenceSet(view(), view(), Pose(np.eye(3), np.zeros(3)))
 
 
+def read_from_stdin(data: bytes):
+    """read_correspondences('-') with ``data`` as standard input (as a pipe would give it)."""
+    saved = sys.stdin
+    sys.stdin = io.TextIOWrapper(io.BytesIO(data))
+    try:
+        return gio.read_correspondences("-")
+    finally:
+        sys.stdin = saved
+
+
 def main() -> None:
     rows = []
     with tempfile.TemporaryDirectory() as directory:
@@ -44,6 +56,14 @@ def main() -> None:
                 size = os.path.getsize(path) / 2**20
                 rows.append([f"{n:,}", ext, form, f"{size:.1f}", t_write, t_read,
                              f"{n / t_read / 1e6:.2f}", f"{mem_write:.0f}", f"{mem_read:.0f}"])
+                if ext == "csv" and form == "origins":
+                    with open(path, "rb") as f:
+                        data = f.read()
+                    back, t_read, mem_read = measure(read_from_stdin, data, repeat=repeat)
+                    assert len(back) == n
+                    rows.append([f"{n:,}", "csv on stdin", form, f"{size:.1f}", "", t_read,
+                                 f"{n / t_read / 1e6:.2f}", "", f"{mem_read:.0f}"])
+                    del data
                 os.remove(path)
     print_table("read_correspondences / write_correspondences (best of 3; 1 at 1e6)",
                 ["pairs", "format", "form", "file MiB", "write s", "read s", "read Mpairs/s",

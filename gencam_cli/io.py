@@ -890,22 +890,22 @@ def _check_form(form: str) -> None:
         raise InputError(f"form must be one of {', '.join(_FORMS)}, got {form!r}")
 
 
-def _form_values(rays: RaySet, form: str) -> np.ndarray:
-    if form == "plucker":
-        return rays.plucker
-    return np.concatenate([rays.origins, rays.directions], axis=1)
+def _form_columns(rays: RaySet, form: str) -> list[np.ndarray]:
+    """The arrays that hold ``rays`` in ``form``, as blocks of columns."""
+    return [rays.plucker] if form == "plucker" else [rays.origins, rays.directions]
 
 
-def _write_csv_table(out, columns: list[str], values: np.ndarray, integer: list[bool]):
+def _write_csv_table(out, columns: list[str], parts: list[np.ndarray], integer: list[bool]):
     """Header plus rows to the text stream ``out``: floats as %.17g, integer columns as %d.
 
-    Each chunk of rows is formatted by one ``%`` operation on a repeated row format (C speed,
-    no Python loop per row).
+    ``parts`` are (N, k) blocks of columns, side by side. Each chunk of rows is formatted by
+    one ``%`` operation on a repeated row format (C speed, no Python loop per row), and only
+    one chunk is ever assembled, so memory stays flat whatever N.
     """
     row = ",".join("%d" if k else CSV_FLOAT for k in integer) + "\n"
     out.write(",".join(columns) + "\n")
-    for start in range(0, len(values), _CSV_CHUNK_ROWS):
-        chunk = values[start:start + _CSV_CHUNK_ROWS]
+    for start in range(0, len(parts[0]), _CSV_CHUNK_ROWS):
+        chunk = np.concatenate([p[start:start + _CSV_CHUNK_ROWS] for p in parts], axis=1)
         out.write((row * len(chunk)) % tuple(chunk.ravel().tolist()))
 
 
@@ -921,15 +921,23 @@ def _csv_output(path: str):
             yield out
 
 
-def _view_table(rays: RaySet, form: str, suffix: str, camera_column: str):
-    columns = [c + suffix for c in _FORM_COLUMNS[form]]
-    parts = [_form_values(rays, form)]
-    integer = [False] * 6
-    if rays.camera is not None:
-        # float64 holds every camera number below 2**53 exactly; %d prints it as an integer.
-        columns.append(camera_column)
-        parts.append(rays.camera[:, None].astype(np.float64))
-        integer.append(True)
+def _csv_table(views: list[tuple[RaySet, str, str]], form: str):
+    """Columns, blocks of values and integer flags for the CSV of one or two views.
+
+    ``views`` holds (rays, column suffix, camera column) per view. Column order: the rays of
+    each view, then the camera columns of the views that have cameras. Camera numbers go
+    through float64 (exact below 2**53) and are printed with %d.
+    """
+    columns, parts = [], []
+    for rays, suffix, _ in views:
+        columns += [c + suffix for c in _FORM_COLUMNS[form]]
+        parts += _form_columns(rays, form)
+    integer = [False] * len(columns)
+    for rays, _, camera_column in views:
+        if rays.camera is not None:
+            columns.append(camera_column)
+            parts.append(rays.camera[:, None])
+            integer.append(True)
     return columns, parts, integer
 
 
@@ -985,9 +993,9 @@ def write_rays(path: str, rays: RaySet, form: str = "origins", group: str | None
         return
     if group is not None:
         raise InputError(f"{_display(file)}: groups apply only to HDF5 output (.h5, .hdf5)")
-    columns, parts, integer = _view_table(rays, form, "", "camera")
+    columns, parts, integer = _csv_table([(rays, "", "camera")], form)
     with _csv_output(file) as out:
-        _write_csv_table(out, columns, np.concatenate(parts, axis=1), integer)
+        _write_csv_table(out, columns, parts, integer)
 
 
 def write_correspondences(path: str, corr: CorrespondenceSet, form: str = "origins",
@@ -1025,14 +1033,10 @@ def write_correspondences(path: str, corr: CorrespondenceSet, form: str = "origi
         return
     if group is not None:
         raise InputError(f"{_display(file)}: groups apply only to HDF5 output (.h5, .hdf5)")
-    columns1, parts1, integer1 = _view_table(corr.view1, form, "1", "cam1")
-    columns2, parts2, integer2 = _view_table(corr.view2, form, "2", "cam2")
-    # Column order: rays of view 1, rays of view 2, then the camera columns.
-    columns = columns1[:6] + columns2[:6] + columns1[6:] + columns2[6:]
-    parts = parts1[:1] + parts2[:1] + parts1[1:] + parts2[1:]
-    integer = integer1[:6] + integer2[:6] + integer1[6:] + integer2[6:]
+    columns, parts, integer = _csv_table([(corr.view1, "1", "cam1"),
+                                          (corr.view2, "2", "cam2")], form)
     with _csv_output(file) as out:
-        _write_csv_table(out, columns, np.concatenate(parts, axis=1), integer)
+        _write_csv_table(out, columns, parts, integer)
         if file == "-":
             return
         # Both files are complete before either is renamed into place: the truth goes in
