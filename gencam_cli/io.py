@@ -465,7 +465,7 @@ def _csv_layout(csv: _CsvFile) -> str:
     """'rays' (unsuffixed columns) or 'correspondences' (suffixes 1 and 2)."""
     names = [c for cols in _FORM_COLUMNS.values() for c in cols]
     plain = any(csv.has(c) for c in names + ["camera"])
-    paired = any(csv.has(c + s) for c in names for s in "12") or csv.has("cam1")
+    paired = any(csv.has(c) for c in [n + s for n in names for s in "12"] + ["cam1", "cam2"])
     if plain and paired:
         raise InputError(f"{csv.name}: mixes one-ray-set columns (ox.. or ax..) with "
                          f"correspondence columns (ox1.. or ax1..)")
@@ -567,10 +567,9 @@ def _h5_numbers(g: h5py.Group, key: str, where: str) -> h5py.Dataset:
 def _h5_dataset(g: h5py.Group, key: str, ncols: int | None, where: str) -> np.ndarray:
     """Dataset ``key`` of ``g``, checked to be numeric with shape (N, ncols) or (N,)."""
     obj = _h5_numbers(g, key, where)
-    want = ("N",) if ncols is None else ("N", ncols)
-    if obj.ndim != len(want) or (ncols is not None and obj.shape[1] != ncols):
-        raise InputError(f"{where}/{key}: expected shape ({', '.join(map(str, want))}), "
-                         f"got {obj.shape}")
+    want = "(N,)" if ncols is None else f"(N, {ncols})"
+    if obj.ndim != (1 if ncols is None else 2) or (ncols is not None and obj.shape[1] != ncols):
+        raise InputError(f"{where}/{key}: expected shape {want}, got {obj.shape}")
     return obj[()]
 
 

@@ -122,6 +122,28 @@ def test_round_trip_is_exact_in_the_form_written(first, second, ext):
         assert again.truth is None
 
 
+@settings(max_examples=25, deadline=None)
+@given(ray_sets(), st.randoms(use_true_random=False))
+def test_csv_column_order_does_not_matter(first, random):
+    rays, form = first
+    corr = CorrespondenceSet(rays, RaySet.from_origins(rays.origins + 1, rays.directions))
+    with tempfile.TemporaryDirectory() as d:
+        path = os.path.join(d, "pairs.csv")
+        gio.write_correspondences(path, corr, form)
+        header, *rows = open(path).read().splitlines()
+        order = list(range(len(header.split(","))))
+        random.shuffle(order)
+        with open(path, "w") as f:
+            for line in [header, *rows]:
+                cells = line.split(",")
+                f.write(",".join(cells[k] for k in order) + "\n")
+        back = gio.read_correspondences(path)
+    for view, orig in ((back.view1, corr.view1), (back.view2, corr.view2)):
+        for a, b in zip(form_arrays(view, form), form_arrays(orig, form)):
+            assert_same_bits(a, b)
+        np.testing.assert_array_equal(view.camera, orig.camera)
+
+
 @pytest.mark.parametrize("ext", ["csv", "h5"])
 def test_origin_and_plucker_files_give_the_same_lines(tmp_path, ext):
     rays = random_rays(np.random.default_rng(1), 50)
@@ -547,6 +569,8 @@ def corr_file(f, n1=4, n2=4):
      "/p", r"bad.h5:/p/view1/plucker: no rays \(0 rows\)"),
     (lambda f: (corr_file(f), f["p/view1"].__setitem__("camera", [0, 1, 2])), "/p",
      r"bad.h5:/p/view1/camera: 3 rows, the rays have 4"),
+    (lambda f: (corr_file(f), f["p/view1"].__setitem__("camera", np.zeros((4, 1)))), "/p",
+     r"bad.h5:/p/view1/camera: expected shape \(N,\), got \(4, 1\)"),
     (lambda f: (corr_file(f), f["p/view1"].__setitem__("camera", [0, 1, 2.5, 3])), "/p",
      r"bad.h5:/p/view1/camera: row 2: camera number 2.5 is not an integer"),
     (lambda f: (corr_file(f), f["p"].__setitem__("truth", [1.0])), "/p",
