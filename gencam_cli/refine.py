@@ -15,7 +15,11 @@ reciprocal product, eq. 2 and 5, over the sine of their angle) and ``lambda1, la
 the distances from each ray's origin to its foot of the common perpendicular. (Put the point
 on the common perpendicular at distance u from ray 1: the angles are u / lambda1 and
 (delta - u) / lambda2, whose sum of squares is smallest, ``delta^2 / (lambda1^2 +
-lambda2^2)``, at ``u = delta lambda1^2 / (lambda1^2 + lambda2^2)``.) This is the
+lambda2^2)``, at ``u = delta lambda1^2 / (lambda1^2 + lambda2^2)``.) Only depths in front
+count (a negative lambda is taken as 0: the point cannot lie behind a ray's origin), and as in
+:mod:`residuals`, nearly parallel rays may be better explained by the point at infinity on
+their bisector, which each ray misses by half their angle phi: the residual is then
+``phi / sqrt(2)`` whenever that is smaller. This is the
 two-view analogue of the Sampson error: a closed form, one residual per correspondence, no
 3-D points to carry, and it is unchanged when the scene, the ray origins and t are scaled
 together, so it is also the right error when the scale of t is undetermined. The ray-ray
@@ -30,9 +34,9 @@ lines nearest the view's origin, which is where the angles are then measured.
 Parametrisation: ``R = exp([w]x) R0`` (a rotation vector, scipy's ``Rotation``) and
 ``t = t0 + tau``. When the scale of t is undetermined (both views central in frames with the
 centre at the origin: every ray's moment is 0) t moves on the sphere ``|t| = |t0|``
-(two tangent coordinates), so |t| is kept. The Jacobian is analytic: the derivative of
-``delta_i`` exactly, the weights ``1 / (sine_i sqrt(lambda1^2 + lambda2^2))`` held fixed at
-the current pose (Gauss-Newton neglects terms of the order of the residual, like these).
+(two tangent coordinates), so |t| is kept. The Jacobian is analytic and exact, weights
+included (holding them fixed biases the stationary point by terms of the order of the
+residual squared, measurable against the optimum).
 
 Covariance
 ----------
@@ -53,6 +57,7 @@ touch. An undetermined pose is returned with that evidence, never presented as d
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -71,6 +76,9 @@ NULL_TOL = 1e-7
 #: Rays whose moments are all below this share of the scene size pass through their frame's
 #: origin: a central view in its canonical frame.
 CENTRAL_TOL = 1e-12
+
+# Depth scale (share of the rays' size) below which a meeting point is at the origins.
+_MIN_RHO = 1e-12
 
 # Sines below this are treated as parallel rays (their distance is ill-conditioned).
 _MIN_SINE = 1e-12
@@ -188,24 +196,37 @@ def ray_residuals(rays: RayArrays, R: np.ndarray, t: np.ndarray, kind: str = "an
     den = sine * sine
     lam1 = (cosine * e2 - e1) / den
     lam2 = (e2 - cosine * e1) / den
+    at_infinity = np.zeros(numerator.shape, dtype=bool)
     if kind == "angular":
-        rho = np.sqrt(lam1 * lam1 + lam2 * lam2)
-        rho = np.maximum(rho, 1e-12 * rays.size())
+        # Only depths in front count (a point behind a ray's origin is moved to it).
+        rho = np.sqrt(np.maximum(lam1, 0.0) ** 2 + np.maximum(lam2, 0.0) ** 2)
+        rho = np.maximum(rho, _MIN_RHO * rays.size())
         weight = 1.0 / (sine * rho)
+        r = numerator * weight
+        # The point at infinity on the bisector: each ray misses it by half their angle.
+        r_inf = np.arctan2(sine, np.abs(cosine)) / math.sqrt(2.0)
+        at_infinity = np.abs(r) > r_inf
+        r = np.where(at_infinity, r_inf, r)
     elif kind == "distance":
         weight = 1.0 / sine
+        r = numerator * weight
     else:
         raise ValueError(f"Expected `kind` 'angular' or 'distance', got {kind!r}")
     shape = lead + (n,)
-    r = (numerator * weight).reshape(shape)
+    r = r.reshape(shape)
     if with_parts:
-        return r, {"weight": weight.reshape(shape), "lambda1": lam1.reshape(shape),
-                   "lambda2": lam2.reshape(shape)}
+        parts = {"weight": weight, "lambda1": lam1, "lambda2": lam2, "numerator": numerator,
+                 "cosine": cosine, "sine": sine, "e1": e1, "e2": e2,
+                 "at_infinity": at_infinity}
+        if kind == "angular":
+            parts["rho"] = rho
+        return r, {k: v.reshape(shape) for k, v in parts.items()}
     return r
 
 
 def residual_jacobian(rays: RayArrays, R: np.ndarray, t: np.ndarray, kind: str = "angular"):
-    """Residuals and their Jacobian with respect to ``(w, t)``, ``R = exp([w]x) R`` at w = 0.
+    """Residuals and their exact Jacobian with respect to ``(w, t)``, ``R = exp([w]x) R``
+    at w = 0.
 
     Returns
     -------
@@ -213,15 +234,50 @@ def residual_jacobian(rays: RayArrays, R: np.ndarray, t: np.ndarray, kind: str =
     J : ndarray, shape (N, 6)
         Columns: rotation vector (radians, view-2 frame), then t (file units).
     """
-    r, parts = ray_residuals(rays, R, t, kind, with_parts=True)
-    weight = parts["weight"]
-    p, q = rays.a1 @ R.T, rays.b1 @ R.T
+    r, P = ray_residuals(rays, R, t, kind, with_parts=True)
     a2, b2 = rays.a2, rays.b2
-    # numerator = a2 . (q - t x p) + b2 . p with dp = w x p, dq = w x q, so
-    # d/dw = q x a2 + p x b2 - p x (a2 x t) and d/dt = a2 x p.
-    d_rot = np.cross(q, a2) + np.cross(p, b2) - np.cross(p, np.cross(a2, t))
-    d_t = np.cross(a2, p)
-    J = np.concatenate([d_rot, d_t], axis=1) * weight[:, None]
+    p, q, m = rays.a1 @ R.T, rays.b1 @ R.T, rays.o1 @ R.T        # R a1, R b1, R o1
+    W = m + t - rays.o2
+    n = len(r)
+    zeros = np.zeros((n, 3))
+
+    def both(rot, trans):
+        return np.concatenate([rot, trans], axis=1)              # (N, 6)
+
+    # With dp = w x p (and likewise q, m): d(u . p)/dw = p x u for a fixed u.
+    # numerator = a2 . (q - t x p) + b2 . p
+    d_num = both(np.cross(q, a2) + np.cross(p, b2) - np.cross(p, np.cross(a2, t)),
+                 np.cross(a2, p))
+    weight = P["weight"]
+    c, s = P["cosine"], P["sine"]
+    d_c = both(np.cross(p, a2), zeros)                           # c = a2 . p
+    free = s > _MIN_SINE                                         # not clamped
+    d_s = np.where(free[:, None], -c[:, None] * d_c / s[:, None], 0.0)
+    d_logw = d_s / s[:, None]                                    # d(log sine)
+    if kind == "angular":
+        e1, e2 = P["e1"], P["e2"]
+        lam1, lam2, rho = P["lambda1"], P["lambda2"], P["rho"]
+        d_e1 = both(np.cross(p, W) + np.cross(m, p), p)          # e1 = p . W
+        d_e2 = both(np.cross(m, a2), np.broadcast_to(a2, (n, 3)))  # e2 = a2 . W
+        den = s * s
+        d_den = 2.0 * s[:, None] * d_s
+        d_lam1 = (d_c * e2[:, None] + c[:, None] * d_e2 - d_e1 - lam1[:, None] * d_den) \
+            / den[:, None]
+        d_lam2 = (d_e2 - d_c * e1[:, None] - c[:, None] * d_e1 - lam2[:, None] * d_den) \
+            / den[:, None]
+        lam1p, lam2p = np.maximum(lam1, 0.0), np.maximum(lam2, 0.0)
+        floored = rho <= _MIN_RHO * rays.size()
+        d_rho = np.where(floored[:, None], 0.0,
+                         (lam1p[:, None] * d_lam1 + lam2p[:, None] * d_lam2)
+                         / np.where(floored, 1.0, rho)[:, None])
+        d_logw = d_logw + d_rho / rho[:, None]
+    # r = numerator * weight, d weight = -weight d(log(1 / weight))
+    J = weight[:, None] * d_num - (r[:, None]) * d_logw
+    if kind == "angular":
+        # At infinity r = arccos(|c|) / sqrt(2): dr = -sign(c) dc / (sine sqrt(2)).
+        inf = P["at_infinity"]
+        J_inf = -np.sign(c)[:, None] * d_c / (s[:, None] * math.sqrt(2.0))
+        J = np.where(inf[:, None], J_inf, J)
     return r, J
 
 

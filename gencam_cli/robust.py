@@ -117,7 +117,9 @@ def _in_front(parts, rays) -> np.ndarray:
     ~0) is not in front: a motion that makes every pair of rays meet at a camera's centre
     (t = 0 with a rotation about a rig's axis) explains nothing."""
     eps = _FRONT_EPS * rays.size()
-    return (parts["lambda1"] > eps) & (parts["lambda2"] > eps)
+    finite = (parts["lambda1"] > eps) & (parts["lambda2"] > eps)
+    # A pair explained by the point at infinity is in front when the rays point alike.
+    return finite | (parts["at_infinity"] & (parts["cosine"] > 0))
 
 
 def _front_share(rays, R, t) -> np.ndarray:

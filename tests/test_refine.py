@@ -1,0 +1,214 @@
+"""Nonlinear refinement, its covariance and determinacy evidence (gencam_cli/refine.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from gencam_cli import estimate as est
+from gencam_cli import refine as rf
+from gencam_cli import residuals as rs
+from gencam_cli import robust
+from gencam_cli.errors import InputError
+from gencam_cli.rays import CorrespondenceSet, Pose
+from gencam_cli.simulate import simulate
+
+#: Classes whose angular error is well posed (finite centre, axis or slits, or a rig).
+ANGULAR_CLASSES = ("central", "axial", "axial_infinite", "x_slit", "x_slit_infinite",
+                   "non_central")
+
+
+def rotation_error_deg(R, R_true):
+    return float(np.degrees(Rotation.from_matrix(R @ R_true.T).magnitude()))
+
+
+def perturbed(pose: Pose, rng, angle=0.01, shift=0.01) -> Pose:
+    dR = Rotation.from_rotvec(rng.normal(size=3) * angle).as_matrix()
+    return Pose(dR @ pose.R_2_1, pose.t_2_1 + rng.normal(size=3) * shift)
+
+
+def canonical_sim(name, **kw):
+    sim = simulate(name, canonical=True, **kw)
+    return sim, sim.corr
+
+
+class TestResiduals:
+    @given(seed=st.integers(0, 2**31 - 1))
+    @settings(max_examples=20, deadline=None)
+    def test_distance_matches_residuals_module(self, seed):
+        """|delta| is residuals.py's ray-ray distance for any pose."""
+        sim = simulate("non_central", n=40, seed=seed % 1000, noise_deg=0.2)
+        rng = np.random.default_rng(seed)
+        pose = perturbed(sim.truth, rng, 0.05, 0.1)
+        mine = np.abs(rf.ray_residuals(rf.RayArrays.from_correspondences(sim.corr),
+                                       pose.R_2_1, pose.t_2_1, "distance"))
+        theirs = rs.residuals(sim.corr, pose).distance
+        np.testing.assert_allclose(mine, theirs, rtol=1e-9, atol=1e-12)
+
+    def test_batched_equals_one_by_one(self):
+        sim = simulate("axial", n=30, seed=1, noise_deg=0.1)
+        rays = rf.RayArrays.from_correspondences(sim.corr)
+        rng = np.random.default_rng(2)
+        poses = [perturbed(sim.truth, rng, 0.1, 0.1) for _ in range(5)]
+        R = np.stack([p.R_2_1 for p in poses])
+        t = np.stack([p.t_2_1 for p in poses])
+        batched = rf.ray_residuals(rays, R, t)
+        for k, p in enumerate(poses):
+            np.testing.assert_allclose(batched[k], rf.ray_residuals(rays, p.R_2_1, p.t_2_1),
+                                       rtol=1e-12, atol=1e-15)
+
+    @pytest.mark.parametrize("kind", ["angular", "distance"])
+    @pytest.mark.parametrize("name", ["x_slit", "non_central", "central"])
+    def test_jacobian_matches_finite_differences(self, kind, name):
+        """Away from the truth (noisy rays, a perturbed pose), weights included."""
+        sim = simulate(name, n=25, seed=4, noise_deg=0.5)
+        rays = rf.RayArrays.from_correspondences(sim.corr)
+        pose = perturbed(sim.truth, np.random.default_rng(5), 0.02, 0.05)
+        R, t = pose.R_2_1, pose.t_2_1
+        _, J = rf.residual_jacobian(rays, R, t, kind)
+        h = 1e-6
+        fd = np.empty_like(J)
+        for k in range(6):
+            e = np.zeros(6)
+            e[k] = h
+            Rp = Rotation.from_rotvec(e[:3]).as_matrix() @ R
+            Rm = Rotation.from_rotvec(-e[:3]).as_matrix() @ R
+            fd[:, k] = (rf.ray_residuals(rays, Rp, t + e[3:], kind)
+                        - rf.ray_residuals(rays, Rm, t - e[3:], kind)) / (2 * h)
+        np.testing.assert_allclose(J, fd, rtol=1e-5, atol=1e-8)
+
+
+class TestRefine:
+    @pytest.mark.parametrize("name", ANGULAR_CLASSES)
+    def test_noise_free_stays_at_truth(self, name):
+        sim, corr = canonical_sim(name, n=120, seed=11)
+        truth = corr.truth
+        start = perturbed(truth, np.random.default_rng(0))
+        if name == "central":  # the scale is undetermined: t on the sphere of |t_true|
+            start = Pose(start.R_2_1, start.t_2_1 * np.linalg.norm(truth.t_2_1)
+                         / np.linalg.norm(start.t_2_1))
+        ref = rf.refine(corr, start)
+        assert rotation_error_deg(ref.pose.R_2_1, truth.R_2_1) < 1e-9
+        np.testing.assert_allclose(ref.pose.t_2_1, truth.t_2_1, atol=1e-9)
+        assert ref.cost_after < 1e-20 < ref.cost_before
+        assert ref.null_space_dim == 0
+        assert ref.determined == {"rotation": True, "translation": True,
+                                  "scale": name != "central"}
+
+    @pytest.mark.parametrize("name", ANGULAR_CLASSES)
+    def test_noisy_improves_on_linear_and_reaches_the_optimum(self, name):
+        """From the linear estimate, refinement lowers the cost and lands where refining
+        from the truth lands (the maximum-likelihood-like optimum)."""
+        sim, corr = canonical_sim(name, n=300, seed=12, noise_deg=0.1)
+        fit1, fit2 = est.classes.fit_class(corr.view1, name), est.classes.fit_class(
+            corr.view2, name)
+        lin = est.estimate_linear(corr, fit1, fit2)
+        start = lin.pose
+        ref = rf.refine(corr, start)
+        at_truth_start = corr.truth
+        if name == "central":
+            at_truth_start = Pose(corr.truth.R_2_1, corr.truth.t_2_1 * np.linalg.norm(
+                start.t_2_1) / np.linalg.norm(corr.truth.t_2_1))
+        best = rf.refine(corr, at_truth_start)
+        assert ref.cost_after < ref.cost_before
+        assert ref.cost_after <= best.cost_after * (1 + 1e-9)
+        assert rotation_error_deg(ref.pose.R_2_1, best.pose.R_2_1) < 1e-6
+        np.testing.assert_allclose(ref.pose.t_2_1, best.pose.t_2_1, atol=1e-6)
+        assert rotation_error_deg(ref.pose.R_2_1, corr.truth.R_2_1) < 0.2
+
+    def test_undetermined_scale_keeps_t_length(self):
+        sim, corr = canonical_sim("central", n=200, seed=13, noise_deg=0.1)
+        start = perturbed(corr.truth, np.random.default_rng(1), 0.01, 0.05)
+        start = Pose(start.R_2_1, 2.5 * start.t_2_1 / np.linalg.norm(start.t_2_1))
+        ref = rf.refine(corr, start)
+        assert ref.scale_fixed
+        assert abs(np.linalg.norm(ref.pose.t_2_1) - 2.5) < 1e-12
+        assert ref.determined["scale"] is False
+        assert ref.determined["rotation"] and ref.determined["translation"]
+        # No variance along t itself: its length is fixed.
+        u = ref.pose.t_2_1 / np.linalg.norm(ref.pose.t_2_1)
+        assert abs(u @ ref.covariance[3:, 3:] @ u) < 1e-20
+
+    def test_central_infinite_reports_its_null_space(self):
+        """Two orthographic views fix neither the rotation fully nor t along the rays: the
+        refinement says so with the Jacobian's null space instead of claiming a pose."""
+        sim, corr = canonical_sim("central_infinite", n=100, seed=14)
+        ref = rf.refine(corr, corr.truth, residual="distance")
+        assert ref.cost_after < 1e-20
+        assert ref.null_space_dim >= 1
+        assert ref.singular_values[-1] < rf.NULL_TOL * ref.singular_values[0]
+        assert not ref.determined["translation"]
+
+    def test_units_scale_t_and_its_deviation_only(self):
+        """Metres -> millimetres multiplies t and std(t) by 1000, leaves the rotation."""
+        sim = simulate("non_central", n=150, seed=15, noise_deg=0.1)
+        corr = sim.corr
+        mm = CorrespondenceSet(
+            type(corr.view1).from_origins(corr.view1.origins * 1000, corr.view1.directions),
+            type(corr.view2).from_origins(corr.view2.origins * 1000, corr.view2.directions))
+        start = sim.truth
+        a = rf.refine(corr, start)
+        b = rf.refine(mm, Pose(start.R_2_1, start.t_2_1 * 1000))
+        assert rotation_error_deg(a.pose.R_2_1, b.pose.R_2_1) < 1e-8
+        np.testing.assert_allclose(b.pose.t_2_1, 1000 * a.pose.t_2_1, rtol=1e-7)
+        np.testing.assert_allclose(b.std_t, 1000 * a.std_t, rtol=1e-5)
+        np.testing.assert_allclose(b.std_rotation_deg, a.std_rotation_deg, rtol=1e-5)
+
+    def test_covariance_predicts_the_spread(self):
+        """Over seeded noise draws, the spread of the refined rotation matches the
+        predicted standard deviation (first-order, i.i.d. angular noise)."""
+        errors, predicted = [], []
+        for seed in range(40):
+            sim = simulate("non_central", n=80, seed=100 + seed, noise_deg=0.2)
+            ref = rf.refine(sim.corr, sim.truth)
+            errors.append(Rotation.from_matrix(
+                ref.pose.R_2_1 @ sim.truth.R_2_1.T).as_rotvec())
+            predicted.append(np.radians(ref.std_rotation_deg))
+        ratio = np.std(errors, axis=0) / np.mean(predicted, axis=0)
+        assert np.all((ratio > 0.6) & (ratio < 1.5)), ratio
+
+    def test_robust_loss_resists_an_outlier(self):
+        sim = simulate("axial", n=200, seed=16, noise_deg=0.05, outliers=0.05)
+        plain = rf.refine(sim.corr, sim.truth)
+        robust_ = rf.refine(sim.corr, sim.truth, loss="soft_l1", f_scale=np.radians(0.1))
+        clean = rf.refine(sim.corr.subset(sim.inlier), sim.truth)
+        err_plain = rotation_error_deg(plain.pose.R_2_1, clean.pose.R_2_1)
+        err_robust = rotation_error_deg(robust_.pose.R_2_1, clean.pose.R_2_1)
+        assert err_robust < 0.5 * err_plain
+
+    def test_frame_change_moves_the_pose(self):
+        """Refining in rigidly moved view frames gives the correspondingly moved pose."""
+        sim = simulate("x_slit", n=150, seed=17, noise_deg=0.1)
+        corr = sim.corr
+        rng = np.random.default_rng(3)
+        A, a = Rotation.random(random_state=rng).as_matrix(), rng.normal(size=3)
+        B, b = Rotation.random(random_state=rng).as_matrix(), rng.normal(size=3)
+        moved = CorrespondenceSet(corr.view1.transformed(A, a), corr.view2.transformed(B, b))
+        ref = rf.refine(corr, sim.truth)
+        R, t = ref.pose.R_2_1, ref.pose.t_2_1
+        # X_2' = B X_2 + b, X_1 = A^T (X_1' - a): R' = B R A^T, t' = B (t - R A^T a) + b
+        start = Pose(B @ sim.truth.R_2_1 @ A.T,
+                     B @ (sim.truth.t_2_1 - sim.truth.R_2_1 @ A.T @ a) + b)
+        ref2 = rf.refine(moved, start)
+        assert rotation_error_deg(ref2.pose.R_2_1, B @ R @ A.T) < 1e-8
+        np.testing.assert_allclose(ref2.pose.t_2_1, B @ (t - R @ A.T @ a) + b, atol=1e-8)
+        assert abs(ref2.cost_after - ref.cost_after) < 1e-9 * ref.cost_after
+
+    def test_empty_input_is_an_input_error(self):
+        sim = simulate("axial", n=10, seed=1)
+        with pytest.raises(InputError, match="no correspondences"):
+            rf.refine(sim.corr.subset(np.zeros(10, bool)), sim.truth)
+
+
+def test_to_canonical_round_trip():
+    sim = simulate("axial", n=50, seed=18)
+    fit1 = est.classes.fit_class(sim.corr.view1, "axial")
+    fit2 = est.classes.fit_class(sim.corr.view2, "axial")
+    c = robust.to_canonical(sim.corr, fit1, fit2)
+    back = robust.view_pose(c.truth.R_2_1, c.truth.t_2_1, fit1, fit2)
+    np.testing.assert_allclose(back.R_2_1, sim.truth.R_2_1, atol=1e-12)
+    np.testing.assert_allclose(back.t_2_1, sim.truth.t_2_1, atol=1e-12)
+    assert rs.residuals(c, c.truth).distance.max() < 1e-9
