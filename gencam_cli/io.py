@@ -535,12 +535,18 @@ def _open_h5(file: str):
     try:
         f = h5py.File(file, "r")
     except OSError as e:
-        raise InputError(f"{file}: cannot open as HDF5: {e}") from None
+        raise InputError(f"{file}: cannot open as HDF5: {_one_line(e)}") from None
     with f:
         try:
             yield f
         except OSError as e:                             # a corrupt dataset, a broken link
-            raise InputError(f"{file}: cannot read HDF5 data: {e}") from None
+            raise InputError(f"{file}: cannot read HDF5 data: {_one_line(e)}") from None
+
+
+def _one_line(error: Exception) -> str:
+    """The first line of a library's error message (messages here are one line)."""
+    lines = str(error).strip().splitlines()
+    return lines[0] if lines else type(error).__name__
 
 
 def _h5_group(f: h5py.File, file: str, group: str | None) -> h5py.Group:
@@ -950,24 +956,37 @@ def _h5_write_rays(g: h5py.Group, rays: RaySet, form: str) -> None:
         g.create_dataset("camera", data=rays.camera.astype(np.int64))
 
 
-@contextlib.contextmanager
-def _h5_write_group(file: str, group: str | None):
-    """An empty group of ``file`` to write into, committed atomically.
+def _h5_write_correspondences(g: h5py.Group, corr: CorrespondenceSet, form: str) -> None:
+    _h5_write_rays(g.create_group("view1"), corr.view1, form)
+    _h5_write_rays(g.create_group("view2"), corr.view2, form)
+    if corr.truth is not None:
+        t = g.create_group("truth")
+        t.create_dataset("R", data=corr.truth.R_2_1)
+        t.create_dataset("t", data=corr.truth.t_2_1)
 
-    Writing the root replaces the file; writing a group keeps the file's other groups
-    (the file is copied beside itself, the group replaced, and the copy renamed over it).
+
+@contextlib.contextmanager
+def _h5_write_groups(file: str, groups: list[str | None]):
+    """Empty groups of ``file`` to write into (a list, in the order given), committed
+    atomically together.
+
+    Writing the root (``None``, alone) replaces the file; writing groups keeps the file's
+    other groups (the file is copied beside itself, the groups replaced, and the copy renamed
+    over it).
     """
-    keep = group is not None and os.path.exists(file)
+    keep = None not in groups and os.path.exists(file)
     if keep and not h5py.is_hdf5(file):
-        raise InputError(f"{file}: exists and is not HDF5; not writing group {group} into it")
+        raise InputError(f"{file}: exists and is not HDF5; not writing group "
+                         f"{', '.join(groups)} into it")
     with _atomic_path(file, copy_existing=keep) as tmp:
         with h5py.File(tmp, "a" if keep else "w") as f:
-            if group is None:
-                yield f
-            else:
+            if groups == [None]:
+                yield [f]
+                return
+            for group in groups:
                 if group in f:
                     del f[group]
-                yield f.create_group(group)
+            yield [f.create_group(group) for group in groups]
 
 
 def write_rays(path: str, rays: RaySet, form: str = "origins", group: str | None = None):
@@ -982,12 +1001,13 @@ def write_rays(path: str, rays: RaySet, form: str = "origins", group: str | None
     form : {"origins", "plucker"}
         Columns ``ox..dz`` / datasets ``origins``, ``directions``; or ``ax..bz`` / ``plucker``.
     group : str, optional
-        HDF5 group to write (replaced if present; the file's other groups are kept).
+        HDF5 group to write (replaced if present; the file's other groups are kept). Without
+        a group the whole file is replaced.
     """
     _check_form(form)
     file, group = split_path(path, group)
     if is_hdf5_path(file):
-        with _h5_write_group(file, group) as g:
+        with _h5_write_groups(file, [group]) as (g,):
             _h5_write_rays(g, rays, form)
         return
     if group is not None:
@@ -1011,7 +1031,8 @@ def write_correspondences(path: str, corr: CorrespondenceSet, form: str = "origi
     form : {"origins", "plucker"}
         The form of both views.
     group : str, optional
-        HDF5 group to write (replaced if present; the file's other groups are kept).
+        HDF5 group to write (replaced if present; the file's other groups are kept, at the
+        cost of copying the file). Without a group the whole file is replaced.
 
     Notes
     -----
@@ -1022,13 +1043,8 @@ def write_correspondences(path: str, corr: CorrespondenceSet, form: str = "origi
     _check_form(form)
     file, group = split_path(path, group)
     if is_hdf5_path(file):
-        with _h5_write_group(file, group) as g:
-            _h5_write_rays(g.create_group("view1"), corr.view1, form)
-            _h5_write_rays(g.create_group("view2"), corr.view2, form)
-            if corr.truth is not None:
-                t = g.create_group("truth")
-                t.create_dataset("R", data=corr.truth.R_2_1)
-                t.create_dataset("t", data=corr.truth.t_2_1)
+        with _h5_write_groups(file, [group]) as (g,):
+            _h5_write_correspondences(g, corr, form)
         return
     if group is not None:
         raise InputError(f"{_display(file)}: groups apply only to HDF5 output (.h5, .hdf5)")
@@ -1048,3 +1064,35 @@ def write_correspondences(path: str, corr: CorrespondenceSet, form: str = "origi
                     truth_out.write("\n")
         elif os.path.exists(truth_file):
             os.remove(truth_file)
+
+
+def write_correspondence_groups(path: str, sets: dict, form: str = "origins") -> None:
+    """Write many correspondence sets into one HDF5 file in one atomic step.
+
+    Parameters
+    ----------
+    path : str
+        An HDF5 file (``.h5`` / ``.hdf5``), optionally ``file.h5:/base``.
+    sets : dict of str to CorrespondenceSet
+        Group name (relative to ``/base``, or absolute) -> set, each written as
+        :func:`write_correspondences` writes one (groups ``view1``, ``view2``, ``truth``).
+    form : {"origins", "plucker"}
+
+    Notes
+    -----
+    The file is copied once, however many groups are written (:func:`write_correspondences`
+    with ``group=`` copies it per call); its other groups are kept, and groups of the same
+    name replaced.
+    """
+    _check_form(form)
+    file, base = split_path(path)
+    if not is_hdf5_path(file):
+        raise InputError(f"{_display(file)}: many correspondence sets need an HDF5 file "
+                         f"(.h5, .hdf5)")
+    groups = [split_path(file, posixpath.join(base or "/", name))[1] for name in sets]
+    if None in groups or len(set(groups)) != len(groups):
+        raise InputError(f"{file}: group names must be distinct and not the root, got "
+                         f"{', '.join(map(str, sets))}")
+    with _h5_write_groups(file, groups) as targets:
+        for g, corr in zip(targets, sets.values()):
+            _h5_write_correspondences(g, corr, form)

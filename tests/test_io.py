@@ -711,3 +711,20 @@ def test_unwritable_targets_are_input_errors_naming_the_target(tmp_path):
     with pytest.raises(InputError, match=r"is a directory; give a file name"):
         gio.write_correspondences(str(tmp_path), random_corr(np.random.default_rng(24)))
     assert os.listdir(tmp_path) == []
+
+
+def test_many_groups_in_one_atomic_write(tmp_path):
+    rng = np.random.default_rng(25)
+    path = str(tmp_path / "many.h5")
+    gio.write_correspondences(path + ":/old", random_corr(rng, n=3))
+    sets = {f"pair{k}": random_corr(rng, n=4 + k) for k in range(12)}
+    gio.write_correspondence_groups(path + ":/seq0", sets, "plucker")
+    assert gio.correspondence_groups(path) == ["/old"] + [f"/seq0/pair{k}" for k in range(12)]
+    for k, corr in enumerate(sets.values()):
+        got = gio.read_correspondences(path, f"/seq0/pair{k}")
+        assert_same_bits(got.view1.plucker, corr.view1.plucker)
+        assert_same_bits(got.truth.R_2_1, corr.truth.R_2_1)
+    with pytest.raises(InputError, match=r"group names must be distinct and not the root"):
+        gio.write_correspondence_groups(path, {"/": random_corr(rng)})
+    with pytest.raises(InputError, match=r"need an HDF5 file"):
+        gio.write_correspondence_groups(str(tmp_path / "x.csv"), sets)
