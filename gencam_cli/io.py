@@ -563,6 +563,8 @@ def _h5_group(f: h5py.File, file: str, group: str | None) -> h5py.Group:
 def _h5_numbers(g: h5py.Group, key: str, where: str) -> h5py.Dataset:
     """Dataset ``key`` of ``g`` (not yet read), checked to hold numbers."""
     obj = g.get(key)
+    if obj is None:
+        raise InputError(f"{where}: no dataset {key}")
     if not isinstance(obj, h5py.Dataset):
         raise InputError(f"{where}/{key}: is a group, not a dataset")
     if obj.dtype.kind not in "fiu":
@@ -659,9 +661,6 @@ def _h5_correspondences(g: h5py.Group, file: str) -> CorrespondenceSet:
         t = g["truth"]
         if not isinstance(t, h5py.Group):
             raise InputError(f"{where}/truth: is a dataset, not a group holding R and t")
-        for key in ("R", "t"):
-            if key not in t:
-                raise InputError(f"{where}/truth: no dataset {key}")
         R = _h5_numbers(t, "R", f"{where}/truth")[()]
         tt = _h5_numbers(t, "t", f"{where}/truth")[()]
         truth = _checked_pose(R, tt, f"{where}/truth")
