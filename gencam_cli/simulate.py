@@ -77,6 +77,12 @@ def _dot(u, v):
     return np.einsum("...i,...i->...", u, v)
 
 
+def _rotate(points, R):
+    """``points @ R.T`` for (N, 3) points: each row rotated by R. (numpy's matmul with a
+    transposed 3x3 operand misses its fast path and is ~50x slower on large N.)"""
+    return points @ np.ascontiguousarray(R.T)
+
+
 def _random_directions(rng, n):
     return _unit(rng.standard_normal((n, 3)))
 
@@ -138,7 +144,7 @@ class Pinhole:
 
     def project(self, points_b):
         """Pixels ``(N, 2)`` of body points and whether each is in the image (and in front)."""
-        X = (points_b - self.center) @ self.R_cam_b.T
+        X = _rotate(points_b - self.center, self.R_cam_b)
         z = X[:, 2]
         safe = np.where(z > 0, z, 1.0)
         x, y = X[:, 0] / safe, X[:, 1] / safe
@@ -175,7 +181,7 @@ class Pinhole:
         v = rng.uniform(0, self.height, n) if self.rows == 2 else np.full(n, self.height / 2)
         d = self.rays_from_pixels(np.column_stack([u, v]))
         z = rng.uniform(*self.depth, n)
-        d_cam = d @ self.R_cam_b.T
+        d_cam = _rotate(d, self.R_cam_b)
         return self.center + d * (z / d_cam[:, 2])[:, None]
 
 
@@ -390,8 +396,10 @@ class _SphereMirror(_Model):
         hi = np.full_like(rho, np.arccos(self.r / self.D) * (1 - 1e-9))
         f_lo = f(lo)
         bracket = f_lo * f(hi) < 0
-        # Bisection to the last bit: 64 halvings of an interval < 2 rad.
-        for _ in range(64):
+        # Bisection isolates the root (12 halvings: an interval < 2 rad down to < 5e-4), then
+        # Newton (central-difference slope) converges quadratically to the last bits; a step
+        # that would leave the bracket falls back to its midpoint.
+        for _ in range(12):
             mid = 0.5 * (lo + hi)
             f_mid = f(mid)
             left = f_lo * f_mid <= 0
@@ -399,6 +407,16 @@ class _SphereMirror(_Model):
             lo = np.where(left, lo, mid)
             f_lo = np.where(left, f_lo, f_mid)
         theta = 0.5 * (lo + hi)
+        h = 1e-7
+        for _ in range(6):
+            f_theta = f(theta)
+            left = f_lo * f_theta <= 0          # keep the bracket around the root
+            hi = np.where(left, theta, hi)
+            lo = np.where(left, lo, theta)
+            f_lo = np.where(left, f_lo, f_theta)
+            slope = (f(theta + h) - f(theta - h)) / (2 * h)
+            new = theta - f_theta / np.where(slope != 0, slope, 1.0)
+            theta = np.where((new >= lo) & (new <= hi), new, 0.5 * (lo + hi))
         m_rho, m_z, v_rho, v_z = self._reflect(theta)
         cphi = np.where(rho > 0, points_b[:, 0] / np.where(rho > 0, rho, 1.0), 1.0)
         sphi = np.where(rho > 0, points_b[:, 1] / np.where(rho > 0, rho, 1.0), 0.0)
@@ -443,11 +461,11 @@ class _EllipsoidMirror(_Model):
         """The mirror point whose outward unit normal is n (N, 3): ``S + R A^2 m / |A m|``."""
         m = n @ self.R_b_e                      # normal in the ellipsoid frame
         x_e = (self.A ** 2) * m / np.sqrt(_dot((self.A ** 2) * m, m))[:, None]
-        return self.S + x_e @ self.R_b_e.T
+        return self.S + _rotate(x_e, self.R_b_e)
 
     def normal_at(self, M):
         x_e = (M - self.S) @ self.R_b_e
-        return _unit((x_e / self.A ** 2) @ self.R_b_e.T)
+        return _unit(_rotate(x_e / self.A ** 2, self.R_b_e))
 
     def _bisector(self, n, X):
         """Fermat's principle: the path camera -> M -> X is stationary on the surface iff the
@@ -461,7 +479,7 @@ class _EllipsoidMirror(_Model):
         # iterate the bisector (a contraction for a mirror small against the distances), then
         # Gauss-Newton on the tangential residual for the last digits.
         n = _unit(_unit(-self.S) + _unit(X - self.S))
-        for _ in range(40):
+        for _ in range(15):
             n = self._bisector(n, X)[1]
         e1 = _unit(np.cross(n, np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]])))
         e2 = np.cross(n, e1)
@@ -474,7 +492,7 @@ class _EllipsoidMirror(_Model):
                 1 + _dot(p, p))[:, None]
 
         h = 1e-7
-        for _ in range(4):
+        for _ in range(5):
             r = residual(p)
             J = np.stack([(residual(p + h * np.eye(2)[k]) - residual(p - h * np.eye(2)[k]))
                           / (2 * h) for k in range(2)], axis=2)
@@ -855,8 +873,8 @@ class SimCamera:
         return (np.asarray(points_v, float) - self.t_v_b) @ self.R_v_b
 
     def _rays(self, o_b, d_b, cam):
-        o = o_b @ self.R_v_b.T + self.t_v_b
-        d = _unit(d_b @ self.R_v_b.T)
+        o = _rotate(o_b, self.R_v_b) + self.t_v_b
+        d = _unit(_rotate(d_b, self.R_v_b))
         return RaySet.from_origins(o, d, cam if self.n_cameras > 1 else None)
 
     def visible(self, points, camera=None, rng=None):
@@ -895,7 +913,7 @@ class SimCamera:
     def sample_points(self, n, rng) -> np.ndarray:
         """n scene points (view frame) that the camera sees."""
         X_b = _visible_rays(self._body, n, rng)[0]
-        return X_b @ self.R_v_b.T + self.t_v_b
+        return _rotate(X_b, self.R_v_b) + self.t_v_b
 
 
 def _batch_size(missing, drawn, kept):
@@ -1127,7 +1145,7 @@ def simulate(class1, class2=None, n=100, noise=0.0, noise_deg=0.0, outliers=0.0,
         view1 = _apply_noise(view1, noise, noise_deg, rng)
         view2 = _apply_noise(view2, noise, noise_deg, rng)
     truth = _pose(frame1, frame2, (R_b1_b2, t_b1_b2))
-    points1 = X_b1 @ frame1[0].T + frame1[1]
+    points1 = _rotate(X_b1, frame1[0]) + frame1[1]
     corr = CorrespondenceSet(view1, view2, truth, name or f"simulated:{class1}/{class2}:{seed}")
     return Simulation(corr, cam1, cam2, points1, inlier, (R_b1_b2, t_b1_b2))
 
@@ -1169,7 +1187,7 @@ def _common_points(body1, body2, R_b1_b2, t_b1_b2, n, scene, rig_pairs, same, rn
         elif src == 1:
             X = body1.scene(m, rng)
         else:
-            X = body2.scene(m, rng) @ R_b1_b2.T + t_b1_b2
+            X = _rotate(body2.scene(m, rng), R_b1_b2) + t_b1_b2
         X2 = (X - t_b1_b2) @ R_b1_b2
         k1 = body1.choose(X, rng)
         if same and body1.n_cameras > 1 and rig_pairs != "any" and not isinstance(
