@@ -111,7 +111,11 @@ def quadratic_forms(C: np.ndarray, dim: int = 4) -> np.ndarray:
 
 
 def _system(Q: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """``M(R) = sum_i w_i w_i^T``, shape (S, K, d, d)."""
+    """``M(R) = sum_i w_i w_i^T``: Q (S, d, d, 9, 9) with R (S, K, 3, 3) -> (S, K, d, d), or
+    Q (P, d, d, 9, 9) with R (P, 3, 3) -> (P, d, d)."""
+    if R.ndim == 3:
+        r = R.reshape(-1, 9)
+        return np.einsum("pjknm,pn,pm->pjk", Q, r, r)
     r = R.reshape(R.shape[:-2] + (9,))
     return np.einsum("sjknm,sKn,sKm->sKjk", Q, r, r)
 
@@ -122,10 +126,6 @@ def _tangent_basis(y: np.ndarray) -> np.ndarray:
     b1 = np.cross(y, helper)
     b1 /= np.linalg.norm(b1, axis=-1, keepdims=True)
     return np.stack([b1, np.cross(y, b1)], axis=-1)
-
-
-def _cost(Q, R, y):
-    return np.einsum("...j,...jk,...k->...", y, _system(Q, R), y)
 
 
 def minimise_eigenvalue(Q_or_C: np.ndarray, R0: np.ndarray, iterations: int = _LM_ITERATIONS,
@@ -161,14 +161,17 @@ def minimise_eigenvalue(Q_or_C: np.ndarray, R0: np.ndarray, iterations: int = _L
     eigenvector : ndarray, shape (S, K, d)
         Its unit eigenvector, ``[t; 1]`` up to scale (d = 4) or the direction of t (d = 3).
     """
-    forms = Q_or_C.ndim == 5
-    if forms:
-        model = _FormModel(Q_or_C)
+    R0 = np.asarray(R0, dtype=float)
+    S, K = R0.shape[:2]
+    # One flat axis of S*K problems; each problem's coefficients are gathered once.
+    owner = np.repeat(np.arange(S), K)
+    if Q_or_C.ndim == 5:
+        model = _FormModel(Q_or_C[owner])
     else:
-        model = _DirectModel(Q_or_C[..., :dim, :])
+        C = Q_or_C[..., :dim, :]
+        model = _DirectModel(np.ascontiguousarray(C[owner].reshape(S * K, -1, 9)), C.shape[-2])
     d = model.d
-    R = np.array(R0, dtype=float)
-    S, K = R.shape[:2]
+    R = R0.reshape(S * K, 3, 3).copy()
     _, y = np.linalg.eigh(model.system(R))
     y = y[..., :, 0]
     if d == 4:
@@ -176,50 +179,56 @@ def minimise_eigenvalue(Q_or_C: np.ndarray, R0: np.ndarray, iterations: int = _L
             y = y / y[..., 3:]
         y = np.where(np.isfinite(y), y, [0.0, 0.0, 0.0, 1.0])
     cost = model.cost(R, y)
-    damping = np.full((S, K), _LM_DAMPING0)
-    p = 6 if d == 4 else 5
-    eye = np.eye(p)
-    P4 = np.broadcast_to(np.eye(4)[:, :3], (S, K, 4, 3))
+    damping = np.full(S * K, _LM_DAMPING0)
+    active = np.arange(S * K)
+    eye = np.eye(6 if d == 4 else 5)
     for _ in range(iterations):
+        sub = model.take(active)
+        Ra, ya, ca, da = R[active], y[active], cost[active], damping[active]
         # Free directions of y: t itself (d = 4), the tangent plane of the sphere (d = 3).
-        P = P4 if d == 4 else _tangent_basis(y)
-        dr = (_GENERATORS @ R[:, :, None]).reshape(S, K, 3, 9)
-        H, grad = model.normal_equations(R, y, dr, P)
+        P = np.broadcast_to(np.eye(4)[:, :3], (len(active), 4, 3)) if d == 4 \
+            else _tangent_basis(ya)
+        dr = (_GENERATORS[None] @ Ra[:, None]).reshape(-1, 3, 9)
+        H, grad = sub.normal_equations(Ra, ya, dr, P)
         diag = np.einsum("...ll->...l", H)
-        A = H + damping[..., None, None] * (diag[..., None] * eye + 1e-300 * eye)
+        A = H + da[:, None, None] * (diag[..., None] * eye + 1e-300 * eye)
         with np.errstate(invalid="ignore"):
             step = -np.linalg.solve(A, grad[..., None])[..., 0]
         step = np.where(np.isfinite(step), step, 0.0)
-        R_new = Rotation.from_rotvec(step[..., :3].reshape(-1, 3)).as_matrix().reshape(
-            S, K, 3, 3) @ R
-        y_new = y + (P @ step[..., 3:, None])[..., 0]
+        R_new = Rotation.from_rotvec(step[:, :3]).as_matrix() @ Ra
+        y_new = ya + (P @ step[:, 3:, None])[..., 0]
         if d == 3:
             y_new /= np.linalg.norm(y_new, axis=-1, keepdims=True)
-        cost_new = model.cost(R_new, y_new)
-        better = cost_new < cost
-        R = np.where(better[..., None, None], R_new, R)
-        y = np.where(better[..., None], y_new, y)
-        small = better & (cost - cost_new <= _LM_RTOL * cost)
-        cost = np.where(better, cost_new, cost)
-        damping = np.where(better, damping / 3.0, damping * 10.0)
-        # Stop when every problem has converged: its last step gained almost nothing, its
-        # steps keep failing, or its cost is at rounding level.
-        if np.all(small | (damping > 1e5) | (cost <= 1e-28)):
+        cost_new = sub.cost(R_new, y_new)
+        better = cost_new < ca
+        small = better & (ca - cost_new <= _LM_RTOL * ca)
+        R[active] = np.where(better[:, None, None], R_new, Ra)
+        y[active] = np.where(better[:, None], y_new, ya)
+        cost[active] = np.where(better, cost_new, ca)
+        da = np.minimum(np.where(better, da / 3.0, da * 10.0), 1e12)
+        damping[active] = da
+        # A problem is done when its last step gained almost nothing, its steps keep
+        # failing, or its cost is at rounding level.
+        done = small | (da > 1e5) | (cost[active] <= 1e-28)
+        active = active[~done]
+        if len(active) == 0:
             break
     w, V = np.linalg.eigh(model.system(R))
-    return R, w[..., 0], V[..., :, 0]
+    return R.reshape(S, K, 3, 3), w[:, 0].reshape(S, K), V[:, :, 0].reshape(S, K, d)
 
 
 class _DirectModel:
-    """Residuals ``e_i = y . C_i r`` of small ray sets; C (S, n, d, 9)."""
+    """Residuals ``e_i = y . C_i r`` of small ray sets; C (P, n d, 9), one per problem."""
 
-    def __init__(self, C):
-        self.C = C[:, None]                                   # (S, 1, n, d, 9)
-        self.d = C.shape[-2]
+    def __init__(self, C, d):
+        self.C, self.d = C, d
+        self.n = C.shape[1] // d
+
+    def take(self, index):
+        return _DirectModel(self.C[index], self.d)
 
     def _w(self, R):
-        r = R.reshape(R.shape[:2] + (1, 9, 1))
-        return (self.C @ r)[..., 0]                           # (S, K, n, d)
+        return (self.C @ R.reshape(-1, 9, 1)).reshape(len(R), self.n, self.d)
 
     def system(self, R):
         w = self._w(R)
@@ -227,43 +236,48 @@ class _DirectModel:
 
     def cost(self, R, y):
         e = (self._w(R) @ y[..., None])[..., 0]
-        return np.einsum("...n,...n->...", e, e)
+        return np.einsum("pn,pn->p", e, e)
 
     def normal_equations(self, R, y, dr, P):
-        w = self._w(R)                                        # (S, K, n, d)
-        e = (w @ y[..., None])[..., 0]                        # (S, K, n)
-        dw = self.C @ np.swapaxes(dr, -1, -2)[:, :, None]     # (S, K, n, d, 3)
-        J = np.concatenate([(np.swapaxes(dw, -1, -2) @ y[:, :, None, :, None])[..., 0],
-                            w @ P], axis=-1)                  # (S, K, n, p)
+        n, d = self.n, self.d
+        w = self._w(R)                                            # (P, n, d)
+        e = w @ y[..., None]                                      # (P, n, 1)
+        dw = (self.C @ np.swapaxes(dr, -1, -2)).reshape(-1, n, d, 3)
+        J_rot = (np.swapaxes(dw, -1, -2).reshape(-1, 3 * n, d) @ y[..., None]).reshape(
+            -1, n, 3)
+        J = np.concatenate([J_rot, w @ P], axis=-1)               # (P, n, p)
         Jt = np.swapaxes(J, -1, -2)
-        return Jt @ J, (Jt @ e[..., None])[..., 0]
+        return Jt @ J, (Jt @ e)[..., 0]
 
 
 class _FormModel:
-    """The same normal equations from the 9 x 9 quadratic forms; Q (S, d, d, 9, 9)."""
+    """The same normal equations from the 9 x 9 quadratic forms; Q (P, d, d, 9, 9)."""
 
     def __init__(self, Q):
         self.Q = Q
         self.d = Q.shape[1]
 
+    def take(self, index):
+        return _FormModel(self.Q[index])
+
     def system(self, R):
         return _system(self.Q, R)
 
     def cost(self, R, y):
-        return _cost(self.Q, R, y)
+        return np.einsum("pj,pjk,pk->p", y, _system(self.Q, R), y)
 
     def normal_equations(self, R, y, dr, P):
         Q = self.Q
-        r = R.reshape(R.shape[:2] + (9,))
+        r = R.reshape(-1, 9)
         M = _system(Q, R)
-        Qy = np.einsum("sjknm,sKj,sKk->sKnm", Q, y, y)
-        Qr = np.einsum("sjknm,sKm->sKjkn", Q, r)                # Q_jk r
-        grad = np.concatenate([np.einsum("sKn,sKnm,sKlm->sKl", r, Qy, dr),
+        Qy = np.einsum("pjknm,pj,pk->pnm", Q, y, y)
+        Qr = np.einsum("pjknm,pm->pjkn", Q, r)                    # Q_jk r
+        grad = np.concatenate([np.einsum("pn,pnm,plm->pl", r, Qy, dr),
                                (np.swapaxes(P, -1, -2) @ (M @ y[..., None]))[..., 0]], axis=-1)
-        H_rr = np.einsum("sKln,sKnm,sKpm->sKlp", dr, Qy, dr)
+        H_rr = np.einsum("pln,pnm,pqm->plq", dr, Qy, dr)
         # d e_i / d w_l = y . C_i dr_l and d e_i / d y_q = (C_i r) . P_q, so their products
         # summed over i are y_j (dr_l . Q_jm r) P_mq.
-        H_ry = np.einsum("sKj,sKjmn,sKln,sKmq->sKlq", y, Qr, dr, P)
+        H_ry = np.einsum("pj,pjmn,pln,pmq->plq", y, Qr, dr, P)
         H_yy = np.swapaxes(P, -1, -2) @ M @ P
         H = np.concatenate([np.concatenate([H_rr, H_ry], axis=-1),
                             np.concatenate([np.swapaxes(H_ry, -1, -2), H_yy], axis=-1)],
