@@ -499,11 +499,14 @@ def test_bytes_that_are_not_utf8_after_the_first_chunk(tmp_path):
         gio.read_rays(str(path))
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root reads files regardless of their mode")
-def test_unreadable_file(tmp_path):
+def test_unreadable_file(tmp_path, monkeypatch):
     path = write_text(tmp_path / "r.csv", ORIGIN_HEADER + GOOD_ROW)
     os.chmod(path, 0)
-    with pytest.raises(InputError, match=r"r.csv: cannot read: Permission denied"):
+    if os.geteuid() == 0:                     # root reads any file: make open() refuse instead
+        def refuse(file, *args, **kwargs):
+            raise PermissionError(13, "Permission denied", file)
+        monkeypatch.setattr(gio, "open", refuse, raising=False)
+    with pytest.raises(InputError, match=r"r.csv: cannot read: Permission denied$"):
         gio.read_rays(path)
 
 
