@@ -60,7 +60,7 @@ def _files_under(directory: str) -> list[str]:
     files = []
     for root, dirs, names in os.walk(directory):
         dirs[:] = [d for d in dirs if not d.startswith(".")]
-        files += [os.path.join(root, n) for n in names
+        files += [os.path.normpath(os.path.join(root, n)) for n in names
                   if n.lower().endswith(CORRESPONDENCE_SUFFIXES) and not n.startswith(".")]
     return sorted(files, key=_natural_key)
 
@@ -430,17 +430,19 @@ def read_previous(path: str) -> Previous:
 
 
 class Summary:
-    """Running totals over the records of a batch (no record is kept)."""
+    """Running totals over the records of a batch (no record is kept; one float per pair
+    and residual kind for the medians)."""
 
     def __init__(self):
         self.done = 0
         self.errors = 0
+        self.passed = 0
         self.not_passed = 0
         self.skipped = 0
         self.previous_failed = 0
         self.classes = Counter()
         self.first_errors: list[tuple[str, str]] = []
-        self._medians = array("d")
+        self._medians = {"distance": array("d"), "angle_deg": array("d")}
 
     @property
     def failed(self) -> int:
@@ -455,27 +457,33 @@ class Summary:
                 self.first_errors.append((record["input"], record["error"]))
         elif record.get("pass") is False:
             self.not_passed += 1
+        elif record.get("pass") is True:
+            self.passed += 1
         model = record.get("model")
         if isinstance(model, dict):
             self.classes[f"{model.get('view1')} / {model.get('view2')}"] += 1
-        median = _median_distance(record)
-        if median is not None:
-            self._medians.append(median)
+        for kind, values in self._medians.items():
+            median = _median_residual(record, kind)
+            if median is not None:
+                values.append(median)
 
-    def median_of_medians(self) -> float | None:
-        """Median over pairs of each pair's median ray-ray distance (None if none had one)."""
-        if not self._medians:
+    def median_of_medians(self, kind: str = "distance") -> float | None:
+        """Median over pairs of each pair's median residual (``"distance"``, file units, or
+        ``"angle_deg"``); None if no record had one."""
+        values = self._medians[kind]
+        if not values:
             return None
         import numpy as np
 
-        return float(np.median(np.frombuffer(self._medians, dtype=float)))
+        return float(np.median(np.frombuffer(values, dtype=float)))
 
 
-def _median_distance(record: dict):
-    """The pair's median ray-ray distance residual, wherever its result keeps one."""
+def _median_residual(record: dict, kind: str):
+    """The pair's median residual of this kind, wherever its result keeps one (``check``
+    at the top level, ``estimate`` under ``"residuals"``)."""
     for holder in (record, record.get("residuals")):
-        if isinstance(holder, dict) and isinstance(holder.get("distance"), dict):
-            value = holder["distance"].get("median")
+        if isinstance(holder, dict) and isinstance(holder.get(kind), dict):
+            value = holder[kind].get("median")
             if isinstance(value, (int, float)) and math.isfinite(value):
                 return float(value)
     return None

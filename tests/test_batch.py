@@ -417,3 +417,138 @@ class TestCommandGlue:
             result = self.run(*args)
             assert result.exit_code == 2
             assert message in result.stderr and len(result.stderr.splitlines()) == 1
+
+
+# ---------------------------------------------------------------------------------------------
+# gencam estimate / gencam check with many inputs (the real per-pair tasks)
+
+
+@pytest.fixture
+def scenes(tmp_path):
+    """Five seeded noisy scenes: two CSV files and three groups of one HDF5 recording."""
+    from gencam_cli import io
+    from gencam_cli.simulate import simulate
+
+    names = []
+    for k in range(5):
+        sim = simulate("non_central", n=60, noise=1e-4, seed=40 + k)
+        if k < 2:
+            path = str(tmp_path / f"frame{k}.csv")
+        else:
+            path = f"{tmp_path / 'rec.h5'}:/seq0/pair{k}"
+        io.write_correspondences(path, sim.corr)
+        names.append(path)
+    return tmp_path, names
+
+
+def _gencam(*args, input=None):
+    from click.testing import CliRunner
+
+    from gencam_cli.cli import main
+
+    return CliRunner().invoke(main, [str(a) for a in args], input=input)
+
+
+def _stdout_records(result):
+    return [json.loads(line) for line in result.stdout.splitlines()]
+
+
+class TestEstimateMany:
+    def test_each_record_is_the_single_pair_result(self, scenes):
+        tmp_path, names = scenes
+        result = _gencam("estimate", *names[:2], tmp_path / "rec.h5", "--jobs", "2")
+        assert result.exit_code == 0, result.stderr
+        records = _stdout_records(result)
+        assert [r["input"] for r in records] == names
+        for name, record in zip(names, records):
+            single = _gencam("estimate", name)
+            assert single.exit_code == 0
+            assert record == json.loads(single.stdout)
+
+    def test_jobs_1_and_jobs_2_identical(self, scenes):
+        tmp_path, _ = scenes
+        outputs = [_gencam("estimate", tmp_path, "--jobs", jobs).stdout for jobs in (1, 2)]
+        assert outputs[0] == outputs[1] and len(outputs[0].splitlines()) == 5
+
+    def test_corrupt_file_in_the_middle(self, scenes):
+        tmp_path, names = scenes
+        (tmp_path / "frame0b.csv").write_text("ox1,oy1\n1,2\n")
+        result = _gencam("estimate", tmp_path, "-o", tmp_path / "out.jsonl")
+        assert result.exit_code == 1
+        records = _lines(tmp_path / "out.jsonl")
+        assert [r["input"] for r in records] == [names[0], str(tmp_path / "frame0b.csv"),
+                                                 *names[1:]]
+        assert "error" in records[1] and records[1]["error"].startswith(
+            str(tmp_path / "frame0b.csv"))
+        assert all("error" not in r and "R" in r for i, r in enumerate(records) if i != 1)
+        assert "Traceback" not in result.stderr
+
+    def test_killed_run_resumed(self, scenes):
+        tmp_path, names = scenes
+        out = tmp_path / "out.jsonl"
+        assert _gencam("estimate", tmp_path, "-o", out).exit_code == 0
+        full = out.read_bytes()
+        lines = full.splitlines(keepends=True)
+        out.write_bytes(b"".join(lines[:2]) + lines[2][:100])  # killed while writing pair 3
+        result = _gencam("estimate", tmp_path, "-o", out, "--resume", "--jobs", "2")
+        assert result.exit_code == 0, result.stderr
+        assert out.read_bytes() == full
+
+    def test_same_rig_classifies_once_and_says_so(self, scenes):
+        tmp_path, names = scenes
+        result = _gencam("estimate", tmp_path, "--same-rig")
+        assert result.exit_code == 0, result.stderr
+        records = _stdout_records(result)
+        assert all(r["model_shared_from"] == names[:3] for r in records)
+        assert all(r["model"] == {"view1": "non_central", "view2": "non_central"}
+                   for r in records)
+        assert "classes shared by the batch" in result.stderr
+
+    def test_dask_cluster(self, scenes):
+        distributed = pytest.importorskip("dask.distributed")
+        tmp_path, _ = scenes
+        reference = _gencam("estimate", tmp_path, "--jobs", "1").stdout
+        with distributed.LocalCluster(processes=False, n_workers=1, threads_per_worker=2,
+                                      dashboard_address=None) as cluster:
+            result = _gencam("estimate", tmp_path, "--scheduler", cluster.scheduler_address)
+        assert result.exit_code == 0, result.stderr
+        assert result.stdout == reference
+
+
+class TestCheckMany:
+    def test_each_pair_against_its_own_estimate(self, scenes):
+        tmp_path, names = scenes
+        est = tmp_path / "est.jsonl"
+        assert _gencam("estimate", tmp_path, "-o", est).exit_code == 0
+        result = _gencam("check", tmp_path, "--pose", est, "--max-angle", "1")
+        assert result.exit_code == 0, result.stderr
+        for estimate, record in zip(_lines(est), _stdout_records(result)):
+            assert record["input"] == estimate["input"]
+            assert record["pose"] == {"R": estimate["R"], "t": estimate["t"]}
+            assert record["pose_source"] == str(est)
+            assert record["pass"] is True
+
+    def test_over_the_limit_and_missing_pose_exit_1(self, scenes):
+        tmp_path, names = scenes
+        est = tmp_path / "est.jsonl"
+        assert _gencam("estimate", *names[:3], "-o", est).exit_code == 0
+        result = _gencam("check", tmp_path, "--pose", est, "--max-angle", "1e-9")
+        assert result.exit_code == 1
+        records = _stdout_records(result)
+        assert [r["pass"] for r in records[:3]] == [False] * 3
+        assert records[3] == {"input": names[3], "error": f"{est}: no pose for {names[3]}"}
+
+    def test_truth_and_one_pose_for_all(self, scenes):
+        tmp_path, names = scenes
+        truth = _stdout_records(_gencam("check", tmp_path, "--pose", "truth"))
+        assert [r["pose_source"] for r in truth] == ["truth"] * 5
+        assert all(r["distance"]["max"] < 1e-2 for r in truth)
+        pose = tmp_path / "pose.json"
+        pose.write_text(json.dumps({"R": np.eye(3).tolist(), "t": [0, 0, 0]}))
+        one = _gencam("check", tmp_path, "--pose", pose, "--jsonl")
+        assert [r["pose"]["t"] for r in _stdout_records(one)] == [[0.0, 0.0, 0.0]] * 5
+
+    def test_per_ray_needs_one_input(self, scenes):
+        tmp_path, _ = scenes
+        result = _gencam("check", tmp_path, "--pose", "truth", "--per-ray", tmp_path / "r.csv")
+        assert result.exit_code == 2 and "--per-ray takes a single input" in result.stderr

@@ -68,7 +68,7 @@ def _error_line(record: dict) -> str:
 def _print_summary(console: Console, summary: batch.Summary, total: int) -> None:
     table = Table(title="gencam batch", title_justify="left")
     table.add_column("")
-    table.add_column("pairs", justify="right")
+    table.add_column("value", justify="right")
     table.add_row("inputs", str(total))
     if summary.skipped:
         table.add_row("already in output (resumed)", str(summary.skipped))
@@ -76,13 +76,17 @@ def _print_summary(console: Console, summary: batch.Summary, total: int) -> None
     for name, count in sorted(summary.classes.items()):
         table.add_row(f"model {name}", str(count))
     table.add_row("errors", str(summary.errors), style="red" if summary.errors else None)
-    if summary.not_passed:
-        table.add_row("over the limits", str(summary.not_passed), style="red")
+    if summary.passed or summary.not_passed:
+        table.add_row("within the limits", str(summary.passed))
+        table.add_row("over the limits", str(summary.not_passed),
+                      style="red" if summary.not_passed else None)
     if summary.previous_failed:
         table.add_row("failed in the resumed output", str(summary.previous_failed), style="red")
-    median = summary.median_of_medians()
-    if median is not None:
-        table.add_row("median of median distances", f"{median:.4g}")
+    for kind, label in (("distance", "median distance (file units)"),
+                        ("angle_deg", "median angle (deg)")):
+        median = summary.median_of_medians(kind)
+        if median is not None:
+            table.add_row(f"{label}, median over pairs", f"{median:.4g}")
     console.print(table)
 
 

@@ -9,13 +9,14 @@ import sys
 import click
 import numpy as np
 
-from .. import io, residuals
+from .. import batch, io, residuals
 from ..errors import InputError
+from ._batch import batch_options, check_many, wants_batch
 from ._common import handle_errors, write_json, write_text_atomic
 
 
 @click.command("check")
-@click.argument("correspondences", metavar="CORR")
+@click.argument("correspondences", metavar="CORR...", nargs=-1, required=True)
 @click.option("--pose", "pose_path", required=True, metavar="POSE.json|truth",
               help="The pose to check: a JSON object with R and t (an estimate result; - "
                    "reads stdin), or 'truth' for the file's own truth.")
@@ -31,9 +32,10 @@ from ._common import handle_errors, write_json, write_text_atomic
               help="Also write every correspondence's residuals and inlier flag as CSV.")
 @click.option("-o", "--output", default="-", show_default=True, metavar="OUT",
               help="Where the JSON goes (- for stdout).")
+@batch_options
 @handle_errors
 def check_command(correspondences, pose_path, max_rms, max_distance, max_angle, max_rms_angle,
-                  per_ray, output):
+                  per_ray, output, jobs, scheduler, resume, progress, jsonl):
     """Residuals of a pose on the correspondences in CORR, and whether they are within limits.
 
     Prints the statistics (rms, median, p90, p99, max) of the ray-ray distance (file units),
@@ -48,12 +50,27 @@ def check_command(correspondences, pose_path, max_rms, max_distance, max_angle, 
       gencam check rig.h5 --pose truth --max-distance 0.005
       gencam estimate pair.csv | gencam check pair.csv --pose - --max-angle 0.1
       gencam check pair.csv --pose est.json --max-rms 0.002 --per-ray residuals.csv
+
+    Many inputs give JSON Lines, one record per pair (see --jobs, --resume); --pose then is
+    'truth', one POSE.json for every pair, or a batch estimate's OUT.jsonl (each pair against
+    its own estimate, matched by "input"):
+
+    \b
+      gencam estimate 'rec/*.h5' -o est.jsonl && gencam check 'rec/*.h5' --pose est.jsonl
     """
-    if correspondences == "-" and pose_path == "-":
+    if "-" in correspondences and pose_path == "-":
         raise InputError("CORR and --pose cannot both read standard input")
     if per_ray == "-" and output == "-":
         raise InputError("--per-ray - needs -o FILE: standard output carries the JSON")
-    corr = io.read_correspondences(correspondences)
+    names = batch.expand_inputs(correspondences)
+    if wants_batch(names, output, jsonl, resume):
+        if per_ray is not None:
+            raise InputError("--per-ray takes a single input (one CSV of residuals per pair)")
+        return check_many(names, pose_path, output,
+                          dict(jobs=jobs, scheduler=scheduler, resume=resume, progress=progress),
+                          max_rms=max_rms, max_distance=max_distance, max_angle_deg=max_angle,
+                          max_rms_angle_deg=max_rms_angle)
+    corr = io.read_correspondences(names[0])
     pose, determined = ("truth", None) if pose_path == "truth" else _read_pose(pose_path)
     result, table = residuals.check(corr, pose, max_rms=max_rms, max_distance=max_distance,
                                     max_angle_deg=max_angle, max_rms_angle_deg=max_rms_angle,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from ._batch import batch_options, estimate_many, same_rig_option, wants_batch
 from ._common import handle_errors, warn, write_json
 
 _CLASSES = ("non_central", "axial", "axial_infinite", "x_slit", "x_slit_infinite", "central",
@@ -11,7 +12,7 @@ _CLASSES = ("non_central", "axial", "axial_infinite", "x_slit", "x_slit_infinite
 
 
 @click.command("estimate")
-@click.argument("correspondences", metavar="CORR")
+@click.argument("correspondences", metavar="CORR...", nargs=-1, required=True)
 @click.option("--model", type=click.Choice(_CLASSES), default=None,
               help="Force this camera class for both views (default: classify each view's "
                    "rays).")
@@ -32,10 +33,15 @@ _CLASSES = ("non_central", "axial", "axial_infinite", "x_slit", "x_slit_infinite
                    "asks: a model more general than the data, a degenerate configuration.")
 @click.option("-o", "--output", default="-", show_default=True, metavar="OUT",
               help="Where the JSON goes (- for stdout).")
+@batch_options
+@same_rig_option
 @handle_errors
 def estimate_command(correspondences, model, model1, model2, classify1, classify2, tol, strict,
-                     output):
+                     output, jobs, scheduler, resume, progress, jsonl, same_rig):
     """Estimate the pose X2 = R X1 + t of the two views in CORR (CSV, HDF5, - for stdin).
+
+    Many inputs (several files, quoted globs, directories, HDF5 files of many groups) give
+    JSON Lines, one record per pair with its "input", in input order (see --jobs, --resume).
 
     Each view's rays are moved into the canonical frame of its camera class (section 4), the
     reduced essential matrix is estimated linearly (Table 3: non_central 17 correspondences,
@@ -50,18 +56,24 @@ def estimate_command(correspondences, model, model1, model2, classify1, classify
       gencam estimate rig.h5 --model axial -o pose.json
       gencam classify cam.csv > cam.json && gencam estimate pair.csv --classify1 cam.json
       gencam simulate --class1 central --n 50 -o - | gencam estimate - | gencam check ...
+      gencam estimate 'recordings/**/*.h5' --jobs 4 -o poses.jsonl --resume
     """
+    from .. import batch
     from .. import estimate as estimate_mod
     from .. import io
 
     if (classify1 or classify2) and (model or model1 or model2):
         raise click.UsageError("give either --model/--model1/--model2 or --classify1/--classify2")
-    corr = io.read_correspondences(correspondences)
+    names = batch.expand_inputs(correspondences)
     fits = None
     if classify1 or classify2:
         fits = _fits(estimate_mod, io, classify1, classify2)
-    result = estimate_mod.estimate(corr, model=model, model1=model1, model2=model2, fits=fits,
-                                   strict=strict, tol=tol)
+    options = dict(model=model, model1=model1, model2=model2, fits=fits, strict=strict, tol=tol)
+    if wants_batch(names, output, jsonl, resume):
+        return estimate_many(names, output, dict(jobs=jobs, scheduler=scheduler, resume=resume,
+                                                 progress=progress), same_rig, **options)
+    corr = io.read_correspondences(names[0])
+    result = estimate_mod.estimate(corr, **options)
     for message in result.warnings:
         warn(f"{corr.name}: {message}" if corr.name else message)
     write_json({"input": corr.name, **result.to_json()}, output)
