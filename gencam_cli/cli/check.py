@@ -14,6 +14,9 @@ from ..errors import InputError
 from ._batch import batch_options, check_many, wants_batch
 from ._common import handle_errors, write_json, write_text_atomic
 
+# Rows of the --per-ray CSV formatted per string operation.
+_CSV_CHUNK_ROWS = 20_000
+
 
 @click.command("check")
 @click.argument("correspondences", metavar="CORR...", nargs=-1, required=True)
@@ -76,7 +79,7 @@ def check_command(correspondences, pose_path, max_rms, max_distance, max_angle, 
                                     max_angle_deg=max_angle, max_rms_angle_deg=max_rms_angle,
                                     determined=determined, return_per_ray=True)
     if per_ray is not None:
-        write_text_atomic(_csv(table), per_ray)
+        write_per_ray(table, per_ray)
     write_json({"input": corr.name, "pose_source": pose_path, **result}, output)
     if not result["pass"]:
         failed = [f"{key} {limit['value']:.4g} > {limit['limit']:.4g}"
@@ -116,11 +119,14 @@ def _stdin(text: str):
         sys.stdin = saved
 
 
-def _csv(table: dict) -> str:
-    """The per-ray table as CSV text: integer columns as integers, residuals with 10
-    significant digits (diagnostics, not data to round-trip)."""
-    values = np.column_stack(list(table.values()))
-    fmt = ["%d" if np.issubdtype(col.dtype, np.integer) else "%.10g" for col in table.values()]
-    out = _stringio.StringIO()
-    np.savetxt(out, values, fmt=fmt, delimiter=",", header=",".join(table), comments="")
-    return out.getvalue()
+def write_per_ray(table: dict, path: str) -> None:
+    """The per-ray table (column name -> (N,) array) as CSV, atomically ('-' = stdout):
+    integer columns as integers, residuals with 10 significant digits (diagnostics, not data
+    to round-trip)."""
+    columns = list(table.values())
+    row = ",".join("%d" if np.issubdtype(c.dtype, np.integer) else "%.10g" for c in columns)
+    values = np.column_stack([c.astype(float) for c in columns])
+    # One `%` per chunk of rows on a repeated row format: C-speed, no Python loop per row.
+    chunks = [((row + "\n") * len(chunk)) % tuple(chunk.ravel().tolist())
+              for chunk in np.array_split(values, max(1, len(values) // _CSV_CHUNK_ROWS))]
+    write_text_atomic(",".join(table) + "\n" + "".join(chunks), path)
