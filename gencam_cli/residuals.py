@@ -174,7 +174,7 @@ def line_residuals(L1_1, o1_1, L2_2, o2_2, R_2_1, t_2_1):
     depth2, theta2 = _angle_to_point(o2_2, a2, meet)
 
     cos_phi = np.einsum("ij,ij->i", a1, a2)
-    sin_phi = plucker.norm(np.cross(a1, a2))
+    sin_phi = plucker.norm(plucker.cross(a1, a2))
     theta_inf = 0.5 * np.arctan2(sin_phi, np.abs(cos_phi))
     at_infinity = theta_inf < np.maximum(theta1, theta2)
     theta1 = np.where(at_infinity, theta_inf, theta1)
@@ -191,7 +191,7 @@ def _angle_to_point(origins, directions, points):
     (radians, in [0, pi/2]) between each line and the segment origin -> point; (N, 3) -> (N,)."""
     w = points - origins
     depth = np.einsum("ij,ij->i", directions, w)
-    off_line = plucker.norm(np.cross(directions, w))
+    off_line = plucker.norm(plucker.cross(directions, w))
     return depth, np.arctan2(off_line, np.abs(depth))
 
 
