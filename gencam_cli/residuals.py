@@ -274,8 +274,8 @@ def check(corr: CorrespondenceSet, pose: Pose | str, max_rms=None, max_distance=
     Raises
     ------
     InputError
-        No correspondences, no truth for ``"truth"``, a negative or non-finite limit, or a
-        distance limit on a pose of undetermined scale.
+        No correspondences, no truth for ``"truth"``, ``determined`` not a dict, a negative
+        or non-finite limit, or a distance limit on a pose of undetermined scale.
     """
     where = f"{corr.name}: " if corr.name else ""
     if isinstance(pose, str):
@@ -285,6 +285,9 @@ def check(corr: CorrespondenceSet, pose: Pose | str, max_rms=None, max_distance=
             raise InputError(f"{where}no truth to check against (an HDF5 'truth' group, or "
                              f"NAME.truth.json beside a CSV file)")
         pose = corr.truth
+    if determined is not None and not isinstance(determined, dict):
+        raise InputError(f"{where}the pose's \"determined\" must be a dict like "
+                         f"{{\"scale\": False}}, got {determined!r}")
     determined = {key: bool((determined or {}).get(key, True))
                   for key in ("rotation", "translation", "scale")}
     scale_determined = determined["scale"]

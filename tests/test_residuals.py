@@ -318,6 +318,11 @@ class TestCheck:
             with pytest.raises(InputError, match="scale is undetermined"):
                 rs.check(corr, unit, determined={"scale": False}, **limit)
 
+    def test_determined_must_be_a_dict(self):
+        corr, pose = noisy_scene(n=20)
+        with pytest.raises(InputError, match="noisy: the pose's \"determined\" must be a dict"):
+            rs.check(corr, pose, determined=True)
+
     def test_undetermined_rotation_is_noted(self):
         corr, pose = noisy_scene(n=20)
         result = rs.check(corr, pose, determined={"rotation": False})

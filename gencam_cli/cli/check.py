@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-import contextlib
-import io as _stringio
+import json
 import sys
 
 import click
@@ -91,32 +90,15 @@ def check_command(correspondences, pose_path, max_rms, max_distance, max_angle, 
 
 
 def _read_pose(path: str):
-    """The pose of a POSE.json (validated by io.read_pose) and its ``"determined"`` dict
+    """The pose of a POSE.json ('-' = stdin), validated by io, and its ``"determined"``
     (None when the object has none)."""
-    if path == "-":
-        text = sys.stdin.read()  # read once; io reads standard input for each call below
-        with _stdin(text):
-            obj = io.read_json("-")
-        with _stdin(text):
-            pose = io.read_pose("-")
-    else:
-        obj = io.read_json(path)
-        pose = io.read_pose(path)
-    determined = obj.get("determined")
+    where = "<stdin>" if path == "-" else path
+    obj = io.read_json(path)
+    pose, determined = io.pose_from_json(obj, where), obj.get("determined")
     if determined is not None and not isinstance(determined, dict):
-        raise InputError(f"{'<stdin>' if path == '-' else path}: \"determined\" must be an "
-                         f"object like {{\"scale\": false}}, got {determined!r}")
+        raise InputError(f"{where}: \"determined\" must be an object like "
+                         f"{{\"scale\": false}}, got {json.dumps(determined)}")
     return pose, determined
-
-
-@contextlib.contextmanager
-def _stdin(text: str):
-    saved = sys.stdin
-    sys.stdin = _stringio.StringIO(text)
-    try:
-        yield
-    finally:
-        sys.stdin = saved
 
 
 def write_per_ray(table: dict, path: str) -> None:
