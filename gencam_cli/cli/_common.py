@@ -38,7 +38,19 @@ def to_jsonable(obj):
 
 
 def dumps(obj) -> str:
-    return json.dumps(to_jsonable(obj), indent=2, allow_nan=False)
+    """Indented JSON whose innermost lists (a row of R, t, a mask) stay on one line, so a 3x3
+    matrix reads as three rows."""
+    return _format(to_jsonable(obj), "")
+
+
+def _format(obj, pad: str) -> str:
+    inner = pad + "  "
+    if isinstance(obj, dict) and obj:
+        items = [f"{inner}{json.dumps(k)}: {_format(v, inner)}" for k, v in obj.items()]
+        return "{\n" + ",\n".join(items) + "\n" + pad + "}"
+    if isinstance(obj, list) and any(isinstance(v, (dict, list)) for v in obj):
+        return "[\n" + ",\n".join(inner + _format(v, inner) for v in obj) + "\n" + pad + "]"
+    return json.dumps(obj, allow_nan=False)
 
 
 def write_text_atomic(text: str, path: str) -> None:
