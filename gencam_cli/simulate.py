@@ -217,7 +217,7 @@ class _Model:
         n = len(points_b)
         if self.n_cameras == 1:
             return np.zeros(n, dtype=np.int64)
-        seen = np.column_stack([self.through(points_b, np.full(n, k))[2]
+        seen = np.column_stack([_through(self, points_b, np.full(n, k))[2]
                                 for k in range(self.n_cameras)])
         score = rng.random((n, self.n_cameras)) * seen
         return np.argmax(score, axis=1)
@@ -737,7 +737,7 @@ class _LineRig(_Model):
         cam = super().choose(points_b, rng)
         if self.pinhole is not None:
             # Points of the plane go to the line cameras, the others to the pinhole.
-            seen = np.column_stack([self.through(points_b, np.full(len(points_b), k))[2]
+            seen = np.column_stack([_through(self, points_b, np.full(len(points_b), k))[2]
                                     for k in range(self.n_cameras)])
             line_seen = seen[:, 1:].any(axis=1)
             score = rng.random((len(points_b), self.n_cameras - 1)) * seen[:, 1:]
@@ -881,7 +881,7 @@ class SimCamera:
         """Which points (N, 3, view frame) the camera sees, and through which sub-camera."""
         X_b = self._to_body(points)
         cam = self._pick(X_b, camera, rng)
-        return self._body.through(X_b, cam)[2], cam
+        return _through(self._body, X_b, cam)[2], cam
 
     def _pick(self, X_b, camera, rng):
         if camera is not None:
@@ -900,7 +900,7 @@ class SimCamera:
         """
         X_b = self._to_body(points)
         cam = self._pick(X_b, camera, rng)
-        o, d, ok = self._body.through(X_b, cam)
+        o, d, ok = _through(self._body, X_b, cam)
         if not ok.all():
             raise InputError(f"{int((~ok).sum())} of {len(ok)} points are not seen by the "
                              f"{self.model} camera")
@@ -914,6 +914,20 @@ class SimCamera:
         """n scene points (view frame) that the camera sees."""
         X_b = _visible_rays(self._body, n, rng)[0]
         return _rotate(X_b, self.R_v_b) + self.t_v_b
+
+
+# Points per block of the inverse problems: the iterative solvers touch each array dozens of
+# times, and blocks that stay in cache run several times faster than one pass over 1e5 rows.
+_BLOCK = 4096
+
+
+def _through(body, points_b, cam):
+    """``body.through`` block by block (a loop over blocks of rays, not over rays)."""
+    if len(points_b) <= _BLOCK:
+        return body.through(points_b, cam)
+    parts = [body.through(points_b[i:i + _BLOCK], cam[i:i + _BLOCK])
+             for i in range(0, len(points_b), _BLOCK)]
+    return tuple(np.concatenate(p) for p in zip(*parts))
 
 
 def _batch_size(missing, drawn, kept):
@@ -933,7 +947,7 @@ def _visible_rays(body, n, rng, max_rounds=200):
         drawn += m
         X = body.scene(m, rng)
         cam = body.choose(X, rng)
-        o, d, ok = body.through(X, cam)
+        o, d, ok = _through(body, X, cam)
         got.append((X[ok], o[ok], d[ok], cam[ok]))
         count += int(ok.sum())
     if count < n:
@@ -1085,7 +1099,8 @@ def simulate(class1, class2=None, n=100, noise=0.0, noise_deg=0.0, outliers=0.0,
         Scene points in the camera's viewing volume, or on one plane (a calibration board).
     motion : {"general", "translation"}
         A random rotation of 5-20 deg and baseline of 0.1-0.3 scene depth, or no rotation
-        (``R_2_1 = I``). Degenerate classes (:data:`DEGENERATE`) get a motion that keeps what
+        (``R_2_1 = I``; for two different cameras view 2's frame is turned to make it so, so
+        with ``canonical`` only view 1 is then in its canonical frame). Degenerate classes (:data:`DEGENERATE`) get a motion that keeps what
         they see: planar (about the plane's normal, within it), or a screw along the ray for
         two single_ray views.
     rig_pairs : {"any", "same", "cross"}
@@ -1196,7 +1211,7 @@ def _common_points(body1, body2, R_b1_b2, t_b1_b2, n, scene, rig_pairs, same, rn
                 (k1 + rng.integers(1, body1.n_cameras, len(k1))) % body1.n_cameras
         else:
             k2 = body2.choose(X2, rng)
-        r1, r2 = body1.through(X, k1), body2.through(X2, k2)
+        r1, r2 = _through(body1, X, k1), _through(body2, X2, k2)
         ok = r1[2] & r2[2]
         got.append((X[ok], r1[0][ok], r1[1][ok], k1[ok], r2[0][ok], r2[1][ok], k2[ok]))
         count += int(ok.sum())
