@@ -220,9 +220,14 @@ def conditioning(fit1: ClassFit, fit2: ClassFit, lines1_c: np.ndarray, lines2_c:
     for fit, L in ((fit1, lines1_c), (fit2, lines2_c)):
         T = allowed_translations(fit.basis)
         delta = T @ (T.T @ nearest_point(L)) if T.shape[1] else np.zeros(3)
+        Lc = plucker.normalize(L)
         Ln = plucker.normalize(plucker.transform(L, np.eye(3), -delta))
         deltas.append(delta)
-        sq.append(np.mean(np.einsum("ij,ij->i", Ln[:, 3:], Ln[:, 3:])))
+        q = np.mean(np.einsum("ij,ij->i", Ln[:, 3:], Ln[:, 3:]))
+        # Rays through one point (central rays under a more general model) have distances
+        # from it at the rounding level of the coordinates: no length to scale by.
+        ref = np.mean(np.einsum("ij,ij->i", Lc[:, 3:], Lc[:, 3:])) + delta @ delta
+        sq.append(q if q > 1e-20 * ref else 0.0)
     nonzero = [q for q in sq if q > 0]
     scale = float(np.sqrt(np.mean(nonzero))) if nonzero else 1.0
     if not (np.isfinite(scale) and scale > 0):
@@ -276,6 +281,12 @@ class LinearSolution:
     singular_values: np.ndarray
     vectors: np.ndarray
     n: int
+    R_factor: np.ndarray
+
+    def residual(self, w: np.ndarray) -> float:
+        """``|D w| / |w|``: the algebraic residual of eq. 5 over all rows for the range
+        coordinates w of a reduced matrix."""
+        return float(np.linalg.norm(self.R_factor @ w) / np.linalg.norm(w))
 
 
 def design_rows(l1: np.ndarray, l2: np.ndarray, U: np.ndarray) -> np.ndarray:
@@ -304,4 +315,4 @@ def solve_linear(l1: np.ndarray, l2: np.ndarray, emap: EssentialMap,
     if len(s) < r:  # fewer rows than unknowns: the missing singular values are zeros
         s = np.concatenate([s, np.zeros(r - len(s))])
         _, _, Vt = np.linalg.svd(np.vstack([Rf, np.zeros((r - Rf.shape[0], r))]))
-    return LinearSolution(s, Vt.T, n)
+    return LinearSolution(s, Vt.T, n, Rf)

@@ -25,6 +25,12 @@ from .rays import CorrespondenceSet, Pose
 #: direction is a null direction: noise-free data put structural null directions at ~1e-15
 #: and the smallest genuine one well above 1e-8 (after conditioning).
 NULL_TOL = 1e-8
+#: Singular values within this factor of the smallest make the system *nearly* degenerate:
+#: the pose is then also sought in the larger candidate space (see :func:`estimate_linear`).
+NEAR_GAP = 10.0
+#: A scene thinner than this (smallest over largest extent of the triangulated points) is
+#: planar.
+PLANAR_TOL = 1e-3
 
 # Correspondences used by the cheirality test (a seeded subsample beyond this).
 _FRONT_SAMPLE = 1000
@@ -37,9 +43,11 @@ class LinearEstimate:
     Attributes
     ----------
     pose : Pose
-        ``X_2 = R_2_1 X_1 + t_2_1`` in the input frames. When the scale is undetermined t is
-        scaled so that the translation between the views' canonical origins (the centres of
-        central views) has unit length: for centres at the view origins, a unit vector.
+        ``X_2 = R_2_1 X_1 + t_2_1`` in the input frames. When the scale is undetermined, t is
+        the member of the one-parameter family at unit baseline (file units) from the
+        degenerate member where every ray pair meets at its origins (the centres of two
+        central views coincide; a locally-central rig does not move): for central views with
+        centres at the view origins, a unit vector.
     determined : dict
         ``{"rotation", "translation", "scale"}`` booleans (CONVENTIONS.md).
     fit1, fit2 : ClassFit
@@ -106,27 +114,6 @@ def _class_label(fit1: ClassFit, fit2: ClassFit) -> str:
     return n1 if n1 == n2 else f"{n1}/{n2}"
 
 
-def _front_test(L1n, o1n, L2n, o2n, rng):
-    """``front(R, t)``: the share of (a subsample of) correspondences whose rays, under the
-    normalised-frame pose, meet in front of both origins (cheirality)."""
-    n = len(L1n)
-    if n > _FRONT_SAMPLE:
-        idx = rng.choice(n, _FRONT_SAMPLE, replace=False)
-        L1n, o1n, L2n, o2n = L1n[idx], o1n[idx], L2n[idx], o2n[idx]
-
-    def front(R, t):
-        L1 = plucker.transform(L1n, R, t)
-        o1 = o1n @ R.T + t
-        p1, p2 = plucker.closest_points(L1, L2n)
-        d1 = np.einsum("ij,ij->i", p1 - o1, L1[:, :3])
-        d2 = np.einsum("ij,ij->i", p2 - o2n, L2n[:, :3])
-        # Meeting at an origin (depth ~0) is not in front: the identity motion of a
-        # locally-central rig makes every pair of rays meet at its camera's centre.
-        return float(np.mean((d1 > 1e-6) & (d2 > 1e-6)))
-
-    return front
-
-
 def _normalised_origins(rays, fit: ClassFit, cond: essential.Conditioning, lines_n):
     """Ray origins in the normalised frame: the centre (origin) for a central view, else the
     given origins moved onto the normalised lines."""
@@ -177,28 +164,79 @@ def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
 
     s = sol.singular_values
     rel = s / s[0] if s[0] > 0 else s
-    null_dim = max(1, int(np.count_nonzero(rel <= NULL_TOL)))
-    W = sol.vectors[:, -null_dim:]
+    null_exact = max(1, int(np.count_nonzero(rel <= NULL_TOL)))
 
     rng = np.random.default_rng(seed)
-    front = _front_test(L1n, _normalised_origins(corr.view1, fit1, cond1, L1n), L2n,
-                        _normalised_origins(corr.view2, fit2, cond2, L2n), rng)
+    o1n = _normalised_origins(corr.view1, fit1, cond1, L1n)
+    o2n = _normalised_origins(corr.view2, fit2, cond2, L2n)
+    idx = rng.choice(n, _FRONT_SAMPLE, replace=False) if n > _FRONT_SAMPLE else slice(None)
+    cheirality = extract.Cheirality(L1n[idx], o1n[idx], L2n[idx], o2n[idx])
     R_init_n = None
     if R_init is not None:
         R_init_n = fit2.R_c_v @ np.asarray(R_init, float) @ fit1.R_c_v.T
-    ext = extract.extract(emap, W, front, R_init_n)
 
-    t_n = ext.t
-    if not ext.determined["scale"]:
-        t_n = t_n / (np.linalg.norm(t_n) * cond1.scale) if np.linalg.norm(t_n) > 0 else t_n
-    R, t = essential.similarity_pose(ext.R, t_n, fit1, cond1, fit2, cond2)
+    # The null space's dimension is exact only without noise. Under noise a degenerate
+    # configuration (a rig whose pairs stay within a camera, a model more general than the
+    # rays) leaves the next singular values close to the smallest: then the pose is also
+    # extracted from the 2- and 3-dimensional candidate spaces, and the pose whose structured
+    # matrix best fits the data (smallest algebraic residual |D w|) is kept.
+    dims = [null_exact]
+    for m in range(null_exact + 1, min(null_exact + 3, emap.rank - 2) + 1):
+        if s[-m] <= NEAR_GAP * s[-null_exact]:
+            dims.append(m)
+    tried = []
+    for m in dims:
+        # A free scale is reported as a unit baseline in file units: 1 / scale normalised.
+        ext = extract.extract(emap, sol.vectors[:, -m:], cheirality, R_init_n,
+                              unit=1.0 / cond1.scale)
+        w = emap.Mw @ essential.pose_vector(ext.R, ext.t)
+        tried.append((sol.residual(w) * (1.0 + 1e-9 * m), m, ext))
+    _, null_dim, ext = min(tried, key=lambda T: T[0])
+    W = sol.vectors[:, -null_dim:]
+    ext.evidence["null_dim_tried"] = {str(m): r for r, m, _ in tried}
+    ext.evidence["near_degenerate"] = len(dims) > 1 or null_exact > 1
+    ext.evidence["planarity"] = _planarity(cheirality, ext.R, ext.t)
+    determined = dict(ext.determined)
+    if fit1.name == fit2.name == "central":
+        ext.evidence["homography"] = _homography_test(l1, l2, s[-1] / np.sqrt(n))
+        if ext.evidence["homography"]["planar"]:
+            # Every pose of the homography's decompositions fits: none is determined linearly.
+            determined.update(rotation=False, translation=False)
+    R, t = essential.similarity_pose(ext.R, ext.t, fit1, cond1, fit2, cond2)
     R_c, t_c = essential.canonical_pose(R, t, fit1, fit2)
     E = essential.reduced_essential(R_c, t_c, fit1.basis, fit2.basis)
     E_lin = (emap.U @ W[:, -1]).reshape(emap.shape)
     E_lin = cond2.reduce_map().T @ E_lin @ cond1.reduce_map()
     E_lin *= np.vdot(E_lin, E) / max(np.vdot(E_lin, E_lin), 1e-300)
-    return LinearEstimate(Pose(R, t), dict(ext.determined), fit1, fit2, n, emap.n_min,
+    return LinearEstimate(Pose(R, t), determined, fit1, fit2, n, emap.n_min,
                           emap.rank, null_dim, rel, E, E_lin, ext)
+
+
+def _homography_test(a1, a2, essential_rms, max_rows: int = 20000) -> dict:
+    """Whether two central views' rays are related by a homography (a planar scene, or no
+    translation): ``a2 x (H a1) = 0`` fitted linearly; its RMS residual against the essential
+    system's (both per correspondence, unit directions). Under a homography the 8-point
+    system is degenerate (null space of dimension 3)."""
+    if len(a1) > max_rows:
+        a1, a2 = a1[:max_rows], a2[:max_rows]
+    rows = np.einsum("nkj,nl->nkjl", plucker.skew(a2), a1).reshape(-1, 9)
+    s = np.linalg.svd(rows, compute_uv=False)
+    h_rms = float(s[-1] / np.sqrt(len(a1)))
+    return {"rms": h_rms, "essential_rms": float(essential_rms),
+            "planar": bool(h_rms <= 3.0 * essential_rms + 1e-12)}
+
+
+def _planarity(cheirality: extract.Cheirality, R, t) -> float:
+    """Thickness of the scene the pose triangulates: the smallest over the largest singular
+    value of the centred meeting points (0 for a plane, a calibration board)."""
+    L1 = plucker.transform(cheirality.L1, R, t)
+    p1, p2 = plucker.closest_points(L1, cheirality.L2)
+    X = 0.5 * (p1 + p2)
+    X = X[np.all(np.isfinite(X), axis=1)]
+    if len(X) < 4:
+        return float("nan")
+    sv = np.linalg.svd(X - np.median(X, axis=0), compute_uv=False)
+    return float(sv[2] / sv[0]) if sv[0] > 0 else float("nan")
 
 
 @dataclass(frozen=True, eq=False)
@@ -313,6 +351,24 @@ def estimate(corr: CorrespondenceSet, model: str | None = None, fits=None, stric
                 raise DegenerateError(msg, evidence=_evidence(lin), result=result.to_json())
             return result
 
+    ev = lin.extraction.evidence
+    planarity = ev.get("planarity", np.nan)
+    if ev.get("homography", {}).get("planar"):
+        h = ev["homography"]
+        warnings.append(
+            f"the rays of the two central views are related by a homography (a planar scene, "
+            f"e.g. a calibration board; residual {h['rms']:.2g} against the essential fit's "
+            f"{h['essential_rms']:.2g}): the 8-point system is degenerate on it (null space "
+            f"of dimension {lin.null_dim}, smallest singular values "
+            f"{_fmt(lin.singular_values[-3:])}); the pose is not determined linearly, a "
+            f"robust/nonlinear estimate solves it")
+    elif planarity < PLANAR_TOL and ev.get("near_degenerate"):
+        warnings.append(
+            f"the scene is planar (thickness {planarity:.2g} of its extent) and the linear "
+            f"system nearly degenerate on it (smallest singular values "
+            f"{_fmt(lin.singular_values[-3:])}): check the estimate (a robust/nonlinear "
+            f"estimate is better conditioned)")
+
     if not all(lin.determined.values()) or lin.null_dim > 1:
         undetermined = [k for k, v in lin.determined.items() if not v]
         if lin.null_dim > 1:
@@ -324,6 +380,9 @@ def estimate(corr: CorrespondenceSet, model: str | None = None, fits=None, stric
             msg = (f"the data do not determine the {', '.join(undetermined)} of the pose "
                    f"(model {_class_label(fit1, fit2)})")
             warnings.append(msg)
+            cause = next((w for w in warnings if "homography" in w or "planar" in w), None)
+            if cause is not None:
+                msg = f"{msg}: {cause}"
             if strict:
                 result = _result(corr, lin, warnings, residuals_mod)
                 raise DegenerateError(msg, evidence=_evidence(lin), result=result.to_json())
@@ -361,6 +420,10 @@ def _more_specific(corr, fit1, fit2, tol):
     if b1.dim + b2.dim < k_old and b1.dim <= fit1.dim and b2.dim <= fit2.dim:
         return b1, b2
     return None
+
+
+def _fmt(values) -> str:
+    return "[" + ", ".join(f"{v:.2g}" for v in values) + "]"
 
 
 def _evidence(lin: LinearEstimate) -> dict:

@@ -51,6 +51,10 @@ _MAX_STARTS = 40
 # Share of correspondences in front of both views above which a minimum is accepted without
 # searching further.
 _IN_FRONT = 0.9
+# Relative misfit of the depths' linear vanishing below which a one-parameter family of
+# translations is a free scale (noise-free: ~1e-15; a free translation along an orthographic
+# viewing direction: O(1)).
+_SCALE_LINE = 0.05
 _DISTINCT_START = np.radians(25.0)
 _SAME_SOLUTION = 1e-6
 # Function evaluations of the first, rough polish of every start.
@@ -176,36 +180,91 @@ def _starts(struct, W, R_init):
     return [(grid[i], Y[i]) for i in chosen]
 
 
-def _translation(struct: _Structure, W: np.ndarray, R: np.ndarray, y: np.ndarray, misfit):
-    """(tau, lambda) for R from the null space of [J, c, -W]; what of t is determined."""
+class Cheirality:
+    """Depths of the point where each pair of rays meets, along both rays, under a pose.
+
+    Parameters
+    ----------
+    L1, L2 : ndarray, shape (N, 6)
+        The rays of view 1 and view 2 (in the frames the poses relate, unit directions).
+    o1, o2 : ndarray, shape (N, 3)
+        Where each ray is observed from (its origin; a central camera's centre).
+    """
+
+    def __init__(self, L1, o1, L2, o2):
+        self.L1, self.o1, self.L2, self.o2 = L1, o1, L2, o2
+
+    def depths(self, R, t):
+        """(N,), (N,): signed distances along ray 1 and ray 2 from their origins to their
+        closest points, for the pose ``X_2 = R X_1 + t``."""
+        L1 = plucker.transform(self.L1, R, t)
+        o1 = self.o1 @ R.T + t
+        p1, p2 = plucker.closest_points(L1, self.L2)
+        return (np.einsum("ij,ij->i", p1 - o1, L1[:, :3]),
+                np.einsum("ij,ij->i", p2 - self.o2, self.L2[:, :3]))
+
+    def front(self, R, t) -> float:
+        """The share of correspondences meeting in front of both origins. Meeting at an origin
+        (depth ~0) is not in front: the identity motion of a locally-central rig makes every
+        pair of rays meet at its camera's centre."""
+        d1, d2 = self.depths(R, t)
+        return float(np.mean((d1 > 1e-6) & (d2 > 1e-6)))
+
+
+def _front(cheirality, R, t) -> float:
+    return cheirality.front(R, t) if cheirality is not None else 1.0
+
+
+def _translation(struct: _Structure, W: np.ndarray, R: np.ndarray, cheirality, unit: float):
+    """t for R from the null space of ``H = [J, c, -W]`` (unknowns tau, lambda, y), and what
+    of it is determined.
+
+    Each null vector with lambda != 0 is a translation ``tau / lambda`` that fits as well: one
+    null vector, one t. More make a family, an affine subspace of translations. A line along
+    which every depth scales linearly to zero at one member is a free *scale*: that member is
+    the degenerate configuration (the two centres of central views coincide; a locally-central
+    rig does not move) and the reported member is at unit baseline (``unit``) from it, on the
+    side cheirality prefers. Any other family leaves the translation undetermined along its
+    directions (e.g. along the viewing direction of an orthographic view).
+    """
     H = np.concatenate([struct.H(R[None])[0], -W], axis=1)  # (r, 4 + m)
     _, s, Vt = np.linalg.svd(H)
     s_full = np.concatenate([s, np.zeros(H.shape[1] - len(s))])
     tol = max(_RANK_TOL * s_full[0], 10.0 * s_full[-1])
     Z = Vt[s_full <= tol].T if np.any(s_full <= tol) else Vt[-1:].T  # (4 + m, d)
-    z = Vt[-1]
-    Zt = Z[:3]
-    st = np.linalg.svd(Zt, compute_uv=False) if Zt.size else np.zeros(1)
-    rank_t = int(np.count_nonzero(st > 1e-6 * max(np.abs(Z).max(), 1e-300)))
-    scale_ok = Z.shape[1] == 1 and abs(z[3]) > 1e-9 * np.linalg.norm(z)
-    if scale_ok:
-        t = z[:3] / z[3]
-    else:
-        # Length unknown: the direction of the tau components (the first left singular
-        # vector of Z's tau rows), a unit vector; its sign is chosen by cheirality.
-        Ut, _, _ = np.linalg.svd(Zt)
-        t = Ut[:, 0] if np.linalg.norm(Zt) > 0 else np.zeros(3)
-    free = []
-    if rank_t >= 2:
-        Ut, _, _ = np.linalg.svd(Zt)
-        free = Ut[:, 1:rank_t].T.tolist() if scale_ok else Ut[:, :rank_t].T.tolist()
-    determined = {"translation": rank_t <= 1 and bool(np.linalg.norm(t) > 0 or scale_ok),
-                  "scale": bool(scale_ok and rank_t <= 1)}
-    return t, determined, {"singular_values": s_full.tolist(), "null_dim": int(Z.shape[1]),
-                           "free_directions": free}
+    TL = Z[:4]
+    st = np.linalg.svd(TL, compute_uv=False)
+    rank_h = int(np.count_nonzero(st > 1e-6 * max(st[0], 1e-300)))
+    # A member of the family: the null vector with the largest lambda.
+    zb = Z[:, np.argmax(np.abs(Z[3]))]
+    evidence = {"singular_values": s_full.tolist(), "null_dim": int(Z.shape[1])}
+    if abs(zb[3]) <= 1e-9 * np.linalg.norm(zb):
+        return np.zeros(3), {"translation": False, "scale": False}, evidence
+    p = zb[:3] / zb[3]
+    if rank_h <= 1:
+        return p, {"translation": True, "scale": True}, evidence
+    # Directions of the family: tau_i - lambda_i p is a translation direction for each vector.
+    Ud, sd, _ = np.linalg.svd(TL[:3] - np.outer(p, TL[3]))
+    dirs = Ud[:, :rank_h - 1]
+    lam_only = any(np.linalg.norm(np.delete(Z[:, j], 3)) < 1e-9 for j in range(Z.shape[1]))
+    if rank_h == 2 and cheirality is not None:
+        d = dirs[:, 0]
+        da, db = (np.concatenate(x) for x in (cheirality.depths(R, p), cheirality.depths(R, p + d)))
+        slope = db - da
+        gamma = -float(slope @ da) / max(float(slope @ slope), 1e-300)
+        rel = np.linalg.norm(da + gamma * slope) / max(np.linalg.norm(da), np.linalg.norm(db),
+                                                       1e-300)
+        evidence["scale_line_misfit"] = float(rel)
+        if rel < _SCALE_LINE:
+            t0 = p + gamma * d
+            t = max((t0 + unit * d, t0 - unit * d), key=lambda x: cheirality.front(R, x))
+            return t, {"translation": True, "scale": False}, evidence
+    evidence["free_directions"] = dirs.T.tolist()
+    return p, {"translation": False, "scale": not lam_only}, evidence
 
 
-def extract(emap: EssentialMap, W: np.ndarray, front=None, R_init=None) -> Extraction:
+def extract(emap: EssentialMap, W: np.ndarray, cheirality: Cheirality | None = None,
+            R_init=None, unit: float = 1.0) -> Extraction:
     """The pose nearest the estimated reduced matrix (or subspace of them) ``span(W)``.
 
     Parameters
@@ -215,11 +274,13 @@ def extract(emap: EssentialMap, W: np.ndarray, front=None, R_init=None) -> Extra
     W : ndarray, shape (r, m)
         Orthonormal basis of the estimated solutions, in M's range coordinates (m = 1: the
         estimated matrix itself).
-    front : callable, optional
-        ``front(R, t) -> float``: the share of correspondences whose rays meet in front of both
-        views under the normalised-frame pose (R, t); breaks ties between equally good minima.
+    cheirality : Cheirality, optional
+        The rays in the normalised frames: breaks ties between equally good minima (rays must
+        meet in front of both views) and tells a free scale from a free translation.
     R_init : ndarray, shape (3, 3) or (n, 3, 3), optional
         Extra starting rotations (normalised frames), e.g. a robust stage's hypothesis.
+    unit : float
+        The length of the baseline reported when the scale is free (normalised units).
 
     Returns
     -------
@@ -228,7 +289,7 @@ def extract(emap: EssentialMap, W: np.ndarray, front=None, R_init=None) -> Extra
     W = np.asarray(W, dtype=float).reshape(emap.rank, -1)
     struct = _Structure(emap)
     if not emap.rotation_visible and W.shape[1] == 1:
-        return _extract_central(emap, struct, W, front)
+        return _extract_central(emap, struct, W, cheirality, unit)
 
     # Where E sees all of R (its block in v is untouched by M's null space), the minimum-norm
     # pose vector holds lambda R itself: the nearest rotation (section 6.5) is the only start.
@@ -257,11 +318,8 @@ def extract(emap: EssentialMap, W: np.ndarray, front=None, R_init=None) -> Extra
         ties = [S for S in solutions if S[2] <= 2.0 * best + 1e-10]
         scored = []
         for R, y, f, jac in ties:
-            t, det_t, ev_t = _translation(struct, W, R, y, f)
-            signs = (1.0, -1.0) if not det_t["scale"] else (1.0,)
-            for sign in signs:
-                score = front(R, sign * t) if front is not None else 1.0
-                scored.append((score, -f, R, sign * t, det_t, ev_t, jac))
+            t, det_t, ev_t = _translation(struct, W, R, cheirality, unit)
+            scored.append((_front(cheirality, R, t), -f, R, t, det_t, ev_t, jac))
         scored.sort(key=lambda S: (S[0], S[1]), reverse=True)
         if scored[0][0] >= _IN_FRONT:
             break
@@ -269,9 +327,12 @@ def extract(emap: EssentialMap, W: np.ndarray, front=None, R_init=None) -> Extra
     # Equally good minima that cheirality cannot tell apart leave R ambiguous.
     rivals = [S for S in scored[1:] if S[0] >= score - 0.02 and _angle(S[2], R) > 1e-3]
 
-    sj = np.linalg.svd(jac, compute_uv=False)
-    rot_rank = int(np.count_nonzero(sj > _RANK_TOL * max(sj[0], 1e-300)))
-    rotation = rot_rank == jac.shape[1] and not rivals
+    # R is free along the Jacobian's null directions that turn it (not those that only mix
+    # the candidate solutions y).
+    _, sj, Vj = np.linalg.svd(jac)
+    sj_full = np.concatenate([sj, np.zeros(jac.shape[1] - len(sj))])
+    null_j = Vj[sj_full <= _RANK_TOL * max(sj_full[0], 1e-300)]
+    rotation = not rivals and not any(np.linalg.norm(v[:3]) > 0.1 for v in null_j)
     determined = {"rotation": bool(rotation), "translation": bool(det_t["translation"]),
                   "scale": bool(det_t["scale"])}
     evidence = {"misfit": float(-neg_f), "jacobian_singular_values": sj.tolist(),
@@ -281,7 +342,7 @@ def extract(emap: EssentialMap, W: np.ndarray, front=None, R_init=None) -> Extra
     return Extraction(R, t, determined, float(-neg_f), evidence)
 
 
-def _extract_central(emap: EssentialMap, struct: _Structure, W: np.ndarray, front):
+def _extract_central(emap: EssentialMap, struct: _Structure, W: np.ndarray, cheirality, unit):
     """Two central views: E = -[t]x R up to scale; the classic SVD decomposition."""
     E = (emap.U @ W[:, 0]).reshape(3, 3)
     U, s, Vt = np.linalg.svd(E)
@@ -292,9 +353,8 @@ def _extract_central(emap: EssentialMap, struct: _Structure, W: np.ndarray, fron
     Wz = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
     candidates = []
     for R in (U @ Wz @ Vt, U @ Wz.T @ Vt):
-        for t in (U[:, 2], -U[:, 2]):
-            score = front(R, t) if front is not None else 1.0
-            candidates.append((score, R, t))
+        for t in (unit * U[:, 2], -unit * U[:, 2]):
+            candidates.append((_front(cheirality, R, t), R, t))
     candidates.sort(key=lambda C: C[0], reverse=True)
     score, R, t = candidates[0]
     f = np.linalg.norm(struct.residual(R, W, np.ones(1)))

@@ -252,5 +252,6 @@ def test_planar_scene_is_detected():
     assert lin.null_dim == 3  # as for the classic 8-point method
     result = estimate(sim.corr)
     assert any("planar" in w for w in result.warnings)
-    with pytest.raises(DegenerateError, match="planar"):
+    assert not result.determined["rotation"]
+    with pytest.raises(DegenerateError, match="homography"):
         estimate(sim.corr, strict=True)
