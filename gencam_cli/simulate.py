@@ -126,21 +126,22 @@ class Pinhole:
         return r * (1.0 + self.k1 * r2 + self.k2 * r2 * r2)
 
     def _undistort(self, rd):
-        # Newton on r (1 + k1 r^2 + k2 r^4) = rd; monotone over the image for these k.
+        # Newton on r (1 + k1 r^2 + k2 r^4) = rd from r = rd: quadratic convergence where the
+        # distortion is monotone (r < _r_max), which the image is kept within.
         r = rd.copy()
-        for _ in range(30):
+        for _ in range(12):
             r2 = r * r
             g = r * (1.0 + self.k1 * r2 + self.k2 * r2 * r2) - rd
             dg = 1.0 + 3.0 * self.k1 * r2 + 5.0 * self.k2 * r2 * r2
             r = r - g / dg
         return r
 
-    # Normalised radius up to which distortion is monotone (derivative > 0), with a margin.
     def _r_max(self):
-        r = np.linspace(0, 3, 3001)
-        dg = 1.0 + 3.0 * self.k1 * r ** 2 + 5.0 * self.k2 * r ** 4
-        bad = np.nonzero(dg <= 0.1)[0]
-        return r[bad[0]] if len(bad) else 3.0
+        """Normalised radius up to which the distortion is clearly monotone: the first root of
+        d(r_d)/dr = 1 + 3 k1 r^2 + 5 k2 r^4 = 0.1 (a quadratic in r^2); inf if none."""
+        u = [x.real for x in np.roots([5.0 * self.k2, 3.0 * self.k1, 0.9])
+             if abs(x.imag) < 1e-12 and x.real > 0]
+        return float(np.sqrt(min(u))) if u else np.inf
 
     def project(self, points_b):
         """Pixels ``(N, 2)`` of body points and whether each is in the image (and in front)."""
@@ -734,15 +735,13 @@ class _LineRig(_Model):
         return c, points_b - c, ok
 
     def choose(self, points_b, rng):
-        cam = super().choose(points_b, rng)
-        if self.pinhole is not None:
-            # Points of the plane go to the line cameras, the others to the pinhole.
-            seen = np.column_stack([_through(self, points_b, np.full(len(points_b), k))[2]
-                                    for k in range(self.n_cameras)])
-            line_seen = seen[:, 1:].any(axis=1)
-            score = rng.random((len(points_b), self.n_cameras - 1)) * seen[:, 1:]
-            cam = np.where(line_seen, 1 + np.argmax(score, axis=1), 0)
-        return cam
+        if self.pinhole is None:
+            return super().choose(points_b, rng)
+        # Points of the plane go to a line camera that sees them, the others to the pinhole.
+        seen = np.column_stack([_through(self, points_b, np.full(len(points_b), k))[2]
+                                for k in range(1, self.n_cameras)])
+        score = rng.random(seen.shape) * seen
+        return np.where(seen.any(axis=1), 1 + np.argmax(score, axis=1), 0)
 
     def scene(self, n, rng):
         if self.pinhole is None:
@@ -805,7 +804,7 @@ def _transform_primitives(prims, R, t):
     """Primitives of the body frame in the view frame (X_v = R X_b + t)."""
     out = {}
     for key, value in prims.items():
-        if key in ("center", "mirror_center"):
+        if key == "center":
             out[key] = R @ value + t
         elif key == "centers":
             out[key] = value @ R.T + t
