@@ -287,11 +287,15 @@ def non_central() -> ClassFit:
 # matrix and its singular values do not depend on where the origin is or on the units.
 # Primitives are mapped back to the input frame (p = s p_n + c) before the canonical
 # constructors above are called; residuals are mapped back to file units (x s).
+#
+# Speed: all rays are visited in two vectorised passes over chunks of CHUNK rays (one for the
+# moments, one for every candidate's residuals), which keeps the temporaries in cache; the
+# iterative fits use a seeded subsample of FIT_SAMPLE rays.
 
-#: Candidate classes of :func:`classify`, grouped by the dimension of the linear span of their
-#: rays in line space (the most constrained first), with (constraints one ray puts on the
-#: primitive, parameters of the primitive): a class is only *tested* by N rays when
-#: ``N * per_ray > params``; below that, generic rays fit it exactly and a fit says nothing
+#: Candidate classes of :func:`classify`, with (dimension of the linear span of their rays
+#: in line space, constraints one ray puts on the primitive, parameters of the primitive).
+#: The most constrained (smallest span) wins. A class is only *tested* by N rays when
+#: ``N * per_ray > params``: below that, generic rays fit it exactly and the fit says nothing
 #: (four generic lines always have two common transversals, i.e. look like an x_slit).
 CANDIDATES = {
     "single_ray": (1, 4, 4),
@@ -306,12 +310,14 @@ CANDIDATES = {
     "axial_infinite": (5, 1, 2),
     "non_central": (6, 0, 0),
 }
-#: The linear complex (5 parameters, one constraint per ray) is a property of non_central rays.
+#: The linear complex (5 parameters, one constraint per ray): a property of non_central rays.
 _COMPLEX_COUNTS = (5, 1, 5)
 
 #: Rays used by the iterative (least-squares) fits when N is larger; closed-form fits and the
 #: reported residuals always use every ray.
 FIT_SAMPLE = 20000
+#: Rays per chunk of the vectorised passes over all rays.
+CHUNK = 1 << 15
 #: Default tolerance, relative to the ray set's extent (see :func:`classify`).
 DEFAULT_REL_TOL = 1e-9
 #: Smallest N that :func:`classify` accepts: one ray cannot tell any class from another.
@@ -323,178 +329,238 @@ _UNITS_MIXED = "file units (angles x extent)"
 
 
 @dataclass(frozen=True, eq=False)
-class _Normalised:
-    """Rays in the normalised frame: ``a`` (N, 3) unit, ``b`` (N, 3) moments, ``M`` = sum of
-    ``L L^T`` (6, 6); the frame is ``X_n = (X_v - c) / s``."""
+class _Rays:
+    """Some rays in the normalised frame: ``a`` (K, 3) unit directions, ``b`` (K, 3)."""
 
     a: np.ndarray
     b: np.ndarray
-    M: np.ndarray
-    c: np.ndarray
-    s: float
 
     @property
     def n(self) -> int:
         return len(self.a)
 
-    def subset(self, index) -> "_Normalised":
-        a, b = self.a[index], self.b[index]
-        L = np.concatenate([a, b], axis=1)
-        return _Normalised(a, b, L.T @ L, self.c, self.s)
+    @property
+    def feet(self) -> np.ndarray:
+        """Each ray's point closest to the normalised origin (the centroid): ``b x a``."""
+        if "_feet" not in self.__dict__:
+            object.__setattr__(self, "_feet", np.cross(self.b, self.a))
+        return self.__dict__["_feet"]
+
+    def moments(self) -> np.ndarray:
+        L = np.concatenate([self.a, self.b], axis=1)
+        return L.T @ L
+
+    def subset(self, index) -> "_Rays":
+        return _Rays(self.a[index], self.b[index])
+
+
+@dataclass(frozen=True, eq=False)
+class _Frame:
+    """All N rays: their validated Plücker lines (input frame), the normalised frame
+    ``X_n = (X_v - c) / s`` and the moments accumulated over every ray in it."""
+
+    lines: np.ndarray
+    c: np.ndarray
+    s: float
+    M: np.ndarray          # sum of L L^T, (6, 6)
+    a_sum: np.ndarray      # sum of a, (3,)
+    feet_sum: np.ndarray   # sum of the feet q = b x a, (3,)
+    feet_scatter: np.ndarray  # sum of q q^T, (3, 3)
+
+    @property
+    def n(self) -> int:
+        return len(self.lines)
+
+    def rays(self, index=slice(None)) -> _Rays:
+        return _to_frame(self.lines[index], self.c, self.s)
+
+    def chunks(self):
+        for start in range(0, self.n, CHUNK):
+            yield self.rays(slice(start, start + CHUNK))
 
     # Normalised frame -> input frame.
     def point(self, p_n):
-        return self.s * np.asarray(p_n) + self.c
+        return self.s * np.asarray(p_n, dtype=float) + self.c
 
     def line(self, p_n, u):
         return {"point": self.point(p_n), "direction": _unit(u)}
 
+    def plane(self, n, delta):
+        return {"point": self.point(delta * np.asarray(n)), "normal": _unit(n)}
 
-def _validated_lines(rays) -> np.ndarray:
-    """The rays' Plücker lines (N, 6), refusing what no fit can use."""
+
+def _cross(u, v):
+    """``u x v`` over the last axis with broadcasting (..., 3); np.cross's axis handling
+    costs more than the arithmetic on the chunks used here."""
+    u, v = np.asarray(u), np.asarray(v)
+    shape = np.broadcast_shapes(u.shape, v.shape)
+    out = np.empty(shape)
+    u0, u1, u2 = u[..., 0], u[..., 1], u[..., 2]
+    v0, v1, v2 = v[..., 0], v[..., 1], v[..., 2]
+    out[..., 0] = u1 * v2 - u2 * v1
+    out[..., 1] = u2 * v0 - u0 * v2
+    out[..., 2] = u0 * v1 - u1 * v0
+    return out
+
+
+def _to_frame(lines, c, s) -> _Rays:
+    """Lines (K, 6) of the input frame in the normalised frame (unit a)."""
+    na = plucker.norm(lines[:, :3])[:, None]
+    a = lines[:, :3] / na
+    # Moving the origin to c: b' = a x (o - c) = b + c x a; then lengths over s.
+    b = (lines[:, 3:] / na + _cross(c, a)) / s
+    return _Rays(a, b)
+
+
+def _frame(rays) -> _Frame:
+    """Validate the rays and accumulate their moments in the normalised frame (one pass)."""
     L = np.asarray(rays.plucker, dtype=float)
     if L.ndim != 2 or L.shape[1] != 6:
         raise InputError(f"expected rays as an (N, 6) Plücker array, got shape {L.shape}")
-    bad = ~np.isfinite(L).all(axis=1)
-    if bad.any():
-        raise InputError(f"ray {int(np.argmax(bad))}: non-finite coordinate (NaN or inf); "
-                         f"{int(bad.sum())} such rays")
-    zero = ~(plucker.norm(L[:, :3]) > 0)
-    if zero.any():
-        raise InputError(f"ray {int(np.argmax(zero))}: zero direction; {int(zero.sum())} such rays")
-    return L
-
-
-def _normalise(rays) -> _Normalised:
-    L = _validated_lines(rays)
-    a = L[:, :3] / plucker.norm(L[:, :3])[:, None]
-    b = L[:, 3:] / plucker.norm(L[:, :3])[:, None]
+    n = len(L)
+    if n < MIN_RAYS:
+        raise InputError(f"{n} ray{'s' if n != 1 else ''}: at least {MIN_RAYS} are needed to "
+                         f"tell any camera class from another")
     origins = np.asarray(rays.origins, dtype=float)
-    if not np.isfinite(origins).all():
-        raise InputError("non-finite ray origin")
     c = origins.mean(axis=0)
-    # Moving the origin to c: b' = a x (o - c) = b + c x a.
-    b = b + _cross_vec(c, a)
-    s = float(np.sqrt(np.mean(np.einsum("ij,ij->i", b, b))))
-    spread = float(np.sqrt(np.mean(np.einsum("ij,ij->i", origins - c, origins - c))))
-    s = max(s, spread)
+    if not np.isfinite(c).all():
+        bad = ~np.isfinite(origins).all(axis=1)
+        raise InputError(f"ray {int(np.argmax(bad))}: non-finite origin (NaN or inf); "
+                         f"{int(bad.sum())} such rays")
+    M0, a_sum, f_sum, f_sc, spread2 = np.zeros((6, 6)), np.zeros(3), np.zeros(3), \
+        np.zeros((3, 3)), 0.0
+    for start in range(0, n, CHUNK):
+        Lc = L[start:start + CHUNK]
+        bad = ~np.isfinite(Lc).all(axis=1)
+        if bad.any():
+            raise InputError(f"ray {start + int(np.argmax(bad))}: non-finite coordinate (NaN "
+                             f"or inf); {int((~np.isfinite(L).all(axis=1)).sum())} such rays")
+        zero = ~(plucker.norm(Lc[:, :3]) > 0)
+        if zero.any():
+            raise InputError(f"ray {start + int(np.argmax(zero))}: zero direction")
+        ch = _to_frame(Lc, c, 1.0)
+        M0 += ch.moments()
+        a_sum += ch.a.sum(axis=0)
+        f_sum += ch.feet.sum(axis=0)
+        f_sc += ch.feet.T @ ch.feet
+        d = origins[start:start + CHUNK] - c
+        spread2 += float(np.einsum("ij,ij->", d, d))
+    s = max(float(np.sqrt(np.trace(M0[3:, 3:]) / n)), float(np.sqrt(spread2 / n)))
     if not s > 1e-6 * np.linalg.norm(c):
         # Every ray passes through one point and every origin is that point: no spatial
         # extent; measure lengths against the point's distance from the origin instead.
         s = float(np.linalg.norm(c)) or 1.0
-    b = b / s
-    Ln = np.concatenate([a, b], axis=1)
-    return _Normalised(a, b, Ln.T @ Ln, c, s)
-
-
-def _cross_vec(v, A):
-    """``v x A[i]`` for one vector v (3,) and A (N, 3), as one matrix product."""
-    return A @ plucker.skew(v).T
+    D = np.concatenate([np.ones(3), np.full(3, 1.0 / s)])
+    return _Frame(L, c, s, M0 * np.outer(D, D), a_sum, f_sum / s, f_sc / s**2)
 
 
 def _eigh(S):
     """Eigenvalues (ascending) and eigenvectors (columns) of a symmetric matrix."""
-    w, V = np.linalg.eigh((S + S.T) / 2)
-    return w, V
+    return np.linalg.eigh((S + S.T) / 2)
 
 
 # -- distances in the normalised frame (|a| = 1) ------------------------------------------------
 
-def _point_distance(nr: _Normalised, p):
+def _point_distance(r: _Rays, p):
     """Distance of each ray from the point p: ``|p x a + b|``."""
-    r = _cross_vec(p, nr.a) + nr.b
-    return np.sqrt(np.einsum("ij,ij->i", r, r))
+    return plucker.norm(_cross(p, r.a) + r.b)
 
 
-def _line_signed(nr: _Normalised, p, u):
+def _line_signed(r: _Rays, p, u):
     """Signed distance of each ray from the line (point p, unit direction u): the reciprocal
     product over the sine (eq. 2); rays within 1e-10 of parallel go to ``plucker.distance``."""
-    m = np.cross(u, p)
-    rec = nr.a @ m + nr.b @ u
-    sine = plucker.norm(_cross_vec(u, nr.a))
+    m = _cross(u, p)
+    rec = r.a @ m + r.b @ u
+    sine = plucker.norm(_cross(u, r.a))
     par = sine <= plucker._PARALLEL_SINE
     out = rec / np.where(par, 1.0, sine)
     if par.any():
         line = np.concatenate([u, m])[None]
-        out[par] = plucker.distance(np.concatenate([nr.a[par], nr.b[par]], axis=1), line)
+        out[par] = plucker.distance(np.concatenate([r.a[par], r.b[par]], axis=1), line)
     return out
 
 
-def _angle_to_direction(nr: _Normalised, u):
+def _angle_to_direction(r: _Rays, u):
     """Angle (radians) between each ray and the direction ±u."""
-    return np.arctan2(plucker.norm(_cross_vec(u, nr.a)), np.abs(nr.a @ u))
+    return np.arctan2(plucker.norm(_cross(u, r.a)), np.abs(r.a @ u))
 
 
-def _angle_to_plane(nr: _Normalised, n):
+def _angle_to_plane(r: _Rays, n):
     """Angle (radians) between each ray and planes of unit normal n."""
-    return np.arcsin(np.clip(np.abs(nr.a @ n), 0.0, 1.0))
+    return np.arcsin(np.clip(np.abs(r.a @ n), 0.0, 1.0))
 
 
-def _feet(nr: _Normalised):
-    """Each ray's point closest to the normalised origin (the centroid): ``b x a``."""
-    return np.cross(nr.b, nr.a)
-
-
-def _plane_distance(nr: _Normalised, n, delta, feet=None):
+def _plane_distance(r: _Rays, n, delta):
     """RMS distance from the plane ``n . x = delta`` of the two points ``q +- a`` of each ray
-    (q its foot, i.e. one extent either side of the centroid's foot point); zero iff the ray
-    lies in the plane."""
-    q = _feet(nr) if feet is None else feet
-    return np.sqrt((q @ n - delta) ** 2 + (nr.a @ n) ** 2)
+    (q its foot; the points one extent either side of it): zero iff the ray lies in the
+    plane."""
+    return np.hypot(r.feet @ n - delta, r.a @ n)
 
 
-# -- closed-form fits (all rays, from the moment matrix where possible) -------------------------
+def _line_distance_both_ends(r: _Rays, p, u):
+    """RMS distance from the line (p, u) of the two points ``q +- a`` of each ray: zero iff
+    the ray is that line."""
+    d = _cross(r.feet, u) + _cross(u, p)
+    return np.sqrt(np.einsum("ij,ij->i", d, d) + np.einsum("ij,ij->i", *(_cross(u, r.a),) * 2))
 
-def _central_point(nr: _Normalised):
-    """The point minimising the sum of squared distances to the rays:
+
+# -- closed-form fits --------------------------------------------------------------------------
+
+def _central_point(M, n):
+    """The point minimising the sum of squared distances to the rays, from their moments:
     ``sum(I - a a^T) p = sum(b x a)`` (the feet b x a are orthogonal to a). None if the rays
     are (nearly) all parallel."""
-    M_aa, M_ab = nr.M[:3, :3], nr.M[:3, 3:]
-    A = nr.n * np.eye(3) - M_aa
+    M_aa, M_ab = M[:3, :3], M[:3, 3:]
+    A = n * np.eye(3) - M_aa
     rhs = np.array([M_ab[2, 1] - M_ab[1, 2], M_ab[0, 2] - M_ab[2, 0], M_ab[1, 0] - M_ab[0, 1]])
     w, V = _eigh(A)
-    if not w[0] > 1e-12 * nr.n:
+    if not w[0] > 1e-12 * n:
         return None
     return V @ ((V.T @ rhs) / w)
 
 
-def _direction_axes(nr: _Normalised):
-    """Eigenvectors of ``sum a a^T``: the most common ray direction (last column) and the
-    normal of the plane the directions are closest to (first column)."""
-    _, V = _eigh(nr.M[:3, :3])
+def _direction_axes(M):
+    """Eigenvectors of ``sum a a^T``: the most common ray direction and the normal of the
+    plane the directions are closest to."""
+    _, V = _eigh(M[:3, :3])
     return V[:, 2], V[:, 0]
 
 
-def _plane_fit(nr: _Normalised, feet, through=None):
-    """The plane minimising :func:`_plane_distance` (optionally through a given point):
-    ``(n, delta)`` with n the smallest eigenvector of the scatter of the feet plus
-    ``sum a a^T``."""
-    centre = feet.mean(axis=0) if through is None else through
-    q = feet - centre
-    _, V = _eigh(q.T @ q + nr.a.T @ nr.a)
-    n = V[:, 0]
-    return n, float(n @ centre)
+def _plane_through(r: _Rays, P):
+    """Unit normal of the plane through P minimising :func:`_plane_distance` over rays r."""
+    q = r.feet - P
+    _, V = _eigh(q.T @ q + r.a.T @ r.a)
+    return V[:, 0]
 
 
-# -- least-squares refinement of a line --------------------------------------------------------
+def _sign_fixed(v):
+    """v with its largest component positive (a deterministic sign for an eigenvector)."""
+    return v if v[np.argmax(np.abs(v))] >= 0 else -v
+
+
+def _along(u, a_sum):
+    """±u, pointing the way most rays do."""
+    return u if u @ a_sum >= 0 else -u
+
+
+# -- lines: from 6-vectors, and least-squares refinement ---------------------------------------
 
 def _as_line(X):
-    """A 6-vector (a, b) in paper convention, projected onto the Plücker quadric, as (point,
-    unit direction); None when it is (nearly) at infinity."""
+    """A 6-vector (a, b) in the paper's convention, projected onto the Plücker quadric, as
+    (point closest to the origin, unit direction); None when it is (nearly) at infinity."""
     xa, xb = X[:3], X[3:]
     na = np.linalg.norm(xa)
     if not na > 1e-8 * np.linalg.norm(X):
         return None
     xb = xb - (xa @ xb) / (na * na) * xa
     u = xa / na
-    p = np.cross(xb / na, u)   # b = u x p with p . u = 0  =>  p = b x u
-    return p, u
+    return _cross(xb / na, u), u   # b = u x p with p . u = 0  =>  p = b x u
 
 
-def _refine_line(nr: _Normalised, p0, u0):
-    """Least squares on the distance of the rays to a line (scipy ``least_squares``), in a
+def _refine_line(r: _Rays, p0, u0):
+    """Least squares (scipy ``least_squares``) on the distance of rays r to a line, in a
     4-parameter chart around (p0, u0): the line through ``p0 + R^T (x, y, 0)`` with direction
-    ``R^T (alpha, beta, 1)``, where R takes u0 to Z."""
+    ``R^T (alpha, beta, 1)``, where R takes u0 to Z. Returns (point, unit direction)."""
     from scipy.optimize import least_squares
 
     R = _rotation_to_z(u0)
@@ -504,34 +570,50 @@ def _refine_line(nr: _Normalised, p0, u0):
         return p0 + R.T @ np.array([x, y, 0.0]), _unit(R.T @ np.array([al, be, 1.0]))
 
     def fun(theta):
-        return _line_signed(nr, *line(theta))
+        return _line_signed(r, *line(theta))
 
     r0 = fun(np.zeros(4))
-    # Nothing to refine below rounding (noise-free rays and an exact null vector), and "lm"
+    p, u = p0, u0
+    # Nothing to refine at rounding level (noise-free rays and an exact null vector); "lm"
     # needs at least as many residuals as parameters.
-    if nr.n < 4 or np.sqrt(np.mean(r0 * r0)) <= 1e-14:
-        return p0 - (p0 @ u0) * u0, u0
-    sol = least_squares(fun, np.zeros(4), method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12,
-                        max_nfev=100)
-    p, u = line(sol.x)
-    if np.sum(sol.fun ** 2) > np.sum(r0 ** 2):
-        p, u = p0, u0
+    if r.n >= 4 and np.sqrt(np.mean(r0 * r0)) > 1e-14:
+        sol = least_squares(fun, np.zeros(4), method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12,
+                            max_nfev=100)
+        if np.sum(sol.fun ** 2) < np.sum(r0 ** 2):
+            p, u = line(sol.x)
     return p - (p @ u) * u, u
 
 
-def _pencil(nr: _Normalised):
-    """The pencil spanned by the two smallest singular vectors: lines X = [X1 X2] w touching
-    every ray, and the binary quadratic form ``w^T Q w`` (Q_ij = X_i^T OMEGA X_j) whose roots
-    are the pencil's lines (section 3). Returns (X (6, 2), eigenvalues of Q, eigenvectors)."""
-    _, V = _eigh(nr.M)
+#: Rays of the first, coarse stage of a line fit; the fit continues on the whole subsample
+#: only if this stage's RMS is within _COARSE_MARGIN x tol (a class that fits all rays within
+#: tol fits any sample of them about as well).
+_COARSE_SAMPLE = 2000
+_COARSE_MARGIN = 1000.0
+
+
+def _fit_line(sample: "_Rays", ctx, p0, u0):
+    """A line touching the rays: least squares on a coarse sample, then on the whole sample
+    unless the coarse fit is already far outside the tolerance."""
+    coarse = ctx["coarse"]
+    if coarse is not None:
+        p0, u0 = _refine_line(coarse, p0, u0)
+        rc = _line_signed(coarse, p0, u0)
+        if np.sqrt(np.mean(rc * rc)) > _COARSE_MARGIN * ctx["tol_n"]:
+            return p0, u0
+    return _refine_line(sample, p0, u0)
+
+
+def _pencil(V):
+    """The pencil spanned by the two smallest singular vectors: lines ``X = [X1 X2] w``
+    touching every ray, and the binary quadratic form ``w^T Q w`` (``Q_ij = X_i^T OMEGA X_j``)
+    whose roots are the pencil's lines. Returns (X (6, 2), eigenvalues of Q, eigenvectors)."""
     X = plucker.OMEGA @ V[:, :2]
-    Q = X.T @ plucker.OMEGA @ X
-    q, E = _eigh(Q)
+    q, E = _eigh(X.T @ plucker.OMEGA @ X)
     return X, q, E
 
 
 def _pencil_type(q, thresh):
-    """Name of the pencil's restriction of the Plücker quadric from Q's eigenvalues."""
+    """What the quadric's restriction to the pencil is, from Q's eigenvalues."""
     small = np.abs(q) <= thresh
     if small.all():
         return "pencil_of_lines"
@@ -541,7 +623,7 @@ def _pencil_type(q, thresh):
 
 
 def _pencil_roots(X, q, E):
-    """The two real lines of a hyperbolic pencil (6-vectors), or None."""
+    """The two real lines (6-vectors) of a hyperbolic pencil, or None."""
     if not q[0] < 0 < q[1]:
         return None
     w1 = np.sqrt(q[1]) * E[:, 0] + np.sqrt(-q[0]) * E[:, 1]
@@ -549,218 +631,174 @@ def _pencil_roots(X, q, E):
     return X @ w1, X @ w2
 
 
+def _plucker_line(p, u):
+    return np.concatenate([u, _cross(u, p)])[None]
+
+
 # -- candidates --------------------------------------------------------------------------------
 
 @dataclass
 class _Candidate:
-    """One candidate class fitted in the normalised frame.
+    """One candidate class, fitted.
 
-    ``parts`` are per-ray residuals ``(label, values (N,), kind)``, kind "length" (normalised
-    units) or "angle" (radians); ``primitives`` are in the input frame; ``reason`` says why
-    the class could not be fitted at all (then parts is empty); ``separation`` is, for the
-    two-primitive classes, how far apart the primitives are (file units; they must be
-    distinguishable at the tolerance).
+    ``primitives`` are in the input frame; ``residual(rays)`` gives, for rays of the
+    normalised frame, the per-ray residuals ``[(label, values (K,), kind)]``, kind "length"
+    (normalised units) or "angle" (radians); ``reason`` says why the class could not be
+    fitted at all; ``separation`` is, for two-primitive classes, how far apart the primitives
+    are (file units): they must be distinguishable at the tolerance.
     """
 
     name: str
     primitives: dict = field(default_factory=dict)
-    parts: list = field(default_factory=list)
+    residual: object = None
     reason: str | None = None
     separation: float | None = None
 
-    def summary(self, s: float) -> dict:
-        """rms and max per part and overall (``rms_equiv``: file units, angles x extent)."""
-        if self.reason is not None:
-            return {"fitted": False, "reason": self.reason}
-        parts, sq, mx = {}, [], 0.0
-        for label, v, kind in self.parts:
-            v = np.abs(v)
-            scale = s if kind == "length" else 1.0
-            rms, vmax = float(np.sqrt(np.mean(v * v))) * scale, float(v.max()) * scale
-            parts[label] = {"rms": rms, "max": vmax,
-                            "units": _UNITS_LENGTH if kind == "length" else _UNITS_ANGLE}
-            sq.append((rms if kind == "length" else rms * s) ** 2)
-            mx = max(mx, vmax if kind == "length" else vmax * s)
-        kinds = {k for _, _, k in self.parts}
-        rms_equiv = float(np.sqrt(np.mean(sq))) if sq else 0.0
-        if kinds == {"angle"}:
-            out = {"rms": rms_equiv / s, "max": mx / s, "units": _UNITS_ANGLE}
-        else:
-            out = {"rms": rms_equiv, "max": mx,
-                   "units": _UNITS_LENGTH if kinds <= {"length"} else _UNITS_MIXED}
-        if len(parts) > 1:
-            out["parts"] = parts
-        out["rms_equiv"] = rms_equiv
-        return out
+
+def _fail(name, reason):
+    return _Candidate(name, reason=reason)
 
 
-def _sign_fixed(v):
-    """v with its largest component positive (a deterministic sign for an eigenvector)."""
-    return v if v[np.argmax(np.abs(v))] >= 0 else -v
-
-
-def _fit_central(nr, nr_fit, ctx):
-    p = _central_point(nr)
+def _fit_central(fr, sample, ctx):
+    p = _central_point(fr.M, fr.n)
     if p is None:
-        return _Candidate("central", reason="the rays are parallel: the centre is at infinity")
-    return _Candidate("central", {"center": nr.point(p)},
-                      [("center", _point_distance(nr, p), "length")])
+        return _fail("central", "the rays are parallel: the centre is at infinity")
+    return _Candidate("central", {"center": fr.point(p)},
+                      lambda r: [("center", _point_distance(r, p), "length")])
 
 
-def _fit_central_infinite(nr, nr_fit, ctx):
-    u, _ = _direction_axes(nr)
-    u = u if np.sum(nr.a @ u) >= 0 else -u
+def _fit_central_infinite(fr, sample, ctx):
+    u = _along(_direction_axes(fr.M)[0], fr.a_sum)
     return _Candidate("central_infinite", {"direction": u},
-                      [("direction", _angle_to_direction(nr, u), "angle")])
+                      lambda r: [("direction", _angle_to_direction(r, u), "angle")])
 
 
-def _fit_axial_infinite(nr, nr_fit, ctx):
-    _, n = _direction_axes(nr)
-    n = _sign_fixed(n)
+def _fit_axial_infinite(fr, sample, ctx):
+    n = _sign_fixed(_direction_axes(fr.M)[1])
     return _Candidate("axial_infinite", {"plane_normal": n},
-                      [("plane_normal", _angle_to_plane(nr, n), "angle")])
+                      lambda r: [("plane_normal", _angle_to_plane(r, n), "angle")])
 
 
-def _fit_axial(nr, nr_fit, ctx):
+def _fit_axial(fr, sample, ctx):
     line = _as_line(plucker.OMEGA @ ctx["V"][:, 0])
     if line is None:
-        return _Candidate("axial", reason="the line touching the rays best is at infinity "
-                                          "(see axial_infinite)")
-    p, u = _refine_line(nr_fit, *line)
-    return _Candidate("axial", {"axis": nr.line(p, u)},
-                      [("axis", _line_signed(nr, p, u), "length")])
+        return _fail("axial", "the line touching the rays best is at infinity "
+                              "(see axial_infinite)")
+    p, u = _fit_line(sample, ctx, *line)
+    return _Candidate("axial", {"axis": fr.line(p, u)},
+                      lambda r: [("axis", _line_signed(r, p, u), "length")])
 
 
-def _slit_separation(nr, line1, line2):
-    """How far apart two lines are over the data (normalised): distance plus sine of angle."""
-    L1 = np.concatenate([line1[1], np.cross(line1[1], line1[0])])[None]
-    L2 = np.concatenate([line2[1], np.cross(line2[1], line2[0])])[None]
-    sine = np.linalg.norm(np.cross(line1[1], line2[1]))
-    return float(plucker.distance(L1, L2)[0] + sine)
-
-
-def _fit_x_slit(nr, nr_fit, ctx):
-    X, q, E = ctx["pencil"]
-    roots = _pencil_roots(X, q, E)
+def _fit_x_slit(fr, sample, ctx):
+    roots = _pencil_roots(*ctx["pencil"])
     if roots is None:
-        return _Candidate("x_slit", reason=f"the pencil of the two smallest singular vectors "
-                                           f"has no two real lines ({ctx['pencil_type']})")
-    lines = [_as_line(r) for r in roots]
+        return _fail("x_slit", f"the pencil of the two smallest singular vectors has no two "
+                               f"real lines ({ctx['pencil_type']})")
+    lines = [_as_line(X) for X in roots]
     if any(line is None for line in lines):
-        return _Candidate("x_slit", reason="one slit is at infinity (see x_slit_infinite)")
-    lines = [_refine_line(nr_fit, *line) for line in lines]
-    return _Candidate("x_slit", {"slits": [nr.line(*line) for line in lines]},
-                      [(f"slit{k + 1}", _line_signed(nr, *line), "length")
-                       for k, line in enumerate(lines)],
-                      separation=nr.s * _slit_separation(nr, *lines))
+        return _fail("x_slit", "one slit is at infinity (see x_slit_infinite)")
+    (p1, u1), (p2, u2) = [_fit_line(sample, ctx, *line) for line in lines]
+    sep = (plucker.distance(_plucker_line(p1, u1), _plucker_line(p2, u2))[0]
+           + np.linalg.norm(_cross(u1, u2)))
+    return _Candidate("x_slit", {"slits": [fr.line(p1, u1), fr.line(p2, u2)]},
+                      lambda r: [("slit1", _line_signed(r, p1, u1), "length"),
+                                 ("slit2", _line_signed(r, p2, u2), "length")],
+                      separation=fr.s * float(sep))
 
 
-def _fit_x_slit_infinite(nr, nr_fit, ctx):
-    _, n = _direction_axes(nr)
-    n = _sign_fixed(n)
-    X, q, E = ctx["pencil"]
-    roots = _pencil_roots(X, q, E)
+def _fit_x_slit_infinite(fr, sample, ctx):
+    n = _sign_fixed(_direction_axes(fr.M)[1])
+    roots = _pencil_roots(*ctx["pencil"])
     if roots is None:
-        return _Candidate("x_slit_infinite", reason=f"the pencil of the two smallest singular "
-                          f"vectors has no two real lines ({ctx['pencil_type']})")
-    finite = max(roots, key=lambda r: np.linalg.norm(r[:3]) / np.linalg.norm(r))
+        return _fail("x_slit_infinite", f"the pencil of the two smallest singular vectors has "
+                                        f"no two real lines ({ctx['pencil_type']})")
+    finite = max(roots, key=lambda X: np.linalg.norm(X[:3]) / np.linalg.norm(X))
     line = _as_line(finite)
     if line is None:
-        return _Candidate("x_slit_infinite", reason="both slits are at infinity")
-    p, u = _refine_line(nr_fit, *line)
-    return _Candidate("x_slit_infinite", {"slits": [nr.line(p, u), {"plane_normal": n}]},
-                      [("slit", _line_signed(nr, p, u), "length"),
-                       ("slit_at_infinity", _angle_to_plane(nr, n), "angle")],
-                      separation=nr.s * float(abs(u @ n)))
+        return _fail("x_slit_infinite", "both slits are at infinity")
+    p, u = _fit_line(sample, ctx, *line)
+    return _Candidate("x_slit_infinite", {"slits": [fr.line(p, u), {"plane_normal": n}]},
+                      lambda r: [("slit", _line_signed(r, p, u), "length"),
+                                 ("slit_at_infinity", _angle_to_plane(r, n), "angle")],
+                      separation=fr.s * float(abs(u @ n)))
 
 
-def _fit_single_ray(nr, nr_fit, ctx):
-    _, V = _eigh(nr.M)
-    line = _as_line(V[:, -1])
+def _fit_single_ray(fr, sample, ctx):
+    line = _as_line(ctx["V"][:, -1])
     if line is None:
-        return _Candidate("single_ray", reason="the dominant line is at infinity")
+        return _fail("single_ray", "the dominant line is at infinity")
     p, u = line
-    u = u if np.sum(nr.a @ u) >= 0 else -u
-    # RMS distance from the line of the two points q +- a of each ray (q: its foot).
-    r = _cross_vec(-u, _feet(nr)) + np.cross(u, p)
-    off = plucker.norm(_cross_vec(u, nr.a))
-    dist = np.sqrt(np.einsum("ij,ij->i", r, r) + off * off)
-    return _Candidate("single_ray", {"ray": nr.line(p, u)}, [("ray", dist, "length")])
+    u = _along(u, fr.a_sum)
+    return _Candidate("single_ray", {"ray": fr.line(p, u)},
+                      lambda r: [("ray", _line_distance_both_ends(r, p, u), "length")])
 
 
-def _fit_central_1d(nr, nr_fit, ctx):
-    u, n = _direction_axes(nr)
-    n = _sign_fixed(n)
-    p = _central_point(nr)
-    feet = ctx["feet"]()
-    # Centre at infinity (parallel rays in one plane): direction u and the plane.
-    delta = float(np.mean(feet @ n))
-    u = u if np.sum(nr.a @ u) >= 0 else -u
-    at_inf = _Candidate("central_1d", {"direction": u, "plane": {"point": nr.point(delta * n),
-                        "normal": n}},
-                        [("direction", _angle_to_direction(nr, u), "angle"),
-                         ("plane", _plane_distance(nr, n, delta, feet), "length")])
+def _fit_central_1d(fr, sample, ctx):
+    u, n = _direction_axes(fr.M)
+    n, u = _sign_fixed(n), _along(u, fr.a_sum)
+    p = _central_point(fr.M, fr.n)
+    # Centre at infinity (parallel rays in one plane): the direction u and the plane.
+    delta = float(n @ fr.feet_sum) / fr.n
+    at_inf = _Candidate("central_1d", {"direction": u, "plane": fr.plane(n, delta)},
+                        lambda r: [("direction", _angle_to_direction(r, u), "angle"),
+                                   ("plane", _plane_distance(r, n, delta), "length")])
     if p is None:
         return at_inf
-    finite = _Candidate("central_1d", {"center": nr.point(p), "plane": {"point": nr.point(p),
-                        "normal": n}},
-                        [("center", _point_distance(nr, p), "length"),
-                         ("plane", _angle_to_plane(nr, n), "angle")])
-    s = nr.s
-    return min((finite, at_inf), key=lambda c: c.summary(s)["rms_equiv"])
+    finite = _Candidate("central_1d", {"center": fr.point(p), "plane": fr.plane(n, n @ p)},
+                        lambda r: [("center", _point_distance(r, p), "length"),
+                                   ("plane", _angle_to_plane(r, n), "angle")])
+    return min((finite, at_inf), key=lambda cand: _summary(_accumulate(cand, [sample]),
+                                                           sample.n, fr.s)["rms_equiv"])
 
 
-def _fit_non_central_1d(nr, nr_fit, ctx):
-    feet = ctx["feet"]()
-    n, delta = _plane_fit(nr, feet)
-    n = _sign_fixed(n)
-    delta = float(n @ feet.mean(axis=0))
-    return _Candidate("non_central_1d", {"plane": {"point": nr.point(delta * n), "normal": n}},
-                      [("plane", _plane_distance(nr, n, delta, feet), "length")])
+def _fit_non_central_1d(fr, sample, ctx):
+    mean = fr.feet_sum / fr.n
+    S = fr.feet_scatter - fr.n * np.outer(mean, mean) + fr.M[:3, :3]
+    n = _sign_fixed(_eigh(S)[1][:, 0])
+    delta = float(n @ mean)
+    return _Candidate("non_central_1d", {"plane": fr.plane(n, delta)},
+                      lambda r: [("plane", _plane_distance(r, n, delta), "length")])
 
 
-def _fit_central_plus_1d(nr, nr_fit, ctx):
+def _fit_central_plus_1d(fr, sample, ctx):
     X, _, _ = ctx["pencil"]
     lines = [_as_line(X[:, k]) for k in range(2)]
     if any(line is None for line in lines):
-        return _Candidate("central_plus_1d", reason="a line of the pencil is at infinity")
+        return _fail("central_plus_1d", "a line of the pencil is at infinity")
     (p1, u1), (p2, u2) = lines
-    if np.linalg.norm(np.cross(u1, u2)) < 1e-8:
-        return _Candidate("central_plus_1d", reason="the pencil's lines are parallel: its "
-                                                    "centre is at infinity")
-    L1 = np.concatenate([u1, np.cross(u1, p1)])[None]
-    L2 = np.concatenate([u2, np.cross(u2, p2)])[None]
-    c1, c2 = plucker.closest_points(L1, L2)
-    P, n = (c1[0] + c2[0]) / 2, _unit(np.cross(u1, u2))
-    # Alternate: rays closer to the point refit it, the others refit the plane through it.
+    if np.linalg.norm(_cross(u1, u2)) < 1e-8:
+        return _fail("central_plus_1d", "the pencil's lines are parallel: its centre is at "
+                                        "infinity")
+    c1, c2 = plucker.closest_points(_plucker_line(p1, u1), _plucker_line(p2, u2))
+    P, n = (c1[0] + c2[0]) / 2, _unit(_cross(u1, u2))
+    # Alternate: the rays nearer the point refit it, the others the plane through it.
     for _ in range(5):
-        feet = _feet(nr_fit)
-        through = _point_distance(nr_fit, P) <= _plane_distance(nr_fit, n, n @ P, feet)
+        through = _point_distance(sample, P) <= _plane_distance(sample, n, n @ P)
         if through.sum() >= 2:
-            P_new = _central_point(nr_fit.subset(through))
+            sub = sample.subset(through)
+            P_new = _central_point(sub.moments(), sub.n)
             P = P if P_new is None else P_new
         if (~through).sum() >= 2:
-            n, _ = _plane_fit(nr_fit.subset(~through), feet[~through], through=P)
+            n = _plane_through(sample.subset(~through), P)
     n = _sign_fixed(n)
-    d = np.minimum(_point_distance(nr, P), _plane_distance(nr, n, n @ P, ctx["feet"]()))
-    return _Candidate("central_plus_1d", {"center": nr.point(P), "plane": {
-        "point": nr.point(P), "normal": n}}, [("center_or_plane", d, "length")])
+    return _Candidate("central_plus_1d", {"center": fr.point(P), "plane": fr.plane(n, n @ P)},
+                      lambda r: [("center_or_plane", np.minimum(
+                          _point_distance(r, P), _plane_distance(r, n, n @ P)), "length")])
 
 
-def _fit_non_central(nr, nr_fit, ctx):
-    return _Candidate("non_central", {}, [("none", np.zeros(nr.n), "length")])
+def _fit_non_central(fr, sample, ctx):
+    return _Candidate("non_central", {}, lambda r: [])
 
 
-def _fit_linear_complex(nr, nr_fit, ctx):
+def _fit_linear_complex(fr, sample, ctx):
     C_n = plucker.OMEGA @ ctx["V"][:, 0]
     na = np.linalg.norm(C_n[:3])
     if not na > 1e-8:
-        return _Candidate(LINEAR_COMPLEX, reason="the complex has c_a = 0 (see axial_infinite)")
-    r = (nr.a @ C_n[3:] + nr.b @ C_n[:3]) / na
-    # Back to the input frame: a complex maps like a line (b scales with lengths).
-    C = plucker.transform(np.concatenate([C_n[:3], nr.s * C_n[3:]]), np.eye(3), nr.c)
+        return _fail(LINEAR_COMPLEX, "the complex has c_a = 0 (see axial_infinite)")
+    # Back to the input frame: a complex maps like a line (its b scales with lengths).
+    C = plucker.transform(np.concatenate([C_n[:3], fr.s * C_n[3:]]), np.eye(3), fr.c)
     return _Candidate(LINEAR_COMPLEX, {"complex": C / np.linalg.norm(C)},
-                      [("complex", r, "length")])
+                      lambda r: [("complex", (r.a @ C_n[3:] + r.b @ C_n[:3]) / na, "length")])
 
 
 _FITTERS = {
@@ -773,8 +811,48 @@ _FITTERS = {
 }
 
 
+# -- residuals over all rays -------------------------------------------------------------------
+
+def _accumulate(cand: _Candidate, chunks, acc=None):
+    """Add the candidate's residuals over ``chunks`` to ``acc``: label -> [sum of squares,
+    max, kind]."""
+    acc = {} if acc is None else acc
+    for r in chunks:
+        for label, v, kind in cand.residual(r):
+            v = np.abs(v)
+            entry = acc.setdefault(label, [0.0, 0.0, kind])
+            # einsum, not v @ v: a BLAS dot is threaded, and far slower on small chunks.
+            entry[0] += float(np.einsum("i,i->", v, v))
+            entry[1] = max(entry[1], float(v.max()))
+    return acc
+
+
+def _summary(acc: dict, n: int, s: float) -> dict:
+    """rms and max per part and overall, in file units or radians. ``rms_equiv`` (file
+    units, angles x extent) is what the tolerance is compared with."""
+    parts, sq, mx = {}, [], 0.0
+    for label, (ss, vmax, kind) in acc.items():
+        scale = s if kind == "length" else 1.0
+        rms = float(np.sqrt(ss / n))
+        parts[label] = {"rms": rms * scale, "max": vmax * scale,
+                        "units": _UNITS_LENGTH if kind == "length" else _UNITS_ANGLE}
+        sq.append((rms * s) ** 2)
+        mx = max(mx, vmax * s)
+    kinds = {entry[2] for entry in acc.values()}
+    rms_equiv = float(np.sqrt(np.mean(sq))) if sq else 0.0
+    if kinds == {"angle"}:
+        out = {"rms": rms_equiv / s, "max": mx / s, "units": _UNITS_ANGLE}
+    else:
+        out = {"rms": rms_equiv, "max": mx,
+               "units": _UNITS_LENGTH if kinds <= {"length"} else _UNITS_MIXED}
+    if len(parts) > 1:
+        out["parts"] = parts
+    out["rms_equiv"] = rms_equiv
+    return out
+
+
 def _class_fit(cand: _Candidate) -> ClassFit:
-    """The canonical-frame ClassFit of a fitted model-class candidate (input frame)."""
+    """The canonical-frame ClassFit of a fitted model-class candidate."""
     pr = cand.primitives
     if cand.name == "central":
         return central(pr["center"])
@@ -797,27 +875,38 @@ def _class_fit(cand: _Candidate) -> ClassFit:
     raise ValueError(f"{cand.name} has no canonical frame")
 
 
-def _context(nr: _Normalised, seed: int):
-    """What several fitters share: the moment matrix's eigenvectors, the pencil, the feet,
-    and the seeded subsample for the iterative fits."""
-    w, V = _eigh(nr.M)
-    # The singular values straight from the data along M's eigenvectors: sqrt of M's
-    # eigenvalues cannot resolve below ~1e-8 of the largest (squaring loses half the digits).
-    sv = plucker.norm((np.concatenate([nr.a, nr.b], axis=1) @ V).T) / np.sqrt(nr.n)
-    pencil = _pencil(nr)
-    cache = {}
-
-    def feet():
-        if "feet" not in cache:
-            cache["feet"] = _feet(nr)
-        return cache["feet"]
-
-    if nr.n > FIT_SAMPLE:
-        idx = np.sort(np.random.default_rng(seed).choice(nr.n, FIT_SAMPLE, replace=False))
-        nr_fit = nr.subset(idx)
+def _context(fr: _Frame, seed: int, tol_n: float = np.inf):
+    """What several fitters share (the moment matrix's eigenvectors, its pencil, the
+    tolerance in normalised units) and the seeded subsamples for the iterative fits."""
+    w, V = _eigh(fr.M)
+    rng = np.random.default_rng(seed)
+    if fr.n > FIT_SAMPLE:
+        sample = fr.rays(np.sort(rng.choice(fr.n, FIT_SAMPLE, replace=False)))
     else:
-        nr_fit = nr
-    return {"sv": sv, "V": V, "pencil": pencil, "feet": feet}, nr_fit
+        sample = fr.rays()
+    coarse = None
+    if sample.n > 2 * _COARSE_SAMPLE and np.isfinite(tol_n):
+        coarse = sample.subset(np.sort(rng.choice(sample.n, _COARSE_SAMPLE, replace=False)))
+    return {"w": w, "V": V, "pencil": _pencil(V), "tol_n": tol_n, "coarse": coarse}, sample
+
+
+def _singular_values(V, chunks, n):
+    """Singular values of the N x 6 system ``L_i^T OMEGA X = 0`` over sqrt(N), descending,
+    measured on the data along the moment matrix's eigenvectors V: the square roots of its
+    eigenvalues cannot resolve below ~1e-8 of the largest (squaring loses half the digits)."""
+    ss = np.zeros(6)
+    for r in chunks:
+        ss += _sv_squares(r, V)
+    return np.sort(np.sqrt(ss / n))[::-1]
+
+
+def _sv_squares(r: _Rays, V):
+    """``sum_i (L_i . V[:, k])^2`` for each column k (matrix-vector products: unthreaded)."""
+    out = np.empty(V.shape[1])
+    for k in range(V.shape[1]):
+        y = r.a @ V[:3, k] + r.b @ V[3:, k]
+        out[k] = np.einsum("i,i->", y, y)
+    return out
 
 
 def fit_class(rays, name: str, seed: int = 0) -> ClassFit:
@@ -827,7 +916,7 @@ def fit_class(rays, name: str, seed: int = 0) -> ClassFit:
     Parameters
     ----------
     rays : RaySet
-        N rays in the view frame (file units).
+        N >= 2 rays in the view frame (file units).
     name : str
         The class to fit.
     seed : int
@@ -837,51 +926,41 @@ def fit_class(rays, name: str, seed: int = 0) -> ClassFit:
     -------
     ClassFit
         The canonical-frame fit (built by :func:`central`, :func:`axial`, ...) with
-        ``residuals = {"rms", "max", "units"}``: the distance of the rays to the primitive in
-        file units, or for a primitive at infinity the angle in radians (see
-        :func:`classify`); ``"parts"`` breaks down two-primitive classes.
+        ``residuals = {"rms", "max", "units"}`` over all rays: the distance of the rays to the
+        primitive in file units, or for a primitive at infinity the angle in radians (see
+        :func:`classify`); ``"parts"`` breaks two-primitive classes down.
 
     Raises
     ------
     InputError
-        Unknown name, a Table 1 degenerate row (no essential matrix), too few or bad rays.
+        Unknown name, a degenerate row of Table 1 (no essential matrix), too few or bad rays.
     DegenerateError
         The class cannot be fitted to these rays at all (e.g. an x_slit on rays whose pencil
         has no real lines), with the evidence.
     """
     if name not in MODEL_CLASSES and name != LINEAR_COMPLEX:
         if name in DEGENERATE_CLASSES:
-            raise InputError(f"{name} is a degenerate class of Table 1 with no essential "
-                             f"matrix; use classify to fit it")
+            raise InputError(f"{name} is a degenerate class of Table 1, with no essential "
+                             f"matrix; classify fits it")
         raise InputError(f"unknown class {name!r}; expected one of "
                          f"{', '.join(MODEL_CLASSES + (LINEAR_COMPLEX,))}")
-    nr = _normalise(rays)
-    if nr.n < MIN_RAYS:
-        raise InputError(f"{nr.n} ray: at least {MIN_RAYS} are needed to fit a class")
-    ctx, nr_fit = _context(nr, seed)
-    cand = _FITTERS[name](nr, nr_fit, ctx)
+    fr = _frame(rays)
+    ctx, sample = _context(fr, seed)
+    ctx["pencil_type"] = _pencil_type(ctx["pencil"][1], 1e-12)
+    cand = _FITTERS[name](fr, sample, ctx)
+
+    def evidence():
+        return {"n_rays": fr.n, "extent": fr.s,
+                "singular_values": _singular_values(ctx["V"], fr.chunks(), fr.n).tolist()}
+
     if cand.reason is not None:
-        raise DegenerateError(f"cannot fit {name}: {cand.reason}",
-                              evidence=_evidence(nr, ctx, None))
-    summary = cand.summary(nr.s)
+        raise DegenerateError(f"cannot fit {name}: {cand.reason}", evidence=evidence())
+    summary = _summary(_accumulate(cand, fr.chunks()), fr.n, fr.s)
     try:
         fit = _class_fit(cand)
     except InputError as e:
-        raise DegenerateError(f"cannot fit {name}: {e}", evidence=_evidence(nr, ctx, None))
+        raise DegenerateError(f"cannot fit {name}: {e}", evidence=evidence()) from None
     return fit.with_residuals(**{k: v for k, v in summary.items() if k != "rms_equiv"})
-
-
-def _singular_values(nr: _Normalised, sv) -> np.ndarray:
-    """Singular values of the N x 6 system in the normalised frame over sqrt(N), descending."""
-    return np.sort(sv)[::-1]
-
-
-def _evidence(nr, ctx, tol):
-    sv = _singular_values(nr, ctx["sv"])
-    out = {"singular_values": sv.tolist(), "n_rays": nr.n, "extent": nr.s}
-    if tol is not None:
-        out["null_dim"] = int(np.sum(sv <= tol / nr.s))
-    return out
 
 
 # -- classify ----------------------------------------------------------------------------------
@@ -972,22 +1051,24 @@ class Classification:
 
 def default_tol(rays) -> float:
     """The default tolerance of :func:`classify` for a ray set (file units)."""
-    return _default_tol(_normalise(rays))
+    return _default_tol(_frame(rays))
 
 
-def _default_tol(nr: _Normalised) -> float:
+def _default_tol(fr: _Frame) -> float:
     # 1e-9 of the extent, plus the rounding of coordinates far from the origin.
-    return DEFAULT_REL_TOL * nr.s + 64 * np.finfo(float).eps * float(np.linalg.norm(nr.c))
+    return DEFAULT_REL_TOL * fr.s + 64 * np.finfo(float).eps * float(np.linalg.norm(fr.c))
 
 
-def classify(rays, tol: float | None = None, seed: int = 0) -> Classification:
+def classify(rays, tol: float | None = None, seed: int = 0,
+             full_residuals: bool = False) -> Classification:
     """The most constrained camera class (section 3, Table 1) that fits a ray set.
 
     Every candidate of :data:`CANDIDATES` is fitted by least squares on the distance of the
-    rays to its primitive (closed form for points, planes and directions; lines refined with
-    ``scipy.optimize.least_squares`` from the null space of the moment matrix); the class
-    chosen is the most constrained one (smallest span in line space) that N rays can test and
-    whose RMS residual is at most ``tol``; ties go to the smaller residual.
+    rays to its primitive (closed forms for points, planes and directions; lines refined with
+    ``scipy.optimize.least_squares`` from the null space of the moment matrix of the system
+    ``L_i^T OMEGA X = 0``); the class chosen is the most constrained one (smallest span in
+    line space) that N rays can test and whose RMS residual over all rays is at most ``tol``;
+    ties go to the smaller residual. Non-central rays are checked for a linear complex.
 
     Parameters
     ----------
@@ -998,9 +1079,13 @@ def classify(rays, tol: float | None = None, seed: int = 0) -> Classification:
         primitives at infinity) are compared as angle x extent, i.e. against ``tol / extent``
         radians. Default: ``1e-9 x extent + 64 eps |centroid|``, for noise-free calibrations,
         where extent is the RMS distance of the rays from the centroid of their origins.
-        Give the noise level (or a little above) for measured rays.
+        Give the noise level (or a little above it) for measured rays.
     seed : int
         Seed of the subsample (:data:`FIT_SAMPLE` rays) used by the iterative fits.
+    full_residuals : bool
+        For N > FIT_SAMPLE, every candidate's residuals are computed on all rays only if it
+        could decide (within 1000 x tol on the subsample); the others keep their subsample
+        residuals, marked ``"n_rays"``. True computes all of them on all rays (slower).
 
     Returns
     -------
@@ -1011,70 +1096,89 @@ def classify(rays, tol: float | None = None, seed: int = 0) -> Classification:
     InputError
         Fewer than 2 rays, a NaN or infinite coordinate, a zero direction, a bad tolerance.
     """
-    nr = _normalise(rays)
-    if nr.n < MIN_RAYS:
-        raise InputError(f"{nr.n} ray: at least {MIN_RAYS} are needed to tell any class "
-                         f"from another")
+    if tol is not None:
+        tol = float(tol)
+        if not (np.isfinite(tol) and tol >= 0):
+            raise InputError(f"tolerance must be a finite number >= 0, got {tol}")
+    fr = _frame(rays)
     tol_default = tol is None
     if tol is None:
-        tol = _default_tol(nr)
-    tol = float(tol)
-    if not (np.isfinite(tol) and tol >= 0):
-        raise InputError(f"tolerance must be a finite number >= 0, got {tol}")
+        tol = _default_tol(fr)
+    ctx, sample = _context(fr, seed, tol / fr.s)
+    q = ctx["pencil"][1]
+    ctx["pencil_type"] = _pencil_type(q, max(tol / fr.s, 1e-12))
+    cands = {name: _FITTERS[name](fr, sample, ctx) for name in (*CANDIDATES, LINEAR_COMPLEX)}
+    live = {name: c for name, c in cands.items() if c.reason is None}
+    counts = {**CANDIDATES, LINEAR_COMPLEX: (7, *_COMPLEX_COUNTS[1:])}
+    tested = {name: not params or fr.n * per_ray > params
+              for name, (_, per_ray, params) in counts.items()}
+    level_of = {name: lv for name, (lv, _, _) in counts.items()}
 
-    ctx, nr_fit = _context(nr, seed)
-    sv = _singular_values(nr, ctx["sv"])
-    null_dim = int(np.sum(sv <= tol / nr.s))
-    _, q, _ = ctx["pencil"]
-    pencil_type = _pencil_type(q, max(tol / nr.s, 1e-12))
-    ctx["pencil_type"] = pencil_type
-
-    cands = {name: _FITTERS[name](nr, nr_fit, ctx) for name in CANDIDATES}
-    summaries = {name: c.summary(nr.s) for name, c in cands.items()}
-    untested = [name for name, (_, per_ray, params) in CANDIDATES.items()
-                if params and nr.n * per_ray <= params]
+    # Residuals on the sample first; then, on all rays, those of every candidate that could
+    # decide: the ones within _COARSE_MARGIN x tol on the sample, up to the first level that
+    # accepts on all rays. The others are far outside tol and keep their sample residuals
+    # (marked with the sample's size) unless full_residuals.
+    summaries = {name: _summary(_accumulate(c, [sample]), sample.n, fr.s)
+                 for name, c in live.items()}
+    on_all = set() if sample.n < fr.n else set(live)
+    sv = None
 
     def accepted(name):
-        c, sm = cands[name], summaries[name]
-        if c.reason is not None or name in untested or sm["rms_equiv"] > tol:
-            return False
-        return c.separation is None or c.separation > tol
+        c = cands[name]
+        return (c.reason is None and tested[name] and name in on_all
+                and summaries[name]["rms_equiv"] <= tol
+                and (c.separation is None or c.separation > tol))
 
     chosen = None
-    for level in sorted({lv for lv, _, _ in CANDIDATES.values()}):
-        ok = [n for n, (lv, _, _) in CANDIDATES.items() if lv == level and accepted(n)]
-        if ok:
-            chosen = min(ok, key=lambda n: summaries[n]["rms_equiv"])
+    for level in sorted(set(level_of.values())):
+        todo = [n for n in live if n not in on_all and (
+            full_residuals or (level_of[n] <= level
+                               and summaries[n]["rms_equiv"] <= _COARSE_MARGIN * tol))]
+        if todo or sv is None:
+            acc = {name: {} for name in todo}
+            ss = np.zeros(6)
+            for r in fr.chunks():
+                for name in todo:
+                    _accumulate(cands[name], [r], acc[name])
+                if sv is None:
+                    ss += _sv_squares(r, ctx["V"])
+            if sv is None:
+                sv = np.sort(np.sqrt(ss / fr.n))[::-1]
+            for name in todo:
+                summaries[name] = _summary(acc[name], fr.n, fr.s)
+                on_all.add(name)
+        if level > max(lv for lv, _, _ in CANDIDATES.values()):
             break
-
-    # Non-central rays may still lie in one linear complex.
-    cx = _fit_linear_complex(nr, nr_fit, ctx)
-    cx_summary = cx.summary(nr.s)
-    lc = (chosen == "non_central" and cx.reason is None
-          and nr.n * _COMPLEX_COUNTS[1] > _COMPLEX_COUNTS[2] and cx_summary["rms_equiv"] <= tol)
+        ok = [n for n in CANDIDATES if level_of[n] == level and accepted(n)]
+        if ok and chosen is None:
+            chosen = min(ok, key=lambda n: summaries[n]["rms_equiv"])
+            if chosen != "non_central":
+                break
+    null_dim = int(np.sum(sv <= tol / fr.s))
+    lc = chosen == "non_central" and accepted(LINEAR_COMPLEX)
+    for name, c in cands.items():
+        if c.reason is not None:
+            summaries[name] = {"fitted": False, "reason": c.reason}
+        elif name not in on_all:
+            summaries[name] = {**summaries[name], "n_rays": sample.n}
 
     fits, residuals = {}, {}
     for name, c in cands.items():
         sm = {k: v for k, v in summaries[name].items() if k != "rms_equiv"}
-        if c.separation is not None and c.reason is None:
+        if c.separation is not None:
             sm["separation"] = c.separation
-        sm["tested"] = name not in untested
+        sm["tested"] = tested[name]
         residuals[name] = sm
         fits[name] = _fit_or_dict(c, sm)
-    residuals[LINEAR_COMPLEX] = {k: v for k, v in cx_summary.items() if k != "rms_equiv"}
-    residuals[LINEAR_COMPLEX]["tested"] = nr.n * _COMPLEX_COUNTS[1] > _COMPLEX_COUNTS[2]
-    fits[LINEAR_COMPLEX] = _fit_or_dict(cx, residuals[LINEAR_COMPLEX])
-
-    chosen_cand = cx if lc else cands[chosen]
-    fit = fits[LINEAR_COMPLEX if lc else chosen]
-    if not isinstance(fit, ClassFit):
-        fit = None
+    key = LINEAR_COMPLEX if lc else chosen
+    fit = fits[key] if isinstance(fits[key], ClassFit) else None
     return Classification(
-        name=chosen, fit=fit, fits=fits, primitives=chosen_cand.primitives,
+        name=chosen, fit=fit, fits=fits, primitives=cands[key].primitives,
         singular_values=sv, null_dim=null_dim, linear_complex=bool(lc), tol=tol,
-        tol_default=tol_default, extent=nr.s, n_rays=nr.n,
-        pencil=pencil_type if null_dim == 2 else None,
-        pencil_form=q if null_dim == 2 else None, untested=untested, residuals=residuals)
+        tol_default=tol_default, extent=fr.s, n_rays=fr.n,
+        pencil=ctx["pencil_type"] if null_dim == 2 else None,
+        pencil_form=q if null_dim == 2 else None,
+        untested=[n for n, t in tested.items() if not t], residuals=residuals)
 
 
 def _fit_or_dict(cand: _Candidate, summary: dict):
