@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import minimal
+from .plucker import skew
 from .errors import InputError
 from .rays import CorrespondenceSet, Pose, RaySet
 from .refine import RayArrays, ray_residuals, refine
@@ -511,3 +512,214 @@ class GlobalSolution:
                 "null_space_dim": self.refinement.null_space_dim,
                 "alternatives": [{**a.pose.to_json(), "cost": a.cost_after,
                                   "rms": a.rms_after} for a in self.alternatives]}
+
+
+# ---------------------------------------------------------------------------------------------
+# The robust pipeline behind ``estimate(..., robust=..., refine=...)``
+# ---------------------------------------------------------------------------------------------
+
+#: Classes whose rays are all nearly parallel to one plane or to one direction: the angular
+#: error has a degenerate valley there (a huge translation makes every pair meet far away at
+#: a tiny angle), so RANSAC scores them by the ray-ray distance.
+PLANE_PARALLEL_CLASSES = ("central_infinite", "axial_infinite", "x_slit_infinite")
+#: Rays of other classes count as nearly parallel to a plane within this angle (degrees).
+PLANE_PARALLEL_DEG = 2.0
+
+
+@dataclass(frozen=True, eq=False)
+class RobustEstimate:
+    """The result of :func:`estimate_robust`, in the view frames.
+
+    Attributes
+    ----------
+    pose : Pose
+    determined : dict
+        ``{"rotation", "translation", "scale"}`` from the refined Jacobian's null space (or
+        the caller's linear verdict when nothing was refined).
+    inliers : ndarray of bool, shape (N,)
+        The correspondences used (all of them without ``robust``).
+    ransac : RansacResult or None
+    refinement : refine.Refinement or None
+        Its covariance is in the canonical frames; ``std``/``covariance`` below are in the
+        view frames.
+    covariance : ndarray, shape (6, 6) or None
+        Of ``(w, t)`` with ``R_true = exp([w]x) R`` in view 2's frame (radians) and t in file
+        units, view frames.
+    global_solution : GlobalSolution or None
+        When the linear system was rank-deficient and the pose came from
+        :func:`solve_global`.
+    notes : list of str
+    """
+
+    pose: Pose
+    determined: dict
+    inliers: np.ndarray
+    ransac: RansacResult | None
+    refinement: object
+    covariance: np.ndarray | None
+    global_solution: GlobalSolution | None
+    notes: list
+
+    def to_json(self, with_mask: bool = True) -> dict:
+        out = {"n_inliers": int(self.inliers.sum()), "n_correspondences": len(self.inliers)}
+        if self.ransac is not None:
+            out["robust"] = self.ransac.to_json(with_mask=False)
+        if self.refinement is not None:
+            ref = self.refinement.to_json()
+            ref.pop("covariance")
+            ref.pop("std")
+            std = np.sqrt(np.maximum(np.diag(self.covariance), 0.0))
+            ref["std"] = {"rotation_deg": np.degrees(std[:3]).tolist(), "t": std[3:].tolist(),
+                          "frame": "view 2 (rotation vector of R_true R^T), file units"}
+            ref["covariance"] = self.covariance.tolist()
+            out["refine"] = ref
+        if self.global_solution is not None:
+            out["nonlinear_solve"] = self.global_solution.to_json()
+        if with_mask:
+            out["inlier_mask"] = self.inliers.astype(int).tolist()
+        out["notes"] = list(self.notes)
+        return out
+
+
+def _view_covariance(cov_c, R_c, fit1, fit2):
+    """Covariance of (w, t) moved from the canonical frames to the view frames."""
+    R2t = fit2.R_c_v.T
+    A = np.zeros((6, 6))
+    A[:3, :3] = R2t
+    A[3:, 3:] = R2t
+    A[3:, :3] = -R2t @ skew(R_c @ fit1.t_c_v)
+    return A @ cov_c @ A.T
+
+
+def directions_near_plane(rays: RayArrays, angle_deg: float = PLANE_PARALLEL_DEG) -> bool:
+    """True when the ray directions of each view lie within about ``angle_deg`` of one plane
+    (the RMS sine to the best plane), whatever class the views were given."""
+    def rms_sine(a):
+        return math.sqrt(max(np.linalg.eigvalsh(a.T @ a / len(a))[0], 0.0))
+    limit = math.sin(math.radians(angle_deg))
+    return rms_sine(rays.a1) < limit and rms_sine(rays.a2) < limit
+
+
+def _depth_scale(rays: RayArrays, pose: Pose) -> float:
+    """Median distance from the ray origins to the meeting points under ``pose``."""
+    _, parts = ray_residuals(rays, pose.R_2_1, pose.t_2_1, "distance", with_parts=True)
+    depth = np.abs(np.concatenate([parts["lambda1"], parts["lambda2"]]))
+    depth = depth[np.isfinite(depth)]
+    return float(np.median(depth)) if len(depth) else rays.size()
+
+
+def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = None,
+                    start_determined: dict | None = None, robust: bool = True,
+                    refine_pose: bool = True, seed: int = 0, confidence: float = 0.999,
+                    max_iterations: int = 10_000, threshold: float | None = None,
+                    threshold_deg: float | None = None, loss: str = "linear",
+                    rank_deficient: bool = False) -> RobustEstimate:
+    """Robust estimation and refinement of the pose for two fitted classes.
+
+    Parameters
+    ----------
+    corr : CorrespondenceSet
+        View frames, file units.
+    fit1, fit2 : classes.ClassFit
+        The views' classes (their canonical frames are where the work is done).
+    start : Pose, optional
+        A starting pose in the view frames (the linear estimate): it seeds the sampler and is
+        refined directly without ``robust``.
+    start_determined : dict, optional
+        What the linear estimate determined (reported when nothing is refined).
+    robust : bool
+        Run LO-RANSAC (:func:`ransac`) to find the inliers.
+    refine_pose : bool
+        Refine on the inliers (:func:`refine.refine`, angular error; ray-ray distance when
+        both views have every ray parallel to one direction).
+    seed, confidence, max_iterations, threshold, threshold_deg
+        As in :func:`ransac`. For classes of :data:`PLANE_PARALLEL_CLASSES` an angular
+        threshold is turned into a distance one with the median depth of the meeting points
+        under ``start``.
+    loss : str
+        Robust loss of the refinement (``least_squares``).
+    rank_deficient : bool
+        The linear system did not fix the pose (a null space beyond the structural one): the
+        pose comes from :func:`solve_global` on the inliers, seeded with ``start``.
+
+    Returns
+    -------
+    RobustEstimate
+    """
+    corr_c = to_canonical(corr, fit1, fit2)
+    rays = RayArrays.from_correspondences(corr_c)
+    n = len(corr)
+    notes = []
+    start_c = None
+    if start is not None:
+        start_c = Pose(*canonical_pose(start.R_2_1, start.t_2_1, fit1, fit2))
+    names = {fit1.name, fit2.name}
+    parallel = bool(names & set(PLANE_PARALLEL_CLASSES)) or directions_near_plane(rays)
+    refine_kind = "distance" if names == {"central_infinite"} else "angular"
+
+    inliers = np.ones(n, dtype=bool)
+    result = None
+    pose_c = start_c
+    if robust and names == {"central_infinite"}:
+        robust = False
+        notes.append("no robust estimation for two central_infinite views (orthographic: no "
+                     "minimal solver, the rotation is not fixed by two views): all "
+                     "correspondences used")
+    if robust:
+        thr, thr_deg = threshold, threshold_deg
+        R_starts = None if start_c is None else start_c.R_2_1[None]
+        if parallel and thr is None:
+            # Judge by distance, at the angular threshold seen from the scene's depth: a
+            # first pass with the rays' size as the depth finds a pose, whose inliers' median
+            # depth sets the threshold of the second pass.
+            deg = thr_deg if thr_deg is not None else DEFAULT_THRESHOLD_DEG
+            first = ransac(corr_c, threshold=math.tan(math.radians(deg)) * rays.size(),
+                           confidence=confidence, max_iterations=max_iterations, seed=seed,
+                           R_starts=R_starts)
+            depth = _depth_scale(rays.subset(first.inliers), first.pose)
+            thr, thr_deg = math.tan(math.radians(deg)) * depth, None
+            R_starts = first.pose.R_2_1[None]
+            notes.append(f"rays nearly parallel to one plane ({'/'.join(sorted(names))}): "
+                         f"inliers judged by the ray-ray distance, {thr:.3g} file units "
+                         f"({deg:g} deg at the inliers' median depth {depth:.3g})")
+        result = ransac(corr_c, threshold=thr, threshold_deg=thr_deg, confidence=confidence,
+                        max_iterations=max_iterations, seed=seed, R_starts=R_starts)
+        inliers = result.inliers
+        pose_c = result.pose
+    global_solution = None
+    if rank_deficient and inliers.sum() >= minimal.SAMPLE_SIZE:
+        extra = [p.R_2_1 for p in (pose_c, start_c) if p is not None]
+        global_solution = solve_global(corr_c.subset(inliers), np.array(extra) if extra
+                                       else None, residual=refine_kind)
+        pose_c = global_solution.refinement.pose
+        notes.append("the linear system is rank-deficient: the pose comes from the nonlinear "
+                     "solve on all inliers from 48 starting rotations")
+        if global_solution.alternatives:
+            notes.append(f"{len(global_solution.alternatives)} other pose(s) fit as well: "
+                         "the data do not choose between them (see nonlinear_solve)")
+    if pose_c is None:
+        raise InputError("no starting pose: give a linear estimate or use robust")
+    refinement, covariance = None, None
+    determined = dict(start_determined) if start_determined else {
+        "rotation": True, "translation": True, "scale": not rays.central()}
+    if refine_pose:
+        refinement = refine(rays.subset(inliers), pose_c, residual=refine_kind, loss=loss,
+                            f_scale=(math.radians(threshold_deg or DEFAULT_THRESHOLD_DEG)
+                                     if refine_kind == "angular" else (threshold or 1.0)))
+        pose_c = refinement.pose
+        covariance = _view_covariance(refinement.covariance, pose_c.R_2_1, fit1, fit2)
+        determined = dict(refinement.determined)
+        if refinement.null_space_dim:
+            notes.append(f"the refined Jacobian has a null space of dimension "
+                         f"{refinement.null_space_dim}: the data do not fix the pose there")
+        if robust:  # the final inliers are those of the refined pose
+            scorer = _Scorer(rays, result.residual, math.radians(result.threshold)
+                             if result.residual == "angular" else result.threshold,
+                             True)
+            inliers, _ = scorer.inliers(pose_c)
+    if global_solution is not None and global_solution.alternatives:
+        determined = {"rotation": False, "translation": False,
+                      "scale": determined.get("scale", False)}
+    pose = view_pose(pose_c.R_2_1, pose_c.t_2_1, fit1, fit2)
+    return RobustEstimate(pose, determined, inliers, result, refinement, covariance,
+                          global_solution, notes)
