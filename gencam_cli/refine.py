@@ -418,8 +418,9 @@ def refine(corr: CorrespondenceSet | RayArrays, pose: Pose, residual: str = "ang
     if fix_scale is None:
         fix_scale = rays.central()
     norm_t0 = float(np.linalg.norm(t0))
-    if fix_scale and norm_t0 == 0:
-        raise InputError("cannot keep |t| on the sphere: the starting t is zero")
+    if fix_scale and norm_t0 <= 1e-9 * rays.size():
+        raise InputError("cannot refine t on the sphere |t| = |t0|: the starting t is zero "
+                         f"(|t0| = {norm_t0:.3g}), so its direction is undetermined")
     u0 = t0 / norm_t0 if fix_scale else None
     B0 = tangent_basis(u0) if fix_scale else None
 
