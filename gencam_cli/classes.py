@@ -325,7 +325,7 @@ MIN_RAYS = 2
 
 _UNITS_LENGTH = "file units"
 _UNITS_ANGLE = "radians"
-_UNITS_MIXED = "file units (angles x extent)"
+_UNITS_MIXED = "file units (angles x lever)"
 
 
 @dataclass(frozen=True, eq=False)
@@ -490,18 +490,18 @@ def _angle_to_plane(r: _Rays, n):
     return np.arcsin(np.clip(np.abs(r.a @ n), 0.0, 1.0))
 
 
-def _plane_distance(r: _Rays, n, delta):
-    """RMS distance from the plane ``n . x = delta`` of the two points ``q +- a`` of each ray
-    (q its foot; the points one extent either side of it): zero iff the ray lies in the
-    plane."""
-    return np.hypot(r.feet @ n - delta, r.a @ n)
+def _plane_distance(r: _Rays, n, delta, lever):
+    """RMS distance from the plane ``n . x = delta`` of the two points ``q +- lever a`` of
+    each ray (q its foot): zero iff the ray lies in the plane."""
+    return np.hypot(r.feet @ n - delta, lever * (r.a @ n))
 
 
-def _line_distance_both_ends(r: _Rays, p, u):
-    """RMS distance from the line (p, u) of the two points ``q +- a`` of each ray: zero iff
-    the ray is that line."""
+def _line_distance_both_ends(r: _Rays, p, u, lever):
+    """RMS distance from the line (p, u) of the two points ``q +- lever a`` of each ray (q its
+    foot): zero iff the ray is that line."""
     d = _cross(r.feet, u) + _cross(u, p)
-    return np.sqrt(np.einsum("ij,ij->i", d, d) + np.einsum("ij,ij->i", *(_cross(u, r.a),) * 2))
+    e = _cross(u, r.a)
+    return np.sqrt(np.einsum("ij,ij->i", d, d) + lever**2 * np.einsum("ij,ij->i", e, e))
 
 
 # -- closed-form fits --------------------------------------------------------------------------
@@ -730,7 +730,8 @@ def _fit_single_ray(fr, sample, ctx):
     p, u = line
     u = _along(u, fr.a_sum)
     return _Candidate("single_ray", {"ray": fr.line(p, u)},
-                      lambda r: [("ray", _line_distance_both_ends(r, p, u), "length")])
+                      lambda r: [("ray", _line_distance_both_ends(r, p, u, ctx["lever_n"]),
+                                  "length")])
 
 
 def _fit_central_1d(fr, sample, ctx):
@@ -741,14 +742,14 @@ def _fit_central_1d(fr, sample, ctx):
     delta = float(n @ fr.feet_sum) / fr.n
     at_inf = _Candidate("central_1d", {"direction": u, "plane": fr.plane(n, delta)},
                         lambda r: [("direction", _angle_to_direction(r, u), "angle"),
-                                   ("plane", _plane_distance(r, n, delta), "length")])
+                                   ("plane", _plane_distance(r, n, delta, 0.0), "length")])
     if p is None:
         return at_inf
     finite = _Candidate("central_1d", {"center": fr.point(p), "plane": fr.plane(n, n @ p)},
                         lambda r: [("center", _point_distance(r, p), "length"),
                                    ("plane", _angle_to_plane(r, n), "angle")])
-    return min((finite, at_inf), key=lambda cand: _summary(_accumulate(cand, [sample]),
-                                                           sample.n, fr.s)["rms_equiv"])
+    return min((finite, at_inf), key=lambda cand: _summary(
+        _accumulate(cand, [sample]), sample.n, fr.s, ctx["lever_n"])["rms_equiv"])
 
 
 def _fit_non_central_1d(fr, sample, ctx):
@@ -757,7 +758,8 @@ def _fit_non_central_1d(fr, sample, ctx):
     n = _sign_fixed(_eigh(S)[1][:, 0])
     delta = float(n @ mean)
     return _Candidate("non_central_1d", {"plane": fr.plane(n, delta)},
-                      lambda r: [("plane", _plane_distance(r, n, delta), "length")])
+                      lambda r: [("plane", _plane_distance(r, n, delta, ctx["lever_n"]),
+                                  "length")])
 
 
 def _fit_central_plus_1d(fr, sample, ctx):
@@ -773,7 +775,8 @@ def _fit_central_plus_1d(fr, sample, ctx):
     P, n = (c1[0] + c2[0]) / 2, _unit(_cross(u1, u2))
     # Alternate: the rays nearer the point refit it, the others the plane through it.
     for _ in range(5):
-        through = _point_distance(sample, P) <= _plane_distance(sample, n, n @ P)
+        through = (_point_distance(sample, P)
+                   <= _plane_distance(sample, n, n @ P, ctx["lever_n"]))
         if through.sum() >= 2:
             sub = sample.subset(through)
             P_new = _central_point(sub.moments(), sub.n)
@@ -783,7 +786,8 @@ def _fit_central_plus_1d(fr, sample, ctx):
     n = _sign_fixed(n)
     return _Candidate("central_plus_1d", {"center": fr.point(P), "plane": fr.plane(n, n @ P)},
                       lambda r: [("center_or_plane", np.minimum(
-                          _point_distance(r, P), _plane_distance(r, n, n @ P)), "length")])
+                          _point_distance(r, P), _plane_distance(r, n, n @ P, ctx["lever_n"])),
+                          "length")])
 
 
 def _fit_non_central(fr, sample, ctx):
@@ -827,21 +831,23 @@ def _accumulate(cand: _Candidate, chunks, acc=None):
     return acc
 
 
-def _summary(acc: dict, n: int, s: float) -> dict:
+def _summary(acc: dict, n: int, s: float, lever_n: float) -> dict:
     """rms and max per part and overall, in file units or radians. ``rms_equiv`` (file
-    units, angles x extent) is what the tolerance is compared with."""
+    units, angles x lever) is what the tolerance is compared with."""
     parts, sq, mx = {}, [], 0.0
     for label, (ss, vmax, kind) in acc.items():
         scale = s if kind == "length" else 1.0
         rms = float(np.sqrt(ss / n))
         parts[label] = {"rms": rms * scale, "max": vmax * scale,
                         "units": _UNITS_LENGTH if kind == "length" else _UNITS_ANGLE}
-        sq.append((rms * s) ** 2)
-        mx = max(mx, vmax * s)
+        lever = s if kind == "length" else s * lever_n
+        sq.append((rms * lever) ** 2)
+        mx = max(mx, vmax * lever)
     kinds = {entry[2] for entry in acc.values()}
     rms_equiv = float(np.sqrt(np.mean(sq))) if sq else 0.0
     if kinds == {"angle"}:
-        out = {"rms": rms_equiv / s, "max": mx / s, "units": _UNITS_ANGLE}
+        out = {"rms": rms_equiv / (s * lever_n), "max": mx / (s * lever_n),
+               "units": _UNITS_ANGLE}
     else:
         out = {"rms": rms_equiv, "max": mx,
                "units": _UNITS_LENGTH if kinds <= {"length"} else _UNITS_MIXED}
@@ -875,9 +881,10 @@ def _class_fit(cand: _Candidate) -> ClassFit:
     raise ValueError(f"{cand.name} has no canonical frame")
 
 
-def _context(fr: _Frame, seed: int, tol_n: float = np.inf):
+def _context(fr: _Frame, seed: int, tol_n: float = np.inf, lever_n: float = 1.0):
     """What several fitters share (the moment matrix's eigenvectors, its pencil, the
-    tolerance in normalised units) and the seeded subsamples for the iterative fits."""
+    tolerance and the lever in normalised units) and the seeded subsamples for the iterative
+    fits."""
     w, V = _eigh(fr.M)
     rng = np.random.default_rng(seed)
     if fr.n > FIT_SAMPLE:
@@ -887,7 +894,8 @@ def _context(fr: _Frame, seed: int, tol_n: float = np.inf):
     coarse = None
     if sample.n > 2 * _COARSE_SAMPLE and np.isfinite(tol_n):
         coarse = sample.subset(np.sort(rng.choice(sample.n, _COARSE_SAMPLE, replace=False)))
-    return {"w": w, "V": V, "pencil": _pencil(V), "tol_n": tol_n, "coarse": coarse}, sample
+    return {"w": w, "V": V, "pencil": _pencil(V), "tol_n": tol_n, "lever_n": lever_n,
+            "coarse": coarse}, sample
 
 
 def _singular_values(V, chunks, n):
@@ -955,7 +963,7 @@ def fit_class(rays, name: str, seed: int = 0) -> ClassFit:
 
     if cand.reason is not None:
         raise DegenerateError(f"cannot fit {name}: {cand.reason}", evidence=evidence())
-    summary = _summary(_accumulate(cand, fr.chunks()), fr.n, fr.s)
+    summary = _summary(_accumulate(cand, fr.chunks()), fr.n, fr.s, 1.0)
     try:
         fit = _class_fit(cand)
     except InputError as e:
@@ -994,9 +1002,11 @@ class Classification:
         The rays are non-central but lie in one linear complex (17-point estimation is
         degenerate on them).
     tol : float
-        The tolerance that decided (file units; angles are compared as angle x extent).
+        The tolerance that decided (file units; angles are compared as angle x lever).
     tol_default : bool
         Whether ``tol`` is the default ``1e-9 x extent`` (+ rounding of the coordinates).
+    lever : float
+        Angles count as angle x lever (file units): the angle tolerance is ``tol / lever``.
     extent : float
         The ray set's extent: RMS distance of the rays from the centroid of their origins.
     n_rays : int
@@ -1022,6 +1032,7 @@ class Classification:
     pencil_form: np.ndarray | None = None
     untested: list = field(default_factory=list)
     residuals: dict = field(default_factory=dict)
+    lever: float = 1.0
 
     def to_json(self) -> dict:
         """The CONVENTIONS.md result of ``gencam classify`` (JSON-ready)."""
@@ -1033,7 +1044,8 @@ class Classification:
         else:
             out.update(_jsonable(self.primitives))
         out.update({
-            "tol": self.tol, "tol_default": self.tol_default, "extent": self.extent,
+            "tol": self.tol, "tol_default": self.tol_default,
+            "tol_angle": self.tol / self.lever, "lever": self.lever, "extent": self.extent,
             "residuals": _jsonable(self.residuals),
             "singular_values": self.singular_values.tolist(), "null_dim": self.null_dim,
             "untested": list(self.untested),
@@ -1059,8 +1071,12 @@ def _default_tol(fr: _Frame) -> float:
     return DEFAULT_REL_TOL * fr.s + 64 * np.finfo(float).eps * float(np.linalg.norm(fr.c))
 
 
-def classify(rays, tol: float | None = None, seed: int = 0,
-             full_residuals: bool = False) -> Classification:
+#: The default lever (see :func:`classify`) is at least this many tolerances.
+_LEVER_MIN = 1000.0
+
+
+def classify(rays, tol: float | None = None, seed: int = 0, full_residuals: bool = False,
+             tol_angle: float | None = None) -> Classification:
     """The most constrained camera class (section 3, Table 1) that fits a ray set.
 
     Every candidate of :data:`CANDIDATES` is fitted by least squares on the distance of the
@@ -1075,11 +1091,14 @@ def classify(rays, tol: float | None = None, seed: int = 0,
     rays : RaySet
         N >= 2 rays in the view frame, file units.
     tol : float, optional
-        Largest RMS distance (file units) from the rays to an accepted primitive. Angles (for
-        primitives at infinity) are compared as angle x extent, i.e. against ``tol / extent``
-        radians. Default: ``1e-9 x extent + 64 eps |centroid|``, for noise-free calibrations,
-        where extent is the RMS distance of the rays from the centroid of their origins.
-        Give the noise level (or a little above it) for measured rays.
+        Largest RMS distance (file units) from the rays to an accepted primitive. Default:
+        ``1e-9 x extent + 64 eps |centroid|``, for noise-free calibrations, where extent is
+        the RMS distance of the rays from the centroid of their origins. Give the noise level
+        (or a little above it) for measured rays.
+    tol_angle : float, optional
+        Largest RMS angle (radians) for the angular residuals (primitives at infinity, ray
+        directions of the 1-D classes). Angles count as angle x lever with
+        ``lever = tol / tol_angle``; default lever ``max(extent, 1000 tol)``.
     seed : int
         Seed of the subsample (:data:`FIT_SAMPLE` rays) used by the iterative fits.
     full_residuals : bool
@@ -1104,7 +1123,18 @@ def classify(rays, tol: float | None = None, seed: int = 0,
     tol_default = tol is None
     if tol is None:
         tol = _default_tol(fr)
-    ctx, sample = _context(fr, seed, tol / fr.s)
+    if tol_angle is not None:
+        tol_angle = float(tol_angle)
+        if not (np.isfinite(tol_angle) and tol_angle > 0):
+            raise InputError(f"angle tolerance must be a finite number > 0, got {tol_angle}")
+    # Angles count as angle x lever: the length at which tol_angle matches tol. By default
+    # the extent, but at least 1000 tol, so that rays that all pass within tol of one point
+    # (a central camera whose origins are its centre, plus noise) do not make every angle
+    # negligible.
+    lever = tol / tol_angle if tol_angle is not None else max(fr.s, _LEVER_MIN * tol)
+    if not lever > 0:
+        lever = fr.s
+    ctx, sample = _context(fr, seed, tol / fr.s, lever / fr.s)
     q = ctx["pencil"][1]
     ctx["pencil_type"] = _pencil_type(q, max(tol / fr.s, 1e-12))
     cands = {name: _FITTERS[name](fr, sample, ctx) for name in (*CANDIDATES, LINEAR_COMPLEX)}
@@ -1118,7 +1148,7 @@ def classify(rays, tol: float | None = None, seed: int = 0,
     # decide: the ones within _COARSE_MARGIN x tol on the sample, up to the first level that
     # accepts on all rays. The others are far outside tol and keep their sample residuals
     # (marked with the sample's size) unless full_residuals.
-    summaries = {name: _summary(_accumulate(c, [sample]), sample.n, fr.s)
+    summaries = {name: _summary(_accumulate(c, [sample]), sample.n, fr.s, lever / fr.s)
                  for name, c in live.items()}
     on_all = set() if sample.n < fr.n else set(live)
     sv = None
@@ -1145,7 +1175,7 @@ def classify(rays, tol: float | None = None, seed: int = 0,
             if sv is None:
                 sv = np.sort(np.sqrt(ss / fr.n))[::-1]
             for name in todo:
-                summaries[name] = _summary(acc[name], fr.n, fr.s)
+                summaries[name] = _summary(acc[name], fr.n, fr.s, lever / fr.s)
                 on_all.add(name)
         if level > max(lv for lv, _, _ in CANDIDATES.values()):
             break
@@ -1178,7 +1208,7 @@ def classify(rays, tol: float | None = None, seed: int = 0,
         tol_default=tol_default, extent=fr.s, n_rays=fr.n,
         pencil=ctx["pencil_type"] if null_dim == 2 else None,
         pencil_form=q if null_dim == 2 else None,
-        untested=[n for n, t in tested.items() if not t], residuals=residuals)
+        untested=[n for n, t in tested.items() if not t], residuals=residuals, lever=lever)
 
 
 def _fit_or_dict(cand: _Candidate, summary: dict):

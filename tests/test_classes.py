@@ -1,8 +1,11 @@
 """classes.fit_class and classes.classify: the paper's camera hierarchy (section 3, Table 1)
-recovered from ray sets, in random frames, noise-free and noisy."""
+recovered from ray sets in random frames, noise-free and noisy; covariance; bad input."""
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
 
 from gencam_cli import classes, plucker, simulate
 from gencam_cli.errors import DegenerateError, InputError
@@ -13,11 +16,352 @@ EXPECTED = {name: (name, False) for name in classes.ALL_CLASSES}
 EXPECTED["linear_complex"] = ("non_central", True)
 EXPECTED["elliptic_congruence"] = ("non_central", True)
 
+#: The fewest rays that determine each class (fewer are fitted exactly by a more constrained
+#: class, or leave it untested). central_plus_1d, non_central_1d and non_central need rays
+#: from enough of the simulated sub-cameras (rays of two pinholes of a rig are axial).
+MINIMAL = {"single_ray": 2, "central_1d": 2, "central": 3, "central_infinite": 3,
+           "non_central_1d": 6, "central_plus_1d": 10, "axial": 5, "axial_infinite": 3,
+           "x_slit": 5, "x_slit_infinite": 4, "linear_complex": 6, "elliptic_congruence": 6,
+           "non_central": 12}
+
+
+# -- comparing primitives ----------------------------------------------------------------------
+
+def _parallel(u, v, atol):
+    """u and v (any dimension) are parallel or antiparallel."""
+    u, v = _unit(u), _unit(v)
+    return np.linalg.norm(u - (u @ v) * v) < atol
+
+
+def _same_line(l1, l2, atol):
+    p1, u1 = np.asarray(l1["point"]), _unit(l1["direction"])
+    p2 = np.asarray(l2["point"])
+    return _parallel(u1, l2["direction"], atol) and np.linalg.norm(np.cross(p2 - p1, u1)) < atol
+
+
+def _same_plane(p1, p2, atol):
+    n1 = _unit(p1["normal"])
+    return (_parallel(n1, p2["normal"], atol)
+            and abs(n1 @ (np.asarray(p2["point"]) - p1["point"])) < atol)
+
+
+def _unit(v):
+    v = np.asarray(v, float)
+    return v / np.linalg.norm(v)
+
+
+def assert_same_primitives(got: dict, truth: dict, atol: float):
+    """Every primitive of ``got`` (classify's) equals the simulated truth's, as geometry."""
+    for key, value in got.items():
+        if key == "center":
+            np.testing.assert_allclose(value, truth["center"], atol=atol)
+        elif key in ("direction", "plane_normal"):
+            assert _parallel(value, truth[key], atol), (key, value, truth[key])
+        elif key in ("axis", "ray"):
+            assert _same_line(value, truth[key], atol), (key, value, truth[key])
+        elif key == "plane":
+            assert _same_plane(value, truth["plane"], atol), (value, truth["plane"])
+        elif key == "slits":
+            finite_got = [s for s in value if "point" in s]
+            finite_true = [s for s in truth["slits"] if "point" in s]
+            assert len(finite_got) == len(finite_true)
+            for s in finite_got:
+                assert any(_same_line(s, t, atol) for t in finite_true), (s, finite_true)
+            for s, t in zip([s for s in value if "plane_normal" in s],
+                            [t for t in truth["slits"] if "plane_normal" in t]):
+                assert _parallel(s["plane_normal"], t["plane_normal"], atol)
+        elif key == "complex":
+            C_true = truth["complex"] if "complex" in truth else None
+            if C_true is not None:
+                assert _parallel(value, C_true, atol)
+            else:   # elliptic congruence: a complex of the pencil of two
+                C1, C2 = truth["complexes"]
+                A = np.column_stack([C1, C2])
+                resid = value - A @ np.linalg.lstsq(A, value, rcond=None)[0]
+                assert np.linalg.norm(resid) < atol * np.linalg.norm(value)
+        else:
+            raise AssertionError(f"unexpected primitive {key}")
+
+
+def _check(rays, cam, name, atol=1e-8, tol=None):
+    result = classes.classify(rays, tol=tol)
+    assert (result.name, result.linear_complex) == EXPECTED[name], result.residuals
+    assert (result.fit is None) == (result.name in classes.DEGENERATE_CLASSES)
+    assert_same_primitives(result.primitives, cam.primitives, atol)
+    return result
+
+
+# -- noise-free --------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("name", simulate.CLASSES)
 @pytest.mark.parametrize("seed", range(3))
-def test_every_simulated_class_is_recognised(name, seed):
-    rays, _ = simulate.simulate_rays(name, 300, seed=seed)
+def test_every_class_and_its_primitive_noise_free(name, seed):
+    rays, cam = simulate.simulate_rays(name, 300, seed=seed)
+    result = _check(rays, cam, name)
+    assert result.tol_default
+    # The decision's evidence: the null-space dimension that Table 1 gives each class.
+    null = {"single_ray": 5, "central_1d": 4, "central": 3, "central_infinite": 3,
+            "non_central_1d": 3, "central_plus_1d": 2, "x_slit": 2, "x_slit_infinite": 2,
+            "axial": 1, "axial_infinite": 1, "linear_complex": 1, "elliptic_congruence": 2,
+            "non_central": 0}[name]
+    assert result.null_dim == null, result.singular_values
+
+
+@pytest.mark.parametrize("name", simulate.CLASSES)
+def test_the_fewest_rays_that_determine_each_class(name):
+    for seed in range(4):
+        rays, cam = simulate.simulate_rays(name, MINIMAL[name], seed=seed)
+        _check(rays, cam, name, atol=1e-7)
+
+
+def test_pencil_types_are_reported():
+    for name, kind in (("x_slit", "hyperbolic"), ("x_slit_infinite", "hyperbolic"),
+                       ("central_plus_1d", "pencil_of_lines"), ("elliptic_congruence",
+                                                                "elliptic")):
+        rays, _ = simulate.simulate_rays(name, 200, seed=4)
+        out = classes.classify(rays).to_json()
+        assert out["pencil"]["type"] == kind
+
+
+def test_fit_matches_its_canonical_subspace():
+    """The chosen ClassFit's canonical frame puts the rays in its subspace (section 4)."""
+    for name in classes.MODEL_CLASSES + ("linear_complex",):
+        rays, _ = simulate.simulate_rays(name, 200, seed=2)
+        fit = classes.classify(rays).fit
+        Lc = plucker.normalize(fit.canonical_lines(rays.plucker))
+        Lc /= np.linalg.norm(Lc, axis=1, keepdims=True)
+        assert np.abs(Lc[:, list(fit.coords)] @ fit.basis.T - Lc).max() < 1e-9, name
+        assert fit.residuals["rms"] < 1e-9 and set(fit.residuals) >= {"rms", "max", "units"}
+
+
+def test_large_n_uses_a_subsample_but_decides_on_all_rays(monkeypatch):
+    monkeypatch.setattr(classes, "FIT_SAMPLE", 500)
+    rays, cam = simulate.simulate_rays("x_slit", 3000, seed=5)
+    result = _check(rays, cam, "x_slit")
+    assert "n_rays" not in result.residuals["x_slit"]     # decided on all rays
+    assert result.residuals["single_ray"].get("n_rays") == 500
+    full = classes.classify(rays, full_residuals=True)
+    assert all("n_rays" not in r for r in full.residuals.values())
+
+
+# -- noise -------------------------------------------------------------------------------------
+
+NOISY = ["central", "central_infinite", "axial", "axial_infinite", "x_slit", "x_slit_infinite",
+         "central_1d", "non_central_1d", "central_plus_1d", "linear_complex"]
+
+
+@pytest.mark.parametrize("name", NOISY)
+def test_noisy_rays_are_classified_when_tol_is_above_the_noise(name):
+    sigma = 1e-4   # file units ("metres"; scenes are 2 to 15 deep)
+    rays, cam = simulate.simulate_rays(name, 400, seed=7, noise=sigma,
+                                       noise_deg=np.degrees(sigma / 5))
+    result = _check(rays, cam, name, atol=50 * sigma, tol=10 * sigma)
+    assert not result.tol_default and result.tol == 10 * sigma
+    # Below the noise, the class no longer fits: a more general one is chosen.
+    strict = classes.classify(rays, tol=sigma / 100)
+    assert (strict.name, strict.linear_complex) != (result.name, result.linear_complex)
+
+
+@pytest.mark.parametrize("name", ["central", "axial", "x_slit"])
+def test_primitive_error_falls_with_n(name):
+    sigma = 1e-3
+
+    def error(n, seed):
+        rays, cam = simulate.simulate_rays(name, n, seed=seed, noise=sigma)
+        got = classes.fit_class(rays, name).primitives
+        truth = cam.primitives
+        if name == "central":
+            return np.linalg.norm(got["center"] - truth["center"])
+        lines = [got["axis"]] if name == "axial" else got["slits"]
+        true_lines = [truth["axis"]] if name == "axial" else truth["slits"]
+        err = 0.0
+        for line in lines:
+            p = line["point"]
+            err += min(np.linalg.norm(np.cross(p - t["point"], _unit(t["direction"])))
+                       + 5 * np.linalg.norm(np.cross(_unit(line["direction"]),
+                                                     _unit(t["direction"])))
+                       for t in true_lines)
+        return err
+
+    small = np.median([error(100, s) for s in range(5)])
+    large = np.median([error(4000, s) for s in range(5)])
+    assert large < small / 3, (small, large)
+
+
+# -- covariance --------------------------------------------------------------------------------
+
+@st.composite
+def similarities(draw):
+    q = np.array(draw(st.lists(st.floats(-1, 1), min_size=4, max_size=4)))
+    if np.linalg.norm(q) < 1e-3:
+        q = np.array([0.0, 0.0, 0.0, 1.0])
+    t = np.array(draw(st.lists(st.floats(-100, 100), min_size=3, max_size=3)))
+    scale = 10 ** draw(st.floats(-3, 3))
+    return Rotation.from_quat(q).as_matrix(), t, scale
+
+
+def _moved(rays, R, t, scale):
+    return RaySet.from_origins(scale * (rays.origins @ R.T + t), rays.directions @ R.T)
+
+
+def _moved_primitives(prims, R, t, scale):
+    out = {}
+    for key, v in prims.items():
+        if key == "center":
+            out[key] = scale * (R @ v + t)
+        elif key in ("direction", "plane_normal"):
+            out[key] = R @ v
+        elif key in ("axis", "ray"):
+            out[key] = {"point": scale * (R @ v["point"] + t), "direction": R @ v["direction"]}
+        elif key == "plane":
+            out[key] = {"point": scale * (R @ v["point"] + t), "normal": R @ v["normal"]}
+        elif key == "slits":
+            out[key] = [{"plane_normal": R @ s["plane_normal"]} if "plane_normal" in s else
+                        {"point": scale * (R @ s["point"] + t), "direction": R @ s["direction"]}
+                        for s in v]
+        elif key == "complex":
+            C = plucker.transform(v, R, t)
+            out[key] = np.concatenate([C[:3], scale * C[3:]])
+    return out
+
+
+def _slid(rays, rng):
+    """The same rays with their origins slid along them, so that the extent (which for a
+    pinhole's rays, all starting at the centre, is only the rounding) is a real length."""
+    d = rays.directions / np.linalg.norm(rays.directions, axis=1, keepdims=True)
+    return RaySet.from_origins(rays.origins + rng.uniform(-3, 3, (len(d), 1)) * d, d)
+
+
+_COV_SETS = {name: _slid(simulate.simulate_rays(name, 80, seed=3)[0],
+                         np.random.default_rng(3))
+             for name in ["central", "central_infinite", "axial", "axial_infinite", "x_slit",
+                          "x_slit_infinite", "central_1d", "non_central_1d",
+                          "central_plus_1d", "single_ray", "linear_complex"]}
+
+
+@pytest.mark.parametrize("name", sorted(_COV_SETS))
+@settings(max_examples=10, deadline=None)
+@given(sim=similarities())
+def test_rigid_motions_and_units_move_the_primitive_and_keep_the_class(name, sim):
+    R, t, scale = sim
+    rays = _COV_SETS[name]
+    before = classes.classify(rays)
+    after = classes.classify(_moved(rays, R, t, scale))
+    assert (after.name, after.linear_complex) == (before.name, before.linear_complex)
+    assert after.extent == pytest.approx(scale * before.extent, rel=1e-9)
+    expected = _moved_primitives(before.primitives, R, t, scale)
+    size = scale * (1 + np.linalg.norm(t) + 10)
+    assert_same_primitives(after.primitives, {**expected, "complexes": None}, 1e-8 * size
+                           if name != "linear_complex" else 1e-7)
+
+
+# -- fit_class ---------------------------------------------------------------------------------
+
+def test_fit_class_on_a_subclass_fits_exactly():
+    """Central rays are axial for any line through the centre: the forced fit has ~0
+    residual and its axis passes through the centre."""
+    rays, cam = simulate.simulate_rays("central", 200, seed=1)
+    fit = classes.fit_class(rays, "axial")
+    assert fit.name == "axial" and fit.residuals["rms"] < 1e-9
+    ax = fit.primitives["axis"]
+    assert np.linalg.norm(np.cross(cam.primitives["center"] - ax["point"],
+                                   ax["direction"])) < 1e-8
+
+
+def test_fit_class_reports_misfit_in_its_residuals():
+    rays, _ = simulate.simulate_rays("non_central", 300, seed=1)
+    fit = classes.fit_class(rays, "central")
+    assert fit.residuals["rms"] > 1e-3 and fit.residuals["units"] == "file units"
+    assert classes.fit_class(rays, "axial_infinite").residuals["units"] == "radians"
+
+
+def test_fit_class_refuses_what_it_cannot_fit():
+    rays, _ = simulate.simulate_rays("elliptic_congruence", 100, seed=1)
+    with pytest.raises(DegenerateError, match="no two real lines") as info:
+        classes.fit_class(rays, "x_slit")
+    assert len(info.value.evidence["singular_values"]) == 6
+    with pytest.raises(InputError, match="degenerate class"):
+        classes.fit_class(rays, "central_1d")
+    with pytest.raises(InputError, match="unknown class"):
+        classes.fit_class(rays, "pinhole")
+
+
+# -- small and bad input -----------------------------------------------------------------------
+
+def test_one_ray_is_too_few():
+    rays = RaySet.from_origins(np.zeros((1, 3)), [[0, 0, 1.0]])
+    with pytest.raises(InputError, match="at least 2"):
+        classes.classify(rays)
+
+
+def test_identical_rays_are_a_single_ray_camera():
+    rays = RaySet.from_origins(np.tile([1.0, 2.0, 3.0], (5, 1)), np.tile([0, 1.0, 1.0], (5, 1)))
     result = classes.classify(rays)
-    assert (result.name, result.linear_complex) == EXPECTED[name]
-    assert (result.fit is None) == (result.name in classes.DEGENERATE_CLASSES)
+    assert result.name == "single_ray" and result.fit is None
+    assert _same_line(result.primitives["ray"], {"point": [1, 2, 3], "direction": [0, 1, 1]},
+                      1e-12)
+
+
+def test_two_skew_rays_are_non_central():
+    rays = RaySet.from_origins([[0, 0, 0], [1, 0, 0]], [[0, 0, 1.0], [0, 1, 0]])
+    result = classes.classify(rays)
+    assert result.name == "non_central" and "x_slit" in result.untested
+
+
+def test_four_generic_rays_do_not_claim_x_slit():
+    """Four generic lines always have two transversals: x_slit is untested, not chosen."""
+    rng = np.random.default_rng(0)
+    rays = RaySet.from_origins(rng.normal(size=(4, 3)), rng.normal(size=(4, 3)))
+    result = classes.classify(rays)
+    assert result.name == "non_central" and {"x_slit", "axial"} <= set(result.untested)
+    assert result.residuals["x_slit"]["tested"] is False
+
+
+@pytest.mark.parametrize("bad, message", [(np.nan, "non-finite"), (np.inf, "non-finite")])
+def test_non_finite_rays_are_refused(bad, message):
+    L = simulate.simulate_rays("central", 10, seed=0)[0].plucker.copy()
+    L[7, 4] = bad
+    with pytest.raises(InputError, match=f"ray 7: {message}"):
+        classes.classify(RaySet(np.zeros((10, 3)), L[:, :3], L))
+
+
+def test_zero_direction_is_refused():
+    L = simulate.simulate_rays("central", 10, seed=0)[0].plucker.copy()
+    L[3] = 0.0
+    with pytest.raises(InputError, match="ray 3: zero direction"):
+        classes.classify(RaySet(np.zeros((10, 3)), L[:, :3], L))
+
+
+@pytest.mark.parametrize("tol", [-1.0, np.nan, np.inf])
+def test_bad_tolerance_is_refused(tol):
+    rays, _ = simulate.simulate_rays("central", 10, seed=0)
+    with pytest.raises(InputError, match="tolerance"):
+        classes.classify(rays, tol=tol)
+
+
+def test_default_tolerance_is_relative_to_the_extent():
+    rays, _ = simulate.simulate_rays("axial", 100, seed=0)
+    result = classes.classify(rays)
+    assert result.tol_default
+    assert result.tol == pytest.approx(classes.default_tol(rays))
+    assert 1e-9 * result.extent <= result.tol < 2e-9 * result.extent + 1e-13
+
+
+def test_central_rays_with_origins_at_the_centre():
+    """Every origin at the centre: no spatial extent; still central, centre exact."""
+    rng = np.random.default_rng(3)
+    c = np.array([1000.0, -2000.0, 500.0])
+    rays = RaySet.from_origins(np.tile(c, (50, 1)), rng.normal(size=(50, 3)))
+    result = classes.classify(rays)
+    assert result.name == "central"
+    np.testing.assert_allclose(result.primitives["center"], c, atol=1e-9)
+
+
+def test_to_json_has_the_contract_keys():
+    rays, _ = simulate.simulate_rays("x_slit_infinite", 100, seed=0)
+    out = classes.classify(rays).to_json()
+    assert out["class"] == "x_slit_infinite" and out["n_rays"] == 100
+    assert {"slits", "canonical_frame", "residuals", "singular_values", "null_dim", "tol",
+            "tol_default"} <= set(out)
+    assert set(out["residuals"]) == set(classes.CANDIDATES) | {"linear_complex"}
+    assert out["residuals"]["x_slit_infinite"]["parts"]["slit_at_infinity"]["units"] == "radians"
