@@ -27,3 +27,6 @@ main.add_command(check_command)
 from .estimate import estimate_command  # noqa: E402
 
 main.add_command(estimate_command)
+from .classify import classify_command  # noqa: E402
+
+main.add_command(classify_command)
