@@ -229,8 +229,9 @@ def per_ray_table(res: Residuals, inlier: np.ndarray, scale_determined: bool = T
 
 
 def check(corr: CorrespondenceSet, pose: Pose | str, max_rms=None, max_distance=None,
-          max_angle_deg=None, max_rms_angle_deg=None, determined: dict | None = None,
-          percentiles=PERCENTILES, return_per_ray: bool = False):
+          max_angle_deg=None, max_rms_angle_deg=None, min_inliers=None,
+          determined: dict | None = None, percentiles=PERCENTILES,
+          return_per_ray: bool = False):
     """Residual statistics of ``pose`` on ``corr``, judged against the given limits.
 
     Parameters
@@ -248,6 +249,10 @@ def check(corr: CorrespondenceSet, pose: Pose | str, max_rms=None, max_distance=
         Limit on every correspondence's angular residual, degrees.
     max_rms_angle_deg : float, optional
         Limit on the RMS of the angular residual, degrees.
+    min_inliers : float in (0, 1], optional
+        With ``max_distance`` and/or ``max_angle_deg``: pass when at least this share of the
+        correspondences is within every per-correspondence limit (data with wrong matches),
+        instead of all of them (the default).
     determined : dict, optional
         What the data fixed about ``pose``, as an ``estimate`` result says it:
         ``{"rotation": bool, "translation": bool, "scale": bool}``; missing keys (or None)
@@ -275,7 +280,8 @@ def check(corr: CorrespondenceSet, pose: Pose | str, max_rms=None, max_distance=
     ------
     InputError
         No correspondences, no truth for ``"truth"``, ``determined`` not a dict, a negative
-        or non-finite limit, or a distance limit on a pose of undetermined scale.
+        or non-finite limit, ``min_inliers`` outside (0, 1] or without a per-correspondence
+        limit, or a distance limit on a pose of undetermined scale.
     """
     where = f"{corr.name}: " if corr.name else ""
     if isinstance(pose, str):
@@ -298,6 +304,12 @@ def check(corr: CorrespondenceSet, pose: Pose | str, max_rms=None, max_distance=
     for key, value in limits_given.items():
         if value is not None and not (math.isfinite(value) and value >= 0):
             raise InputError(f"{where}{key} must be a finite number >= 0, got {value}")
+    if min_inliers is not None:
+        if not (0 < min_inliers <= 1):
+            raise InputError(f"{where}min_inliers must be a share in (0, 1], got {min_inliers}")
+        if max_distance is None and max_angle_deg is None:
+            raise InputError(f"{where}min_inliers needs a per-correspondence limit "
+                             f"(max-distance or max-angle) to count inliers by")
     if not scale_determined and (max_rms is not None or max_distance is not None):
         raise InputError(
             f"{where}a distance limit (max-rms, max-distance) cannot be judged: the pose's scale "
@@ -308,6 +320,9 @@ def check(corr: CorrespondenceSet, pose: Pose | str, max_rms=None, max_distance=
     distance = summarize(res.distance, percentiles) if scale_determined else None
     angle = summarize(res.angle_deg, percentiles)
     inlier = inliers(res, max_distance, max_angle_deg)
+    n_inliers = int(np.count_nonzero(inlier))
+    # Correspondences a per-correspondence limit must hold for: all, or min_inliers of them.
+    required = len(res) if min_inliers is None else min_inliers * len(res)
 
     limits = {}
     if max_rms is not None:
@@ -316,14 +331,17 @@ def check(corr: CorrespondenceSet, pose: Pose | str, max_rms=None, max_distance=
     if max_distance is not None:
         within = int(np.count_nonzero(res.distance <= max_distance))
         limits["max_distance"] = {"limit": max_distance, "value": distance["max"],
-                                  "within": within, "pass": within == len(res)}
+                                  "within": within, "pass": within >= required}
     if max_angle_deg is not None:
         within = int(np.count_nonzero(res.angle_deg <= max_angle_deg))
         limits["max_angle_deg"] = {"limit": max_angle_deg, "value": angle["max"],
-                                   "within": within, "pass": within == len(res)}
+                                   "within": within, "pass": within >= required}
     if max_rms_angle_deg is not None:
         limits["max_rms_angle_deg"] = {"limit": max_rms_angle_deg, "value": angle["rms"],
                                        "pass": angle["rms"] <= max_rms_angle_deg}
+    if min_inliers is not None:
+        limits["min_inliers"] = {"limit": min_inliers, "value": n_inliers / len(res),
+                                 "within": n_inliers, "pass": n_inliers >= required}
 
     result = {
         "n_correspondences": len(res),
@@ -335,7 +353,7 @@ def check(corr: CorrespondenceSet, pose: Pose | str, max_rms=None, max_distance=
         "at_infinity": int(np.count_nonzero(res.at_infinity)),
         "behind": int(np.count_nonzero(res.behind)),
         "limits": limits,
-        "inliers": int(np.count_nonzero(inlier)),
+        "inliers": n_inliers,
         "pass": all(v["pass"] for v in limits.values()),
         "notes": _notes(determined),
     }

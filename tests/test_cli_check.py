@@ -92,6 +92,19 @@ class TestVerdict:
         assert result.exit_code == 1
         assert json.loads(result.stdout)["limits"][key]["pass"] is False
 
+    def test_min_inliers(self, files, noisy):
+        res = residuals.residuals(noisy, noisy.truth)
+        limit = float(np.quantile(res.angle_deg, 0.9))
+        share = np.count_nonzero(res.angle_deg <= limit) / N
+        args = [files["h5"], "--pose", "truth", "--max-angle", limit]
+        assert run(*args).exit_code == 1
+        result = run(*args, "--min-inliers", share)
+        assert result.exit_code == 0, result.output
+        assert json.loads(result.stdout)["limits"]["min_inliers"]["value"] == share
+        assert run(*args, "--min-inliers", share + 0.02).exit_code == 1
+        one_line_error(run(files["h5"], "--pose", "truth", "--min-inliers", 0.5),
+                       "min_inliers needs a per-correspondence limit")
+
     def test_no_limit_passes(self, files):
         result = run(files["h5"], "--pose", "truth")
         assert result.exit_code == 0 and json.loads(result.stdout)["pass"] is True

@@ -291,6 +291,25 @@ class TestCheck:
         assert rs.check(corr, pose, max_angle_deg=0.9 * a_max)["pass"] is False
         assert rs.check(corr, pose, max_rms_angle_deg=0.9 * a_rms)["pass"] is False
 
+    def test_min_inliers(self):
+        """Data with wrong matches: the per-correspondence limits hold for a share of them."""
+        corr, pose = noisy_scene()
+        res = rs.residuals(corr, pose)
+        limit = float(np.quantile(res.distance, 0.8))
+        within = int(np.count_nonzero(res.distance <= limit))
+        share = within / len(corr)
+        ok = rs.check(corr, pose, max_distance=limit, min_inliers=share)
+        assert ok["pass"] is True
+        assert ok["limits"]["min_inliers"] == {"limit": share, "value": share, "within": within,
+                                               "pass": True}
+        bad = rs.check(corr, pose, max_distance=limit, min_inliers=share + 0.01)
+        assert bad["pass"] is False and bad["limits"]["max_distance"]["pass"] is False
+        assert rs.check(corr, pose, max_distance=limit)["pass"] is False
+        with pytest.raises(InputError, match="min_inliers needs a per-correspondence limit"):
+            rs.check(corr, pose, max_rms=1.0, min_inliers=0.5)
+        with pytest.raises(InputError, match=r"min_inliers must be a share in \(0, 1\]"):
+            rs.check(corr, pose, max_distance=1.0, min_inliers=1.5)
+
     def test_per_ray_table(self):
         corr, pose = noisy_scene()
         result, table = rs.check(corr, pose, max_distance=1e-3, max_angle_deg=0.02,

@@ -30,6 +30,9 @@ _CSV_CHUNK_ROWS = 20_000
               help="Fail if any correspondence's angular residual exceeds DEG degrees.")
 @click.option("--max-rms-angle", type=float, default=None, metavar="DEG",
               help="Fail if the RMS angular residual exceeds DEG degrees.")
+@click.option("--min-inliers", type=float, default=None, metavar="SHARE",
+              help="With --max-distance/--max-angle: pass when this share (0 to 1] of the "
+                   "correspondences is within them (data with wrong matches); default all.")
 @click.option("--per-ray", default=None, metavar="OUT.csv",
               help="Also write every correspondence's residuals and inlier flag as CSV.")
 @click.option("-o", "--output", default="-", show_default=True, metavar="OUT",
@@ -37,7 +40,7 @@ _CSV_CHUNK_ROWS = 20_000
 @batch_options
 @handle_errors
 def check_command(correspondences, pose_path, max_rms, max_distance, max_angle, max_rms_angle,
-                  per_ray, output, jobs, scheduler, resume, progress, jsonl):
+                  min_inliers, per_ray, output, jobs, scheduler, resume, progress, jsonl):
     """Residuals of a pose on the correspondences in CORR, and whether they are within limits.
 
     Prints the statistics (rms, median, p90, p99, max) of the ray-ray distance (file units),
@@ -71,12 +74,13 @@ def check_command(correspondences, pose_path, max_rms, max_distance, max_angle, 
         return check_many(names, pose_path, output,
                           dict(jobs=jobs, scheduler=scheduler, resume=resume, progress=progress),
                           max_rms=max_rms, max_distance=max_distance, max_angle_deg=max_angle,
-                          max_rms_angle_deg=max_rms_angle)
+                          max_rms_angle_deg=max_rms_angle, min_inliers=min_inliers)
     corr = io.read_correspondences(names[0])
     pose, determined = ("truth", None) if pose_path == "truth" else _read_pose(pose_path)
     result, table = residuals.check(corr, pose, max_rms=max_rms, max_distance=max_distance,
                                     max_angle_deg=max_angle, max_rms_angle_deg=max_rms_angle,
-                                    determined=determined, return_per_ray=True)
+                                    min_inliers=min_inliers, determined=determined,
+                                    return_per_ray=True)
     if per_ray is not None:
         write_per_ray(table, per_ray)
     write_json({"input": corr.name, "pose_source": pose_path, **result}, output)
