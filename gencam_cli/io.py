@@ -201,49 +201,69 @@ def _first(bad: np.ndarray) -> int | None:
     return int(idx[0]) if len(idx) else None
 
 
-def _rays_from_values(values: np.ndarray, form: str, camera, at) -> RaySet:
-    """A RaySet from six columns in ``form`` (origins: o | d; plucker: a | b), checked.
+def _first_not_finite(blocks: list[np.ndarray]) -> tuple[int, int] | None:
+    """(row, column) of the first NaN or infinity in blocks of columns side by side, or None.
+
+    The common all-finite case is one flat pass; rows are located only when one is bad.
+    """
+    if all(np.isfinite(b).all() for b in blocks):
+        return None
+    bad = ~np.isfinite(np.concatenate(blocks, axis=1))
+    row = _first(bad.any(axis=1))
+    return row, int(np.flatnonzero(bad[row])[0])
+
+
+def _all_zero(v: np.ndarray) -> np.ndarray:
+    """Rows of an (N, 3) array whose three entries are all 0 (column tests: no squaring, so
+    tiny vectors are not mistaken for zero)."""
+    return (v[:, 0] == 0) & (v[:, 1] == 0) & (v[:, 2] == 0)
+
+
+def _rays_from_values(blocks: list[np.ndarray], form: str, camera, at) -> RaySet:
+    """A RaySet from the arrays of one form, checked.
 
     Parameters
     ----------
-    values : ndarray, shape (N, 6)
+    blocks : list of ndarray
+        ``[origins (N, 3), directions (N, 3)]`` for form "origins", ``[lines (N, 6)]`` (the
+        paper's (a, b)) for form "plucker"; kept bit for bit.
     form : {"origins", "plucker"}
     camera : ndarray, shape (N,), or None
         Camera numbers as read (any numeric dtype); must be integral.
     at : callable (row, column) -> str
-        The location prefix of a message: ``column`` is 0..5 into ``values``, 6 for the camera
-        column, or None for the whole row.
+        The location prefix of a message: ``column`` is 0..5 (ox..dz or ax..bz), 6 for the
+        camera column, or None for the whole row.
     """
-    finite = np.isfinite(values)
-    i = _first(~finite.all(axis=1))
-    if i is not None:
-        j = int(np.flatnonzero(~finite[i])[0])
-        raise InputError(f"{at(i, j)}: NaN or infinite value")
+    bad = _first_not_finite(blocks)
+    if bad is not None:
+        raise InputError(f"{at(*bad)}: NaN or infinite value")
     if form == "origins":
-        i = _first(~np.any(values[:, 3:] != 0, axis=1))
+        origins, directions = blocks
+        i = _first(_all_zero(directions))
         if i is not None:
             raise InputError(f"{at(i, None)}: zero-length direction (dx, dy, dz all 0)")
         with np.errstate(over="ignore", invalid="ignore"):   # overflow is reported below
-            rays = RaySet.from_origins(values[:, :3], values[:, 3:], None)
+            rays = RaySet.from_origins(origins, directions, None)
         derived, what = rays.plucker, "its Plücker coordinates d x o"
     else:
-        i = _first(~np.any(values[:, :3] != 0, axis=1))
+        (lines,) = blocks
+        i = _first(_all_zero(lines[:, :3]))
         if i is not None:
             raise InputError(f"{at(i, None)}: zero direction a (ax, ay, az all 0): a line at "
                              f"infinity is not a ray")
         with np.errstate(over="ignore", invalid="ignore"):
-            cosine = np.abs(plucker.plucker_residual(values))
+            cosine = np.abs(plucker.plucker_residual(lines))
         i = _first(~(cosine <= PLUCKER_TOL))
         if i is not None:
             raise InputError(
                 f"{at(i, None)}: not a line: |a.b|/(|a||b|) = {cosine[i]:.3g} exceeds "
                 f"{PLUCKER_TOL:g} (Plücker columns must hold the paper's (a, b) = (d, d x o))")
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            rays = RaySet.from_plucker(values, None)
+            rays = RaySet.from_plucker(lines, None)
         derived, what = rays.origins, "its origin (b x a)/|a|^2"
-    i = _first(~np.isfinite(derived).all(axis=1))
-    if i is not None:
-        raise InputError(f"{at(i, None)}: values out of range: {what} overflows")
+    bad = _first_not_finite([derived])
+    if bad is not None:
+        raise InputError(f"{at(bad[0], None)}: values out of range: {what} overflows")
     if camera is None:
         return rays
     camera = np.asarray(camera)
@@ -492,7 +512,8 @@ def _csv_rays(csv: _CsvFile, suffix: str, camera_column: str, label: str):
             return where if column is None else f"{where}, column {columns[column]}"
 
         camera = values[:, 6] if len(columns) == 7 else None
-        return _rays_from_values(values[:, :6], form, camera, at)
+        blocks = [values[:, :6]] if form == "plucker" else [values[:, :3], values[:, 3:6]]
+        return _rays_from_values(blocks, form, camera, at)
 
     return columns, build
 
@@ -593,17 +614,15 @@ def _h5_rays(g: h5py.Group, file: str) -> RaySet:
         raise InputError(f"{where}: holds both plucker and origins/directions; keep one form")
     if has["plucker"]:
         form = "plucker"
-        values = _h5_dataset(g, "plucker", 6, where).astype(np.float64, copy=False)
+        blocks = [_h5_dataset(g, "plucker", 6, where)]
         datasets = ["plucker"] * 6
         columns = list(range(6))
     elif has["origins"] and has["directions"]:
         form = "origins"
-        origins = _h5_dataset(g, "origins", 3, where)
-        directions = _h5_dataset(g, "directions", 3, where)
-        if len(origins) != len(directions):
-            raise InputError(f"{where}: origins has {len(origins)} rows, directions has "
-                             f"{len(directions)}")
-        values = np.concatenate([origins, directions], axis=1).astype(np.float64, copy=False)
+        blocks = [_h5_dataset(g, "origins", 3, where), _h5_dataset(g, "directions", 3, where)]
+        if len(blocks[0]) != len(blocks[1]):
+            raise InputError(f"{where}: origins has {len(blocks[0])} rows, directions has "
+                             f"{len(blocks[1])}")
         datasets = ["origins"] * 3 + ["directions"] * 3
         columns = [0, 1, 2, 0, 1, 2]
     else:
@@ -612,13 +631,15 @@ def _h5_rays(g: h5py.Group, file: str) -> RaySet:
             other = "directions" if lone[0] == "origins" else "origins"
             raise InputError(f"{where}: has {lone[0]} but no {other}")
         raise InputError(f"{where}: no ray datasets (need origins and directions, or plucker)")
-    if len(values) == 0:
+    blocks = [b.astype(np.float64, copy=False) for b in blocks]
+    n = len(blocks[0])
+    if n == 0:
         raise InputError(f"{where}/{datasets[0]}: no rays (0 rows)")
     camera = None
     if has["camera"]:
         camera = _h5_dataset(g, "camera", None, where)
-        if len(camera) != len(values):
-            raise InputError(f"{where}/camera: {len(camera)} rows, the rays have {len(values)}")
+        if len(camera) != n:
+            raise InputError(f"{where}/camera: {len(camera)} rows, the rays have {n}")
 
     def at(row, column):
         if column is None:
@@ -627,7 +648,7 @@ def _h5_rays(g: h5py.Group, file: str) -> RaySet:
             return f"{where}/camera: row {row}"
         return f"{where}/{datasets[column]}: row {row}, column {columns[column]}"
 
-    return _rays_from_values(values, form, camera, at)
+    return _rays_from_values(blocks, form, camera, at)
 
 
 def _h5_row_count(g: h5py.Group) -> int | None:
