@@ -53,6 +53,10 @@ _CHUNK_ROWS = 32768
 # zeros come out at ~1e-16 and genuine entries at >~1e-3 even for nearly degenerate slits.
 _MAP_RANK_TOL = 1e-10
 
+#: Up to this many correspondences the design matrix is reduced by QR (full accuracy); beyond
+#: through the normal matrix (see :func:`solve_linear`).
+QR_MAX_ROWS = 100_000
+
 
 def pose_vector(R: np.ndarray, t: np.ndarray) -> np.ndarray:
     """The 18-vector ``v = (vec(-[t]x R), vec(R))`` (row-major vec) of a pose."""
@@ -172,10 +176,10 @@ def allowed_translations(basis: np.ndarray) -> np.ndarray:
     return Vt[rank:].T
 
 
-def nearest_point(lines: np.ndarray) -> np.ndarray:
+def nearest_point(lines: np.ndarray, unit: bool = False) -> np.ndarray:
     """The point minimising the sum of squared distances to the lines (N, 6); the minimum-norm
-    one when it is not unique (e.g. parallel rays)."""
-    L = plucker.normalize(lines)
+    one when it is not unique (e.g. parallel rays). ``unit``: directions already unit."""
+    L = lines if unit else plucker.normalize(lines)
     a = L[:, :3]
     o = np.cross(L[:, 3:], a)  # the point of each line nearest the origin (|a| = 1)
     # sum (I - a a^T) p = sum (I - a a^T) o = sum o (o . a = 0)
@@ -186,59 +190,85 @@ def nearest_point(lines: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class Conditioning:
-    """A view's normalised frame inside its canonical frame: ``X_n = (X_c - delta) / scale``.
+    """A view's normalised frame: ``X_n = (R_c_v X_v + t_c_v - delta) / scale``, inside the
+    class's canonical frame.
 
     ``basis`` is the class's basis in the normalised frame (its lengths divided by scale), with
     ``basis[coords] = I`` so the reduced coordinates stay ``l = L_n[coords]``.
     """
 
+    R_c_v: np.ndarray
+    t_c_v: np.ndarray
     delta: np.ndarray
     scale: float
     basis: np.ndarray
     coords: tuple
     canonical_basis: np.ndarray
 
-    def lines(self, lines_c: np.ndarray) -> np.ndarray:
-        """Canonical lines (N, 6) in the normalised frame, scaled to unit direction."""
-        L = plucker.transform(lines_c, np.eye(3), -self.delta)
+    def lines(self, lines_v: np.ndarray, unit: bool = False) -> np.ndarray:
+        """View-frame lines (N, 6) in the normalised frame (one rigid transform, then b over
+        scale); ``unit`` says they already have unit direction, which the motion keeps."""
+        L = plucker.transform(lines_v if unit else plucker.normalize(lines_v), self.R_c_v,
+                              self.t_c_v - self.delta)
         L[:, 3:] /= self.scale
-        return plucker.normalize(L)
+        return L
 
-    def reduce(self, lines_c: np.ndarray) -> np.ndarray:
-        return self.lines(lines_c)[:, list(self.coords)]
+    def points(self, points_v: np.ndarray) -> np.ndarray:
+        """View-frame points (N, 3) in the normalised frame."""
+        return (points_v @ self.R_c_v.T + self.t_c_v - self.delta) / self.scale
 
     def reduce_map(self) -> np.ndarray:
-        """T (k x k) with ``l_n = T l_c`` for lines of the class (before unit scaling)."""
+        """T (k x k) with ``l_n = T l_c`` for canonical lines of the class (before unit
+        scaling)."""
         M = plucker.line_motion(np.eye(3), -self.delta)
         M[3:] /= self.scale
         return (M @ self.canonical_basis)[list(self.coords)]
 
 
-def conditioning(fit1: ClassFit, fit2: ClassFit, lines1_c: np.ndarray, lines2_c: np.ndarray):
-    """The normalised frames of both views (:class:`Conditioning`), from canonical lines."""
-    deltas, sq = [], []
-    for fit, L in ((fit1, lines1_c), (fit2, lines2_c)):
-        T = allowed_translations(fit.basis)
-        delta = T @ (T.T @ nearest_point(L)) if T.shape[1] else np.zeros(3)
-        Lc = plucker.normalize(L)
-        Ln = plucker.normalize(plucker.transform(L, np.eye(3), -delta))
-        deltas.append(delta)
+def conditioning(fit1: ClassFit, fit2: ClassFit, lines1_v: np.ndarray, lines2_v: np.ndarray):
+    """The normalised frames of both views and the lines in them.
+
+    Parameters
+    ----------
+    fit1, fit2 : ClassFit
+        The classes with their canonical frames.
+    lines1_v, lines2_v : ndarray, shape (N, 6)
+        The rays in the view frames.
+
+    Returns
+    -------
+    cond1, cond2 : Conditioning
+    L1_n, L2_n : ndarray, shape (N, 6)
+        The rays in the normalised frames, unit directions.
+    """
+    deltas, sq, units = [], [], []
+    for fit, L in ((fit1, lines1_v), (fit2, lines2_v)):
+        Lu = plucker.normalize(L)
+        T = allowed_translations(fit.basis)  # in the canonical frame
+        # The point nearest the rays is covariant: find it in the view frame, then move it.
+        p_c = fit.R_c_v @ nearest_point(Lu, unit=True) + fit.t_c_v
+        delta = T @ (T.T @ p_c) if T.shape[1] else np.zeros(3)
+        Ln = plucker.transform(Lu, fit.R_c_v, fit.t_c_v - delta)
         q = np.mean(np.einsum("ij,ij->i", Ln[:, 3:], Ln[:, 3:]))
         # Rays through one point (central rays under a more general model) have distances
         # from it at the rounding level of the coordinates: no length to scale by.
-        ref = np.mean(np.einsum("ij,ij->i", Lc[:, 3:], Lc[:, 3:])) + delta @ delta
+        ref = np.mean(np.einsum("ij,ij->i", Lu[:, 3:], Lu[:, 3:])) + p_c @ p_c
         sq.append(q if q > 1e-20 * ref else 0.0)
+        deltas.append(delta)
+        units.append(Ln)
     nonzero = [q for q in sq if q > 0]
     scale = float(np.sqrt(np.mean(nonzero))) if nonzero else 1.0
     if not (np.isfinite(scale) and scale > 0):
         scale = 1.0
     out = []
     S = np.concatenate([np.ones(3), np.full(3, 1.0 / scale)])
-    for fit, delta in zip((fit1, fit2), deltas):
+    for fit, delta, Ln in zip((fit1, fit2), deltas, units):
         SB = S[:, None] * fit.basis
         basis = SB / SB[list(fit.coords)].diagonal()[None, :]
-        out.append(Conditioning(delta, scale, basis, tuple(fit.coords), fit.basis))
-    return out[0], out[1]
+        Ln[:, 3:] /= scale
+        out.append(Conditioning(fit.R_c_v, fit.t_c_v, delta, scale, basis, tuple(fit.coords),
+                                fit.basis))
+    return out[0], out[1], units[0], units[1]
 
 
 def similarity_pose(R_n, t_n, fit1: ClassFit, cond1: Conditioning, fit2: ClassFit,
@@ -276,12 +306,18 @@ class LinearSolution:
         is the least-squares solution ``w``).
     n : int
         Number of rows (correspondences).
+    R_factor : ndarray, shape (r, r)
+        Any F with ``F^T F = D^T D`` (for residuals ``|D w| = |F w|``).
+    floor : float
+        Relative resolution of the smallest singular values (0: full accuracy; sqrt(eps) when
+        solved through the normal matrix).
     """
 
     singular_values: np.ndarray
     vectors: np.ndarray
     n: int
     R_factor: np.ndarray
+    floor: float = 0.0
 
     def residual(self, w: np.ndarray) -> float:
         """``|D w| / |w|``: the algebraic residual of eq. 5 over all rows for the range
@@ -296,23 +332,41 @@ def design_rows(l1: np.ndarray, l2: np.ndarray, U: np.ndarray) -> np.ndarray:
 
 
 def solve_linear(l1: np.ndarray, l2: np.ndarray, emap: EssentialMap,
-                 chunk_rows: int = _CHUNK_ROWS) -> LinearSolution:
+                 chunk_rows: int = _CHUNK_ROWS, qr_max_rows: int | None = None) -> LinearSolution:
     """Least-squares null vectors of ``D w = 0`` for reduced coordinates l1 (N, k1), l2 (N, k2).
 
-    D is never built whole: its rows are made a chunk at a time and folded into the r x r
+    D is never built whole: its rows are made a chunk at a time (memory: one chunk of
+    N x k1 k2 and N x r rows) and folded into an r x r matrix.
+
+    Up to ``qr_max_rows`` rows (default :data:`QR_MAX_ROWS`) they are folded into the
     triangular factor of a QR decomposition (``R^T R = D^T D``), whose SVD gives D's singular
-    values and right singular vectors to full accuracy (unlike an eigen-decomposition of the
-    normal matrix ``D^T D``, which would square the condition number and lose the small
-    singular values that are the whole point). Memory: one chunk of N x k1 k2 and N x r rows.
+    values and right singular vectors to full accuracy: this is what makes the minimal and
+    small noise-free cases exact to ~1e-12. Beyond, into the normal matrix ``D^T D`` (about 15x
+    faster per row than a QR update), solved by its eigen-decomposition. That squares the
+    condition number, and is still accurate enough because (i) after conditioning the columns
+    of D are O(1) and the second-smallest singular value of a non-degenerate system is
+    >~1e-3 of the largest, so the null vector's error is ~eps / 1e-6 ~ 1e-10, and (ii) with
+    that many rows noise, not rounding, dominates. What it loses is the resolution of the
+    smallest singular values below ~sqrt(eps) ~ 1.5e-8 of the largest: the reported values
+    have that floor (``floor`` in the result) and exact null directions are judged against it.
     """
     n = len(l1)
     r = emap.rank
-    Rf = np.zeros((0, r))
+    qr_max_rows = QR_MAX_ROWS if qr_max_rows is None else qr_max_rows
+    if n <= qr_max_rows:
+        Rf = np.zeros((0, r))
+        for start in range(0, n, chunk_rows):
+            D = design_rows(l1[start:start + chunk_rows], l2[start:start + chunk_rows], emap.U)
+            Rf = np.linalg.qr(np.vstack([Rf, D]), mode="r")
+        if Rf.shape[0] < r:  # fewer rows than unknowns: the missing singular values are 0
+            Rf = np.vstack([Rf, np.zeros((r - Rf.shape[0], r))])
+        _, s, Vt = np.linalg.svd(Rf)
+        return LinearSolution(s, Vt.T, n, Rf, 0.0)
+    N = np.zeros((r, r))
     for start in range(0, n, chunk_rows):
         D = design_rows(l1[start:start + chunk_rows], l2[start:start + chunk_rows], emap.U)
-        Rf = np.linalg.qr(np.vstack([Rf, D]), mode="r")
-    _, s, Vt = np.linalg.svd(Rf)
-    if len(s) < r:  # fewer rows than unknowns: the missing singular values are zeros
-        s = np.concatenate([s, np.zeros(r - len(s))])
-        _, _, Vt = np.linalg.svd(np.vstack([Rf, np.zeros((r - Rf.shape[0], r))]))
-    return LinearSolution(s, Vt.T, n, Rf)
+        N += D.T @ D
+    lam, V = np.linalg.eigh(N)
+    lam, V = np.maximum(lam[::-1], 0.0), V[:, ::-1]
+    s = np.sqrt(lam)
+    return LinearSolution(s, V, n, s[:, None] * V.T, float(np.sqrt(np.finfo(float).eps)))

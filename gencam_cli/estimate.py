@@ -114,13 +114,12 @@ def _class_label(fit1: ClassFit, fit2: ClassFit) -> str:
     return n1 if n1 == n2 else f"{n1}/{n2}"
 
 
-def _normalised_origins(rays, fit: ClassFit, cond: essential.Conditioning, lines_n):
-    """Ray origins in the normalised frame: the centre (origin) for a central view, else the
-    given origins moved onto the normalised lines."""
+def _origins(rays, fit: ClassFit, cond: essential.Conditioning, idx):
+    """Where rays ``idx`` are observed from, in the normalised frame: the centre (the origin)
+    for a central view, else the given origins."""
     if fit.name == "central":
-        return np.zeros((len(lines_n), 3))
-    o = (rays.origins @ fit.R_c_v.T + fit.t_c_v - cond.delta) / cond.scale
-    return o
+        return np.zeros((len(idx), 3))
+    return cond.points(rays.origins[idx])
 
 
 def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
@@ -154,23 +153,21 @@ def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
         where = f"{corr.name}: " if corr.name else ""
         raise InputError(f"{where}model {_class_label(fit1, fit2)} needs at least "
                          f"{emap_c.n_min} correspondences, got {n}")
-    L1c = fit1.canonical_lines(corr.view1.plucker)
-    L2c = fit2.canonical_lines(corr.view2.plucker)
-    cond1, cond2 = essential.conditioning(fit1, fit2, L1c, L2c)
+    cond1, cond2, L1n, L2n = essential.conditioning(fit1, fit2, corr.view1.plucker,
+                                                    corr.view2.plucker)
     emap = essential.factor_map(cond1.basis, cond2.basis)
-    L1n, L2n = cond1.lines(L1c), cond2.lines(L2c)
-    l1, l2 = L1n[:, list(cond1.coords)], L2n[:, list(cond2.coords)]
-    sol = essential.solve_linear(l1, l2, emap)
+    sol = essential.solve_linear(L1n[:, list(cond1.coords)], L2n[:, list(cond2.coords)], emap)
 
     s = sol.singular_values
     rel = s / s[0] if s[0] > 0 else s
-    null_exact = max(1, int(np.count_nonzero(rel <= NULL_TOL)))
+    # Through the normal matrix the smallest singular values have a floor of ~sqrt(eps).
+    null_exact = max(1, int(np.count_nonzero(rel <= max(NULL_TOL, 4.0 * sol.floor))))
 
     rng = np.random.default_rng(seed)
-    o1n = _normalised_origins(corr.view1, fit1, cond1, L1n)
-    o2n = _normalised_origins(corr.view2, fit2, cond2, L2n)
-    idx = rng.choice(n, _FRONT_SAMPLE, replace=False) if n > _FRONT_SAMPLE else slice(None)
-    cheirality = extract.Cheirality(L1n[idx], o1n[idx], L2n[idx], o2n[idx])
+    idx = np.sort(rng.choice(n, _FRONT_SAMPLE, replace=False)) if n > _FRONT_SAMPLE \
+        else np.arange(n)
+    cheirality = extract.Cheirality(L1n[idx], _origins(corr.view1, fit1, cond1, idx),
+                                    L2n[idx], _origins(corr.view2, fit2, cond2, idx))
     R_init_n = None
     if R_init is not None:
         R_init_n = fit2.R_c_v @ np.asarray(R_init, float) @ fit1.R_c_v.T
@@ -198,7 +195,7 @@ def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
     ext.evidence["planarity"] = _planarity(cheirality, ext.R, ext.t)
     determined = dict(ext.determined)
     if fit1.name == fit2.name == "central":
-        ext.evidence["homography"] = _homography_test(l1, l2, s[-1] / np.sqrt(n))
+        ext.evidence["homography"] = _homography_test(L1n[:, :3], L2n[:, :3], s[-1] / np.sqrt(n))
         if ext.evidence["homography"]["planar"]:
             # Every pose of the homography's decompositions fits: none is determined linearly.
             determined.update(rotation=False, translation=False)

@@ -137,7 +137,13 @@ def test_conditioning_is_a_similarity_undone_exactly():
     f1, f2 = generic_fit("x_slit", rng), generic_fit("non_central", rng)
     L1 = plucker.from_origins(rng.normal(size=(30, 3)) * 100, rng.normal(size=(30, 3)))
     L2 = plucker.from_origins(rng.normal(size=(30, 3)) * 100 + 500, rng.normal(size=(30, 3)))
-    c1, c2 = essential.conditioning(f1, f2, f1.canonical_lines(L1), f2.canonical_lines(L2))
+    c1, c2, L1n, L2n = essential.conditioning(f1, f2, L1, L2)
+    np.testing.assert_allclose(L1n, c1.lines(L1), atol=1e-12)
+    # The normalised lines are the view's lines moved by the similarity X_n = (R X + t') / s.
+    o, d = plucker.to_origins(L1)
+    np.testing.assert_allclose(plucker.normalize(L1n),
+                               plucker.normalize(plucker.from_origins(c1.points(o), d @ f1.R_c_v.T)),
+                               atol=1e-12)
     assert c1.scale == c2.scale > 1  # one common length, of the data's size
     np.testing.assert_allclose(c1.basis[list(c1.coords)], np.eye(4), atol=1e-15)
     R, t = random_pose(rng)
@@ -156,6 +162,10 @@ def test_chunked_solve_matches_the_svd_of_the_whole_design_matrix():
     _, s, Vt = np.linalg.svd(essential.design_rows(l1, l2, emap.U), full_matrices=False)
     np.testing.assert_allclose(sol.singular_values, s, rtol=1e-12)
     assert abs(abs(sol.vectors[:, -1] @ Vt[-1]) - 1) < 1e-12
+    # Through the normal matrix: the same null vector, singular values down to ~sqrt(eps).
+    big = essential.solve_linear(l1, l2, emap, chunk_rows=137, qr_max_rows=10)
+    np.testing.assert_allclose(big.singular_values, s, rtol=1e-8)
+    assert abs(abs(big.vectors[:, -1] @ Vt[-1]) - 1) < 1e-10
     # Fewer rows than unknowns: zeros make up the missing singular values.
     few = essential.solve_linear(l1[:5], l2[:5], emap)
     assert len(few.singular_values) == emap.rank and few.singular_values[-1] == 0
