@@ -613,7 +613,8 @@ class _CurvedPushbroom(_Model):
         s = points_b[:, 0]
         o = np.column_stack([s, self.k * s * s, np.zeros_like(s)])
         d = points_b - o
-        ok = (np.abs(s) <= self.length) & (d[:, 2] > 0) & (np.abs(d[:, 1]) <= self.tan_fov * d[:, 2])
+        ok = ((np.abs(s) <= self.length) & (d[:, 2] > 0)
+              & (np.abs(d[:, 1]) <= self.tan_fov * d[:, 2]))
         return o, d, ok
 
     def scene(self, n, rng):
@@ -1099,9 +1100,9 @@ def simulate(class1, class2=None, n=100, noise=0.0, noise_deg=0.0, outliers=0.0,
     motion : {"general", "translation"}
         A random rotation of 5-20 deg and baseline of 0.1-0.3 scene depth, or no rotation
         (``R_2_1 = I``; for two different cameras view 2's frame is turned to make it so, so
-        with ``canonical`` only view 1 is then in its canonical frame). Degenerate classes (:data:`DEGENERATE`) get a motion that keeps what
-        they see: planar (about the plane's normal, within it), or a screw along the ray for
-        two single_ray views.
+        with ``canonical`` only view 1 is then in its canonical frame). Two degenerate views
+        (:data:`DEGENERATE`) get a motion that keeps what they see: planar (about the plane's
+        normal, within it), or a screw along the ray for two single_ray views.
     rig_pairs : {"any", "same", "cross"}
         For a rig seen in both views: each view picks any sub-camera that sees the point, or
         the same sub-camera in both views (locally central), or different ones.
