@@ -1,8 +1,9 @@
 """Ray file I/O: read and write times and peak memory of correspondence sets, CSV and HDF5.
 
 Random rays (uniform origins, Gaussian directions) in both forms; I/O speed does not depend on
-the camera model. Times are the best of a few runs; peak memory is tracemalloc's during one run
-(numpy and Python allocations; h5py's C buffers are not traced).
+the camera model. Times are the best of a few runs (one at 1e6): wall clock, and this process's
+CPU time, which the other jobs on a shared machine disturb far less. Peak memory is
+tracemalloc's during one run (numpy and Python allocations; h5py's C buffers are not traced).
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import io
 import os
 import sys
 import tempfile
+import time
 
 import numpy as np
 
@@ -41,6 +43,21 @@ def read_from_stdin(data: bytes):
         sys.stdin = saved
 
 
+def measure_with_cpu(fn, *args, repeat: int):
+    """:func:`bench._util.measure` plus the best CPU seconds of the timed runs (the first,
+    traced run excluded)."""
+    cpu = []
+
+    def run():
+        start = time.process_time()
+        result = fn(*args)
+        cpu.append(time.process_time() - start)
+        return result
+
+    result, wall, peak = measure(run, repeat=repeat)
+    return result, wall, min(cpu[1:]), peak
+
+
 def main() -> None:
     rows = []
     with tempfile.TemporaryDirectory() as directory:
@@ -49,25 +66,27 @@ def main() -> None:
             repeat = 3 if n < 1_000_000 else 1
             for ext, form in FORMATS:
                 path = os.path.join(directory, f"pairs_{n}_{form}.{ext}")
-                _, t_write, mem_write = measure(gio.write_correspondences, path, corr, form,
-                                                repeat=repeat)
-                back, t_read, mem_read = measure(gio.read_correspondences, path, repeat=repeat)
+                _, w_write, c_write, mem_write = measure_with_cpu(
+                    gio.write_correspondences, path, corr, form, repeat=repeat)
+                back, w_read, c_read, mem_read = measure_with_cpu(
+                    gio.read_correspondences, path, repeat=repeat)
                 assert len(back) == n
                 size = os.path.getsize(path) / 2**20
-                rows.append([f"{n:,}", ext, form, f"{size:.1f}", t_write, t_read,
-                             f"{n / t_read / 1e6:.2f}", f"{mem_write:.0f}", f"{mem_read:.0f}"])
+                rows.append([f"{n:,}", ext, form, f"{size:.1f}", w_write, c_write, w_read,
+                             c_read, f"{mem_write:.0f}", f"{mem_read:.0f}"])
                 if ext == "csv" and form == "origins":
                     with open(path, "rb") as f:
                         data = f.read()
-                    back, t_read, mem_read = measure(read_from_stdin, data, repeat=repeat)
+                    back, w_read, c_read, mem_read = measure_with_cpu(read_from_stdin, data,
+                                                                      repeat=repeat)
                     assert len(back) == n
-                    rows.append([f"{n:,}", "csv on stdin", form, f"{size:.1f}", "", t_read,
-                                 f"{n / t_read / 1e6:.2f}", "", f"{mem_read:.0f}"])
+                    rows.append([f"{n:,}", "csv on stdin", form, f"{size:.1f}", "", "",
+                                 w_read, c_read, "", f"{mem_read:.0f}"])
                     del data
                 os.remove(path)
-    print_table("read_correspondences / write_correspondences (best of 3; 1 at 1e6)",
-                ["pairs", "format", "form", "file MiB", "write s", "read s", "read Mpairs/s",
-                 "write peak MiB", "read peak MiB"], rows)
+    print_table("read_correspondences / write_correspondences (best of 3 runs; 1 at 1e6)",
+                ["pairs", "format", "form", "file MiB", "write s", "write CPU s", "read s",
+                 "read CPU s", "write peak MiB", "read peak MiB"], rows)
 
 
 if __name__ == "__main__":
