@@ -62,10 +62,13 @@ from .rays import CorrespondenceSet, Pose, RaySet
 HDF5_SUFFIXES = (".h5", ".hdf5")
 
 #: Largest accepted ``|a . b| / (|a| |b|)`` (the cosine between a and b) of a Plücker row.
-#: Valid lines give 0 up to rounding (~1e-16 for float64, ~1e-7 for float32 data); lines
-#: written with 7 significant digits stay below 1e-6. A larger value means the columns are
-#: not a line at all (e.g. swapped or mislabelled columns), which is worth stopping for.
-PLUCKER_TOL = 1e-6
+#: Valid lines give 0 up to rounding: ~1e-16 for float64, ~1e-7 for float32, and at most
+#: ~10^(1-p) for values printed with p significant digits, so 1e-5 accepts the 6 digits of
+#: C's "%g" and C++ streams' default precision. Columns that are not a line at all (swapped,
+#: mislabelled, another convention's moment mixed with directions) give values near 0.1-1.
+#: An accepted row keeps its bits; its origin is the closest point of the line with direction
+#: a and the part of b orthogonal to a (a relative change of the moment of at most 1e-5).
+PLUCKER_TOL = 1e-5
 
 #: Largest accepted ``max |R^T R - I|`` of a rotation read from a file: float64 output is at
 #: ~1e-15; 1e-6 still accepts rotations typed or exported with about 7 significant digits.

@@ -427,7 +427,7 @@ def test_written_files_follow_the_umask_not_mkstemp(tmp_path):
     ("ax,ay,az,bx,by,bz\n0,0,1,1,0,0\n\n0,0,0,1,0,0\n",
      r"line 4: zero direction a .* a line at infinity"),
     ("ax,ay,az,bx,by,bz\n0,0,1,1,0,0\n0,1,1,0,1,1\n",
-     r"line 3: not a line: \|a.b\|/\(\|a\|\|b\|\) = 1 exceeds 1e-06"),
+     r"line 3: not a line: \|a.b\|/\(\|a\|\|b\|\) = 1 exceeds 1e-05"),
     (ORIGIN_HEADER + "0,0,0,0,0,1e300\n1e300,1e300,0,0,0,1e300\n",
      r"line 3: values out of range: its Plücker coordinates d x o overflows"),
     ("ox,oy,oz,dx,dy,dz,camera\n0,0,0,0,0,1,1.5\n", r"line 2, column camera: camera number"),
@@ -456,13 +456,23 @@ def test_bad_csv_correspondences(tmp_path, text, message):
         gio.read_correspondences(path)
 
 
-def test_plucker_tolerance_accepts_rounded_lines(tmp_path):
-    # A valid line printed with 9 significant digits: |a.b|/(|a||b|) ~ 1e-9, within tolerance.
-    rays = random_rays(np.random.default_rng(17), 20)
-    text = "ax,ay,az,bx,by,bz\n" + "".join(",".join("%.9g" % x for x in row) + "\n"
+@pytest.mark.parametrize("digits", [6, 9])
+def test_plucker_tolerance_accepts_lines_printed_with_6_digits(tmp_path, digits):
+    # Rounding to p digits gives |a.b|/(|a||b|) up to ~10^(1-p): C's "%g" prints 6.
+    rays = random_rays(np.random.default_rng(17), 2000)
+    text = "ax,ay,az,bx,by,bz\n" + "".join(",".join("%.*g" % (digits, x) for x in row) + "\n"
                                             for row in rays.plucker)
     got = gio.read_rays(write_text(tmp_path / "p.csv", text))
-    np.testing.assert_allclose(got.plucker, rays.plucker, rtol=1e-8)
+    np.testing.assert_allclose(got.plucker, rays.plucker, rtol=10.0 ** (1 - digits))
+
+
+def test_plucker_tolerance_rejects_a_moment_off_by_a_small_angle(tmp_path):
+    # b tilted towards a by 1e-4 rad: |a.b|/(|a||b|) = sin(1e-4), ten times the tolerance.
+    a, b = np.array([0.0, 0, 1]), np.array([1.0, 0, 0])
+    L = np.concatenate([a, np.cos(1e-4) * b + np.sin(1e-4) * a])[None]
+    path = write_text(tmp_path / "p.csv", "ax,ay,az,bx,by,bz\n" + csv_rows(L))
+    with pytest.raises(InputError, match=r"line 2: not a line: .* = 0.0001 exceeds 1e-05"):
+        gio.read_rays(path)
 
 
 def test_view_2_of_a_plain_ray_set(tmp_path):
