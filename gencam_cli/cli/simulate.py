@@ -14,13 +14,14 @@ from ._common import handle_errors
 @click.option("--class2", "class2", default=None, metavar="CLASS",
               help="Camera class of view 2 (default: --class1, the same camera moved).")
 @click.option("--model1", default=None, metavar="MODEL",
-              help="Physical model of view 1 (e.g. axial: sphere_mirror, stereo; "
-                   "non_central: rig, ellipsoid_mirror).")
+              help="Physical model of view 1 (default: the first listed): " + "; ".join(
+                  f"{c}: {', '.join(m)}" for c, m in sim.MODELS.items() if len(m) > 1) + ".")
 @click.option("--model2", default=None, metavar="MODEL", help="Physical model of view 2.")
 @click.option("--n", "n", type=int, default=100, show_default=True,
               help="Number of correspondences (rays with --rays).")
 @click.option("--noise", type=float, default=0.0, show_default=True,
-              help="Std per axis of each ray's displacement (file units).")
+              help="Std per axis of each ray's displacement orthogonal to itself "
+                   "(file units).")
 @click.option("--noise-deg", type=float, default=0.0, show_default=True,
               help="Std per axis of each ray direction's tilt (degrees).")
 @click.option("--outliers", type=float, default=0.0, show_default=True,
