@@ -330,8 +330,10 @@ def test_outlier_share_and_outliers_are_wrong(share):
     assert res[sim.inlier].max() < TOL
     if share:
         assert res[~sim.inlier].min() > 1e-6
-    # The view-1 ray still sees the scene point, outlier or not.
+    # The view-1 ray still sees the scene point, outlier or not, and a wrong match is still a
+    # ray of camera 2 (it meets the mirror's axis): wrong only as a pair.
     assert point_line_distance(sim.points1, sim.corr.view1).max() < 1e-11
+    assert max(touch(sim.corr.view2, sim.camera2.primitives).values()) < TOL
 
 
 def test_bad_options_raise_input_errors():
