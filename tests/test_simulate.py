@@ -417,18 +417,33 @@ def test_command_bad_options_exit_2_with_one_line(args, word):
 # --- sample_data ------------------------------------------------------------------------------
 
 def test_sample_data_is_what_the_generator_writes(tmp_path):
-    """The committed sample_data/ regenerates byte for byte (so it never drifts from the code),
-    stays small, and every correspondence file reads back with its truth."""
+    """The committed sample_data/ regenerates exactly (so it never drifts from the code), stays
+    small, and every correspondence file reads back with its truth."""
     import os
     from pathlib import Path
     from gencam_cli import sample_data
+
+    import h5py
+
+    def h5_contents(path):
+        out = {}
+        with h5py.File(path, "r") as f:
+            f.visititems(lambda name, obj: out.__setitem__(name, obj[()])
+                         if isinstance(obj, h5py.Dataset) else None)
+        return out
 
     repo = Path(__file__).resolve().parents[1] / "sample_data"
     written = sample_data.write_all(str(tmp_path))
     total = 0
     for path in written:
         rel = os.path.relpath(path, tmp_path)
-        assert (repo / rel).read_bytes() == Path(path).read_bytes(), rel
+        if path.endswith(".h5"):
+            # Compare the data, not the bytes: another HDF5 library may lay them out otherwise.
+            new, old = h5_contents(path), h5_contents(repo / rel)
+            assert new.keys() == old.keys(), rel
+            assert all(np.array_equal(new[k], old[k]) for k in new), rel
+        else:
+            assert (repo / rel).read_bytes() == Path(path).read_bytes(), rel
         total += os.path.getsize(path)
     assert total < 5 * 2 ** 20
     for entry in sample_data.FILES:
