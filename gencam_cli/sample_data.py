@@ -134,6 +134,10 @@ def _readme(entries: list[Entry]) -> str:
         "`linear_complex` (a helical ray set) and `elliptic_congruence` are non-central ray "
         "sets that a linear estimator must recognise as special.",
         "",
+        "`expected/` holds the regression baselines of `tests/test_regression.py` (written by "
+        "`tests/make_expected.py`, not by this generator): regenerate them after a deliberate "
+        "change of these files.",
+        "",
     ]
     return "\n".join(lines)
 
