@@ -181,7 +181,7 @@ def nearest_point(lines: np.ndarray, unit: bool = False) -> np.ndarray:
     one when it is not unique (e.g. parallel rays). ``unit``: directions already unit."""
     L = lines if unit else plucker.normalize(lines)
     a = L[:, :3]
-    o = np.cross(L[:, 3:], a)  # the point of each line nearest the origin (|a| = 1)
+    o = plucker.cross(L[:, 3:], a)  # the point of each line nearest the origin (|a| = 1)
     # sum (I - a a^T) p = sum (I - a a^T) o = sum o (o . a = 0)
     A = len(a) * np.eye(3) - a.T @ a
     p, *_ = np.linalg.lstsq(A, o.sum(axis=0), rcond=1e-12)
@@ -225,6 +225,16 @@ class Conditioning:
         return (M @ self.canonical_basis)[list(self.coords)]
 
 
+def _moved(lines, R, t):
+    """``plucker.transform`` that skips the rotation when it is the identity (non_central's
+    canonical frame is the view frame): a third of the time of 1e6 rays."""
+    if np.array_equal(R, np.eye(3)):
+        out = lines.copy()
+        out[:, 3:] -= plucker.cross(t, lines[:, :3])
+        return out
+    return plucker.transform(lines, R, t)
+
+
 def conditioning(fit1: ClassFit, fit2: ClassFit, lines1_v: np.ndarray, lines2_v: np.ndarray):
     """The normalised frames of both views and the lines in them.
 
@@ -248,7 +258,7 @@ def conditioning(fit1: ClassFit, fit2: ClassFit, lines1_v: np.ndarray, lines2_v:
         # The point nearest the rays is covariant: find it in the view frame, then move it.
         p_c = fit.R_c_v @ nearest_point(Lu, unit=True) + fit.t_c_v
         delta = T @ (T.T @ p_c) if T.shape[1] else np.zeros(3)
-        Ln = plucker.transform(Lu, fit.R_c_v, fit.t_c_v - delta)
+        Ln = _moved(Lu, fit.R_c_v, fit.t_c_v - delta)
         q = np.mean(np.einsum("ij,ij->i", Ln[:, 3:], Ln[:, 3:]))
         # Rays through one point (central rays under a more general model) have distances
         # from it at the rounding level of the coordinates: no length to scale by.

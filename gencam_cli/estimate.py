@@ -114,6 +114,11 @@ def _class_label(fit1: ClassFit, fit2: ClassFit) -> str:
     return n1 if n1 == n2 else f"{n1}/{n2}"
 
 
+def _reduced(lines, coords):
+    """``lines[:, coords]`` (no copy when every coordinate is kept)."""
+    return lines if tuple(coords) == tuple(range(6)) else lines[:, list(coords)]
+
+
 def _origins(rays, fit: ClassFit, cond: essential.Conditioning, idx):
     """Where rays ``idx`` are observed from, in the normalised frame: the centre (the origin)
     for a central view, else the given origins."""
@@ -156,7 +161,7 @@ def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
     cond1, cond2, L1n, L2n = essential.conditioning(fit1, fit2, corr.view1.plucker,
                                                     corr.view2.plucker)
     emap = essential.factor_map(cond1.basis, cond2.basis)
-    sol = essential.solve_linear(L1n[:, list(cond1.coords)], L2n[:, list(cond2.coords)], emap)
+    sol = essential.solve_linear(_reduced(L1n, cond1.coords), _reduced(L2n, cond2.coords), emap)
 
     s = sol.singular_values
     rel = s / s[0] if s[0] > 0 else s
