@@ -305,13 +305,12 @@ def iter_records(task: Callable[..., dict], names: Iterable[str], options=None,
         go to its workers, which need gencam installed and the files at the same paths
         (relative names are resolved against this process's working directory).
     window : int, optional
-        Pairs in flight or waiting to be written at once; default 4 per worker.
+        Pairs in flight or waiting to be written at once; default 16 per worker process
+        (4 per Dask thread, at least 16). A worker process that dies (killed, out of
+        memory) costs only the pair it was computing: that pair's record says so.
 
     Raises
     ------
-    GencamError
-        A worker process died (killed, out of memory): the records yielded so far are
-        complete, and ``--resume`` goes on from there.
     InputError
         The Dask scheduler cannot be reached.
     """
@@ -327,16 +326,56 @@ def iter_records(task: Callable[..., dict], names: Iterable[str], options=None,
         for func, *args in _calls(task, names, options, None, read):
             yield func(*args)
         return
-    calls = _calls(task, names, options, None, read)
-    pool = ProcessPoolExecutor(jobs, mp_context=_pool_context(task))
-    try:
-        yield from _in_order(pool.submit, calls, window or 4 * jobs)
-    except BrokenProcessPool as e:
-        raise GencamError(
-            "a worker process died (killed or out of memory); every record written so far "
-            "is complete: rerun with --resume to go on") from e
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+    yield from _pool_records(_calls(task, names, options, None, read), jobs,
+                             window or 16 * jobs, _pool_context(task))
+
+
+def _pool_records(calls: Iterator[tuple], jobs: int, window: int, context) -> Iterator[dict]:
+    """:func:`_in_order` on a process pool that survives the death of a worker.
+
+    A worker killed on one pair (out of memory, a crash in native code) breaks the whole
+    pool, and every pending pair with it: those are then run one by one, each in a pool of
+    its own, so that only the pair that kills its worker gets an error record; the batch
+    then goes on in a new pool.
+    """
+    while True:
+        pool = ProcessPoolExecutor(jobs, mp_context=context)
+        pending = deque()  # [call, future]: the calls not yet yielded, in order
+        try:
+            for args in itertools.islice(calls, window):
+                pending.append([args, None])
+                pending[-1][1] = pool.submit(*args)
+            while pending:
+                try:
+                    result = pending[0][1].result()
+                except BrokenProcessPool:
+                    raise
+                except Exception as e:  # e.g. a result that cannot travel back (pickling)
+                    result = {"input": pending[0][0][2],
+                              "error": _one_line(f"{type(e).__name__}: {e}")}
+                pending.popleft()
+                yield result
+                args = next(calls, None)
+                if args is not None:
+                    pending.append([args, None])
+                    pending[-1][1] = pool.submit(*args)
+            return
+        except BrokenProcessPool:
+            stranded = [args for args, _ in pending]
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+        for args in stranded:
+            yield _run_alone(args, context)
+
+
+def _run_alone(args: tuple, context) -> dict:
+    """One call in a pool of its own; the pair's error record if its worker dies."""
+    with ProcessPoolExecutor(1, mp_context=context) as pool:
+        try:
+            return pool.submit(*args).result()
+        except BrokenProcessPool:
+            return {"input": args[2], "error": "the worker process died on this pair "
+                    "(killed, out of memory, or a crash in native code)"}
 
 
 class _DaskSubmitter:

@@ -161,6 +161,29 @@ def test_jobs_1_and_jobs_2_write_identical_output(tmp_path):
     assert len(outs[0].splitlines()) == 30
 
 
+def dies_on_pair_6(corr: CorrespondenceSet) -> dict:
+    """A per-pair task whose worker process dies on pair 6 (as if killed or out of memory)."""
+    import os
+
+    if len(corr) == 9:
+        os._exit(3)
+    return ray_sum(corr)
+
+
+def test_a_worker_that_dies_costs_only_its_pair(tmp_path):
+    names = fake_names(20)
+    out = tmp_path / "out.jsonl"
+    summary = batch.run_batch(dies_on_pair_6, names, {}, str(out), jobs=2, window=4,
+                              read=fake_read)
+    records = _lines(out)
+    assert [r["input"] for r in records] == names
+    assert records[6] == {"input": names[6], "error": "the worker process died on this pair "
+                          "(killed, out of memory, or a crash in native code)"}
+    for k in set(range(20)) - {4, 5, 6}:
+        assert records[k] == json.loads(batch.dumps_record(expected_record(names[k])))
+    assert summary.errors == 3  # pairs 4 and 5 fail as always, pair 6 took its worker down
+
+
 def test_resume_after_kill_has_no_duplicates(tmp_path):
     """A run killed while writing record 6 left 5 whole lines and half of the 6th: resuming
     cuts the half line, computes only the missing pairs and ends identical to a full run."""
