@@ -1,0 +1,106 @@
+"""Regression suite: every sample of sample_data/ against its baseline in sample_data/expected/.
+
+For each sample, ``estimate`` runs as ``gencam estimate FILE`` does, and then:
+
+- the outcome (an estimate, or the error it raised), the model and what is ``determined`` are
+  those of the baseline;
+- the rotation and translation errors against the file's truth are no worse than the
+  baseline's (10 % + 1e-9), nor is the estimate's RMS angular residual on the data;
+- the truth fits the data as the sample's noise predicts (limits in tests/make_expected.py:
+  this checks the data and the residuals themselves);
+- the estimate is within the limits derived from the sample's noise; a sample whose baseline
+  already failed them is an expected failure (xfail, with the numbers), and one that now
+  passes asks for the baseline to be regenerated, so the baseline always tells the truth.
+
+Regenerate the baseline after a deliberate change, and review its diff:
+``.venv/bin/python tests/make_expected.py``.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from click.testing import CliRunner
+
+import make_expected as mx
+from gencam_cli.cli import main
+
+ENTRIES = mx.entries()
+#: Relative and absolute slack of "no worse than the baseline": the code is deterministic, so
+#: the same machine reproduces the baseline exactly; 10 % absorbs BLAS/platform rounding of
+#: noisy estimates, 1e-9 (deg, relative) that of noise-free ones.
+WORSE_REL = 0.10
+WORSE_ABS = 1e-9
+
+
+def _expected(entry) -> dict:
+    path = mx.expected_path(entry)
+    if not path.exists():
+        pytest.fail(f"no baseline {path.relative_to(mx.ROOT)}: run tests/make_expected.py")
+    return json.loads(path.read_text())
+
+
+def _no_worse(got, baseline, what: str):
+    if baseline is None:
+        assert got is None, f"{what}: now {got}, baseline had none"
+        return
+    assert got is not None, f"{what}: now none, baseline {baseline}"
+    limit = baseline * (1 + WORSE_REL) + WORSE_ABS
+    assert got <= limit, f"{what} got worse: {got:.6g} > baseline {baseline:.6g}"
+
+
+def test_every_sample_has_a_baseline():
+    names = {mx.expected_path(e).name for e in ENTRIES}
+    stored = {p.name for p in mx.EXPECTED.glob("*.json")}
+    assert names == stored, f"missing {sorted(names - stored)}, stale {sorted(stored - names)}"
+
+
+@pytest.mark.parametrize("entry", ENTRIES, ids=[e.path for e in ENTRIES])
+def test_sample(entry):
+    expected = _expected(entry)
+    got = mx.evaluate(entry)
+    assert got["outcome"] == expected["outcome"], got.get("message")
+    if got["outcome"] != "estimate":
+        return
+    assert got["model"] == expected["model"]
+    assert got["determined"] == expected["determined"]
+    _no_worse(got["errors"]["rotation_deg"], expected["errors"]["rotation_deg"], "rotation")
+    _no_worse(got["errors"]["translation"], expected["errors"]["translation"],
+              f"translation ({expected['errors']['translation_measure']})")
+    _no_worse(got["estimate_check"]["angle_deg"]["rms"],
+              expected["estimate_check"]["angle_deg"]["rms"], "RMS angular residual")
+
+    if got["truth_check"]["limits"]:
+        assert got["truth_check"]["pass"], (
+            f"the truth does not fit the data as the noise predicts ({got['why']}): "
+            f"{got['truth_check']}")
+
+    verdict = got["estimate_check"]
+    summary = (f"estimate {got['model']} {got['determined']}, errors {got['errors']}, "
+               f"RMS angle {verdict['angle_deg']['rms']:.3g} deg, limits {verdict['limits']}")
+    if expected["estimate_check"]["pass"]:
+        assert verdict["pass"], f"over the noise limits ({got['why']}): {summary}"
+    elif verdict["pass"]:
+        pytest.fail(f"now within its limits (baseline was not): regenerate the baseline "
+                    f"with tests/make_expected.py. {summary}")
+    else:
+        pytest.xfail(f"known: over the noise limits at baseline too: {summary}")
+
+
+def test_estimate_piped_into_check():
+    """`gencam estimate FILE | gencam check FILE --pose - --max-rms-angle A` gives the
+    library's verdict, with the limit of the sample's baseline."""
+    entry = next(e for e in ENTRIES if e.path == "non_central.csv")
+    expected = _expected(entry)
+    path = str(mx.ROOT / expected["input"])
+    runner = CliRunner()
+    est = runner.invoke(main, ["estimate", path])
+    assert est.exit_code == 0, est.output
+    limit = expected["estimate_check"]["limits"]["max_rms_angle_deg"]
+    check = runner.invoke(main, ["check", path, "--pose", "-", "--max-rms-angle", str(limit)],
+                          input=est.stdout)
+    assert check.exit_code == 0, check.output
+    out = json.loads(check.stdout)
+    assert out["angle_deg"] == expected["estimate_check"]["angle_deg"]
+    assert out["pass"] is True
