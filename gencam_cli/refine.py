@@ -120,8 +120,11 @@ class RayArrays:
     def size(self) -> float:
         """A length scale of the rays' geometry: the RMS distance of origins from the frames'
         origins (1 when every origin is at its frame's origin)."""
-        s = np.sqrt(np.mean(np.concatenate([self.o1, self.o2]) ** 2) * 3.0)
-        return float(s) if s > 0 else 1.0
+        cached = self.__dict__.get("_size")
+        if cached is None:
+            s = float(np.sqrt(np.mean(np.concatenate([self.o1, self.o2]) ** 2) * 3.0))
+            cached = self.__dict__["_size"] = s if s > 0 else 1.0
+        return cached
 
     def tables(self) -> dict:
         """Per-ray coefficients that make residuals bilinear in ``(vec(R), t)`` (row-major
@@ -396,10 +399,12 @@ def refine(corr: CorrespondenceSet | RayArrays, pose: Pose, residual: str = "ang
         Starting pose ``X_2 = R_2_1 X_1 + t_2_1``.
     residual : {"angular", "distance"}
         The error (module docstring).
-    loss : str
-        ``scipy.optimize.least_squares`` loss ("linear", "huber", "soft_l1", "cauchy", ...).
+    loss : {"linear", "soft_l1", "cauchy", "huber"} or (callable, callable)
+        Robust loss, as ``scipy.optimize.least_squares`` defines them, or ``(rho, rho')``
+        as functions of ``z = (r / f_scale)^2`` with ``rho(0) = 0``, ``rho'(0) = 1``
+        (e.g. :func:`mixture_loss`).
     f_scale : float
-        Inlier scale of a robust loss, in the residual's unit (radians for angular).
+        Inlier scale of a robust loss, in the residual's unit (r_i: radians for angular).
     fix_scale : bool, optional
         Keep |t| (refine t on the sphere). Default: when both views are central in frames
         with the centre at the origin (all moments 0), where the scale is undetermined.
@@ -431,13 +436,20 @@ def refine(corr: CorrespondenceSet | RayArrays, pose: Pose, residual: str = "ang
             return R, norm_t0 * v / np.linalg.norm(v), v
         return R, t0 + x[3:], None
 
+    rho = loss if isinstance(loss, tuple) else _LOSSES.get(loss)
+    if rho is None:
+        raise InputError(f"unknown loss {loss!r}; expected one of {', '.join(_LOSSES)}")
+    if not (np.isfinite(f_scale) and f_scale > 0):
+        raise InputError(f"the loss scale must be a finite number > 0, got {f_scale}")
+
     def fun(x):
         R, t, _ = unpack(x)
-        return ray_residuals(rays, R, t, residual)
+        return _robustified(ray_residuals(rays, R, t, residual), None, rho, f_scale)[0]
 
     def jac(x):
         R, t, v = unpack(x)
-        _, J = residual_jacobian(rays, R, t, residual)
+        r, J = residual_jacobian(rays, R, t, residual)
+        _, J = _robustified(r, J, rho, f_scale)
         Jw = J[:, :3] @ _left_jacobian(x[:3])
         if fix_scale:
             nv = np.linalg.norm(v)
@@ -447,14 +459,18 @@ def refine(corr: CorrespondenceSet | RayArrays, pose: Pose, residual: str = "ang
         return np.concatenate([Jw, J[:, 3:]], axis=1)
 
     x0 = np.zeros(5 if fix_scale else 6)
-    r0 = fun(x0)
+    R_start, t_start, _ = unpack(x0)
+    r0 = ray_residuals(rays, R_start, t_start, residual)
     if not np.all(np.isfinite(r0)):
         raise InputError("the starting pose gives non-finite residuals (rays parallel to "
                          "their counterparts or at infinity)")
     if len(r0) >= len(x0):
-        sol = least_squares(fun, x0, jac=jac, method="trf", loss=loss, f_scale=f_scale,
-                            x_scale="jac", max_nfev=max_nfev, xtol=1e-12, ftol=1e-12,
-                            gtol=1e-12)
+        # MINPACK's Levenberg-Marquardt (a QR of the N x p Jacobian per step; scipy's
+        # 'trf', which takes robust losses itself, needs an SVD per step, several times
+        # slower on large N). A robust loss enters as residuals sign(r) sqrt(rho(r^2)) with
+        # their exact Jacobian, whose least squares is the loss's minimum.
+        sol = least_squares(fun, x0, jac=jac, method="lm", x_scale="jac",
+                            max_nfev=max_nfev, xtol=1e-12, ftol=1e-12, gtol=1e-12)
         x, nfev, status = sol.x, int(sol.nfev), int(sol.status)
     else:  # fewer equations than unknowns: nothing to refine, only the evidence below
         x, nfev, status = x0, 1, 0
@@ -464,8 +480,11 @@ def refine(corr: CorrespondenceSet | RayArrays, pose: Pose, residual: str = "ang
     if fix_scale:
         B = tangent_basis(t / np.linalg.norm(t))
         J = np.concatenate([J[:, :3], J[:, 3:] @ B], axis=1)
-    evidence = _determinacy(J, fix_scale)
-    cov_local = evidence.pop("covariance_unit") * _sigma2(r1, J.shape[1] - evidence[
+    # With a robust loss the covariance is that of the reweighted problem (first order,
+    # outliers down-weighted as the loss does).
+    r_w, J_w = _robustified(r1, J, rho, f_scale)
+    evidence = _determinacy(J_w, fix_scale)
+    cov_local = evidence.pop("covariance_unit") * _sigma2(r_w, J.shape[1] - evidence[
         "null_space_dim"])
     if fix_scale:
         T = np.zeros((6, 5))
@@ -481,9 +500,82 @@ def refine(corr: CorrespondenceSet | RayArrays, pose: Pose, residual: str = "ang
         rms_before=_rms(r0, residual), rms_after=_rms(r1, residual), n_used=len(rays),
         scale_fixed=bool(fix_scale), covariance=cov,
         std_rotation_deg=np.degrees(std[:3]), std_t=std[3:],
-        sigma=float(np.sqrt(_sigma2(r1, J.shape[1] - evidence["null_space_dim"]))),
+        sigma=float(np.sqrt(_sigma2(r_w, J.shape[1] - evidence["null_space_dim"]))),
         singular_values=evidence["singular_values"], null_space_dim=evidence["null_space_dim"],
         determined=evidence["determined"], nfev=nfev, status=status)
+
+
+# Robust losses rho(z) of z = (r / s)^2 and their derivatives, as scipy.optimize names them.
+_LOSSES = {
+    "linear": (lambda z: z, lambda z: np.ones_like(z)),
+    "soft_l1": (lambda z: 2.0 * (np.sqrt(1.0 + z) - 1.0), lambda z: 1.0 / np.sqrt(1.0 + z)),
+    "cauchy": (np.log1p, lambda z: 1.0 / (1.0 + z)),
+    "huber": (lambda z: np.where(z <= 1.0, z, 2.0 * np.sqrt(z) - 1.0),
+              lambda z: np.where(z <= 1.0, 1.0, 1.0 / np.sqrt(np.maximum(z, 1.0)))),
+}
+
+
+def mixture_loss(inlier_share: float, sigma: float, half_width: float):
+    """The negative log-likelihood of residuals drawn from a mixture of inliers,
+    Gaussian N(0, sigma^2), and outliers, uniform on [-half_width, half_width], as a robust
+    loss of ``z = (r / sigma)^2``::
+
+        rho(z) = -2 log((g exp(-z / 2) + e) / (g + e)),   e = (1 - g) sigma sqrt(2 pi) / (2 w)
+
+    ``rho'(z)`` is the posterior probability that the residual is an inlier (up to the
+    normalisation at 0), so Gauss-Newton on it is EM's reweighting. With no outliers
+    (g = 1) it is the plain least squares of the Gaussian model.
+
+    Returns
+    -------
+    (rho, rho') : callables of z, for :func:`refine` with ``f_scale=sigma``.
+    """
+    g = float(np.clip(inlier_share, 1e-6, 1.0))
+    e = (1.0 - g) * sigma * math.sqrt(2.0 * math.pi) / (2.0 * half_width)
+    if e == 0.0:
+        return _LOSSES["linear"]
+
+    def rho(z):
+        return -2.0 * np.log((g * np.exp(-0.5 * z) + e) / (g + e))
+
+    def drho(z):
+        q = g * np.exp(-0.5 * z)
+        return q / (q + e) * (g + e) / g
+
+    return rho, drho
+
+
+def fit_mixture(r: np.ndarray, half_width: float, iterations: int = 30):
+    """EM estimate of (inlier share, sigma) of residuals ``r`` under :func:`mixture_loss`'s
+    model, starting from sigma = 1.4826 median |r| (the MAD) and an inlier share of 0.9."""
+    r = np.asarray(r, dtype=float)
+    sigma = max(1.4826 * float(np.median(np.abs(r))), 1e-300)
+    g = 0.9
+    r2 = r * r
+    for _ in range(iterations):
+        dens_in = g * np.exp(-0.5 * r2 / sigma ** 2) / (sigma * math.sqrt(2 * math.pi))
+        dens_out = (1.0 - g) / (2.0 * half_width)
+        p = dens_in / np.maximum(dens_in + dens_out, 1e-300)
+        g = float(np.clip(p.mean(), 1e-6, 1.0))
+        sigma = max(math.sqrt(float(p @ r2) / max(float(p.sum()), 1e-300)), 1e-300)
+    return g, sigma
+
+
+def _robustified(r, J, rho, s):
+    """Residuals ``s sign(r) sqrt(rho((r / s)^2))`` (and their Jacobian from J), whose sum of
+    squares is ``s^2 sum rho``: the robust loss as a plain least-squares problem."""
+    f, df = rho
+    if f is _LOSSES["linear"][0]:
+        return (r, J) if J is not None else (r, None)
+    z = (r / s) ** 2
+    fz = f(z)
+    rr = s * np.sign(r) * np.sqrt(fz)
+    if J is None:
+        return rr, None
+    # d rr / d r = rho'(z) |r| / (s sqrt(rho(z))), which tends to 1 as r -> 0.
+    with np.errstate(invalid="ignore", divide="ignore"):
+        g = np.where(fz > 0, df(z) * np.abs(r) / (s * np.sqrt(fz)), 1.0)
+    return rr, J * g[:, None]
 
 
 def _sigma2(r, p):
@@ -499,7 +591,10 @@ def _determinacy(J: np.ndarray, scale_fixed: bool) -> dict:
     """
     norms = np.linalg.norm(J, axis=0)
     safe = np.where(norms > 0, norms, 1.0)
-    _, s, Vt = np.linalg.svd(J / safe, full_matrices=False)
+    # Singular values of the tall J from its small triangular factor (same values, and
+    # an SVD of p x p instead of N x p).
+    Rfac = np.linalg.qr(J / safe, mode="r") if J.shape[0] > J.shape[1] else J / safe
+    _, s, Vt = np.linalg.svd(Rfac, full_matrices=False)
     top = s[0] if len(s) and s[0] > 0 else 1.0
     null = s < NULL_TOL * top
     n_null = int(np.count_nonzero(null)) + max(J.shape[1] - len(s), 0)

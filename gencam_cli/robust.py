@@ -42,7 +42,7 @@ from . import minimal
 from .plucker import skew
 from .errors import InputError
 from .rays import CorrespondenceSet, Pose, RaySet
-from .refine import RayArrays, ray_residuals, refine
+from .refine import RayArrays, fit_mixture, mixture_loss, ray_residuals, refine
 
 #: Default angular threshold when none is given (degrees): about 3 sigma for 1 px of noise
 #: at a focal length of 500 px.
@@ -548,6 +548,9 @@ class RobustEstimate:
     global_solution : GlobalSolution or None
         When the linear system was rank-deficient and the pose came from
         :func:`solve_global`.
+    mixture : dict or None
+        ``{"inlier_share", "sigma", "half_width"}`` of the final refinement's likelihood
+        (``loss="auto"`` after RANSAC).
     notes : list of str
     """
 
@@ -558,6 +561,7 @@ class RobustEstimate:
     refinement: object
     covariance: np.ndarray | None
     global_solution: GlobalSolution | None
+    mixture: dict | None
     notes: list
 
     def to_json(self, with_mask: bool = True) -> dict:
@@ -572,6 +576,8 @@ class RobustEstimate:
             ref["std"] = {"rotation_deg": np.degrees(std[:3]).tolist(), "t": std[3:].tolist(),
                           "frame": "view 2 (rotation vector of R_true R^T), file units"}
             ref["covariance"] = self.covariance.tolist()
+            if self.mixture is not None:
+                ref["mixture"] = dict(self.mixture)
             out["refine"] = ref
         if self.global_solution is not None:
             out["nonlinear_solve"] = self.global_solution.to_json()
@@ -612,7 +618,7 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
                     start_determined: dict | None = None, robust: bool = True,
                     refine_pose: bool = True, seed: int = 0, confidence: float = 0.999,
                     max_iterations: int = 10_000, threshold: float | None = None,
-                    threshold_deg: float | None = None, loss: str = "linear",
+                    threshold_deg: float | None = None, loss: str = "auto",
                     rank_deficient: bool = False) -> RobustEstimate:
     """Robust estimation and refinement of the pose for two fitted classes.
 
@@ -637,7 +643,10 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
         threshold is turned into a distance one with the median depth of the meeting points
         under ``start``.
     loss : str
-        Robust loss of the refinement (``least_squares``).
+        Loss of the refinement: a name of :func:`refine.refine` (scaled by the residuals'
+        MAD), or "auto": after RANSAC, the Gaussian-inliers-plus-uniform-outliers likelihood
+        fitted by EM (:func:`refine.mixture_loss`; plain least squares when it finds no
+        outliers), without RANSAC plain least squares.
     rank_deficient : bool
         The linear system did not fix the pose (a null space beyond the structural one): the
         pose comes from :func:`solve_global` on the inliers, seeded with ``start``.
@@ -702,10 +711,26 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
     refinement, covariance = None, None
     determined = dict(start_determined) if start_determined else {
         "rotation": True, "translation": True, "scale": not rays.central()}
+    mixture = None
     if refine_pose:
-        refinement = refine(rays.subset(inliers), pose_c, residual=refine_kind, loss=loss,
-                            f_scale=(math.radians(threshold_deg or DEFAULT_THRESHOLD_DEG)
-                                     if refine_kind == "angular" else (threshold or 1.0)))
+        used = rays.subset(inliers)
+        plain = "linear" if loss == "auto" else loss
+        refinement = refine(used, pose_c, residual=refine_kind, loss=plain,
+                            f_scale=_loss_scale(used, pose_c, refine_kind))
+        if robust and loss == "auto":
+            # Outliers that happen to fall within the threshold are indistinguishable one
+            # by one, but not as a population: fit inliers ~ N(0, sigma^2) plus outliers
+            # uniform over the residuals' range (EM), then refine on that likelihood.
+            r = ray_residuals(used, refinement.pose.R_2_1, refinement.pose.t_2_1,
+                              refine_kind)
+            sigma0 = 1.4826 * float(np.median(np.abs(r)))
+            half_width = max(float(np.max(np.abs(r))), 3.0 * sigma0, 1e-300)
+            share, sigma = fit_mixture(r, half_width)
+            mixture = {"inlier_share": share, "sigma": sigma, "half_width": half_width}
+            if share < 1.0 - 1e-6 and sigma > 0:
+                refinement = refine(used, refinement.pose, residual=refine_kind,
+                                    loss=mixture_loss(share, sigma, half_width),
+                                    f_scale=sigma)
         pose_c = refinement.pose
         covariance = _view_covariance(refinement.covariance, pose_c.R_2_1, fit1, fit2)
         determined = dict(refinement.determined)
@@ -722,4 +747,11 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
                       "scale": determined.get("scale", False)}
     pose = view_pose(pose_c.R_2_1, pose_c.t_2_1, fit1, fit2)
     return RobustEstimate(pose, determined, inliers, result, refinement, covariance,
-                          global_solution, notes)
+                          global_solution, mixture, notes)
+
+
+def _loss_scale(rays, pose, kind) -> float:
+    """A robust loss's inlier scale: 1.4826 times the median absolute residual (the MAD)."""
+    r = ray_residuals(rays, pose.R_2_1, pose.t_2_1, kind)
+    s = 1.4826 * float(np.median(np.abs(r)))
+    return s if s > 0 else 1.0

@@ -1,0 +1,155 @@
+"""`make bench-peers`: gencam's robust estimate against PoseLib on the same rig data.
+
+PoseLib (``pip install poselib``; benchmark-only, never imported by the package) estimates
+the relative pose of a multi-camera rig from per-camera image points with
+``estimate_generalized_relative_pose`` (LO-RANSAC over the 6-point minimal solver, then
+bundle refinement). Its input is built from gencam's rays: each camera of the rig is the
+common origin of the rays that carry its id, with an orientation whose +Z is their mean
+direction, and each ray becomes a normalised image point of that camera (a PINHOLE camera
+with focal 1, so thresholds are in units of 1 / focal: 1 px at 500 px = 0.002).
+
+Both get the same inlier threshold (about 3 px) and the same seeded scenes (4-pinhole rig,
+1 px noise, 30 % outliers), and both errors are measured against the truth; the table gives
+the medians over trials and the ratios gencam / PoseLib. Fully non-central rays (one camera
+per ray, e.g. a pinhole behind an ellipsoidal mirror) are beyond PoseLib's generalized
+sampler, which needs several correspondences per camera pair (with one camera per ray it
+never returns): that row has gencam alone.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from bench._util import print_table
+from gencam_cli import classes, robust
+from gencam_cli import estimate as est
+from gencam_cli.simulate import simulate
+
+FOCAL_PX = 500.0
+THRESHOLD_PX = 3.05            # = robust.DEFAULT_THRESHOLD_DEG at 500 px
+QUICK = bool(os.environ.get("BENCH_QUICK"))
+TRIALS = 2 if QUICK else 5
+
+
+def rotation_error_deg(R, R_true) -> float:
+    return float(np.degrees(Rotation.from_matrix(R @ R_true.T).magnitude()))
+
+
+def translation_error(t, t_true) -> float:
+    return float(np.linalg.norm(t - t_true) / np.linalg.norm(t_true))
+
+
+def rig_cameras(rays):
+    """Per camera id: (R_k, t_k) with ``x_cam = R_k X_view + t_k``, from the rays' common
+    origin (the centre) and mean direction (the optical axis)."""
+    cams = {}
+    for k in np.unique(rays.camera):
+        sel = rays.camera == k
+        center = rays.origins[sel].mean(axis=0)
+        d = rays.directions[sel] / np.linalg.norm(rays.directions[sel], axis=1, keepdims=True)
+        z = d.mean(axis=0)
+        z /= np.linalg.norm(z)
+        x = np.cross([0.0, 1.0, 0.0], z)
+        x /= np.linalg.norm(x)
+        R_k = np.stack([x, np.cross(z, x), z])
+        cams[int(k)] = (R_k, -R_k @ center)
+    return cams
+
+
+def poselib_problem(poselib, corr):
+    """PoseLib's matches, extrinsics and cameras from a rig's correspondence set."""
+    cams1, cams2 = rig_cameras(corr.view1), rig_cameras(corr.view2)
+    ids1, ids2 = sorted(cams1), sorted(cams2)
+
+    def points(rays, cams, sel, k):
+        d = rays.directions[sel] @ cams[k][0].T
+        return d[:, :2] / d[:, 2:3]
+
+    matches = []
+    for i, k1 in enumerate(ids1):
+        for j, k2 in enumerate(ids2):
+            sel = (corr.view1.camera == k1) & (corr.view2.camera == k2)
+            if not sel.any():
+                continue
+            m = poselib.PairwiseMatches()
+            m.cam_id1, m.cam_id2 = i, j
+            m.x1 = points(corr.view1, cams1, sel, k1)
+            m.x2 = points(corr.view2, cams2, sel, k2)
+            matches.append(m)
+    camera = {"model": "PINHOLE", "width": 2, "height": 2, "params": [1.0, 1.0, 0.0, 0.0]}
+
+    def ext(cams, ids):
+        out = []
+        for k in ids:
+            p = poselib.CameraPose()
+            p.R, p.t = cams[k][0], cams[k][1]
+            out.append(p)
+        return out
+
+    return matches, ext(cams1, ids1), [camera] * len(ids1), ext(cams2, ids2), \
+        [camera] * len(ids2)
+
+
+def run_poselib(poselib, corr, seed):
+    problem = poselib_problem(poselib, corr)
+    opt = {"max_epipolar_error": THRESHOLD_PX / FOCAL_PX, "seed": seed}
+    start = time.perf_counter()
+    pose, info = poselib.estimate_generalized_relative_pose(*problem, opt, {})
+    seconds = time.perf_counter() - start
+    # PoseLib's pose maps rig-1 coordinates to rig-2 coordinates: X_2 = R X_1 + t.
+    return np.asarray(pose.R), np.asarray(pose.t), seconds
+
+
+def run_gencam(corr, seed):
+    start = time.perf_counter()
+    fit1, fit2 = classes.non_central(), classes.non_central()
+    lin = est.estimate_linear(corr, fit1, fit2)
+    res = robust.estimate_robust(corr, fit1, fit2, start=lin.pose, seed=seed)
+    return res.pose.R_2_1, res.pose.t_2_1, time.perf_counter() - start
+
+
+def main():
+    try:
+        import poselib
+    except ImportError:
+        print("bench.peers: PoseLib is not installed (pip install poselib, or make bench-peers)")
+        return
+    sizes = (1_000, 10_000) if not QUICK else (1_000,)
+    rows = []
+    for n in sizes:
+        stats = {"gencam": [], "poselib": []}
+        for trial in range(TRIALS):
+            sim = simulate("non_central", n=n, seed=500 + trial,
+                           noise_deg=math.degrees(1.0 / FOCAL_PX), outliers=0.3,
+                           options1={"n_cameras": 4})
+            truth = sim.truth
+            for name, run in (("gencam", lambda c, s: run_gencam(c, s)),
+                              ("poselib", lambda c, s: run_poselib(poselib, c, s))):
+                R, t, seconds = run(sim.corr, trial)
+                stats[name].append((rotation_error_deg(R, truth.R_2_1),
+                                    translation_error(t, truth.t_2_1), seconds))
+        g = np.median(np.array(stats["gencam"]), axis=0)
+        p = np.median(np.array(stats["poselib"]), axis=0)
+        rows.append([f"4-pinhole rig, N = {n:,}", g[0], p[0], g[0] / p[0], g[1], p[1],
+                     g[1] / p[1], g[2], p[2], g[2] / p[2]])
+    # Fully non-central rays: one camera per ray.
+    sim = simulate("non_central", model1="ellipsoid_mirror", n=1_000, seed=600,
+                   noise_deg=math.degrees(1.0 / FOCAL_PX), outliers=0.3)
+    R, t, seconds = run_gencam(sim.corr, 0)
+    rows.append(["ellipsoid mirror (1 camera per ray), N = 1,000",
+                 rotation_error_deg(R, sim.truth.R_2_1), "n/a", "-",
+                 translation_error(t, sim.truth.t_2_1), "n/a", "-", seconds,
+                 "never returns", "-"])
+    print_table(f"gencam vs PoseLib: 1 px noise, 30 % outliers, threshold {THRESHOLD_PX} px, "
+                f"median of {TRIALS} trials (linear start included in gencam's time)",
+                ["data", "gencam rot deg", "PoseLib rot deg", "ratio", "gencam t rel",
+                 "PoseLib t rel", "ratio", "gencam s", "PoseLib s", "ratio"], rows)
+
+
+if __name__ == "__main__":
+    main()
