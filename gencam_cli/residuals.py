@@ -64,8 +64,9 @@ from .rays import CorrespondenceSet, Pose
 PERCENTILES = (90, 99)
 
 # Rows per pass of :func:`residuals`: the ~30 temporaries of a chunk this size stay in the CPU
-# cache, which makes 1e6 correspondences about 1.6x faster than one pass over whole arrays.
-_CHUNK_ROWS = 16384
+# cache, which makes 1e6 correspondences about 1.6x faster than one pass over whole arrays
+# (4096 to 16384 rows time alike; 32768 and more fall out of cache).
+_CHUNK_ROWS = 8192
 
 _UNDETERMINED_SCALE_NOTE = (
     "the pose's scale is undetermined (t is a unit vector): the distance residual is "
