@@ -578,7 +578,7 @@ def _refine_line(r: _Rays, p0, u0):
     # needs at least as many residuals as parameters.
     if r.n >= 4 and np.sqrt(np.mean(r0 * r0)) > 1e-14:
         sol = least_squares(fun, np.zeros(4), method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12,
-                            max_nfev=100)
+                            max_nfev=400)
         if np.sum(sol.fun ** 2) < np.sum(r0 ** 2):
             p, u = line(sol.x)
     return p - (p @ u) * u, u
@@ -698,8 +698,10 @@ def _fit_x_slit(fr, sample, ctx):
     if any(line is None for line in lines):
         return _fail("x_slit", "one slit is at infinity (see x_slit_infinite)")
     (p1, u1), (p2, u2) = [_fit_line(sample, ctx, *line) for line in lines]
-    sep = (plucker.distance(_plucker_line(p1, u1), _plucker_line(p2, u2))[0]
-           + np.linalg.norm(_cross(u1, u2)))
+    # Skew slits: apart (intersecting slits are central_plus_1d) and not parallel (parallel
+    # ones meet at infinity); the lesser of their distance and their sine x extent.
+    sep = min(plucker.distance(_plucker_line(p1, u1), _plucker_line(p2, u2))[0],
+              np.linalg.norm(_cross(u1, u2)))
     return _Candidate("x_slit", {"slits": [fr.line(p1, u1), fr.line(p2, u2)]},
                       lambda r: [("slit1", _line_signed(r, p1, u1), "length"),
                                  ("slit2", _line_signed(r, p2, u2), "length")],
@@ -832,8 +834,11 @@ def _accumulate(cand: _Candidate, chunks, acc=None):
 
 
 def _summary(acc: dict, n: int, s: float, lever_n: float) -> dict:
-    """rms and max per part and overall, in file units or radians. ``rms_equiv`` (file
-    units, angles x lever) is what the tolerance is compared with."""
+    """rms and max per part (primitive) and overall, in file units or radians.
+
+    The overall rms is the worst part's (every primitive must touch the rays within the
+    tolerance, not only on average); ``rms_equiv`` (file units, angles x lever) is what the
+    tolerance is compared with."""
     parts, sq, mx = {}, [], 0.0
     for label, (ss, vmax, kind) in acc.items():
         scale = s if kind == "length" else 1.0
@@ -844,7 +849,7 @@ def _summary(acc: dict, n: int, s: float, lever_n: float) -> dict:
         sq.append((rms * lever) ** 2)
         mx = max(mx, vmax * lever)
     kinds = {entry[2] for entry in acc.values()}
-    rms_equiv = float(np.sqrt(np.mean(sq))) if sq else 0.0
+    rms_equiv = float(np.sqrt(max(sq))) if sq else 0.0
     if kinds == {"angle"}:
         out = {"rms": rms_equiv / (s * lever_n), "max": mx / (s * lever_n),
                "units": _UNITS_ANGLE}
@@ -1071,6 +1076,9 @@ def _default_tol(fr: _Frame) -> float:
     return DEFAULT_REL_TOL * fr.s + 64 * np.finfo(float).eps * float(np.linalg.norm(fr.c))
 
 
+#: Two primitives (slits) closer than this many tolerances cannot be told apart by rays
+#: that touch each within the tolerance: such an x_slit is taken for the axial class.
+_SEPARATION_MARGIN = 10.0
 #: The default lever (see :func:`classify`) is at least this many tolerances.
 _LEVER_MIN = 1000.0
 
@@ -1157,7 +1165,7 @@ def classify(rays, tol: float | None = None, seed: int = 0, full_residuals: bool
         c = cands[name]
         return (c.reason is None and tested[name] and name in on_all
                 and summaries[name]["rms_equiv"] <= tol
-                and (c.separation is None or c.separation > tol))
+                and (c.separation is None or c.separation > _SEPARATION_MARGIN * tol))
 
     chosen = None
     for level in sorted(set(level_of.values())):

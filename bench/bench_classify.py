@@ -1,0 +1,87 @@
+"""``classify``: time and peak memory for 1e4, 1e5 and 1e6 rays; accuracy of the primitive.
+
+Data: seeded ray sets from ``simulate_rays`` (a pinhole, a stereo pair = axial, crossed slits,
+a push-broom = x_slit_infinite, a three-camera rig = non_central), noise-free for the timing
+table (the default tolerance decides) and with 1e-4 noise (tol 5e-4) for the accuracy table.
+Target: 1,000,000 rays in under 1 s on the 2-core machine.
+
+- *seconds*: best of 3 wall-clock runs of ``classes.classify`` on rays already in memory.
+- *cpu s*: process CPU time of one run (less sensitive to other jobs on shared cores).
+- *peak MiB*: tracemalloc peak of one run (numpy's and Python's allocations); the rays
+  themselves (N x 6 Plücker + origins and directions, 72 bytes a ray) are not counted.
+- *error*: distance from the fitted centre / axis / finite slits to the truth (file units;
+  for a line, the distance of the truth's point to it plus 5 x the sine of their angle).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from bench._util import measure, print_table
+from gencam_cli import classes
+from gencam_cli.simulate import simulate_rays
+
+CASES = [("central", None), ("axial", "stereo"), ("x_slit", None), ("x_slit_infinite", None),
+         ("non_central", "rig")]
+SIZES = (10_000, 100_000, 1_000_000)
+
+
+def _line_error(got, truth):
+    u = np.asarray(truth["direction"]) / np.linalg.norm(truth["direction"])
+    v = np.asarray(got["direction"]) / np.linalg.norm(got["direction"])
+    return float(np.linalg.norm(np.cross(np.asarray(truth["point"]) - got["point"], v))
+                 + 5 * np.linalg.norm(np.cross(u, v)))
+
+
+def primitive_error(prims: dict, truth: dict) -> float:
+    if "center" in prims:
+        return float(np.linalg.norm(prims["center"] - truth["center"]))
+    if "axis" in prims:
+        return _line_error(prims["axis"], truth["axis"])
+    if "slits" in prims and "slits" in truth:
+        finite = [s for s in prims["slits"] if "point" in s]
+        true = [s for s in truth["slits"] if "point" in s]
+        return max(min(_line_error(s, t) for t in true) for s in finite)
+    return float("nan")   # no primitive (non_central), or a wrong class
+
+
+def timing():
+    rows = []
+    for name, model in CASES:
+        for n in SIZES:
+            rays, cam = simulate_rays(name, n, seed=1, model=model)
+            cpu = time.process_time()
+            classes.classify(rays)
+            cpu = time.process_time() - cpu
+            result, seconds, peak = measure(classes.classify, rays)
+            rows.append([name, f"{n:,}", seconds, cpu, peak, result.name,
+                         primitive_error(result.primitives, cam.primitives)])
+    print_table("classify, noise-free (default tol)",
+                ["class", "rays", "seconds", "cpu s", "peak MiB", "found", "error"], rows)
+
+
+def accuracy():
+    rows = []
+    sigma = 1e-4
+    for name, model in CASES[:4]:
+        for n in (100, 1_000, 10_000, 100_000):
+            errors, found = [], set()
+            for seed in range(3):
+                rays, cam = simulate_rays(name, n, seed=seed, model=model, noise=sigma)
+                result = classes.classify(rays, tol=5 * sigma)
+                found.add(result.name)
+                errors.append(primitive_error(result.primitives, cam.primitives))
+            rows.append([name, f"{n:,}", float(np.median(errors)), ",".join(sorted(found))])
+    print_table(f"classify with noise {sigma} (tol {5 * sigma}): median primitive error of 3 "
+                f"seeds", ["class", "rays", "error", "found"], rows)
+
+
+def main():
+    timing()
+    accuracy()
+
+
+if __name__ == "__main__":
+    main()
