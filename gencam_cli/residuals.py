@@ -36,10 +36,14 @@ the two lines::
 For each correspondence the candidate with the smaller ``max(theta_1, theta_2)`` is kept
 (``at_infinity`` says which), and the correspondence's angular residual is
 ``theta = max(theta_1, theta_2)``, the worse of the two views. A pixel-noise user reads it
-directly: a ray perturbed by sigma radians misses the point by about sigma. It is a ratio of
-lengths, so it is unchanged when the scene, the ray origins and t are scaled together (from
-metres to millimetres, or an estimate's unit t for a central camera whose ray origins are its
-centre); it is the residual to judge by when the pose's scale is undetermined.
+in pixels times the angle of one pixel: with direction noise of sigma per axis on both rays
+(pixel noise / focal length), the rays miss each other by ``sigma * D * sqrt(2)`` along their
+common normal and each misses the midpoint by half of it, so the RMS of theta is about
+``sigma / sqrt(2)`` when both rays see the point from similar distances D (0.04 deg for the
+0.057 deg of 0.5 px at f = 500 px; tests/make_expected.py has the general formula). It is a
+ratio of lengths, so it is unchanged when the scene, the ray origins and t are scaled
+together (from metres to millimetres, or an estimate's unit t for a central camera whose ray
+origins are its centre); it is the residual to judge by when the pose's scale is undetermined.
 
 Lines are undirected in eq. 5, and so are these residuals. The ray directions of the file are
 used only for ``behind``: the correspondences whose meeting point lies behind the origin of
