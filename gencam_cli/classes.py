@@ -405,10 +405,12 @@ def _cross(u, v):
 
 def _to_frame(lines, c, s) -> _Rays:
     """Lines (K, 6) of the input frame in the normalised frame (unit a)."""
-    na = plucker.norm(lines[:, :3])[:, None]
-    a = lines[:, :3] / na
+    inv = 1.0 / plucker.norm(lines[:, :3])[:, None]
+    a = lines[:, :3] * inv
     # Moving the origin to c: b' = a x (o - c) = b + c x a; then lengths over s.
-    b = (lines[:, 3:] / na + _cross(c, a)) / s
+    b = lines[:, 3:] * inv + _cross(c, a)
+    if s != 1.0:
+        b *= 1.0 / s
     return _Rays(a, b)
 
 
@@ -429,22 +431,27 @@ def _frame(rays) -> _Frame:
                          f"{int(bad.sum())} such rays")
     M0, a_sum, f_sum, f_sc, spread2 = np.zeros((6, 6)), np.zeros(3), np.zeros(3), \
         np.zeros((3, 3)), 0.0
-    for start in range(0, n, CHUNK):
-        Lc = L[start:start + CHUNK]
-        bad = ~np.isfinite(Lc).all(axis=1)
+    # A NaN, an infinity or a zero direction makes the sums non-finite: checked once at the
+    # end, and only then is the first bad ray looked for.
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for start in range(0, n, CHUNK):
+            ch = _to_frame(L[start:start + CHUNK], c, 1.0)
+            M0 += ch.moments()
+            a_sum += ch.a.sum(axis=0)
+            f_sum += ch.feet.sum(axis=0)
+            f_sc += ch.feet.T @ ch.feet
+            d = origins[start:start + CHUNK] - c
+            spread2 += float(np.einsum("ij,ij->", d, d))
+    if not (np.isfinite(M0).all() and np.isfinite(f_sc).all()):
+        bad = ~np.isfinite(L).all(axis=1)
         if bad.any():
-            raise InputError(f"ray {start + int(np.argmax(bad))}: non-finite coordinate (NaN "
-                             f"or inf); {int((~np.isfinite(L).all(axis=1)).sum())} such rays")
-        zero = ~(plucker.norm(Lc[:, :3]) > 0)
+            raise InputError(f"ray {int(np.argmax(bad))}: non-finite coordinate (NaN or "
+                             f"inf); {int(bad.sum())} such rays")
+        zero = ~(plucker.norm(L[:, :3]) > 0)
         if zero.any():
-            raise InputError(f"ray {start + int(np.argmax(zero))}: zero direction")
-        ch = _to_frame(Lc, c, 1.0)
-        M0 += ch.moments()
-        a_sum += ch.a.sum(axis=0)
-        f_sum += ch.feet.sum(axis=0)
-        f_sc += ch.feet.T @ ch.feet
-        d = origins[start:start + CHUNK] - c
-        spread2 += float(np.einsum("ij,ij->", d, d))
+            raise InputError(f"ray {int(np.argmax(zero))}: zero direction; {int(zero.sum())} "
+                             f"such rays")
+        raise InputError("the rays' moments overflow: coordinates too large")
     s = max(float(np.sqrt(np.trace(M0[3:, 3:]) / n)), float(np.sqrt(spread2 / n)))
     if not s > 1e-6 * np.linalg.norm(c):
         # Every ray passes through one point and every origin is that point: no spatial
