@@ -11,7 +11,7 @@ from click.testing import CliRunner
 
 from gencam_cli import io, residuals
 from gencam_cli.cli import main
-from gencam_cli.rays import CorrespondenceSet, Pose
+from gencam_cli.rays import CorrespondenceSet
 from gencam_cli.simulate import simulate
 
 N = 150

@@ -14,7 +14,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from gencam_cli import plucker
 from gencam_cli import residuals as rs
 from gencam_cli.errors import InputError
 from gencam_cli.rays import CorrespondenceSet, Pose, RaySet
