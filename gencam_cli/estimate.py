@@ -169,8 +169,9 @@ def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
     null_exact = max(1, int(np.count_nonzero(rel <= max(NULL_TOL, 4.0 * sol.floor))))
 
     rng = np.random.default_rng(seed)
-    idx = np.sort(rng.choice(n, _FRONT_SAMPLE, replace=False)) if n > _FRONT_SAMPLE \
-        else np.arange(n)
+    # A random order, so that any prefix of it is a random sample too (extract uses one).
+    idx = rng.choice(n, _FRONT_SAMPLE, replace=False) if n > _FRONT_SAMPLE \
+        else rng.permutation(n)
     cheirality = extract.Cheirality(L1n[idx], _origins(corr.view1, fit1, cond1, idx),
                                     L2n[idx], _origins(corr.view2, fit2, cond2, idx))
     R_init_n = None
@@ -200,10 +201,11 @@ def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
     ext.evidence["planarity"] = _planarity(cheirality, ext.R, ext.t)
     determined = dict(ext.determined)
     if fit1.name == fit2.name == "central":
-        ext.evidence["homography"] = _homography_test(L1n[:, :3], L2n[:, :3], s[-1] / np.sqrt(n))
+        ext.evidence["homography"] = _homography_test(
+            L1n[:, :3], L2n[:, :3], float(s[-1] / s[-2]) if s[-2] > 0 else 1.0)
         if ext.evidence["homography"]["planar"]:
             # Every pose of the homography's decompositions fits: none is determined linearly.
-            determined.update(rotation=False, translation=False)
+            determined.update(rotation=False, translation=False, scale=False)
     R, t = essential.similarity_pose(ext.R, ext.t, fit1, cond1, fit2, cond2)
     R_c, t_c = essential.canonical_pose(R, t, fit1, fit2)
     E = essential.reduced_essential(R_c, t_c, fit1.basis, fit2.basis)
@@ -214,18 +216,22 @@ def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
                           emap.rank, null_dim, rel, E, E_lin, ext)
 
 
-def _homography_test(a1, a2, essential_rms, max_rows: int = 20000) -> dict:
-    """Whether two central views' rays are related by a homography (a planar scene, or no
-    translation): ``a2 x (H a1) = 0`` fitted linearly; its RMS residual against the essential
-    system's (both per correspondence, unit directions). Under a homography the 8-point
-    system is degenerate (null space of dimension 3)."""
+def _homography_test(a1, a2, e_gap: float, max_rows: int = 20000) -> dict:
+    """Whether two central views' rays are related by a homography (a planar scene, e.g. a
+    calibration board, or negligible parallax): ``a2 x (H a1) = 0`` fitted linearly.
+
+    Scale-free evidence: the gap ``h9 / h8`` between the homography system's two smallest
+    singular values against the gap ``e_gap = e[-1] / e[-2]`` of the essential system's. A
+    homography fits exactly (up to noise) while the 8-point system keeps three near-null
+    directions, so h9 / h8 is small and e_gap near 1; with parallax, the reverse.
+    """
     if len(a1) > max_rows:
         a1, a2 = a1[:max_rows], a2[:max_rows]
     rows = np.einsum("nkj,nl->nkjl", plucker.skew(a2), a1).reshape(-1, 9)
     s = np.linalg.svd(rows, compute_uv=False)
-    h_rms = float(s[-1] / np.sqrt(len(a1)))
-    return {"rms": h_rms, "essential_rms": float(essential_rms),
-            "planar": bool(h_rms <= 3.0 * essential_rms + 1e-12)}
+    h_gap = float(s[-1] / s[-2]) if s[-2] > 0 else 1.0
+    return {"homography_gap": h_gap, "essential_gap": float(e_gap),
+            "rms": float(s[-1] / np.sqrt(len(a1))), "planar": bool(h_gap < 0.5 * e_gap)}
 
 
 def _planarity(cheirality: extract.Cheirality, R, t) -> float:
@@ -359,8 +365,9 @@ def estimate(corr: CorrespondenceSet, model: str | None = None, fits=None, stric
         h = ev["homography"]
         warnings.append(
             f"the rays of the two central views are related by a homography (a planar scene, "
-            f"e.g. a calibration board; residual {h['rms']:.2g} against the essential fit's "
-            f"{h['essential_rms']:.2g}): the 8-point system is degenerate on it (null space "
+            f"e.g. a calibration board, or too little parallax; gap of its smallest singular "
+            f"values {h['homography_gap']:.2g} against the 8-point system's "
+            f"{h['essential_gap']:.2g}): the 8-point system is degenerate on it (null space "
             f"of dimension {lin.null_dim}, smallest singular values "
             f"{_fmt(lin.singular_values[-3:])}); the pose is not determined linearly, a "
             f"robust/nonlinear estimate solves it")

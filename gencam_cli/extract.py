@@ -47,10 +47,13 @@ from .essential import EssentialMap
 # polished, and how far apart (radians) two minima must be to count as distinct.
 _GRID_SIZE = 2048
 _N_POLISH = 5
-_MAX_STARTS = 40
+_MAX_STARTS = 15
+# Grid minima whose rough pose is tested for cheirality, on this many correspondences.
+_FRONT_CHECKED = 150
+_FRONT_SUBSAMPLE = 64
 # Share of correspondences in front of both views above which a minimum is accepted without
 # searching further.
-_IN_FRONT = 0.9
+_IN_FRONT = 0.6
 # Relative misfit of the depths' linear vanishing below which a one-parameter family of
 # translations is a free scale (noise-free: ~1e-15; a free translation along an orthographic
 # viewing direction: O(1)).
@@ -124,6 +127,14 @@ class _Structure:
         vals, vecs = np.linalg.eigh(gram)
         return np.sqrt(np.maximum(vals[:, 0], 0.0)), vecs[:, :, 0]
 
+    def translation(self, R: np.ndarray, W: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """The least-squares ``t = tau / lambda`` for R and the candidate ``W y`` (rough: a
+        unit direction when lambda vanishes)."""
+        x, *_ = np.linalg.lstsq(self.H(R[None])[0], W @ y, rcond=1e-10)
+        if abs(x[3]) > 1e-9 * np.linalg.norm(x):
+            return x[:3] / x[3]
+        return x[:3] / max(np.linalg.norm(x[:3]), 1e-300)
+
     def residual(self, R: np.ndarray, W: np.ndarray, y: np.ndarray) -> np.ndarray:
         U, _, _ = np.linalg.svd(self.H(R[None])[0], full_matrices=False)
         Uq = U[:, :self.q]
@@ -166,13 +177,26 @@ def _angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
     return float(np.linalg.norm(Rotation.from_matrix(Ra @ Rb.T).as_rotvec()))
 
 
-def _starts(struct, W, R_init):
-    """The given initial rotations and the grid's distinct minima (best first), to polish."""
+def _starts(struct, W, R_init, cheirality=None):
+    """The given initial rotations and the grid's distinct minima (best first), to polish.
+
+    With ``cheirality``, the best grid rotations whose rough translation puts the rays in
+    front come first: a rig's spurious minima (a continuum of rotations where every ray pair
+    meets at a camera centre) fit the data exactly and would otherwise crowd them out.
+    """
     inits = np.zeros((0, 3, 3)) if R_init is None else np.asarray(R_init, float).reshape(-1, 3, 3)
     grid = np.concatenate([inits, _grid()])
     f, Y = struct.misfit(grid, W)
+    order = list(range(len(inits))) + list(np.argsort(f[len(inits):]) + len(inits))
+    if cheirality is not None:
+        head = order[len(inits):len(inits) + _FRONT_CHECKED]
+        sample = cheirality.subset(_FRONT_SUBSAMPLE)
+        ok = {i: sample.front(grid[i], struct.translation(grid[i], W, Y[i])) >= 0.5
+              for i in head}
+        order = order[:len(inits)] + sorted(head, key=lambda i: not ok[i]) \
+            + order[len(inits) + _FRONT_CHECKED:]
     chosen = list(range(len(inits)))
-    for i in np.argsort(f[len(inits):]) + len(inits):
+    for i in order[len(inits):]:
         if len(chosen) >= len(inits) + _MAX_STARTS:
             break
         if all(_angle(grid[i], grid[j]) > _DISTINCT_START for j in chosen):
@@ -202,6 +226,10 @@ class Cheirality:
         p1, p2 = plucker.closest_points(L1, self.L2)
         return (np.einsum("ij,ij->i", p1 - o1, L1[:, :3]),
                 np.einsum("ij,ij->i", p2 - self.o2, self.L2[:, :3]))
+
+    def subset(self, n: int) -> "Cheirality":
+        """The first n correspondences (the caller's sample is already random)."""
+        return Cheirality(self.L1[:n], self.o1[:n], self.L2[:n], self.o2[:n])
 
     def front(self, R, t) -> float:
         """The share of correspondences meeting in front of both origins. Meeting at an origin
@@ -301,7 +329,7 @@ def extract(emap: EssentialMap, W: np.ndarray, cheirality: Cheirality | None = N
     if W.shape[1] == 1 and R_init is None and np.abs(emap.null[9:]).max(initial=0.0) < 1e-12:
         starts = [(_nearest_rotation((np.linalg.pinv(emap.Mw) @ W[:, 0])[9:].reshape(3, 3)),
                    np.ones(1))]
-    starts = starts or _starts(struct, W, R_init)
+    starts = starts or _starts(struct, W, R_init, cheirality)
     solutions, scored, lead = [], [], np.inf
     for first in range(0, len(starts), _N_POLISH):
         rough = [_polish(struct, W, R0, y0, max_nfev=_ROUGH_NFEV)
