@@ -83,7 +83,7 @@ def assert_same_primitives(got: dict, truth: dict, atol: float):
             raise AssertionError(f"unexpected primitive {key}")
 
 
-def _check(rays, cam, name, atol=1e-8, tol=None):
+def _check(rays, cam, name, atol=1e-9, tol=None):
     result = classes.classify(rays, tol=tol)
     assert (result.name, result.linear_complex) == EXPECTED[name], result.residuals
     assert (result.fit is None) == (result.name in classes.DEGENERATE_CLASSES)
@@ -111,7 +111,7 @@ def test_every_class_and_its_primitive_noise_free(name, seed):
 def test_the_fewest_rays_that_determine_each_class(name):
     for seed in range(4):
         rays, cam = simulate.simulate_rays(name, MINIMAL[name], seed=seed)
-        _check(rays, cam, name, atol=1e-7)
+        _check(rays, cam, name)
 
 
 def test_pencil_types_are_reported():
@@ -160,6 +160,15 @@ def test_noisy_rays_are_classified_when_tol_is_above_the_noise(name):
     # Below the noise, the class no longer fits: a more general one is chosen.
     strict = classes.classify(rays, tol=sigma / 100)
     assert (strict.name, strict.linear_complex) != (result.name, result.linear_complex)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_noisy_stereo_pair_is_axial_not_a_collapsed_x_slit(seed):
+    """Rays of two pinholes meet only the baseline; an x_slit fit can put its second slit
+    through one centre and near the other, just within tol: it must not be taken."""
+    sigma = 1e-4
+    rays, cam = simulate.simulate_rays("axial", 1000, seed=seed, model="stereo", noise=sigma)
+    _check(rays, cam, "axial", atol=100 * sigma, tol=5 * sigma)
 
 
 @pytest.mark.parametrize("name", ["central", "axial", "x_slit"])
