@@ -880,7 +880,7 @@ def pose_from_json(obj: dict, where: str) -> Pose:
 
 
 @contextlib.contextmanager
-def _atomic_path(path: str, copy_existing: bool = False):
+def atomic_path(path: str, copy_existing: bool = False):
     """Yield a temporary path beside ``path``; on success rename it over ``path``.
 
     With ``copy_existing`` the temporary file starts as a copy of ``path`` (to modify one group
@@ -944,7 +944,7 @@ def _csv_output(path: str):
         yield sys.stdout
         sys.stdout.flush()
         return
-    with _atomic_path(path) as tmp:
+    with atomic_path(path) as tmp:
         with open(tmp, "w", encoding="utf-8", newline="\n") as out:
             yield out
 
@@ -1001,7 +1001,7 @@ def _h5_write_groups(file: str, groups: list[str | None]):
     if keep and not h5py.is_hdf5(file):
         raise InputError(f"{file}: exists and is not HDF5; not writing group "
                          f"{', '.join(groups)} into it")
-    with _atomic_path(file, copy_existing=keep) as tmp:
+    with atomic_path(file, copy_existing=keep) as tmp:
         with h5py.File(tmp, "a" if keep else "w") as f:
             if groups == [None]:
                 yield [f]
@@ -1081,7 +1081,7 @@ def write_correspondences(path: str, corr: CorrespondenceSet, form: str = "origi
         # first, then the CSV (on leaving the outer block).
         truth_file = truth_path(file)
         if corr.truth is not None:
-            with _atomic_path(truth_file) as tmp:
+            with atomic_path(truth_file) as tmp:
                 with open(tmp, "w", encoding="utf-8") as truth_out:
                     json.dump(corr.truth.to_json(), truth_out, indent=2)
                     truth_out.write("\n")

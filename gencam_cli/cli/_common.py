@@ -9,13 +9,12 @@ from __future__ import annotations
 import functools
 import json
 import math
-import os
 import sys
-import tempfile
 
 import click
 import numpy as np
 
+from .. import io
 from ..errors import DegenerateError, GencamError
 
 
@@ -54,22 +53,15 @@ def _format(obj, pad: str) -> str:
 
 
 def write_text_atomic(text: str, path: str) -> None:
-    """Write ``text`` to ``path`` ('-' = stdout) so that a reader never sees half a file:
-    write a temporary file beside it, then rename it over the target."""
+    """Write ``text`` to ``path`` ('-' = stdout) so that a reader never sees half a file
+    (:func:`gencam_cli.io.atomic_path`: a temporary file beside it, renamed over it)."""
     if path == "-":
         sys.stdout.write(text)
         sys.stdout.flush()
         return
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".gencam-", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
+    with io.atomic_path(path) as tmp:
+        with open(tmp, "w") as f:
             f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def write_json(obj, path: str = "-") -> None:
