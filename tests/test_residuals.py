@@ -165,6 +165,34 @@ class TestInvariance:
             np.testing.assert_allclose(getattr(res, name), getattr(base, name), rtol=1e-7,
                                        atol=1e-13, err_msg=name)
 
+    def test_central_angles_do_not_see_the_baseline_length(self):
+        """Two central views whose ray origins are their centres c1, c2: every pose
+        ``t = c2 - R c1 + lambda b`` (the family two central views cannot tell apart; an
+        estimate reports lambda = 1) gives the same angles, so they judge such poses."""
+        rng = np.random.default_rng(9)
+        n = 100
+        c1, c2 = rng.normal(size=3), rng.normal(size=3)
+        X_1 = c1 + _unit(rng.normal([0, 0, 1], 0.3, (n, 3))) * rng.uniform(2, 8, (n, 1))
+        R = Rotation.random(random_state=rng).as_matrix()
+        b = 0.7 * _unit(rng.normal(size=3))
+        t = c2 - R @ c1 + b
+        X_2 = X_1 @ R.T + t
+
+        def noisy(d):
+            return d + 0.002 * rng.normal(size=d.shape)
+
+        corr = CorrespondenceSet(
+            RaySet.from_origins(np.tile(c1, (n, 1)), noisy(X_1 - c1)),
+            RaySet.from_origins(np.tile(c2, (n, 1)), noisy(X_2 - c2)))
+        wrong_R = Rotation.from_rotvec(0.003 * rng.normal(size=3)).as_matrix() @ R
+        base = rs.residuals(corr, Pose(wrong_R, c2 - wrong_R @ c1 + b))
+        for lam in (1 / 0.7, 1e-3, 50.0):
+            res = rs.residuals(corr, Pose(wrong_R, c2 - wrong_R @ c1 + lam * b))
+            np.testing.assert_allclose(res.angle_deg, base.angle_deg, rtol=1e-8)
+            # rounding at the scene's scale (~10 units) is ~1e-15, whatever lambda
+            np.testing.assert_allclose(res.distance, lam * base.distance, rtol=1e-8,
+                                       atol=1e-13)
+
     def test_plucker_input_same_lines(self):
         """Given as Plücker lines (any scale), the distance and algebraic residuals are
         those of the origin form (the angles depend on where rays are observed)."""
