@@ -453,9 +453,9 @@ def _frame(rays) -> _Frame:
                              f"such rays")
         raise InputError("the rays' moments overflow: coordinates too large")
     s = max(float(np.sqrt(np.trace(M0[3:, 3:]) / n)), float(np.sqrt(spread2 / n)))
-    if not s > 1e-6 * np.linalg.norm(c):
-        # Every ray passes through one point and every origin is that point: no spatial
-        # extent; measure lengths against the point's distance from the origin instead.
+    if not s > 1e-10 * np.linalg.norm(c):
+        # Every ray passes through one point and every origin is that point (s is rounding):
+        # no spatial extent; measure lengths against the point's distance from the origin.
         s = float(np.linalg.norm(c)) or 1.0
     D = np.concatenate([np.ones(3), np.full(3, 1.0 / s)])
     return _Frame(L, c, s, M0 * np.outer(D, D), a_sum, f_sum / s, f_sc / s**2)
@@ -747,11 +747,16 @@ def _fit_central_1d(fr, sample, ctx):
     u, n = _direction_axes(fr.M)
     n, u = _sign_fixed(n), _along(u, fr.a_sum)
     p = _central_point(fr.M, fr.n)
-    # Centre at infinity (parallel rays in one plane): the direction u and the plane.
-    delta = float(n @ fr.feet_sum) / fr.n
-    at_inf = _Candidate("central_1d", {"direction": u, "plane": fr.plane(n, delta)},
+    # Centre at infinity (parallel rays in one plane): the direction u, and the plane along
+    # u that the feet of the rays scatter least from.
+    mean = fr.feet_sum / fr.n
+    B = _eigh(np.eye(3) - np.outer(u, u))[1][:, 1:]     # orthonormal basis of u's normal plane
+    scatter = B.T @ (fr.feet_scatter - fr.n * np.outer(mean, mean)) @ B
+    n_inf = _sign_fixed(B @ _eigh(scatter)[1][:, 0])
+    delta = float(n_inf @ mean)
+    at_inf = _Candidate("central_1d", {"direction": u, "plane": fr.plane(n_inf, delta)},
                         lambda r: [("direction", _angle_to_direction(r, u), "angle"),
-                                   ("plane", _plane_distance(r, n, delta, 0.0), "length")])
+                                   ("plane", _plane_distance(r, n_inf, delta, 0.0), "length")])
     if p is None:
         return at_inf
     finite = _Candidate("central_1d", {"center": fr.point(p), "plane": fr.plane(n, n @ p)},

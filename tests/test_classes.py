@@ -374,3 +374,25 @@ def test_to_json_has_the_contract_keys():
             "tol_default"} <= set(out)
     assert set(out["residuals"]) == set(classes.CANDIDATES) | {"linear_complex"}
     assert out["residuals"]["x_slit_infinite"]["parts"]["slit_at_infinity"]["units"] == "radians"
+
+
+def test_parallel_coplanar_rays_are_central_1d_with_the_centre_at_infinity():
+    rng = np.random.default_rng(8)
+    R = Rotation.random(random_state=rng).as_matrix()
+    o = np.column_stack([rng.normal(size=12), np.zeros(12), rng.normal(size=12)]) @ R.T + 5
+    rays = RaySet.from_origins(o, np.tile(R[:, 2], (12, 1)))
+    result = classes.classify(rays)
+    assert result.name == "central_1d" and "center" not in result.primitives
+    assert _parallel(result.primitives["direction"], R[:, 2], 1e-12)
+    assert _same_plane(result.primitives["plane"], {"point": [5, 5, 5], "normal": R[:, 1]},
+                       1e-12)
+
+
+@pytest.mark.parametrize("name", ["axial", "x_slit", "non_central_1d", "x_slit_infinite"])
+def test_far_from_the_origin_the_default_tol_stays_relative_to_the_extent(name):
+    rays, cam = simulate.simulate_rays(name, 200, seed=0)
+    moved = RaySet.from_origins(rays.origins + 1e6, rays.directions)
+    result = classes.classify(moved)
+    assert result.name == name
+    assert result.extent == pytest.approx(classes.classify(rays).extent, rel=1e-6)
+    assert result.tol < 1e-7     # 1e-9 x extent plus the rounding of 1e6 coordinates
