@@ -263,6 +263,9 @@ class EstimateResult:
     residuals : dict or None
         ``residuals.check`` of the pose on the correspondences.
     warnings : list of str
+    selection : dict or None
+        How the classes were chosen when the rays were classified again at looser tolerances
+        (see :func:`_noise_ladder`).
     """
 
     pose: Pose
@@ -271,11 +274,14 @@ class EstimateResult:
     linear: LinearEstimate
     residuals: dict | None = None
     warnings: list = field(default_factory=list)
+    selection: dict | None = None
 
     def to_json(self) -> dict:
         out = {**self.pose.to_json(), "model": dict(self.model),
                "determined": dict(self.determined)}
         out.update(self.linear.to_json())
+        if self.selection is not None:
+            out["model_selection"] = self.selection
         if self.residuals is not None:
             out["residuals"] = self.residuals
         out["warnings"] = list(self.warnings)
@@ -345,6 +351,14 @@ def estimate(corr: CorrespondenceSet, model: str | None = None, fits=None, stric
     fit1, fit2, how = _fits_for(corr, model, model1, model2, fits, tol)
     warnings = []
     lin = estimate_linear(corr, fit1, fit2, seed=seed)
+    selection = None
+    if how == "classified" and tol is None and (
+            "non_central" in (fit1.name, fit2.name)
+            or lin.extraction.evidence.get("near_degenerate")):
+        lin, selection, note = _noise_ladder(corr, lin, seed, residuals_mod)
+        if note:
+            warnings.append(note)
+        fit1, fit2 = lin.fit1, lin.fit2
 
     if lin.null_dim > 1 and how != "classified":
         better = _more_specific(corr, fit1, fit2, tol)
@@ -395,7 +409,7 @@ def estimate(corr: CorrespondenceSet, model: str | None = None, fits=None, stric
             if strict:
                 result = _result(corr, lin, warnings, residuals_mod)
                 raise DegenerateError(msg, evidence=_evidence(lin), result=result.to_json())
-    return _result(corr, lin, warnings, residuals_mod)
+    return _result(corr, lin, warnings, residuals_mod, selection)
 
 
 def _expected_undetermined(lin: LinearEstimate) -> set:
@@ -441,10 +455,79 @@ def _evidence(lin: LinearEstimate) -> dict:
             "determined": dict(lin.determined)}
 
 
-def _result(corr, lin: LinearEstimate, warnings, residuals_mod) -> EstimateResult:
+def _result(corr, lin: LinearEstimate, warnings, residuals_mod, selection=None) -> EstimateResult:
     res = residuals_mod.check(corr, lin.pose, determined=lin.determined)
     model = {"view1": _model_name(lin.fit1), "view2": _model_name(lin.fit2)}
-    return EstimateResult(lin.pose, dict(lin.determined), model, lin, res, list(warnings))
+    return EstimateResult(lin.pose, dict(lin.determined), model, lin, res, list(warnings),
+                          selection)
+
+
+#: Tolerances, relative to each view's extent, at which the views are classified again when
+#: the noise-free default leaves one non-central (or the system nearly degenerate): measured
+#: rays are noisy, and a model more general than the rays is degenerate (section 3).
+LADDER = (1e-4, 1e-3, 1e-2)
+#: The most specific classes whose estimate's RMS angular residual is within this factor of
+#: the best candidate's are chosen.
+LADDER_FACTOR = 1.5
+# Correspondences on which the candidates' residuals are compared.
+_LADDER_SAMPLE = 2000
+
+
+def _noise_ladder(corr, lin0: LinearEstimate, seed: int, residuals_mod):
+    """Model selection for rays that may be noisy: classify both views at the tolerances of
+    :data:`LADDER`, estimate with each new pair of classes, and keep the most specific pair
+    whose estimate fits (RMS angular residual, scale-free) within :data:`LADDER_FACTOR` of the
+    best. Rays that are a degenerate class of Table 1 within 1e-3 of their extent raise
+    :class:`DegenerateError`.
+
+    Returns (LinearEstimate, selection dict for the JSON, warning or None).
+    """
+    rng = np.random.default_rng(seed)
+    n = len(corr)
+    sub = corr.subset(rng.choice(n, _LADDER_SAMPLE, replace=False)) if n > _LADDER_SAMPLE \
+        else corr
+
+    def score(lin):
+        a = residuals_mod.residuals(sub, lin.pose).angle_deg
+        return float(np.sqrt(np.mean(a[np.isfinite(a)] ** 2)))
+
+    extents = [classes.classify(v).extent for v in (corr.view1, corr.view2)]
+    cands = [(0.0, lin0, score(lin0))]
+    seen = {(lin0.fit1.name, lin0.fit2.name)}
+    for k in LADDER:
+        cs = [classes.classify(v, k * e) for v, e in zip((corr.view1, corr.view2), extents)]
+        bad = [(view, c) for view, c in enumerate(cs, 1) if c.fit is None]
+        if bad:
+            view, c = bad[0]
+            if k <= 1e-3:
+                where = f"{corr.name}: " if corr.name else ""
+                raise DegenerateError(
+                    f"{where}the rays of view {view} are of the degenerate class {c.name} "
+                    f"(Table 1) within {k:g} of their extent: no essential matrix, no pose "
+                    f"from them alone", evidence={"view": view, "class": c.name,
+                                                  "tol": c.tol, "null_dim": c.null_dim})
+            break
+        key = (cs[0].fit.name, cs[1].fit.name)
+        if key in seen:
+            continue
+        seen.add(key)
+        try:
+            lin = estimate_linear(corr, cs[0].fit, cs[1].fit, seed=seed)
+        except (InputError, DegenerateError):
+            continue
+        cands.append((k, lin, score(lin)))
+    best = min(c[2] for c in cands)
+    k, lin, rms = max((c for c in cands if c[2] <= LADDER_FACTOR * best), key=lambda c: c[0])
+    selection = {"tolerance_relative": k, "rms_angle_deg": rms, "candidates": [
+        {"model": {"view1": _model_name(c[1].fit1), "view2": _model_name(c[1].fit2)},
+         "tolerance_relative": c[0], "rms_angle_deg": c[2]} for c in cands]}
+    note = None
+    if lin is not lin0:
+        note = (f"the rays are {_class_label(lin0.fit1, lin0.fit2)} at the noise-free default "
+                f"tolerance but {_class_label(lin.fit1, lin.fit2)} within {k:g} of their extent, "
+                f"whose estimate fits as well (RMS angular residual {rms:.3g} deg, against "
+                f"{cands[0][2]:.3g}): estimated with it (--tol or --classify1 decide instead)")
+    return lin, selection, note
 
 
 def fit_from_json(obj: dict, where: str = "") -> ClassFit:

@@ -47,6 +47,8 @@ from .essential import EssentialMap
 # polished, and how far apart (radians) two minima must be to count as distinct.
 _GRID_SIZE = 2048
 _N_POLISH = 5
+# Of each batch, at most this many rough minima are polished to convergence.
+_N_FULL = 2
 _MAX_STARTS = 15
 # Grid minima whose rough pose is tested for cheirality, on this many correspondences.
 _FRONT_CHECKED = 150
@@ -335,7 +337,8 @@ def extract(emap: EssentialMap, W: np.ndarray, cheirality: Cheirality | None = N
         rough = [_polish(struct, W, R0, y0, max_nfev=_ROUGH_NFEV)
                  for R0, y0 in starts[first:first + _N_POLISH]]
         lead = min(lead, min(S[2] for S in rough))
-        for R0, y0, f0, _ in rough:
+        rough.sort(key=lambda S: S[2])
+        for R0, y0, f0, _ in rough[:_N_FULL]:
             if f0 > 10.0 * lead + 1e-8 or any(_angle(R0, S[0]) < 1e-3 for S in solutions):
                 continue
             R, y, f, jac = _polish(struct, W, R0, y0)

@@ -255,3 +255,28 @@ def test_planar_scene_is_detected():
     assert not result.determined["rotation"]
     with pytest.raises(DegenerateError, match="homography"):
         estimate(sim.corr, strict=True)
+
+
+# --- noisy rays, classified by default --------------------------------------------------
+
+
+@pytest.mark.parametrize("cls", ("axial", "x_slit", "axial_infinite"))
+def test_noisy_rays_get_their_class_not_the_noise_free_non_central(cls):
+    # 1 mm and 0.057 deg (0.5 px) of noise: at the noise-free default tolerance classify
+    # calls the rays non_central, whose 17-point system is degenerate on them.
+    sim = simulate.simulate(cls, n=300, seed=21, noise=1e-3, noise_deg=0.057)
+    assert classes.classify(sim.corr.view1).name == "non_central"
+    result = estimate(sim.corr)
+    assert result.model == {"view1": cls, "view2": cls}
+    assert result.selection["tolerance_relative"] > 0
+    assert any("noise-free default tolerance" in w for w in result.warnings)
+    assert rotation_error_deg(result.pose.R_2_1, sim.truth.R_2_1) < 0.5
+    # A tolerance given by the user decides instead.
+    forced = estimate(sim.corr, tol=1e-12)
+    assert forced.model["view1"] == "non_central" and forced.selection is None
+
+
+def test_noisy_rays_of_one_line_are_degenerate():
+    sim = simulate.simulate("single_ray", n=100, seed=22, noise_deg=0.05)
+    with pytest.raises(DegenerateError, match="degenerate class"):
+        estimate(sim.corr)
