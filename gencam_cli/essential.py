@@ -253,7 +253,8 @@ def conditioning(fit1: ClassFit, fit2: ClassFit, lines1_v: np.ndarray, lines2_v:
     """
     deltas, sq, units = [], [], []
     for fit, L in ((fit1, lines1_v), (fit2, lines2_v)):
-        Lu = plucker.normalize(L)
+        # Rays have a != 0 (io checks it): unit directions by one division.
+        Lu = L / plucker.norm(L[:, :3])[:, None]
         T = allowed_translations(fit.basis)  # in the canonical frame
         # The point nearest the rays is covariant: find it in the view frame, then move it.
         p_c = fit.R_c_v @ nearest_point(Lu, unit=True) + fit.t_c_v

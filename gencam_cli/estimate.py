@@ -128,7 +128,7 @@ def _origins(rays, fit: ClassFit, cond: essential.Conditioning, idx):
 
 
 def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
-                    R_init=None, seed: int = 0) -> LinearEstimate:
+                    R_init=None, seed: int = 0, search: bool = True) -> LinearEstimate:
     """The linear estimate of the pose for given classes of the two views.
 
     Parameters
@@ -142,6 +142,9 @@ def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
         A rotation ``R_2_1`` to start the extraction from besides its own search.
     seed : int
         Seeds the cheirality subsample.
+    search : bool
+        With ``R_init``: False skips the rotation grid and polishes from ``R_init`` only
+        (for a robust stage re-fitting its hypothesis on inliers: ~10x faster).
 
     Returns
     -------
@@ -191,7 +194,7 @@ def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
     for m in dims:
         # A free scale is reported as a unit baseline in file units: 1 / scale normalised.
         ext = extract.extract(emap, sol.vectors[:, -m:], cheirality, R_init_n,
-                              unit=1.0 / cond1.scale)
+                              unit=1.0 / cond1.scale, search=search)
         w = emap.Mw @ essential.pose_vector(ext.R, ext.t)
         tried.append((sol.residual(w) * (1.0 + 1e-9 * m), m, ext))
     _, null_dim, ext = min(tried, key=lambda T: T[0])

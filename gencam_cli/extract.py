@@ -294,7 +294,7 @@ def _translation(struct: _Structure, W: np.ndarray, R: np.ndarray, cheirality, u
 
 
 def extract(emap: EssentialMap, W: np.ndarray, cheirality: Cheirality | None = None,
-            R_init=None, unit: float = 1.0) -> Extraction:
+            R_init=None, unit: float = 1.0, search: bool = True) -> Extraction:
     """The pose nearest the estimated reduced matrix (or subspace of them) ``span(W)``.
 
     Parameters
@@ -311,6 +311,9 @@ def extract(emap: EssentialMap, W: np.ndarray, cheirality: Cheirality | None = N
         Extra starting rotations (normalised frames), e.g. a robust stage's hypothesis.
     unit : float
         The length of the baseline reported when the scale is free (normalised units).
+    search : bool
+        Search the rotation grid besides ``R_init``; False polishes from ``R_init`` only (a
+        robust stage refitting a hypothesis it trusts), much faster.
 
     Returns
     -------
@@ -331,6 +334,9 @@ def extract(emap: EssentialMap, W: np.ndarray, cheirality: Cheirality | None = N
     if W.shape[1] == 1 and R_init is None and np.abs(emap.null[9:]).max(initial=0.0) < 1e-12:
         starts = [(_nearest_rotation((np.linalg.pinv(emap.Mw) @ W[:, 0])[9:].reshape(3, 3)),
                    np.ones(1))]
+    if starts is None and not search and R_init is not None:
+        starts = [(R0, np.ones(W.shape[1]) / np.sqrt(W.shape[1]))
+                  for R0 in np.asarray(R_init, float).reshape(-1, 3, 3)]
     starts = starts or _starts(struct, W, R_init, cheirality)
     solutions, scored, lead = [], [], np.inf
     for first in range(0, len(starts), _N_POLISH):

@@ -280,3 +280,13 @@ def test_noisy_rays_of_one_line_are_degenerate():
     sim = simulate.simulate("single_ray", n=100, seed=22, noise_deg=0.05)
     with pytest.raises(DegenerateError, match="degenerate class"):
         estimate(sim.corr)
+
+
+def test_refit_from_a_given_rotation_without_search():
+    sim = simulate.simulate("axial", n=200, seed=23, noise_deg=0.02)
+    f1, f2 = true_fit(sim.camera1), true_fit(sim.camera2)
+    full = estimate_linear(sim.corr, f1, f2)
+    R0 = Rotation.from_rotvec([0.02, -0.01, 0.03]).as_matrix() @ sim.truth.R_2_1
+    quick = estimate_linear(sim.corr, f1, f2, R_init=R0, search=False)
+    np.testing.assert_allclose(quick.pose.R_2_1, full.pose.R_2_1, atol=1e-8)
+    np.testing.assert_allclose(quick.pose.t_2_1, full.pose.t_2_1, atol=1e-7)
