@@ -9,8 +9,9 @@ Tables (medians over seeded trials):
 3. runtimes for N = 100 to 100,000 on a 3-pinhole rig (non_central): robust + refinement at
    30 % outliers, linear + refinement without outliers.
 
-Translation error: ``|t - t_true| / |t_true|``; for central views (t a unit vector) the
-angle between t and t_true in degrees. Each view's class is forced (``--model``), as a
+Translation error: ``|t - t_true| / |t_true|``; for central views (t a unit vector between
+the centres) the angle between the estimated and true baselines (the translation between the
+canonical frames, centre to centre) in degrees. Each view's class is forced (``--model``), as a
 user who knows the camera would, so the tables measure estimation, not classification.
 
 ``python -m bench.run robust`` runs this module; ``BENCH_QUICK=1`` runs a smaller version.
@@ -66,8 +67,12 @@ def run_methods(name, px, outliers, seed, n=N_ACCURACY):
     out = {}
 
     def record(key, pose, seconds):
+        t, t_true = pose.t_2_1, truth.t_2_1
+        if scale_free:  # compare baselines: the translations between the centres
+            t = robust.canonical_pose(pose.R_2_1, pose.t_2_1, fit1, fit2)[1]
+            t_true = robust.canonical_pose(truth.R_2_1, truth.t_2_1, fit1, fit2)[1]
         out[key] = (rotation_error_deg(pose.R_2_1, truth.R_2_1),
-                    translation_error(pose.t_2_1, truth.t_2_1, scale_free), seconds)
+                    translation_error(t, t_true, scale_free), seconds)
 
     start = time.perf_counter()
     lin = est.estimate_linear(corr, fit1, fit2)

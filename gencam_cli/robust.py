@@ -718,26 +718,16 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
         refinement = refine(used, pose_c, residual=refine_kind, loss=plain,
                             f_scale=_loss_scale(used, pose_c, refine_kind))
         if robust and loss == "auto":
-            # Outliers that happen to fall within the threshold are indistinguishable one
-            # by one, but not as a population: fit inliers ~ N(0, sigma^2) plus outliers
-            # uniform over the residuals' range (EM), then refine on that likelihood.
-            r = ray_residuals(used, refinement.pose.R_2_1, refinement.pose.t_2_1,
-                              refine_kind)
-            sigma0 = 1.4826 * float(np.median(np.abs(r)))
-            half_width = max(float(np.max(np.abs(r))), 3.0 * sigma0, 1e-300)
-            share, sigma = fit_mixture(r, half_width)
-            mixture = {"inlier_share": share, "sigma": sigma, "half_width": half_width}
-            if share < 1.0 - 1e-6 and sigma > 0:
-                refinement = refine(used, refinement.pose, residual=refine_kind,
-                                    loss=mixture_loss(share, sigma, half_width),
-                                    f_scale=sigma)
+            refinement, inliers, mixture = _mixture_refinement(
+                rays, refinement, inliers, refine_kind,
+                widen=threshold is None and threshold_deg is None)
         pose_c = refinement.pose
         covariance = _view_covariance(refinement.covariance, pose_c.R_2_1, fit1, fit2)
         determined = dict(refinement.determined)
         if refinement.null_space_dim:
             notes.append(f"the refined Jacobian has a null space of dimension "
                          f"{refinement.null_space_dim}: the data do not fix the pose there")
-        if robust:  # the final inliers are those of the refined pose
+        if robust and mixture is None:  # the final inliers are those of the refined pose
             scorer = _Scorer(rays, result.residual, math.radians(result.threshold)
                              if result.residual == "angular" else result.threshold,
                              True)
@@ -748,6 +738,49 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
     pose = view_pose(pose_c.R_2_1, pose_c.t_2_1, fit1, fit2)
     return RobustEstimate(pose, determined, inliers, result, refinement, covariance,
                           global_solution, mixture, notes)
+
+
+#: Without a threshold from the user, the final refinement looks at residuals up to this many
+#: times the largest residual of RANSAC's inliers: the default threshold may cut into the
+#: inliers' distribution when the noise is larger than it assumes (2 px at 500 px).
+WINDOW_FACTOR = 3.0
+
+# EM-and-refine rounds of the final refinement.
+_MIXTURE_ROUNDS = 2
+
+
+def _mixture_refinement(rays, refinement, inliers, kind, widen: bool):
+    """Refine on the likelihood of inliers ~ N(0, sigma^2) plus outliers uniform over the
+    residuals' window, fitted by EM (:func:`refine.fit_mixture`).
+
+    Outliers that happen to fall within a threshold are indistinguishable one by one, but
+    not as a population; and a threshold set for less noise than the data have truncates the
+    inliers, which the window (``widen``) and the fitted sigma undo. Returns the refinement,
+    the final inlier mask (residual within the window where an inlier is the likelier
+    explanation) and the mixture's parameters.
+    """
+    pose = refinement.pose
+    r = ray_residuals(rays, pose.R_2_1, pose.t_2_1, kind)
+    half_width = float(np.max(np.abs(r[inliers]))) * (WINDOW_FACTOR if widen else 1.0)
+    share = sigma = None
+    for _ in range(_MIXTURE_ROUNDS):
+        window = np.abs(r) <= half_width
+        share, sigma = fit_mixture(r[window], half_width)
+        if not (sigma > 0) or window.sum() <= 6:
+            break
+        refinement = refine(rays.subset(window), pose, residual=kind,
+                            loss=mixture_loss(share, sigma, half_width), f_scale=sigma)
+        pose = refinement.pose
+        r = ray_residuals(rays, pose.R_2_1, pose.t_2_1, kind)
+    window = np.abs(r) <= half_width
+    # Inlier where g N(r; sigma) > (1 - g) / (2 w), i.e. |r| below the crossing point.
+    e = (1.0 - share) * sigma * math.sqrt(2.0 * math.pi) / (2.0 * half_width)
+    crossing = sigma * math.sqrt(2.0 * math.log(share / e)) if e > 0 else half_width
+    final = window & (np.abs(r) <= min(crossing, half_width))
+    mixture = {"inlier_share": share, "sigma": sigma, "half_width": half_width,
+               "inlier_limit": min(crossing, half_width), "unit": "radians" if kind ==
+               "angular" else "file units"}
+    return refinement, final, mixture
 
 
 def _loss_scale(rays, pose, kind) -> float:
