@@ -1,0 +1,127 @@
+"""Batch runs: throughput with 1 and 2 worker processes, per-pair overhead, memory vs batch size.
+
+Data: seeded non-central scenes (``simulate("non_central", n=200)``, 0.5 mm-like noise and
+10 % outliers), 25 pairs per HDF5 file as groups ``/seqS/pairK`` (the layout of a recorded
+rig), read by the workers through ``gencam_cli.io``. The per-pair task is the one
+``gencam estimate`` runs for each pair (its defaults), with the rig's classes shared by the
+batch as ``--same-rig`` does.
+
+- *task alone*: the per-pair function on pairs already in memory, in this process.
+- *overhead*: a batch's wall time per pair minus the task alone, times the workers: what
+  reading, scheduling, ordering and writing JSON Lines cost per pair (in core-ms).
+- *memory*: tracemalloc peak of this process for growing batches with ``--jobs 1`` (every
+  pair computed here), and with ``--jobs 2`` (what the parent holds: window + writer).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+
+from bench._util import measure, print_table
+from gencam_cli import batch, io
+from gencam_cli.simulate import simulate
+
+N_RAYS = 200
+#: Pairs written. The target is stated for 10,000 pairs; throughput per pair does not depend
+#: on the batch length (the memory table shows the engine is flat), so each timed run uses
+#: as many of these as fit in ~RUN_SECONDS at --jobs 1, which keeps the bench to a couple of
+#: minutes on 2 shared cores.
+N_PAIRS = 300
+RUN_SECONDS = 12.0
+PER_FILE = 25
+
+
+def make_data(directory: str, n_pairs: int) -> list[str]:
+    """Write ``n_pairs`` seeded pairs into HDF5 files of ``PER_FILE`` groups; their names."""
+    for k in range(n_pairs):
+        sim = simulate("non_central", n=N_RAYS, noise=5e-4, outliers=0.1, seed=k)
+        path = os.path.join(directory, f"rec{k // PER_FILE:04d}.h5")
+        io.write_correspondences(path, sim.corr, group=f"/seq{k // 100}/pair{k:05d}")
+    return batch.expand_inputs([directory])
+
+
+def _timed_batch(task, names, out, jobs, options):
+    """(wall seconds, this process's CPU seconds) of one batch."""
+    start, cpu = time.perf_counter(), time.process_time()
+    summary = batch.run_batch(task, names, options, out, jobs=jobs)
+    seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
+    if summary.errors:
+        raise RuntimeError(f"{summary.errors} pairs failed in the benchmark: "
+                           f"{summary.first_errors}")
+    return seconds, cpu
+
+
+def _alone(task, pairs, options) -> float:
+    start = time.perf_counter()
+    for corr in pairs:
+        task(corr, **options)
+    return (time.perf_counter() - start) / len(pairs)
+
+
+def throughput(names, directory):
+    """--jobs 1 vs 2 on the estimate task with the rig's classes shared (--same-rig), and the
+    task alone with and without classifying each pair."""
+    pairs = [io.read_correspondences(n) for n in names[:8]]
+    fits, _ = batch.shared_fits(names)
+    shared = {"fits": fits}
+    batch.estimate_pair(pairs[0], **shared)  # warm caches and imports
+    alone = _alone(batch.estimate_pair, pairs, shared)
+    alone_classified = _alone(batch.estimate_pair, pairs[:3], {})
+    n = int(min(len(names), max(20, RUN_SECONDS / alone)))
+    names = names[:n]
+
+    out = os.path.join(directory, "out.jsonl")
+    _timed_batch(batch.estimate_pair, names[:4], out, 2, shared)  # start the worker server
+    rows, rate1 = [], None
+    load = os.getloadavg()[0]
+    for jobs in (1, 2):
+        seconds, cpu = _timed_batch(batch.estimate_pair, names, out, jobs, shared)
+        rate = len(names) / seconds
+        rate1 = rate1 or rate
+        overhead = seconds / len(names) * jobs - alone
+        rows.append([f"--jobs {jobs}", len(names), seconds, rate, rate / rate1,
+                     alone * 1e3, overhead * 1e3, cpu / len(names) * 1e3])
+    print_table(f"batch estimate, non_central, {N_RAYS} correspondences per pair, classes "
+                f"shared (load average {load:.1f} on {os.cpu_count()} cores at the start)",
+                ["run", "pairs", "seconds", "pairs/s", "speed-up", "task alone ms",
+                 "overhead core-ms/pair", "parent CPU ms/pair"], rows)
+    print_table("the per-pair task alone, in this process",
+                ["classes", "ms per pair"],
+                [["classified per pair (default)", alone_classified * 1e3],
+                 ["shared by the batch (--same-rig / --classify1)", alone * 1e3]])
+
+
+def cheap_task(corr):
+    """A per-pair task of negligible cost, so that the memory table shows the engine's."""
+    return {"n_rays": len(corr), "first_origin": corr.view1.origins[0]}
+
+
+def memory(names, directory):
+    out = os.path.join(directory, "mem.jsonl")
+    names = names[:100]
+    rows = []
+    for jobs in (1, 2):
+        for repeat in (1, 4, 16):
+            batch_names = names * repeat  # the same pairs again: a longer batch, same data
+            _, seconds, peak = measure(batch.run_batch, cheap_task, batch_names, {}, out,
+                                       jobs=jobs, repeat=1)
+            rows.append([f"--jobs {jobs}", len(batch_names), seconds,
+                         os.path.getsize(out) / 2**20, peak])
+    print_table("batch memory: tracemalloc peak of the parent process vs batch length "
+                "(the output grows, the peak must not)",
+                ["run", "pairs", "seconds", "output MiB", "peak MiB"], rows)
+
+
+def main():
+    with tempfile.TemporaryDirectory(prefix="gencam-bench-batch-") as directory:
+        start = time.perf_counter()
+        names = make_data(directory, N_PAIRS)
+        print(f"{len(names)} pairs written in {time.perf_counter() - start:.1f} s", flush=True)
+        throughput(names, directory)
+        memory(names, directory)
+
+
+if __name__ == "__main__":
+    main()
