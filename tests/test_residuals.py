@@ -72,7 +72,7 @@ class TestAtTruth:
 
 
 class TestPredictedOffsets:
-    @settings(max_examples=40, deadline=None)
+    @settings(max_examples=40, deadline=None, derandomize=True)
     @given(seed=seeds, scale=st.floats(1e-6, 1.0))
     def test_translation_offset(self, seed, scale):
         """Moving ray 1 by v shifts each pair of meeting lines apart by v's component along
@@ -87,7 +87,7 @@ class TestPredictedOffsets:
                                    rtol=1e-7, atol=1e-13)
         np.testing.assert_allclose(res.algebraic, -(n @ v), rtol=1e-7, atol=1e-13)
 
-    @settings(max_examples=40, deadline=None)
+    @settings(max_examples=40, deadline=None, derandomize=True)
     @given(seed=seeds, delta=st.floats(1e-7, 0.5))
     def test_shift_along_common_normal(self, seed, delta):
         """Ray 1 moved by delta along the common normal at the scene point X: the meeting
@@ -131,7 +131,7 @@ class TestPredictedOffsets:
 
 
 class TestInvariance:
-    @settings(max_examples=30, deadline=None)
+    @settings(max_examples=30, deadline=None, derandomize=True)
     @given(seed=seeds, s=st.floats(1e-3, 1e3))
     def test_scaling_scene_and_t(self, seed, s):
         """Scene, origins and t scaled by s (metres -> millimetres): lengths scale by s,
@@ -149,7 +149,7 @@ class TestInvariance:
         np.testing.assert_allclose(res.algebraic, s * base.algebraic, rtol=1e-7, atol=1e-12 * s)
         np.testing.assert_allclose(res.angle_deg, base.angle_deg, rtol=1e-8)
 
-    @settings(max_examples=30, deadline=None)
+    @settings(max_examples=30, deadline=None, derandomize=True)
     @given(seed=seeds)
     def test_rigid_change_of_view2_frame(self, seed):
         """View 2 re-expressed in another frame (and the pose with it): nothing changes."""
