@@ -476,27 +476,32 @@ def _stdout_records(result):
     return [json.loads(line) for line in result.stdout.splitlines()]
 
 
+#: Both views' class given, so that each estimate skips classifying its rays (the slow part
+#: of an estimate, tested on its own in test_estimate): these tests are about the batch.
+FAST = ("--model", "non_central")
+
+
 class TestEstimateMany:
     def test_each_record_is_the_single_pair_result(self, scenes):
         tmp_path, names = scenes
-        result = _gencam("estimate", *names[:2], tmp_path / "rec.h5", "--jobs", "2")
+        result = _gencam("estimate", *FAST, *names[:2], tmp_path / "rec.h5", "--jobs", "2")
         assert result.exit_code == 0, result.stderr
         records = _stdout_records(result)
         assert [r["input"] for r in records] == names
         for name, record in zip(names, records):
-            single = _gencam("estimate", name)
+            single = _gencam("estimate", *FAST, name)
             assert single.exit_code == 0
             assert record == json.loads(single.stdout)
 
     def test_jobs_1_and_jobs_2_identical(self, scenes):
         tmp_path, _ = scenes
-        outputs = [_gencam("estimate", tmp_path, "--jobs", jobs).stdout for jobs in (1, 2)]
+        outputs = [_gencam("estimate", *FAST, tmp_path, "--jobs", jobs).stdout for jobs in (1, 2)]
         assert outputs[0] == outputs[1] and len(outputs[0].splitlines()) == 5
 
     def test_corrupt_file_in_the_middle(self, scenes):
         tmp_path, names = scenes
         (tmp_path / "frame0b.csv").write_text("ox1,oy1\n1,2\n")
-        result = _gencam("estimate", tmp_path, "-o", tmp_path / "out.jsonl")
+        result = _gencam("estimate", *FAST, tmp_path, "-o", tmp_path / "out.jsonl")
         assert result.exit_code == 1
         records = _lines(tmp_path / "out.jsonl")
         assert [r["input"] for r in records] == [names[0], str(tmp_path / "frame0b.csv"),
@@ -509,11 +514,11 @@ class TestEstimateMany:
     def test_killed_run_resumed(self, scenes):
         tmp_path, names = scenes
         out = tmp_path / "out.jsonl"
-        assert _gencam("estimate", tmp_path, "-o", out).exit_code == 0
+        assert _gencam("estimate", *FAST, tmp_path, "-o", out).exit_code == 0
         full = out.read_bytes()
         lines = full.splitlines(keepends=True)
         out.write_bytes(b"".join(lines[:2]) + lines[2][:100])  # killed while writing pair 3
-        result = _gencam("estimate", tmp_path, "-o", out, "--resume", "--jobs", "2")
+        result = _gencam("estimate", *FAST, tmp_path, "-o", out, "--resume", "--jobs", "2")
         assert result.exit_code == 0, result.stderr
         assert out.read_bytes() == full
 
@@ -530,10 +535,10 @@ class TestEstimateMany:
     def test_dask_cluster(self, scenes):
         distributed = pytest.importorskip("dask.distributed")
         tmp_path, _ = scenes
-        reference = _gencam("estimate", tmp_path, "--jobs", "1").stdout
+        reference = _gencam("estimate", *FAST, tmp_path, "--jobs", "1").stdout
         with distributed.LocalCluster(processes=False, n_workers=1, threads_per_worker=2,
                                       dashboard_address=None) as cluster:
-            result = _gencam("estimate", tmp_path, "--scheduler", cluster.scheduler_address)
+            result = _gencam("estimate", *FAST, tmp_path, "--scheduler", cluster.scheduler_address)
         assert result.exit_code == 0, result.stderr
         assert result.stdout == reference
 
@@ -542,7 +547,7 @@ class TestCheckMany:
     def test_each_pair_against_its_own_estimate(self, scenes):
         tmp_path, names = scenes
         est = tmp_path / "est.jsonl"
-        assert _gencam("estimate", tmp_path, "-o", est).exit_code == 0
+        assert _gencam("estimate", *FAST, tmp_path, "-o", est).exit_code == 0
         result = _gencam("check", tmp_path, "--pose", est, "--max-angle", "1")
         assert result.exit_code == 0, result.stderr
         for estimate, record in zip(_lines(est), _stdout_records(result)):
@@ -554,7 +559,7 @@ class TestCheckMany:
     def test_over_the_limit_and_missing_pose_exit_1(self, scenes):
         tmp_path, names = scenes
         est = tmp_path / "est.jsonl"
-        assert _gencam("estimate", *names[:3], "-o", est).exit_code == 0
+        assert _gencam("estimate", *FAST, *names[:3], "-o", est).exit_code == 0
         result = _gencam("check", tmp_path, "--pose", est, "--max-angle", "1e-9")
         assert result.exit_code == 1
         records = _stdout_records(result)
