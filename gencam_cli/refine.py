@@ -57,6 +57,8 @@ touch. An undetermined pose is returned with that evidence, never presented as d
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import math
 from dataclasses import dataclass
 
@@ -82,6 +84,39 @@ _MIN_RHO = 1e-12
 
 # Sines below this are treated as parallel rays (their distance is ill-conditioned).
 _MIN_SINE = 1e-12
+
+
+_BLAS = {"controller": None, "depth": 0}
+
+
+def single_threaded_blas(func):
+    """Run ``func`` with one BLAS thread (threadpoolctl, when installed).
+
+    Every matrix product here is small (9 or 6 wide): BLAS threads only add synchronisation,
+    and on a loaded machine or under ``--jobs`` workers they oversubscribe the cores (2.5
+    times the wall time measured on 2 busy cores). Nested calls enter the limit once.
+    """
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        if _BLAS["depth"]:
+            return func(*args, **kwargs)
+        if _BLAS["controller"] is None:
+            try:
+                from threadpoolctl import ThreadpoolController
+                _BLAS["controller"] = ThreadpoolController()
+            except ImportError:
+                _BLAS["controller"] = False
+        limit = (_BLAS["controller"].limit(limits=1, user_api="blas") if _BLAS["controller"]
+                 else contextlib.nullcontext())
+        _BLAS["depth"] += 1
+        try:
+            with limit:
+                return func(*args, **kwargs)
+        finally:
+            _BLAS["depth"] -= 1
+
+    return wrapper
 
 
 @dataclass(frozen=True, eq=False)
@@ -227,9 +262,23 @@ def ray_residuals(rays: RayArrays, R: np.ndarray, t: np.ndarray, kind: str = "an
     return r
 
 
-def residual_jacobian(rays: RayArrays, R: np.ndarray, t: np.ndarray, kind: str = "angular"):
+def _cross(a, b):
+    """Row-wise cross products of (N, 3) arrays (or one (3,) with (N, 3)), without
+    np.cross's per-call axis juggling, which dominates at these sizes."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+def residual_jacobian(rays: RayArrays, R: np.ndarray, t: np.ndarray, kind: str = "angular",
+                      evaluated=None):
     """Residuals and their exact Jacobian with respect to ``(w, t)``, ``R = exp([w]x) R``
     at w = 0.
+
+    Parameters
+    ----------
+    evaluated : (r, parts), optional
+        ``ray_residuals(rays, R, t, kind, with_parts=True)`` when already computed.
 
     Returns
     -------
@@ -237,7 +286,8 @@ def residual_jacobian(rays: RayArrays, R: np.ndarray, t: np.ndarray, kind: str =
     J : ndarray, shape (N, 6)
         Columns: rotation vector (radians, view-2 frame), then t (file units).
     """
-    r, P = ray_residuals(rays, R, t, kind, with_parts=True)
+    r, P = evaluated if evaluated is not None else ray_residuals(rays, R, t, kind,
+                                                                  with_parts=True)
     a2, b2 = rays.a2, rays.b2
     p, q, m = rays.a1 @ R.T, rays.b1 @ R.T, rays.o1 @ R.T        # R a1, R b1, R o1
     W = m + t - rays.o2
@@ -249,19 +299,19 @@ def residual_jacobian(rays: RayArrays, R: np.ndarray, t: np.ndarray, kind: str =
 
     # With dp = w x p (and likewise q, m): d(u . p)/dw = p x u for a fixed u.
     # numerator = a2 . (q - t x p) + b2 . p
-    d_num = both(np.cross(q, a2) + np.cross(p, b2) - np.cross(p, np.cross(a2, t)),
-                 np.cross(a2, p))
+    d_num = both(_cross(q, a2) + _cross(p, b2) - _cross(p, _cross(a2, t)),
+                 _cross(a2, p))
     weight = P["weight"]
     c, s = P["cosine"], P["sine"]
-    d_c = both(np.cross(p, a2), zeros)                           # c = a2 . p
+    d_c = both(_cross(p, a2), zeros)                           # c = a2 . p
     free = s > _MIN_SINE                                         # not clamped
     d_s = np.where(free[:, None], -c[:, None] * d_c / s[:, None], 0.0)
     d_logw = d_s / s[:, None]                                    # d(log sine)
     if kind == "angular":
         e1, e2 = P["e1"], P["e2"]
         lam1, lam2, rho = P["lambda1"], P["lambda2"], P["rho"]
-        d_e1 = both(np.cross(p, W) + np.cross(m, p), p)          # e1 = p . W
-        d_e2 = both(np.cross(m, a2), np.broadcast_to(a2, (n, 3)))  # e2 = a2 . W
+        d_e1 = both(_cross(p, W) + _cross(m, p), p)          # e1 = p . W
+        d_e2 = both(_cross(m, a2), np.broadcast_to(a2, (n, 3)))  # e2 = a2 . W
         den = s * s
         d_den = 2.0 * s[:, None] * d_s
         d_lam1 = (d_c * e2[:, None] + c[:, None] * d_e2 - d_e1 - lam1[:, None] * d_den) \
@@ -385,6 +435,7 @@ def _rms(r, kind):
     return float(np.sqrt(np.mean(r * r)))
 
 
+@single_threaded_blas
 def refine(corr: CorrespondenceSet | RayArrays, pose: Pose, residual: str = "angular",
            loss: str = "linear", f_scale: float = 1.0, fix_scale: bool | None = None,
            max_nfev: int | None = None) -> Refinement:
@@ -442,13 +493,18 @@ def refine(corr: CorrespondenceSet | RayArrays, pose: Pose, residual: str = "ang
     if not (np.isfinite(f_scale) and f_scale > 0):
         raise InputError(f"the loss scale must be a finite number > 0, got {f_scale}")
 
+    last = {}   # MINPACK evaluates fun and then jac at the same x: share the work
+
     def fun(x):
         R, t, _ = unpack(x)
-        return _robustified(ray_residuals(rays, R, t, residual), None, rho, f_scale)[0]
+        evaluated = ray_residuals(rays, R, t, residual, with_parts=True)
+        last.update(x=x.copy(), evaluated=evaluated)
+        return _robustified(evaluated[0], None, rho, f_scale)[0]
 
     def jac(x):
         R, t, v = unpack(x)
-        r, J = residual_jacobian(rays, R, t, residual)
+        same = "x" in last and np.array_equal(last["x"], x)
+        r, J = residual_jacobian(rays, R, t, residual, last["evaluated"] if same else None)
         _, J = _robustified(r, J, rho, f_scale)
         Jw = J[:, :3] @ _left_jacobian(x[:3])
         if fix_scale:

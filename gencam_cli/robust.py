@@ -42,7 +42,8 @@ from . import minimal
 from .plucker import skew
 from .errors import InputError
 from .rays import CorrespondenceSet, Pose, RaySet
-from .refine import RayArrays, fit_mixture, mixture_loss, ray_residuals, refine
+from .refine import (RayArrays, fit_mixture, mixture_loss, ray_residuals, refine,
+                     single_threaded_blas)
 
 #: Default angular threshold when none is given (degrees): about 3 sigma for 1 px of noise
 #: at a focal length of 500 px.
@@ -185,6 +186,7 @@ class _Scorer:
         return r * r < self.thr2, float(np.minimum(r * r, self.thr2).sum())
 
 
+@single_threaded_blas
 def ransac(corr: CorrespondenceSet, threshold: float | None = None,
            threshold_deg: float | None = None, confidence: float = 0.999,
            max_iterations: int = 10_000, seed: int = 0, batch_size: int = 128,
@@ -407,6 +409,7 @@ def global_starts(R_extra=None) -> np.ndarray:
     return np.concatenate(starts)
 
 
+@single_threaded_blas
 def solve_global(corr: CorrespondenceSet, R_extra=None, residual: str = "angular",
                  cheirality: bool = True):
     """The pose from all correspondences (assumed inliers) without a linear estimate.
@@ -614,6 +617,7 @@ def _depth_scale(rays: RayArrays, pose: Pose) -> float:
     return float(np.median(depth)) if len(depth) else rays.size()
 
 
+@single_threaded_blas
 def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = None,
                     start_determined: dict | None = None, robust: bool = True,
                     refine_pose: bool = True, seed: int = 0, confidence: float = 0.999,
@@ -714,13 +718,14 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
     mixture = None
     if refine_pose:
         used = rays.subset(inliers)
-        plain = "linear" if loss == "auto" else loss
-        refinement = refine(used, pose_c, residual=refine_kind, loss=plain,
-                            f_scale=_loss_scale(used, pose_c, refine_kind))
         if robust and loss == "auto":
             refinement, inliers, mixture = _mixture_refinement(
-                rays, refinement, inliers, refine_kind,
+                rays, pose_c, inliers, refine_kind,
                 widen=threshold is None and threshold_deg is None)
+        else:
+            plain = "linear" if loss == "auto" else loss
+            refinement = refine(used, pose_c, residual=refine_kind, loss=plain,
+                                f_scale=_loss_scale(used, pose_c, refine_kind))
         pose_c = refinement.pose
         covariance = _view_covariance(refinement.covariance, pose_c.R_2_1, fit1, fit2)
         determined = dict(refinement.determined)
@@ -749,7 +754,7 @@ WINDOW_FACTOR = 3.0
 _MIXTURE_ROUNDS = 2
 
 
-def _mixture_refinement(rays, refinement, inliers, kind, widen: bool):
+def _mixture_refinement(rays, pose, inliers, kind, widen: bool):
     """Refine on the likelihood of inliers ~ N(0, sigma^2) plus outliers uniform over the
     residuals' window, fitted by EM (:func:`refine.fit_mixture`).
 
@@ -759,19 +764,23 @@ def _mixture_refinement(rays, refinement, inliers, kind, widen: bool):
     the final inlier mask (residual within the window where an inlier is the likelier
     explanation) and the mixture's parameters.
     """
-    pose = refinement.pose
     r = ray_residuals(rays, pose.R_2_1, pose.t_2_1, kind)
     half_width = float(np.max(np.abs(r[inliers]))) * (WINDOW_FACTOR if widen else 1.0)
-    share = sigma = None
+    refinement = None
     for _ in range(_MIXTURE_ROUNDS):
         window = np.abs(r) <= half_width
-        share, sigma = fit_mixture(r[window], half_width)
+        fitted = fit_mixture(r[window], half_width)
+        if refinement is not None and np.allclose(fitted, (share, sigma), rtol=0.02):
+            break   # the model no longer moves: another round would not either
+        share, sigma = fitted
         if not (sigma > 0) or window.sum() <= 6:
             break
         refinement = refine(rays.subset(window), pose, residual=kind,
                             loss=mixture_loss(share, sigma, half_width), f_scale=sigma)
         pose = refinement.pose
         r = ray_residuals(rays, pose.R_2_1, pose.t_2_1, kind)
+    if refinement is None:
+        refinement = refine(rays.subset(inliers), pose, residual=kind)
     window = np.abs(r) <= half_width
     # Inlier where g N(r; sigma) > (1 - g) / (2 w), i.e. |r| below the crossing point.
     e = (1.0 - share) * sigma * math.sqrt(2.0 * math.pi) / (2.0 * half_width)
