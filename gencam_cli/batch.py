@@ -477,6 +477,7 @@ class Summary:
         self.errors = 0
         self.passed = 0
         self.not_passed = 0
+        self.warned = 0
         self.skipped = 0
         self.previous_failed = 0
         self.classes = Counter()
@@ -498,6 +499,8 @@ class Summary:
             self.not_passed += 1
         elif record.get("pass") is True:
             self.passed += 1
+        if record.get("warnings"):
+            self.warned += 1
         model = record.get("model")
         if isinstance(model, dict):
             self.classes[f"{model.get('view1')} / {model.get('view2')}"] += 1

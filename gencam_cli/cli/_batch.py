@@ -76,6 +76,9 @@ def _print_summary(console: Console, summary: batch.Summary, total: int) -> None
     for name, count in sorted(summary.classes.items()):
         table.add_row(f"model {name}", str(count))
     table.add_row("errors", str(summary.errors), style="red" if summary.errors else None)
+    if summary.warned:
+        table.add_row("with warnings (see their records)", str(summary.warned),
+                      style="yellow")
     if summary.passed or summary.not_passed:
         table.add_row("within the limits", str(summary.passed))
         table.add_row("over the limits", str(summary.not_passed),
