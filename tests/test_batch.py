@@ -414,6 +414,16 @@ class TestCommandGlue:
         assert [r["n_rays"] for r in records] == list(sizes.values())
         assert "gencam batch" in result.stderr and "pairs" in result.stderr
 
+    def test_records_stay_on_stdout_when_stderr_is_a_terminal(self, data_dir, monkeypatch):
+        """rich's live display redirects stdout into its (stderr) console on a terminal
+        unless told not to: the records must still go to stdout only."""
+        data, sizes = data_dir
+        monkeypatch.setenv("FORCE_COLOR", "1")  # rich then treats stderr as a terminal
+        result = self.run(data, "--jobs", "1", "--progress")
+        assert result.exit_code == 0
+        assert [json.loads(line)["input"] for line in result.stdout.splitlines()] == list(sizes)
+        assert '"input"' not in result.stderr and "8/8" in result.stderr
+
     def test_one_input_stays_single_unless_asked(self, data_dir, tmp_path):
         data, _ = data_dir
         one = data / "c.hdf5"

@@ -102,7 +102,10 @@ def run_many(task, names, options: dict, output: str | None, jobs: int | None,
     bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                    _RateColumn(), TimeElapsedColumn(), TextColumn("eta"),
                    TimeRemainingColumn(), _FailedColumn(), console=console, disable=not show,
-                   transient=False)
+                   transient=False,
+                   # rich would otherwise send what is written to stdout (the records) to
+                   # its console, i.e. to stderr, whenever stderr is a terminal
+                   redirect_stdout=False, redirect_stderr=False)
     with bar:
         bar_task = bar.add_task("pairs", total=len(names), failed=0)
         failed = 0
