@@ -402,12 +402,16 @@ class _DaskResult:
 
 
 def _iter_dask(task, names, options, scheduler: str, window: int | None, read):
-    from dask.distributed import Client  # the optional extra: imported only on this path
+    try:
+        from dask.distributed import Client  # the optional extra: imported only on this path
+    except ImportError:
+        raise InputError("--scheduler needs Dask distributed: pip install 'gencam[dask]'") \
+            from None
 
     try:
         client = Client(scheduler)
-    except (OSError, TimeoutError) as e:
-        raise InputError(f"--scheduler {scheduler}: cannot connect: {_one_line(e)}") from e
+    except (OSError, TimeoutError, ValueError) as e:
+        raise InputError(f"--scheduler {scheduler}: cannot connect: {_one_line(e)}") from None
     with client:
         threads = sum(client.nthreads().values()) or 1
         calls = _calls(task, names, options, os.getcwd(), read)

@@ -243,6 +243,13 @@ def test_dask_local_cluster_matches_jobs_1(tmp_path):
     assert summary.errors == 3  # bad pair 11, degenerate pair 4, the bug on pair 5
 
 
+def test_scheduler_without_dask_installed(monkeypatch):
+    monkeypatch.setitem(__import__("sys").modules, "dask.distributed", None)  # import fails
+    with pytest.raises(InputError, match=r"--scheduler needs Dask distributed: pip install"):
+        list(batch.iter_records(ray_sum, fake_names(2), scheduler="tcp://127.0.0.1:9",
+                                read=fake_read))
+
+
 def test_unreachable_scheduler_is_input_error():
     pytest.importorskip("dask.distributed")
     import dask

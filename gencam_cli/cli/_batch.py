@@ -21,8 +21,9 @@ from rich.text import Text
 from .. import batch
 
 _OPTIONS = [
-    click.option("--jobs", "-j", type=click.IntRange(min=1), default=None,
-                 help="Worker processes for many inputs (default: every core)."),
+    click.option("--jobs", "-j", type=click.IntRange(min=1), default=None, metavar="N",
+                 help="Worker processes for many inputs (default: every core; ignored with "
+                      "--scheduler)."),
     click.option("--scheduler", metavar="ADDRESS", default=None,
                  help="Send the pairs to a Dask cluster (tcp://host:8786; needs gencam[dask])."),
     click.option("--resume", is_flag=True,
@@ -30,7 +31,8 @@ _OPTIONS = [
     click.option("--progress/--no-progress", default=None,
                  help="Progress bar on stderr (default: when stderr is a terminal)."),
     click.option("--jsonl", is_flag=True,
-                 help="JSON Lines output even for a single input."),
+                 help="JSON Lines output even for a single input (implied by --resume and by "
+                      "an -o ending in .jsonl)."),
 ]
 
 
