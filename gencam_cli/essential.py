@@ -194,7 +194,8 @@ class Conditioning:
     class's canonical frame.
 
     ``basis`` is the class's basis in the normalised frame (its lengths divided by scale), with
-    ``basis[coords] = I`` so the reduced coordinates stay ``l = L_n[coords]``.
+    ``basis[coords] = I`` so the reduced coordinates stay ``l = L_n[coords]``; ``motion``
+    (6 x 6) maps unit view-frame lines to normalised ones, ``L_n = motion @ L_v``.
     """
 
     R_c_v: np.ndarray
@@ -204,14 +205,15 @@ class Conditioning:
     basis: np.ndarray
     coords: tuple
     canonical_basis: np.ndarray
+    motion: np.ndarray
 
-    def lines(self, lines_v: np.ndarray, unit: bool = False) -> np.ndarray:
-        """View-frame lines (N, 6) in the normalised frame (one rigid transform, then b over
-        scale); ``unit`` says they already have unit direction, which the motion keeps."""
-        L = plucker.transform(lines_v if unit else plucker.normalize(lines_v), self.R_c_v,
-                              self.t_c_v - self.delta)
-        L[:, 3:] /= self.scale
-        return L
+    def lines(self, lines_v: np.ndarray) -> np.ndarray:
+        """View-frame lines (N, 6) in the normalised frame, unit directions."""
+        return unit_lines(lines_v) @ self.motion.T
+
+    def reduce(self, lines_v: np.ndarray) -> np.ndarray:
+        """Reduced coordinates (N, k) of view-frame lines in the normalised frame."""
+        return unit_lines(lines_v) @ self.motion[list(self.coords)].T
 
     def points(self, points_v: np.ndarray) -> np.ndarray:
         """View-frame points (N, 3) in the normalised frame."""
@@ -225,61 +227,72 @@ class Conditioning:
         return (M @ self.canonical_basis)[list(self.coords)]
 
 
-def _moved(lines, R, t):
-    """``plucker.transform`` that skips the rotation when it is the identity (non_central's
-    canonical frame is the view frame): a third of the time of 1e6 rays."""
-    if np.array_equal(R, np.eye(3)):
-        out = lines.copy()
-        out[:, 3:] -= plucker.cross(t, lines[:, :3])
-        return out
-    return plucker.transform(lines, R, t)
+def unit_lines(lines: np.ndarray) -> np.ndarray:
+    """Rays (N, 6) scaled to unit direction (rays have ``a != 0``; io checks it)."""
+    return lines / plucker.norm(lines[:, :3])[:, None]
+
+
+def line_moments(lines: np.ndarray, chunk_rows: int = _CHUNK_ROWS) -> np.ndarray:
+    """``G = sum_i u_i u_i^T`` (6 x 6) of the unit-direction lines ``u_i``: every statistic the
+    conditioning needs, in one pass (a moved line is ``M u``, so its moments are
+    ``M G M^T``)."""
+    G = np.zeros((6, 6))
+    for start in range(0, len(lines), chunk_rows):
+        U = unit_lines(lines[start:start + chunk_rows])
+        G += U.T @ U
+    return G
+
+
+def _nearest_from_moments(G: np.ndarray, n: int) -> np.ndarray:
+    """:func:`nearest_point` from the moments of unit lines: ``sum (I - a a^T) p = sum b x a``
+    with ``sum b x a`` read off ``G_ba = sum b a^T``."""
+    Gba = G[3:, :3]
+    rhs = np.array([Gba[1, 2] - Gba[2, 1], Gba[2, 0] - Gba[0, 2], Gba[0, 1] - Gba[1, 0]])
+    p, *_ = np.linalg.lstsq(n * np.eye(3) - G[:3, :3], rhs, rcond=1e-12)
+    return p
 
 
 def conditioning(fit1: ClassFit, fit2: ClassFit, lines1_v: np.ndarray, lines2_v: np.ndarray):
-    """The normalised frames of both views and the lines in them.
+    """The normalised frames of both views, from the rays in the view frames.
 
-    Parameters
-    ----------
-    fit1, fit2 : ClassFit
-        The classes with their canonical frames.
-    lines1_v, lines2_v : ndarray, shape (N, 6)
-        The rays in the view frames.
+    Each view is translated, within the translations that keep its class's canonical form
+    (:func:`allowed_translations`), to the point nearest its rays; both are scaled by one
+    length, the RMS distance of the rays from those points (a similarity between the two
+    views would not be a rigid pose). All from the 6 x 6 moments of the rays (one pass).
 
     Returns
     -------
     cond1, cond2 : Conditioning
-    L1_n, L2_n : ndarray, shape (N, 6)
-        The rays in the normalised frames, unit directions.
     """
-    deltas, sq, units = [], [], []
+    deltas, sq, motions = [], [], []
     for fit, L in ((fit1, lines1_v), (fit2, lines2_v)):
-        # Rays have a != 0 (io checks it): unit directions by one division.
-        Lu = L / plucker.norm(L[:, :3])[:, None]
+        n = len(L)
+        G = line_moments(L)
         T = allowed_translations(fit.basis)  # in the canonical frame
         # The point nearest the rays is covariant: find it in the view frame, then move it.
-        p_c = fit.R_c_v @ nearest_point(Lu, unit=True) + fit.t_c_v
+        p_c = fit.R_c_v @ _nearest_from_moments(G, n) + fit.t_c_v
         delta = T @ (T.T @ p_c) if T.shape[1] else np.zeros(3)
-        Ln = _moved(Lu, fit.R_c_v, fit.t_c_v - delta)
-        q = np.mean(np.einsum("ij,ij->i", Ln[:, 3:], Ln[:, 3:]))
+        M = plucker.line_motion(fit.R_c_v, fit.t_c_v - delta)
+        Gn = M @ G @ M.T
+        q = np.trace(Gn[3:, 3:]) / n
         # Rays through one point (central rays under a more general model) have distances
         # from it at the rounding level of the coordinates: no length to scale by.
-        ref = np.mean(np.einsum("ij,ij->i", Lu[:, 3:], Lu[:, 3:])) + p_c @ p_c
+        ref = np.trace(G[3:, 3:]) / n + p_c @ p_c
         sq.append(q if q > 1e-20 * ref else 0.0)
         deltas.append(delta)
-        units.append(Ln)
+        motions.append(M)
     nonzero = [q for q in sq if q > 0]
     scale = float(np.sqrt(np.mean(nonzero))) if nonzero else 1.0
     if not (np.isfinite(scale) and scale > 0):
         scale = 1.0
     out = []
     S = np.concatenate([np.ones(3), np.full(3, 1.0 / scale)])
-    for fit, delta, Ln in zip((fit1, fit2), deltas, units):
+    for fit, delta, M in zip((fit1, fit2), deltas, motions):
         SB = S[:, None] * fit.basis
         basis = SB / SB[list(fit.coords)].diagonal()[None, :]
-        Ln[:, 3:] /= scale
         out.append(Conditioning(fit.R_c_v, fit.t_c_v, delta, scale, basis, tuple(fit.coords),
-                                fit.basis))
-    return out[0], out[1], units[0], units[1]
+                                fit.basis, S[:, None] * M))
+    return out[0], out[1]
 
 
 def similarity_pose(R_n, t_n, fit1: ClassFit, cond1: Conditioning, fit2: ClassFit,
@@ -342,12 +355,50 @@ def design_rows(l1: np.ndarray, l2: np.ndarray, U: np.ndarray) -> np.ndarray:
     return K @ U
 
 
+def _ray_rows(lines1, lines2, reduce1, reduce2, U):
+    """Chunks of design rows made from the view-frame rays: unit directions, moved and reduced
+    (``reduce`` is k x 6), kron, times U; the buffers are reused across chunks."""
+    def gen(chunk_rows):
+        k1, k2 = reduce1.shape[0], reduce2.shape[0]
+        K = np.empty((chunk_rows, k2, k1))
+        D = np.empty((chunk_rows, U.shape[1]))
+        for start in range(0, len(lines1), chunk_rows):
+            l1 = unit_lines(lines1[start:start + chunk_rows]) @ reduce1.T
+            l2 = unit_lines(lines2[start:start + chunk_rows]) @ reduce2.T
+            m = len(l1)
+            np.multiply(l2[:, :, None], l1[:, None, :], out=K[:m])
+            np.matmul(K[:m].reshape(m, -1), U, out=D[:m])
+            yield D[:m]
+    return gen
+
+
+def _reduced_rows(l1, l2, U):
+    def gen(chunk_rows):
+        for start in range(0, len(l1), chunk_rows):
+            yield design_rows(l1[start:start + chunk_rows], l2[start:start + chunk_rows], U)
+    return gen
+
+
 def solve_linear(l1: np.ndarray, l2: np.ndarray, emap: EssentialMap,
                  chunk_rows: int = _CHUNK_ROWS, qr_max_rows: int | None = None) -> LinearSolution:
-    """Least-squares null vectors of ``D w = 0`` for reduced coordinates l1 (N, k1), l2 (N, k2).
+    """Least-squares null vectors of ``D w = 0`` for reduced coordinates l1 (N, k1), l2 (N, k2)
+    (normalised frames). :func:`solve_rays` makes them chunk by chunk from the rays instead."""
+    return _solve(_reduced_rows(l1, l2, emap.U), len(l1), emap.rank, chunk_rows, qr_max_rows)
 
-    D is never built whole: its rows are made a chunk at a time (memory: one chunk of
-    N x k1 k2 and N x r rows) and folded into an r x r matrix.
+
+def solve_rays(lines1_v: np.ndarray, lines2_v: np.ndarray, cond1: Conditioning,
+               cond2: Conditioning, emap: EssentialMap, chunk_rows: int = _CHUNK_ROWS,
+               qr_max_rows: int | None = None) -> LinearSolution:
+    """The linear system of the rays (view frames, (N, 6) each) in the normalised frames:
+    each chunk of rays is scaled to unit direction, moved, reduced and folded into the solve,
+    so no N x 6 copy of the rays is made."""
+    gen = _ray_rows(lines1_v, lines2_v, cond1.motion[list(cond1.coords)],
+                    cond2.motion[list(cond2.coords)], emap.U)
+    return _solve(gen, len(lines1_v), emap.rank, chunk_rows, qr_max_rows)
+
+
+def _solve(gen, n: int, r: int, chunk_rows: int, qr_max_rows: int | None) -> LinearSolution:
+    """Fold the chunks of design rows D into an r x r matrix and decompose it.
 
     Up to ``qr_max_rows`` rows (default :data:`QR_MAX_ROWS`) they are folded into the
     triangular factor of a QR decomposition (``R^T R = D^T D``), whose SVD gives D's singular
@@ -361,21 +412,17 @@ def solve_linear(l1: np.ndarray, l2: np.ndarray, emap: EssentialMap,
     smallest singular values below ~sqrt(eps) ~ 1.5e-8 of the largest: the reported values
     have that floor (``floor`` in the result) and exact null directions are judged against it.
     """
-    n = len(l1)
-    r = emap.rank
     qr_max_rows = QR_MAX_ROWS if qr_max_rows is None else qr_max_rows
     if n <= qr_max_rows:
         Rf = np.zeros((0, r))
-        for start in range(0, n, chunk_rows):
-            D = design_rows(l1[start:start + chunk_rows], l2[start:start + chunk_rows], emap.U)
+        for D in gen(chunk_rows):
             Rf = np.linalg.qr(np.vstack([Rf, D]), mode="r")
         if Rf.shape[0] < r:  # fewer rows than unknowns: the missing singular values are 0
             Rf = np.vstack([Rf, np.zeros((r - Rf.shape[0], r))])
         _, s, Vt = np.linalg.svd(Rf)
         return LinearSolution(s, Vt.T, n, Rf, 0.0)
     N = np.zeros((r, r))
-    for start in range(0, n, chunk_rows):
-        D = design_rows(l1[start:start + chunk_rows], l2[start:start + chunk_rows], emap.U)
+    for D in gen(chunk_rows):
         N += D.T @ D
     lam, V = np.linalg.eigh(N)
     lam, V = np.maximum(lam[::-1], 0.0), V[:, ::-1]

@@ -34,6 +34,8 @@ PLANAR_TOL = 1e-3
 
 # Correspondences used by the cheirality test (a seeded subsample beyond this).
 _FRONT_SAMPLE = 1000
+# Correspondences of the homography test of two central views (the first ones).
+_HOMOGRAPHY_ROWS = 20000
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,11 +116,6 @@ def _class_label(fit1: ClassFit, fit2: ClassFit) -> str:
     return n1 if n1 == n2 else f"{n1}/{n2}"
 
 
-def _reduced(lines, coords):
-    """``lines[:, coords]`` (no copy when every coordinate is kept)."""
-    return lines if tuple(coords) == tuple(range(6)) else lines[:, list(coords)]
-
-
 def _origins(rays, fit: ClassFit, cond: essential.Conditioning, idx):
     """Where rays ``idx`` are observed from, in the normalised frame: the centre (the origin)
     for a central view, else the given origins."""
@@ -161,10 +158,9 @@ def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
         where = f"{corr.name}: " if corr.name else ""
         raise InputError(f"{where}model {_class_label(fit1, fit2)} needs at least "
                          f"{emap_c.n_min} correspondences, got {n}")
-    cond1, cond2, L1n, L2n = essential.conditioning(fit1, fit2, corr.view1.plucker,
-                                                    corr.view2.plucker)
+    cond1, cond2 = essential.conditioning(fit1, fit2, corr.view1.plucker, corr.view2.plucker)
     emap = essential.factor_map(cond1.basis, cond2.basis)
-    sol = essential.solve_linear(_reduced(L1n, cond1.coords), _reduced(L2n, cond2.coords), emap)
+    sol = essential.solve_rays(corr.view1.plucker, corr.view2.plucker, cond1, cond2, emap)
 
     s = sol.singular_values
     rel = s / s[0] if s[0] > 0 else s
@@ -175,8 +171,10 @@ def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
     # A random order, so that any prefix of it is a random sample too (extract uses one).
     idx = rng.choice(n, _FRONT_SAMPLE, replace=False) if n > _FRONT_SAMPLE \
         else rng.permutation(n)
-    cheirality = extract.Cheirality(L1n[idx], _origins(corr.view1, fit1, cond1, idx),
-                                    L2n[idx], _origins(corr.view2, fit2, cond2, idx))
+    cheirality = extract.Cheirality(cond1.lines(corr.view1.plucker[idx]),
+                                    _origins(corr.view1, fit1, cond1, idx),
+                                    cond2.lines(corr.view2.plucker[idx]),
+                                    _origins(corr.view2, fit2, cond2, idx))
     R_init_n = None
     if R_init is not None:
         R_init_n = fit2.R_c_v @ np.asarray(R_init, float) @ fit1.R_c_v.T
@@ -204,8 +202,11 @@ def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
     ext.evidence["planarity"] = _planarity(cheirality, ext.R, ext.t)
     determined = dict(ext.determined)
     if fit1.name == fit2.name == "central":
+        rows = slice(0, _HOMOGRAPHY_ROWS)
         ext.evidence["homography"] = _homography_test(
-            L1n[:, :3], L2n[:, :3], float(s[-1] / s[-2]) if s[-2] > 0 else 1.0)
+            cond1.lines(corr.view1.plucker[rows])[:, :3],
+            cond2.lines(corr.view2.plucker[rows])[:, :3],
+            float(s[-1] / s[-2]) if s[-2] > 0 else 1.0)
         if ext.evidence["homography"]["planar"]:
             # Every pose of the homography's decompositions fits: none is determined linearly.
             determined.update(rotation=False, translation=False, scale=False)
@@ -219,7 +220,7 @@ def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
                           emap.rank, null_dim, rel, E, E_lin, ext)
 
 
-def _homography_test(a1, a2, e_gap: float, max_rows: int = 20000) -> dict:
+def _homography_test(a1, a2, e_gap: float) -> dict:
     """Whether two central views' rays are related by a homography (a planar scene, e.g. a
     calibration board, or negligible parallax): ``a2 x (H a1) = 0`` fitted linearly.
 
@@ -228,8 +229,6 @@ def _homography_test(a1, a2, e_gap: float, max_rows: int = 20000) -> dict:
     homography fits exactly (up to noise) while the 8-point system keeps three near-null
     directions, so h9 / h8 is small and e_gap near 1; with parallax, the reverse.
     """
-    if len(a1) > max_rows:
-        a1, a2 = a1[:max_rows], a2[:max_rows]
     rows = np.einsum("nkj,nl->nkjl", plucker.skew(a2), a1).reshape(-1, 9)
     s = np.linalg.svd(rows, compute_uv=False)
     h_gap = float(s[-1] / s[-2]) if s[-2] > 0 else 1.0
@@ -458,8 +457,20 @@ def _evidence(lin: LinearEstimate) -> dict:
             "determined": dict(lin.determined)}
 
 
+#: Beyond this many correspondences the residual summary is computed on a seeded random
+#: sample of this size (``"sampled"`` in the JSON says so; ``gencam check`` gives all).
+RESIDUAL_SAMPLE = 200_000
+
+
 def _result(corr, lin: LinearEstimate, warnings, residuals_mod, selection=None) -> EstimateResult:
-    res = residuals_mod.check(corr, lin.pose, determined=lin.determined)
+    sample = corr
+    if len(corr) > RESIDUAL_SAMPLE:
+        idx = np.sort(np.random.default_rng(0).choice(len(corr), RESIDUAL_SAMPLE, replace=False))
+        sample = corr.subset(idx)
+    res = residuals_mod.check(sample, lin.pose, determined=lin.determined)
+    if sample is not corr:
+        res = {**res, "sampled": True, "n_sampled": RESIDUAL_SAMPLE,
+               "n_correspondences": len(corr)}
     model = {"view1": _model_name(lin.fit1), "view2": _model_name(lin.fit2)}
     return EstimateResult(lin.pose, dict(lin.determined), model, lin, res, list(warnings),
                           selection)

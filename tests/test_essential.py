@@ -137,8 +137,8 @@ def test_conditioning_is_a_similarity_undone_exactly():
     f1, f2 = generic_fit("x_slit", rng), generic_fit("non_central", rng)
     L1 = plucker.from_origins(rng.normal(size=(30, 3)) * 100, rng.normal(size=(30, 3)))
     L2 = plucker.from_origins(rng.normal(size=(30, 3)) * 100 + 500, rng.normal(size=(30, 3)))
-    c1, c2, L1n, L2n = essential.conditioning(f1, f2, L1, L2)
-    np.testing.assert_allclose(L1n, c1.lines(L1), atol=1e-12)
+    c1, c2 = essential.conditioning(f1, f2, L1, L2)
+    L1n = c1.lines(L1)
     # The normalised lines are the view's lines moved by the similarity X_n = (R X + t') / s.
     o, d = plucker.to_origins(L1)
     np.testing.assert_allclose(plucker.normalize(L1n),
@@ -162,6 +162,13 @@ def test_chunked_solve_matches_the_svd_of_the_whole_design_matrix():
     _, s, Vt = np.linalg.svd(essential.design_rows(l1, l2, emap.U), full_matrices=False)
     np.testing.assert_allclose(sol.singular_values, s, rtol=1e-12)
     assert abs(abs(sol.vectors[:, -1] @ Vt[-1]) - 1) < 1e-12
+    # From the rays, chunk by chunk: the same system.
+    L1, L2 = rng.normal(size=(1000, 6)), rng.normal(size=(1000, 6))
+    c1, c2 = essential.conditioning(f, f, L1, L2)
+    em = essential.factor_map(c1.basis, c2.basis)
+    rays = essential.solve_rays(L1, L2, c1, c2, em, chunk_rows=97)
+    ref = essential.solve_linear(c1.reduce(L1), c2.reduce(L2), em)
+    np.testing.assert_allclose(rays.singular_values, ref.singular_values, rtol=1e-12)
     # Through the normal matrix: the same null vector, singular values down to ~sqrt(eps).
     big = essential.solve_linear(l1, l2, emap, chunk_rows=137, qr_max_rows=10)
     np.testing.assert_allclose(big.singular_values, s, rtol=1e-8)
