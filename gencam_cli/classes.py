@@ -318,6 +318,9 @@ _COMPLEX_COUNTS = (5, 1, 5)
 FIT_SAMPLE = 20000
 #: Rays per chunk of the vectorised passes over all rays.
 CHUNK = 1 << 15
+#: The rays in the normalised frame (48 bytes a ray) are kept between passes up to this
+#: size, and recomputed for each pass beyond.
+_CACHE_BYTES = 1 << 30
 #: Default tolerance, relative to the ray set's extent (see :func:`classify`).
 DEFAULT_REL_TOL = 1e-9
 #: Smallest N that :func:`classify` accepts: one ray cannot tell any class from another.
@@ -366,6 +369,7 @@ class _Frame:
     a_sum: np.ndarray      # sum of a, (3,)
     feet_sum: np.ndarray   # sum of the feet q = b x a, (3,)
     feet_scatter: np.ndarray  # sum of q q^T, (3, 3)
+    cache: list | None = None  # the chunks in the normalised frame, when kept
 
     @property
     def n(self) -> int:
@@ -375,6 +379,9 @@ class _Frame:
         return _to_frame(self.lines[index], self.c, self.s)
 
     def chunks(self):
+        if self.cache is not None:
+            yield from self.cache
+            return
         for start in range(0, self.n, CHUNK):
             yield self.rays(slice(start, start + CHUNK))
 
@@ -433,9 +440,13 @@ def _frame(rays) -> _Frame:
         np.zeros((3, 3)), 0.0
     # A NaN, an infinity or a zero direction makes the sums non-finite: checked once at the
     # end, and only then is the first bad ray looked for.
+    keep = n * 48 <= _CACHE_BYTES
+    cache = []
     with np.errstate(divide="ignore", invalid="ignore"):
         for start in range(0, n, CHUNK):
             ch = _to_frame(L[start:start + CHUNK], c, 1.0)
+            if keep:
+                cache.append(ch)
             M0 += ch.moments()
             a_sum += ch.a.sum(axis=0)
             f_sum += ch.feet.sum(axis=0)
@@ -457,8 +468,12 @@ def _frame(rays) -> _Frame:
         # Every ray passes through one point and every origin is that point (s is rounding):
         # no spatial extent; measure lengths against the point's distance from the origin.
         s = float(np.linalg.norm(c)) or 1.0
+    for ch in cache:
+        np.multiply(ch.b, 1.0 / s, out=ch.b)
+        ch.__dict__.pop("_feet", None)   # recomputed, in the scaled frame, when needed
     D = np.concatenate([np.ones(3), np.full(3, 1.0 / s)])
-    return _Frame(L, c, s, M0 * np.outer(D, D), a_sum, f_sum / s, f_sc / s**2)
+    return _Frame(L, c, s, M0 * np.outer(D, D), a_sum, f_sum / s, f_sc / s**2,
+                  cache if keep else None)
 
 
 def _eigh(S):
@@ -478,7 +493,13 @@ def _line_signed(r: _Rays, p, u):
     product over the sine (eq. 2); rays within 1e-10 of parallel go to ``plucker.distance``."""
     m = _cross(u, p)
     rec = r.a @ m + r.b @ u
-    sine = plucker.norm(_cross(u, r.a))
+    # sine^2 = 1 - cos^2 (|a| = |u| = 1) is one matrix-vector product; it loses digits near
+    # parallel, where the cross product is used instead.
+    cos = r.a @ u
+    sine = np.sqrt(np.maximum(1.0 - cos * cos, 0.0))
+    near = sine < 1e-4
+    if near.any():
+        sine[near] = plucker.norm(_cross(u, r.a[near]))
     par = sine <= plucker._PARALLEL_SINE
     out = rec / np.where(par, 1.0, sine)
     if par.any():
@@ -592,10 +613,14 @@ def _refine_line(r: _Rays, p0, u0):
 
 
 #: Rays of the first, coarse stage of a line fit; the fit continues on the whole subsample
-#: only if this stage's RMS is within _COARSE_MARGIN x tol (a class that fits all rays within
+#: only if this stage's RMS is within _SAMPLE_MARGIN x tol (a class that fits all rays within
 #: tol fits any sample of them about as well).
 _COARSE_SAMPLE = 2000
-_COARSE_MARGIN = 1000.0
+#: A candidate whose RMS on a subsample exceeds this many tolerances is rejected without a
+#: pass over all rays: the RMS of a random subsample of thousands of rays estimates the whole
+#: set's to a few per cent (and a single wild ray in the subsample inflates it by at most
+#: sqrt(N / n_subsample)).
+_SAMPLE_MARGIN = 10.0
 
 
 def _fit_line(sample: "_Rays", ctx, p0, u0):
@@ -605,7 +630,7 @@ def _fit_line(sample: "_Rays", ctx, p0, u0):
     if coarse is not None:
         p0, u0 = _refine_line(coarse, p0, u0)
         rc = _line_signed(coarse, p0, u0)
-        if np.sqrt(np.mean(rc * rc)) > _COARSE_MARGIN * ctx["tol_n"]:
+        if np.sqrt(np.mean(rc * rc)) > _SAMPLE_MARGIN * ctx["tol_n"]:
             return p0, u0
     return _refine_line(sample, p0, u0)
 
@@ -660,6 +685,10 @@ class _Candidate:
     residual: object = None
     reason: str | None = None
     separation: float | None = None
+    #: For classes with finite lines: the lines [(p, u)] and ``rebuild(lines)``, the same
+    #: candidate with other lines (used to polish them on all rays).
+    lines: list | None = None
+    rebuild: object = None
 
 
 def _fail(name, reason):
@@ -691,9 +720,14 @@ def _fit_axial(fr, sample, ctx):
     if line is None:
         return _fail("axial", "the line touching the rays best is at infinity "
                               "(see axial_infinite)")
-    p, u = _fit_line(sample, ctx, *line)
+    return _axial_candidate(fr, [_fit_line(sample, ctx, *line)])
+
+
+def _axial_candidate(fr, lines):
+    (p, u), = lines
     return _Candidate("axial", {"axis": fr.line(p, u)},
-                      lambda r: [("axis", _line_signed(r, p, u), "length")])
+                      lambda r: [("axis", _line_signed(r, p, u), "length")],
+                      lines=lines, rebuild=lambda new: _axial_candidate(fr, new))
 
 
 def _fit_x_slit(fr, sample, ctx):
@@ -704,7 +738,11 @@ def _fit_x_slit(fr, sample, ctx):
     lines = [_as_line(X) for X in roots]
     if any(line is None for line in lines):
         return _fail("x_slit", "one slit is at infinity (see x_slit_infinite)")
-    (p1, u1), (p2, u2) = [_fit_line(sample, ctx, *line) for line in lines]
+    return _x_slit_candidate(fr, [_fit_line(sample, ctx, *line) for line in lines])
+
+
+def _x_slit_candidate(fr, lines):
+    (p1, u1), (p2, u2) = lines
     # Skew slits: apart (intersecting slits are central_plus_1d) and not parallel (parallel
     # ones meet at infinity); the lesser of their distance and their sine x extent.
     sep = min(plucker.distance(_plucker_line(p1, u1), _plucker_line(p2, u2))[0],
@@ -712,7 +750,8 @@ def _fit_x_slit(fr, sample, ctx):
     return _Candidate("x_slit", {"slits": [fr.line(p1, u1), fr.line(p2, u2)]},
                       lambda r: [("slit1", _line_signed(r, p1, u1), "length"),
                                  ("slit2", _line_signed(r, p2, u2), "length")],
-                      separation=fr.s * float(sep))
+                      separation=fr.s * float(sep), lines=lines,
+                      rebuild=lambda new: _x_slit_candidate(fr, new))
 
 
 def _fit_x_slit_infinite(fr, sample, ctx):
@@ -725,11 +764,56 @@ def _fit_x_slit_infinite(fr, sample, ctx):
     line = _as_line(finite)
     if line is None:
         return _fail("x_slit_infinite", "both slits are at infinity")
-    p, u = _fit_line(sample, ctx, *line)
+    return _x_slit_infinite_candidate(fr, [_fit_line(sample, ctx, *line)], n)
+
+
+def _x_slit_infinite_candidate(fr, lines, n):
+    (p, u), = lines
     return _Candidate("x_slit_infinite", {"slits": [fr.line(p, u), {"plane_normal": n}]},
                       lambda r: [("slit", _line_signed(r, p, u), "length"),
                                  ("slit_at_infinity", _angle_to_plane(r, n), "angle")],
-                      separation=fr.s * float(abs(u @ n)))
+                      separation=fr.s * float(abs(u @ n)), lines=lines,
+                      rebuild=lambda new: _x_slit_infinite_candidate(fr, new, n))
+
+
+def _polish_lines(fr: _Frame, lines):
+    """One Gauss-Newton step on all rays for each line (p, u) (normalised frame), from a fit
+    on the subsample: the normal equations of the signed distances, with the analytic
+    Jacobian in the chart of :func:`_refine_line`, accumulated over chunks in one pass."""
+    frames = []
+    for p, u in lines:
+        R = _rotation_to_z(u)
+        e1, e2 = R[0], R[1]    # R^T e_x, R^T e_y: the chart's directions, orthogonal to u
+        frames.append((p, u, e1, e2, _cross(u, p), _cross(u, e1), _cross(u, e2),
+                       _cross(e1, p), _cross(e2, p)))
+    JTJ = np.zeros((len(lines), 4, 4))
+    JTr = np.zeros((len(lines), 4))
+    for r in fr.chunks():
+        for k, (p, u, e1, e2, m, u_e1, u_e2, e1_p, e2_p) in enumerate(frames):
+            axu = _cross(r.a, u)
+            sine = plucker.norm(axu)
+            ok = sine > 1e3 * plucker._PARALLEL_SINE
+            a, b, axu, sine = r.a[ok], r.b[ok], axu[ok], sine[ok]
+            rec = a @ m + b @ u
+            # d sine / d alpha = (a x u) . (a x e1) / sine, and likewise for beta.
+            ds1 = np.einsum("ij,ij->i", axu, _cross(a, e1)) / sine
+            ds2 = np.einsum("ij,ij->i", axu, _cross(a, e2)) / sine
+            J = np.column_stack([a @ u_e1, a @ u_e2,
+                                 a @ e1_p + b @ e1 - rec * ds1 / sine,
+                                 a @ e2_p + b @ e2 - rec * ds2 / sine]) / sine[:, None]
+            JTJ[k] += J.T @ J
+            JTr[k] += J.T @ (rec / sine)
+    out = []
+    for k, (p, u, e1, e2, *_) in enumerate(frames):
+        try:
+            x, y, al, be = -np.linalg.solve(JTJ[k], JTr[k])
+        except np.linalg.LinAlgError:
+            out.append((p, u))
+            continue
+        u_new = _unit(u + al * e1 + be * e2)
+        p_new = p + x * e1 + y * e2
+        out.append((p_new - (p_new @ u_new) * u_new, u_new))
+    return out
 
 
 def _fit_single_ray(fr, sample, ctx):
@@ -981,6 +1065,8 @@ def fit_class(rays, name: str, seed: int = 0) -> ClassFit:
     if cand.reason is not None:
         raise DegenerateError(f"cannot fit {name}: {cand.reason}", evidence=evidence())
     summary = _summary(_accumulate(cand, fr.chunks()), fr.n, fr.s, 1.0)
+    if sample.n < fr.n and cand.lines is not None and summary["rms_equiv"] > 1e-13 * fr.s:
+        cand, summary = _polished(fr, cand, summary, 1.0)
     try:
         fit = _class_fit(cand)
     except InputError as e:
@@ -1123,7 +1209,7 @@ def classify(rays, tol: float | None = None, seed: int = 0, full_residuals: bool
         Seed of the subsample (:data:`FIT_SAMPLE` rays) used by the iterative fits.
     full_residuals : bool
         For N > FIT_SAMPLE, every candidate's residuals are computed on all rays only if it
-        could decide (within 1000 x tol on the subsample); the others keep their subsample
+        could decide (within 10 x tol on the subsample); the others keep their subsample
         residuals, marked ``"n_rays"``. True computes all of them on all rays (slower).
 
     Returns
@@ -1157,60 +1243,70 @@ def classify(rays, tol: float | None = None, seed: int = 0, full_residuals: bool
     ctx, sample = _context(fr, seed, tol / fr.s, lever / fr.s)
     q = ctx["pencil"][1]
     ctx["pencil_type"] = _pencil_type(q, max(tol / fr.s, 1e-12))
-    cands = {name: _FITTERS[name](fr, sample, ctx) for name in (*CANDIDATES, LINEAR_COMPLEX)}
-    live = {name: c for name, c in cands.items() if c.reason is None}
     counts = {**CANDIDATES, LINEAR_COMPLEX: (7, *_COMPLEX_COUNTS[1:])}
     tested = {name: not params or fr.n * per_ray > params
               for name, (_, per_ray, params) in counts.items()}
     level_of = {name: lv for name, (lv, _, _) in counts.items()}
+    lever_n = lever / fr.s
+    # Once a level has decided, the less constrained candidates are only reported: fitted on
+    # the coarse subsample, their residuals on the subsample (marked with its size).
+    quick_ctx, quick_fit = {**ctx, "coarse": None}, ctx["coarse"] or sample
 
-    # Residuals on the sample first; then, on all rays, those of every candidate that could
-    # decide: the ones within _COARSE_MARGIN x tol on the sample, up to the first level that
-    # accepts on all rays. The others are far outside tol and keep their sample residuals
-    # (marked with the sample's size) unless full_residuals.
-    summaries = {name: _summary(_accumulate(c, [sample]), sample.n, fr.s, lever / fr.s)
-                 for name, c in live.items()}
-    on_all = set() if sample.n < fr.n else set(live)
-    sv = None
+    # Level by level, most constrained first: fit, take the residuals on the subsample, then
+    # on all rays for the candidates that could decide (within _SAMPLE_MARGIN x tol on the
+    # subsample; the others are far outside tol), until a level accepts on all rays.
+    cands, summaries, n_of = {}, {}, {}
+    sv, chosen = None, None
 
     def accepted(name):
         c = cands[name]
-        return (c.reason is None and tested[name] and name in on_all
+        return (c.reason is None and tested[name] and n_of[name] == fr.n
                 and summaries[name]["rms_equiv"] <= tol
                 and (c.separation is None or c.separation > _SEPARATION_MARGIN * tol))
 
-    chosen = None
     for level in sorted(set(level_of.values())):
-        todo = [n for n in live if n not in on_all and (
-            full_residuals or (level_of[n] <= level
-                               and summaries[n]["rms_equiv"] <= _COARSE_MARGIN * tol))]
+        names = [n for n in counts if level_of[n] == level]
+        quick = chosen is not None and not full_residuals and not (
+            chosen == "non_central" and LINEAR_COMPLEX in names)
+        for n in names:
+            cands[n] = (_FITTERS[n](fr, quick_fit, quick_ctx) if quick
+                        else _FITTERS[n](fr, sample, ctx))
+            if cands[n].reason is None:
+                summaries[n] = _summary(_accumulate(cands[n], [sample]), sample.n, fr.s,
+                                        lever_n)
+                n_of[n] = sample.n
+        if quick:
+            continue
+        todo = [n for n in names if cands[n].reason is None and n_of[n] < fr.n and (
+            full_residuals or summaries[n]["rms_equiv"] <= _SAMPLE_MARGIN * tol)]
         if todo or sv is None:
-            acc = {name: {} for name in todo}
+            acc = {n: {} for n in todo}
             ss = np.zeros(6)
             for r in fr.chunks():
-                for name in todo:
-                    _accumulate(cands[name], [r], acc[name])
+                for n in todo:
+                    _accumulate(cands[n], [r], acc[n])
                 if sv is None:
                     ss += _sv_squares(r, ctx["V"])
             if sv is None:
                 sv = np.sort(np.sqrt(ss / fr.n))[::-1]
-            for name in todo:
-                summaries[name] = _summary(acc[name], fr.n, fr.s, lever / fr.s)
-                on_all.add(name)
-        if level > max(lv for lv, _, _ in CANDIDATES.values()):
-            break
-        ok = [n for n in CANDIDATES if level_of[n] == level and accepted(n)]
+            for n in todo:
+                summaries[n], n_of[n] = _summary(acc[n], fr.n, fr.s, lever_n), fr.n
+        ok = [n for n in names if n in CANDIDATES and accepted(n)]
         if ok and chosen is None:
             chosen = min(ok, key=lambda n: summaries[n]["rms_equiv"])
-            if chosen != "non_central":
-                break
+    if (sample.n < fr.n and cands[chosen].lines is not None
+            and summaries[chosen]["rms_equiv"] > 1e-13 * fr.s):
+        # The chosen class's lines were fitted on the subsample: one more step on all rays
+        # (unless they already touch every ray to rounding).
+        cands[chosen], summaries[chosen] = _polished(fr, cands[chosen], summaries[chosen],
+                                                     lever_n)
     null_dim = int(np.sum(sv <= tol / fr.s))
     lc = chosen == "non_central" and accepted(LINEAR_COMPLEX)
     for name, c in cands.items():
         if c.reason is not None:
             summaries[name] = {"fitted": False, "reason": c.reason}
-        elif name not in on_all:
-            summaries[name] = {**summaries[name], "n_rays": sample.n}
+        elif n_of[name] < fr.n:
+            summaries[name] = {**summaries[name], "n_rays": n_of[name]}
 
     fits, residuals = {}, {}
     for name, c in cands.items():
@@ -1229,6 +1325,16 @@ def classify(rays, tol: float | None = None, seed: int = 0, full_residuals: bool
         pencil=ctx["pencil_type"] if null_dim == 2 else None,
         pencil_form=q if null_dim == 2 else None,
         untested=[n for n, t in tested.items() if not t], residuals=residuals, lever=lever)
+
+
+def _polished(fr: _Frame, cand: _Candidate, summary: dict, lever_n: float):
+    """The candidate with its lines polished on all rays (:func:`_polish_lines`) and its
+    summary over all rays, or the given ones if polishing does not lower the residual."""
+    new = cand.rebuild(_polish_lines(fr, cand.lines))
+    new_summary = _summary(_accumulate(new, fr.chunks()), fr.n, fr.s, lever_n)
+    if new_summary["rms_equiv"] <= summary["rms_equiv"]:
+        return new, new_summary
+    return cand, summary
 
 
 def _fit_or_dict(cand: _Candidate, summary: dict):
