@@ -27,7 +27,6 @@ from scipy.spatial.transform import Rotation
 
 from bench._util import print_table
 from gencam_cli import classes, robust
-from gencam_cli import estimate as est
 from gencam_cli.simulate import simulate
 
 FOCAL_PX = 500.0
@@ -106,10 +105,11 @@ def run_poselib(poselib, corr, seed):
 
 
 def run_gencam(corr, seed):
+    """LO-RANSAC + refinement (robust.estimate_robust), no linear start: like PoseLib's
+    call, it starts from the correspondences alone."""
     start = time.perf_counter()
     fit1, fit2 = classes.non_central(), classes.non_central()
-    lin = est.estimate_linear(corr, fit1, fit2)
-    res = robust.estimate_robust(corr, fit1, fit2, start=lin.pose, seed=seed)
+    res = robust.estimate_robust(corr, fit1, fit2, seed=seed)
     return res.pose.R_2_1, res.pose.t_2_1, time.perf_counter() - start
 
 
@@ -146,7 +146,7 @@ def main():
                  translation_error(t, sim.truth.t_2_1), "n/a", "-", seconds,
                  "never returns", "-"])
     print_table(f"gencam vs PoseLib: 1 px noise, 30 % outliers, threshold {THRESHOLD_PX} px, "
-                f"median of {TRIALS} trials (linear start included in gencam's time)",
+                f"median of {TRIALS} trials, wall time on this machine",
                 ["data", "gencam rot deg", "PoseLib rot deg", "ratio", "gencam t rel",
                  "PoseLib t rel", "ratio", "gencam s", "PoseLib s", "ratio"], rows)
 

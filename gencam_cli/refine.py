@@ -603,17 +603,31 @@ def mixture_loss(inlier_share: float, sigma: float, half_width: float):
 
 def fit_mixture(r: np.ndarray, half_width: float, iterations: int = 30):
     """EM estimate of (inlier share, sigma) of residuals ``r`` under :func:`mixture_loss`'s
-    model, starting from sigma = 1.4826 median |r| (the MAD) and an inlier share of 0.9."""
+    model, starting from sigma = 1.4826 median |r| (the MAD) and an inlier share of 0.9.
+
+    The residuals are those within ``[-half_width, half_width]``, so the Gaussian is taken
+    as truncated there: its density is renormalised in the E-step and the M-step's variance
+    corrected by the truncated normal's ``1 - 2 c phi(c) / (2 Phi(c) - 1)``, c = w / sigma
+    (otherwise a window of 1.5 sigma would report sigma 26 % too small).
+    """
+    from scipy.special import erf
+
     r = np.asarray(r, dtype=float)
     sigma = max(1.4826 * float(np.median(np.abs(r))), 1e-300)
     g = 0.9
     r2 = r * r
     for _ in range(iterations):
-        dens_in = g * np.exp(-0.5 * r2 / sigma ** 2) / (sigma * math.sqrt(2 * math.pi))
+        c = half_width / sigma
+        mass = float(erf(c / math.sqrt(2.0)))                   # 2 Phi(c) - 1
+        dens_in = g * np.exp(-0.5 * r2 / sigma ** 2) / (sigma * math.sqrt(2 * math.pi)
+                                                        * max(mass, 1e-300))
         dens_out = (1.0 - g) / (2.0 * half_width)
         p = dens_in / np.maximum(dens_in + dens_out, 1e-300)
         g = float(np.clip(p.mean(), 1e-6, 1.0))
-        sigma = max(math.sqrt(float(p @ r2) / max(float(p.sum()), 1e-300)), 1e-300)
+        var = float(p @ r2) / max(float(p.sum()), 1e-300)
+        ratio = 1.0 - 2.0 * c * math.exp(-0.5 * c * c) / (math.sqrt(2 * math.pi)
+                                                           * max(mass, 1e-300))
+        sigma = max(math.sqrt(var / max(ratio, 0.05)), 1e-300)
     return g, sigma
 
 

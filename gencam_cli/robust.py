@@ -745,13 +745,14 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
                           global_solution, mixture, notes)
 
 
-#: Without a threshold from the user, the final refinement looks at residuals up to this many
-#: times the largest residual of RANSAC's inliers: the default threshold may cut into the
-#: inliers' distribution when the noise is larger than it assumes (2 px at 500 px).
-WINDOW_FACTOR = 3.0
+#: Without a threshold from the user, the final refinement's window is widened until it
+#: holds at least this many fitted sigmas: the default threshold cuts into the inliers'
+#: distribution when the noise is larger than it assumes (2 px at 500 px). Widening further
+#: only lets in outliers whose residuals are not uniform near 0, which biases the fit.
+WINDOW_SIGMAS = 3.0
 
-# EM-and-refine rounds of the final refinement.
-_MIXTURE_ROUNDS = 2
+# EM-and-refine rounds of the final refinement (at most).
+_MIXTURE_ROUNDS = 4
 
 
 def _mixture_refinement(rays, pose, inliers, kind, widen: bool):
@@ -759,14 +760,14 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool):
     residuals' window, fitted by EM (:func:`refine.fit_mixture`).
 
     Outliers that happen to fall within a threshold are indistinguishable one by one, but
-    not as a population; and a threshold set for less noise than the data have truncates the
-    inliers, which the window (``widen``) and the fitted sigma undo. Returns the refinement,
-    the final inlier mask (residual within the window where an inlier is the likelier
-    explanation) and the mixture's parameters.
+    not as a population. The window starts at RANSAC's inliers (their largest residual)
+    and, with ``widen``, grows to ``WINDOW_SIGMAS`` fitted sigmas when that is wider. Returns
+    the refinement, the final inlier mask (residual within the window where an inlier is the
+    likelier explanation) and the mixture's parameters.
     """
     r = ray_residuals(rays, pose.R_2_1, pose.t_2_1, kind)
-    half_width = float(np.max(np.abs(r[inliers]))) * (WINDOW_FACTOR if widen else 1.0)
-    refinement = None
+    half_width = float(np.max(np.abs(r[inliers])))
+    refinement, share, sigma = None, None, None
     for _ in range(_MIXTURE_ROUNDS):
         window = np.abs(r) <= half_width
         fitted = fit_mixture(r[window], half_width)
@@ -779,6 +780,8 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool):
                             loss=mixture_loss(share, sigma, half_width), f_scale=sigma)
         pose = refinement.pose
         r = ray_residuals(rays, pose.R_2_1, pose.t_2_1, kind)
+        if widen:
+            half_width = max(half_width, WINDOW_SIGMAS * sigma)
     if refinement is None:
         refinement = refine(rays.subset(inliers), pose, residual=kind)
     window = np.abs(r) <= half_width
