@@ -288,9 +288,10 @@ def non_central() -> ClassFit:
 # Primitives are mapped back to the input frame (p = s p_n + c) before the canonical
 # constructors above are called; residuals are mapped back to file units (x s).
 #
-# Speed: all rays are visited in two vectorised passes over chunks of CHUNK rays (one for the
-# moments, one for every candidate's residuals), which keeps the temporaries in cache; the
-# iterative fits use a seeded subsample of FIT_SAMPLE rays.
+# Speed: all rays are visited in a few vectorised passes over chunks of CHUNK rays (the
+# moments; the residuals of the candidates that can decide; one Gauss-Newton step for the
+# chosen class's lines), which keeps the temporaries in cache; the iterative fits (scipy's
+# least_squares) use a seeded subsample of FIT_SAMPLE rays, and first a coarse one.
 
 #: Candidate classes of :func:`classify`, with (dimension of the linear span of their rays
 #: in line space, constraints one ray puts on the primitive, parameters of the primitive).
@@ -1189,8 +1190,14 @@ def classify(rays, tol: float | None = None, seed: int = 0, full_residuals: bool
     rays to its primitive (closed forms for points, planes and directions; lines refined with
     ``scipy.optimize.least_squares`` from the null space of the moment matrix of the system
     ``L_i^T OMEGA X = 0``); the class chosen is the most constrained one (smallest span in
-    line space) that N rays can test and whose RMS residual over all rays is at most ``tol``;
-    ties go to the smaller residual. Non-central rays are checked for a linear complex.
+    line space) that N rays can test and whose RMS residual over all rays is at most ``tol``
+    for each of its primitives (two slits must moreover be skew by more than 10 tol); ties go
+    to the smaller residual. Non-central rays are checked for a linear complex.
+
+    For N > :data:`FIT_SAMPLE`, lines are fitted on a seeded subsample and the chosen class's
+    lines get one Gauss-Newton step on all rays; candidates more general than the chosen
+    class are then only reported (fitted on a small subsample, residuals on the subsample,
+    marked ``"n_rays"``), unless ``full_residuals``.
 
     Parameters
     ----------

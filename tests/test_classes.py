@@ -197,6 +197,22 @@ def test_primitive_error_falls_with_n(name):
     assert large < small / 3, (small, large)
 
 
+def test_primitive_error_falls_with_n_past_the_subsample(monkeypatch):
+    """Lines fitted on a subsample are polished on all rays."""
+    monkeypatch.setattr(classes, "FIT_SAMPLE", 300)
+    sigma = 1e-3
+
+    def error(n, seed):
+        rays, cam = simulate.simulate_rays("axial", n, seed=seed, noise=sigma)
+        ax, true = classes.fit_class(rays, "axial").primitives["axis"], cam.primitives["axis"]
+        return (np.linalg.norm(np.cross(ax["point"] - true["point"], _unit(true["direction"])))
+                + 5 * np.linalg.norm(np.cross(ax["direction"], _unit(true["direction"]))))
+
+    small = np.median([error(300, s) for s in range(5)])
+    large = np.median([error(10000, s) for s in range(5)])
+    assert large < small / 3, (small, large)
+
+
 # -- covariance --------------------------------------------------------------------------------
 
 @st.composite
