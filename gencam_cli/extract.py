@@ -276,7 +276,6 @@ def _translation(struct: _Structure, W: np.ndarray, R: np.ndarray, cheirality, u
     # Directions of the family: tau_i - lambda_i p is a translation direction for each vector.
     Ud, sd, _ = np.linalg.svd(TL[:3] - np.outer(p, TL[3]))
     dirs = Ud[:, :rank_h - 1]
-    lam_only = any(np.linalg.norm(np.delete(Z[:, j], 3)) < 1e-9 for j in range(Z.shape[1]))
     if rank_h == 2 and cheirality is not None:
         d = dirs[:, 0]
         da, db = (np.concatenate(x) for x in (cheirality.depths(R, p), cheirality.depths(R, p + d)))
@@ -290,7 +289,8 @@ def _translation(struct: _Structure, W: np.ndarray, R: np.ndarray, cheirality, u
             t = max((t0 + unit * d, t0 - unit * d), key=lambda x: cheirality.front(R, x))
             return t, {"translation": True, "scale": False}, evidence
     evidence["free_directions"] = dirs.T.tolist()
-    return p, {"translation": False, "scale": not lam_only}, evidence
+    # With a free direction, the length of t is not fixed either.
+    return p, {"translation": False, "scale": False}, evidence
 
 
 def extract(emap: EssentialMap, W: np.ndarray, cheirality: Cheirality | None = None,
