@@ -363,8 +363,8 @@ class Refinement:
     residual : str
         "angular" (radians) or "distance" (file units).
     cost_before, cost_after : float
-        ``0.5 * sum r_i^2`` at the start and at the solution (least_squares' cost without
-        the robust loss).
+        The minimised cost at the start and at the solution: ``0.5 * sum r_i^2``, or with a
+        robust loss ``0.5 * s^2 * sum rho((r_i / s)^2)`` (least_squares' convention).
     rms_before, rms_after : float
         RMS of ``r_i / sqrt(2)`` in degrees (angular), or of ``r_i`` (distance).
     n_used : int
@@ -552,7 +552,7 @@ def refine(corr: CorrespondenceSet | RayArrays, pose: Pose, residual: str = "ang
     std = np.sqrt(np.maximum(np.diag(cov), 0.0))
     return Refinement(
         pose=Pose(R, t), residual=residual,
-        cost_before=float(0.5 * r0 @ r0), cost_after=float(0.5 * r1 @ r1),
+        cost_before=_cost(r0, rho, f_scale), cost_after=_cost(r1, rho, f_scale),
         rms_before=_rms(r0, residual), rms_after=_rms(r1, residual), n_used=len(rays),
         scale_fixed=bool(fix_scale), covariance=cov,
         std_rotation_deg=np.degrees(std[:3]), std_t=std[3:],
@@ -646,6 +646,12 @@ def _robustified(r, J, rho, s):
     with np.errstate(invalid="ignore", divide="ignore"):
         g = np.where(fz > 0, df(z) * np.abs(r) / (s * np.sqrt(fz)), 1.0)
     return rr, J * g[:, None]
+
+
+def _cost(r, rho, s) -> float:
+    """The minimised cost: ``0.5 * sum r^2``, or ``0.5 * s^2 * sum rho((r / s)^2)``."""
+    rr = _robustified(r, None, rho, s)[0]
+    return float(0.5 * rr @ rr)
 
 
 def _sigma2(r, p):

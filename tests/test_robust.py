@@ -212,3 +212,75 @@ class TestRigDegeneracies:
         assert min(errors) < 1e-8
         assert all(p.rms_after < 1e-9 for p in poses)
         assert sol.to_json()["unique"] is False
+
+
+class TestEstimateRobust:
+    """The pipeline behind estimate(..., robust=..., refine=...), in the view frames."""
+
+    def _fits(self, sim, name):
+        return (classes.fit_class(sim.corr.view1, name),
+                classes.fit_class(sim.corr.view2, name))
+
+    @pytest.mark.parametrize("name", ["non_central", "axial", "central"])
+    def test_outliers_in_view_frames(self, name):
+        sim = simulate(name, n=300, seed=51, noise_deg=HALF_PIXEL_DEG, outliers=0.3)
+        fit1, fit2 = self._fits(sim, name)
+        res = robust.estimate_robust(sim.corr, fit1, fit2, seed=0)
+        assert rotation_error_deg(res.pose.R_2_1, sim.truth.R_2_1) < 0.1
+        assert np.mean(res.inliers == sim.inlier) > 0.97
+        assert res.determined == {"rotation": True, "translation": True,
+                                  "scale": name != "central"}
+        std = np.sqrt(np.diag(res.covariance))
+        assert np.all(std[:3] > 0) and np.all(np.isfinite(std))
+        out = res.to_json()
+        assert out["n_inliers"] == int(res.inliers.sum())
+        assert len(out["inlier_mask"]) == 300
+        assert out["refine"]["cost_after"] <= out["refine"]["cost_before"]
+        assert set(out["refine"]["std"]) >= {"rotation_deg", "t"}
+        if name == "central":  # the baseline between the centres keeps unit length
+            _, t_c = robust.canonical_pose(res.pose.R_2_1, res.pose.t_2_1, fit1, fit2)
+            assert abs(np.linalg.norm(t_c) - 1.0) < 1e-12
+
+    def test_view_covariance_matches_canonical_spread(self):
+        """The view-frame covariance is the canonical one moved with the frames: its
+        predicted rotation deviations match the spread over seeded noise draws."""
+        errors, predicted = [], []
+        for seed in range(25):
+            sim = simulate("axial", n=80, seed=200 + seed, noise_deg=0.2)
+            fit1, fit2 = self._fits(sim, "axial")
+            res = robust.estimate_robust(sim.corr, fit1, fit2, start=sim.truth, robust=False)
+            errors.append(Rotation.from_matrix(res.pose.R_2_1 @ sim.truth.R_2_1.T).as_rotvec())
+            predicted.append(np.sqrt(np.diag(res.covariance)[:3]))
+        ratio = np.std(errors, axis=0) / np.mean(predicted, axis=0)
+        assert np.all((ratio > 0.6) & (ratio < 1.5)), ratio
+
+    def test_refinement_only_improves_the_linear_estimate(self):
+        sim = simulate("x_slit", n=300, seed=52, noise_deg=0.1)
+        fit1, fit2 = self._fits(sim, "x_slit")
+        lin = est.estimate_linear(sim.corr, fit1, fit2)
+        res = robust.estimate_robust(sim.corr, fit1, fit2, start=lin.pose, robust=False)
+        assert res.ransac is None and res.inliers.all()
+        assert rotation_error_deg(res.pose.R_2_1, sim.truth.R_2_1) < rotation_error_deg(
+            lin.pose.R_2_1, sim.truth.R_2_1)
+
+    def test_rank_deficient_linear_system_goes_nonlinear(self):
+        sim = simulate("axial", n=120, seed=41, model1="stereo", rig_pairs="same")
+        fit1, fit2 = self._fits(sim, "axial")
+        lin = est.estimate_linear(sim.corr, fit1, fit2)
+        assert lin.null_dim > 1
+        res = robust.estimate_robust(sim.corr, fit1, fit2, start=lin.pose, robust=False,
+                                     rank_deficient=True)
+        assert rotation_error_deg(res.pose.R_2_1, sim.truth.R_2_1) < 1e-8
+        assert res.global_solution is not None and res.global_solution.unique
+        assert any("rank-deficient" in note for note in res.notes)
+
+    def test_rays_near_one_plane_are_judged_by_distance(self):
+        """Push-broom rays fitted as a general non-central camera (as noisy rays classify):
+        the angular error's valley at huge translations is avoided all the same."""
+        sim = simulate("x_slit_infinite", n=300, seed=53, noise_deg=HALF_PIXEL_DEG,
+                       outliers=0.3)
+        fit = classes.non_central()
+        res = robust.estimate_robust(sim.corr, fit, fit, seed=0)
+        assert res.ransac.residual == "distance"
+        assert rotation_error_deg(res.pose.R_2_1, sim.truth.R_2_1) < 0.2
+        assert any("nearly parallel" in note for note in res.notes)
