@@ -330,6 +330,33 @@ def iter_records(task: Callable[..., dict], names: Iterable[str], options=None,
                              window or 16 * jobs, _pool_context(task))
 
 
+def _exit_with(parent_pid: int) -> None:
+    """Worker initializer: end this worker when the batch's process is gone.
+
+    A batch killed hard (``kill -9``, the OOM killer) cannot tell its workers; they would wait
+    for work forever (and keep the fork server alive). A daemon thread checks every second.
+    """
+    import threading
+    import time
+
+    def watch():
+        while True:
+            time.sleep(1.0)
+            try:
+                os.kill(parent_pid, 0)
+            except ProcessLookupError:
+                os._exit(1)
+            except PermissionError:  # alive, owned by someone else: cannot be ours
+                os._exit(1)
+
+    threading.Thread(target=watch, name="gencam-exit-with-parent", daemon=True).start()
+
+
+def _new_pool(jobs: int, context) -> ProcessPoolExecutor:
+    return ProcessPoolExecutor(jobs, mp_context=context, initializer=_exit_with,
+                               initargs=(os.getpid(),))
+
+
 def _pool_records(calls: Iterator[tuple], jobs: int, window: int, context) -> Iterator[dict]:
     """:func:`_in_order` on a process pool that survives the death of a worker.
 
@@ -339,7 +366,7 @@ def _pool_records(calls: Iterator[tuple], jobs: int, window: int, context) -> It
     then goes on in a new pool.
     """
     while True:
-        pool = ProcessPoolExecutor(jobs, mp_context=context)
+        pool = _new_pool(jobs, context)
         pending = deque()  # [call, future]: the calls not yet yielded, in order
         try:
             for args in itertools.islice(calls, window):
@@ -370,7 +397,7 @@ def _pool_records(calls: Iterator[tuple], jobs: int, window: int, context) -> It
 
 def _run_alone(args: tuple, context) -> dict:
     """One call in a pool of its own; the pair's error record if its worker dies."""
-    with ProcessPoolExecutor(1, mp_context=context) as pool:
+    with _new_pool(1, context) as pool:
         try:
             return pool.submit(*args).result()
         except BrokenProcessPool:

@@ -597,3 +597,44 @@ class TestCheckMany:
         tmp_path, _ = scenes
         result = _gencam("check", tmp_path, "--pose", "truth", "--per-ray", tmp_path / "r.csv")
         assert result.exit_code == 2 and "--per-ray takes a single input" in result.stderr
+
+
+def test_a_real_kill_then_resume(tmp_path):
+    """`kill -9` of a running `gencam estimate --jobs 2`, then `--resume`: the output is that
+    of an uninterrupted run, and the killed run's workers do not outlive it."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from gencam_cli import io
+    from gencam_cli.simulate import simulate
+
+    rec = str(tmp_path / "rec.h5")
+    psutil = pytest.importorskip("psutil")  # comes with dask distributed
+    for k in range(80):
+        io.write_correspondences(f"{rec}:/pair{k}",
+                                 simulate("non_central", n=40, noise=1e-4, seed=k).corr)
+    command = [sys.executable, "-m", "gencam_cli", "estimate", *FAST, rec, "--jobs", "2", "-o"]
+    full, out = tmp_path / "full.jsonl", tmp_path / "out.jsonl"
+    subprocess.run(command + [str(full)], check=True, capture_output=True)
+
+    run = subprocess.Popen(command + [str(out)], stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    while (not out.exists() or out.read_bytes().count(b"\n") < 3) and run.poll() is None:
+        assert time.monotonic() < deadline
+        time.sleep(0.02)
+    children = psutil.Process(run.pid).children(recursive=True)  # fork server, workers
+    run.send_signal(signal.SIGKILL)
+    run.wait()
+    written = out.read_bytes().count(b"\n")
+    assert 3 <= written < 80  # killed in the middle
+    assert children
+    _, alive = psutil.wait_procs(children, timeout=10)
+    for process in alive:  # leave nothing behind, even when failing
+        process.kill()
+    assert not alive, f"processes of the killed run still alive: {alive}"
+
+    resumed = subprocess.run(command + [str(out), "--resume"], capture_output=True)
+    assert resumed.returncode == 0, resumed.stderr
+    assert out.read_bytes() == full.read_bytes()
