@@ -483,8 +483,10 @@ LADDER = (1e-4, 1e-3, 1e-2)
 #: The most specific classes whose estimate's RMS angular residual is within this factor of
 #: the best candidate's are chosen.
 LADDER_FACTOR = 1.5
-# Correspondences on which the candidates' residuals are compared.
+# Correspondences on which the candidates' residuals are compared, and rays per view
+# classified again.
 _LADDER_SAMPLE = 2000
+_LADDER_CLASSIFY = 20000
 
 
 def _noise_ladder(corr, lin0: LinearEstimate, seed: int, residuals_mod):
@@ -505,11 +507,15 @@ def _noise_ladder(corr, lin0: LinearEstimate, seed: int, residuals_mod):
         a = residuals_mod.residuals(sub, lin.pose).angle_deg
         return float(np.sqrt(np.mean(a[np.isfinite(a)] ** 2)))
 
-    extents = [classes.classify(v).extent for v in (corr.view1, corr.view2)]
+    # A camera's class does not need a million rays: classify a seeded sample of each view.
+    views = (corr.view1, corr.view2) if n <= _LADDER_CLASSIFY else \
+        tuple(v.subset(rng.choice(n, _LADDER_CLASSIFY, replace=False))
+              for v in (corr.view1, corr.view2))
+    extents = [classes.classify(v).extent for v in views]
     cands = [(0.0, lin0, score(lin0))]
     seen = {(lin0.fit1.name, lin0.fit2.name)}
     for k in LADDER:
-        cs = [classes.classify(v, k * e) for v, e in zip((corr.view1, corr.view2), extents)]
+        cs = [classes.classify(v, k * e) for v, e in zip(views, extents)]
         bad = [(view, c) for view, c in enumerate(cs, 1) if c.fit is None]
         if bad:
             view, c = bad[0]
