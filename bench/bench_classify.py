@@ -1,8 +1,9 @@
 """``classify``: time and peak memory for 1e4, 1e5 and 1e6 rays; accuracy of the primitive.
 
 Data: seeded ray sets from ``simulate_rays`` (a pinhole, a stereo pair = axial, crossed slits,
-a push-broom = x_slit_infinite, a three-camera rig = non_central), noise-free for the timing
-table (the default tolerance decides) and with 1e-4 noise (tol 5e-4) for the accuracy table.
+a push-broom = x_slit_infinite, a three-camera rig = non_central), noise-free for the first
+timing table (the default tolerance decides), with 1e-4 noise (tol 5e-4) for the second (1e6
+rays: the least-squares fits then run to convergence) and for the accuracy table.
 Target: 1,000,000 rays in under 1 s on the 2-core machine.
 
 - *seconds*: best of 3 wall-clock runs of ``classes.classify`` on rays already in memory.
@@ -47,19 +48,22 @@ def primitive_error(prims: dict, truth: dict) -> float:
     return float("nan")   # no primitive (non_central), or a wrong class
 
 
-def timing():
+def timing(noise=0.0, sizes=SIZES):
     rows = []
+    tol = 5 * noise if noise else None
     for name, model in CASES:
-        for n in SIZES:
-            rays, cam = simulate_rays(name, n, seed=1, model=model)
+        for n in sizes:
+            rays, cam = simulate_rays(name, n, seed=1, model=model, noise=noise)
             cpu = time.process_time()
-            classes.classify(rays)
+            classes.classify(rays, tol=tol)
             cpu = time.process_time() - cpu
-            result, seconds, peak = measure(classes.classify, rays)
+            result, seconds, peak = measure(classes.classify, rays, tol=tol)
             rows.append([name, f"{n:,}", seconds, cpu, peak, result.name,
                          primitive_error(result.primitives, cam.primitives)])
-    print_table("classify, noise-free (default tol)",
-                ["class", "rays", "seconds", "cpu s", "peak MiB", "found", "error"], rows)
+    title = (f"classify, noise {noise} (tol {tol})" if noise else
+             "classify, noise-free (default tol)")
+    print_table(title, ["class", "rays", "seconds", "cpu s", "peak MiB", "found", "error"],
+                rows)
 
 
 def accuracy():
@@ -80,6 +84,7 @@ def accuracy():
 
 def main():
     timing()
+    timing(noise=1e-4, sizes=(1_000_000,))
     accuracy()
 
 
