@@ -120,3 +120,24 @@ def test_bad_options_exit_2(tmp_path, axial_rays):
     one_line_error(run(path, "--tol", -1), "rays.csv", "tolerance")
     assert run(path, "--view", 3).exit_code == 2
     one_line_error(run(tmp_path / "missing.csv"), "missing.csv")
+
+
+def test_human_table_lists_every_candidate(capsys, axial_rays):
+    from gencam_cli.cli import classify as cli_classify
+    out = json.loads(json.dumps(classes.classify(axial_rays[0]).to_json()))
+    cli_classify._print_table(out)
+    err = capsys.readouterr().err
+    assert "class: axial" in err
+    for name in classes.CANDIDATES:
+        assert name in err
+
+
+def test_full_residuals_flag(tmp_path, monkeypatch):
+    monkeypatch.setattr(classes, "FIT_SAMPLE", 300)
+    rays, _ = simulate_rays("central", 2000, seed=3)
+    path = tmp_path / "big.csv"
+    io.write_rays(str(path), rays)
+    quick, full = ok_json(run(path)), ok_json(run(path, "--full-residuals"))
+    assert quick["class"] == full["class"] == "central"
+    assert any("n_rays" in r for r in quick["residuals"].values())
+    assert not any("n_rays" in r for r in full["residuals"].values())
