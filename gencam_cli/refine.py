@@ -571,7 +571,7 @@ _LOSSES = {
 }
 
 
-def mixture_loss(inlier_share: float, sigma: float, half_width: float):
+def mixture_loss(inlier_share: float, sigma: float, half_width: float, outlier_odds=1.0):
     """The negative log-likelihood of residuals drawn from a mixture of inliers,
     Gaussian N(0, sigma^2), and outliers, uniform on [-half_width, half_width], as a robust
     loss of ``z = (r / sigma)^2``::
@@ -580,15 +580,18 @@ def mixture_loss(inlier_share: float, sigma: float, half_width: float):
 
     ``rho'(z)`` is the posterior probability that the residual is an inlier (up to the
     normalisation at 0), so Gauss-Newton on it is EM's reweighting. With no outliers
-    (g = 1) it is the plain least squares of the Gaussian model.
+    (g = 1) it is the plain least squares of the Gaussian model. ``outlier_odds`` (scalar or
+    one per residual) multiplies e: other evidence on each correspondence, such as how much
+    likelier its triangulated depth is for an outlier than for an inlier.
 
     Returns
     -------
     (rho, rho') : callables of z, for :func:`refine` with ``f_scale=sigma``.
     """
     g = float(np.clip(inlier_share, 1e-6, 1.0))
-    e = (1.0 - g) * sigma * math.sqrt(2.0 * math.pi) / (2.0 * half_width)
-    if e == 0.0:
+    e = (1.0 - g) * sigma * math.sqrt(2.0 * math.pi) / (2.0 * half_width) * np.asarray(
+        outlier_odds, dtype=float)
+    if np.all(e == 0.0):
         return _LOSSES["linear"]
 
     def rho(z):
@@ -601,14 +604,15 @@ def mixture_loss(inlier_share: float, sigma: float, half_width: float):
     return rho, drho
 
 
-def fit_mixture(r: np.ndarray, half_width: float, iterations: int = 30):
+def fit_mixture(r: np.ndarray, half_width: float, iterations: int = 30, outlier_odds=1.0):
     """EM estimate of (inlier share, sigma) of residuals ``r`` under :func:`mixture_loss`'s
     model, starting from sigma = 1.4826 median |r| (the MAD) and an inlier share of 0.9.
 
     The residuals are those within ``[-half_width, half_width]``, so the Gaussian is taken
     as truncated there: its density is renormalised in the E-step and the M-step's variance
     corrected by the truncated normal's ``1 - 2 c phi(c) / (2 Phi(c) - 1)``, c = w / sigma
-    (otherwise a window of 1.5 sigma would report sigma 26 % too small).
+    (otherwise a window of 1.5 sigma would report sigma 26 % too small). ``outlier_odds``
+    as in :func:`mixture_loss`.
     """
     from scipy.special import erf
 
@@ -621,7 +625,7 @@ def fit_mixture(r: np.ndarray, half_width: float, iterations: int = 30):
         mass = float(erf(c / math.sqrt(2.0)))                   # 2 Phi(c) - 1
         dens_in = g * np.exp(-0.5 * r2 / sigma ** 2) / (sigma * math.sqrt(2 * math.pi)
                                                         * max(mass, 1e-300))
-        dens_out = (1.0 - g) / (2.0 * half_width)
+        dens_out = (1.0 - g) / (2.0 * half_width) * np.asarray(outlier_odds, dtype=float)
         p = dens_in / np.maximum(dens_in + dens_out, 1e-300)
         g = float(np.clip(p.mean(), 1e-6, 1.0))
         var = float(p @ r2) / max(float(p.sum()), 1e-300)

@@ -765,34 +765,77 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool):
     the refinement, the final inlier mask (residual within the window where an inlier is the
     likelier explanation) and the mixture's parameters.
     """
-    r = ray_residuals(rays, pose.R_2_1, pose.t_2_1, kind)
+    r, parts = ray_residuals(rays, pose.R_2_1, pose.t_2_1, kind, with_parts=True)
     half_width = float(np.max(np.abs(r[inliers])))
     refinement, share, sigma = None, None, None
     for _ in range(_MIXTURE_ROUNDS):
         window = np.abs(r) <= half_width
-        fitted = fit_mixture(r[window], half_width)
+        odds = _depth_odds(parts, window)
+        fitted = fit_mixture(r[window], half_width, outlier_odds=odds[window])
         if refinement is not None and np.allclose(fitted, (share, sigma), rtol=0.02):
             break   # the model no longer moves: another round would not either
         share, sigma = fitted
         if not (sigma > 0) or window.sum() <= 6:
             break
         refinement = refine(rays.subset(window), pose, residual=kind,
-                            loss=mixture_loss(share, sigma, half_width), f_scale=sigma)
+                            loss=mixture_loss(share, sigma, half_width, odds[window]),
+                            f_scale=sigma)
         pose = refinement.pose
-        r = ray_residuals(rays, pose.R_2_1, pose.t_2_1, kind)
+        r, parts = ray_residuals(rays, pose.R_2_1, pose.t_2_1, kind, with_parts=True)
         if widen:
             half_width = max(half_width, WINDOW_SIGMAS * sigma)
     if refinement is None:
         refinement = refine(rays.subset(inliers), pose, residual=kind)
     window = np.abs(r) <= half_width
-    # Inlier where g N(r; sigma) > (1 - g) / (2 w), i.e. |r| below the crossing point.
-    e = (1.0 - share) * sigma * math.sqrt(2.0 * math.pi) / (2.0 * half_width)
-    crossing = sigma * math.sqrt(2.0 * math.log(share / e)) if e > 0 else half_width
-    final = window & (np.abs(r) <= min(crossing, half_width))
+    # Inlier where g N(r; sigma) > (1 - g) odds / (2 w): the likelier explanation.
+    odds = _depth_odds(parts, window)
+    e = (1.0 - share) * sigma * math.sqrt(2.0 * math.pi) / (2.0 * half_width) * odds
+    with np.errstate(divide="ignore"):
+        crossing = np.where(e > 0, sigma * np.sqrt(2.0 * np.log(np.maximum(share / e, 1.0))),
+                            half_width)
+    final = window & (np.abs(r) <= np.minimum(crossing, half_width))
     mixture = {"inlier_share": share, "sigma": sigma, "half_width": half_width,
-               "inlier_limit": min(crossing, half_width), "unit": "radians" if kind ==
-               "angular" else "file units"}
+               "depth_evidence": bool(np.any(odds != 1.0)),
+               "unit": "radians" if kind == "angular" else "file units"}
     return refinement, final, mixture
+
+
+#: Correspondences clearly rejected (beyond the window) needed to estimate the outliers'
+#: depth distribution; below, depth is no evidence.
+DEPTH_MIN_OUTLIERS = 50
+_DEPTH_BINS = 24
+
+
+def _depth_odds(parts, window) -> np.ndarray:
+    """How much likelier each correspondence's triangulated depth is for an outlier than
+    for an inlier, (N,).
+
+    A wrong match whose rays pass close to each other near the cameras has a small residual
+    (any angle is small seen from close by) and a large leverage on the pose; true scene
+    points are rarely there. The two depth distributions are histograms of log depth
+    (``rho``, the distances from the origins to the meeting point combined) of the
+    correspondences inside the window (mostly inliers) and of those clearly outside it
+    (outliers), each smoothed by one count per bin.
+    """
+    n = len(window)
+    rho = parts.get("rho")
+    out = ~window
+    if rho is None or out.sum() < DEPTH_MIN_OUTLIERS or window.sum() < DEPTH_MIN_OUTLIERS:
+        return np.ones(n)
+    logd = np.log(np.maximum(rho, 1e-300))
+    lo, hi = np.percentile(logd, [0.5, 99.5])
+    if not hi > lo:
+        return np.ones(n)
+    # Bins: about half the square root of the smaller count (4 to 24).
+    bins = int(np.clip(np.sqrt(min(out.sum(), window.sum())) / 2, 4, _DEPTH_BINS))
+    edges = np.linspace(lo, hi, bins + 1)
+    idx = np.clip(np.searchsorted(edges, logd) - 1, 0, bins - 1)
+    h_in = np.bincount(idx[window], minlength=bins) + 1.0
+    h_out = np.bincount(idx[out], minlength=bins) + 1.0
+    # Only as suspicion: depths typical of inliers do not vouch for a correspondence (the
+    # window's own outliers mostly have such depths), those typical of outliers count against.
+    ratio = np.maximum((h_out / h_out.sum()) / (h_in / h_in.sum()), 1.0)
+    return ratio[idx]
 
 
 def _loss_scale(rays, pose, kind) -> float:
