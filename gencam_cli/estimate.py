@@ -356,7 +356,8 @@ def estimate(corr: CorrespondenceSet, model: str | None = None, fits=None, stric
     selection = None
     if how == "classified" and tol is None and (
             "non_central" in (fit1.name, fit2.name)
-            or lin.extraction.evidence.get("near_degenerate")):
+            or lin.extraction.evidence.get("near_degenerate")
+            or {k for k, v in lin.determined.items() if not v} - _expected_undetermined(lin)):
         lin, selection, note = _noise_ladder(corr, lin, seed, residuals_mod)
         if note:
             warnings.append(note)
@@ -493,7 +494,7 @@ def _noise_ladder(corr, lin0: LinearEstimate, seed: int, residuals_mod):
     """Model selection for rays that may be noisy: classify both views at the tolerances of
     :data:`LADDER`, estimate with each new pair of classes, and keep the most specific pair
     whose estimate fits (RMS angular residual, scale-free) within :data:`LADDER_FACTOR` of the
-    best. Rays that are a degenerate class of Table 1 within 1e-3 of their extent raise
+    best. Rays that are a degenerate class of Table 1 within 1e-2 of their extent raise
     :class:`DegenerateError`.
 
     Returns (LinearEstimate, selection dict for the JSON, warning or None).
@@ -518,15 +519,15 @@ def _noise_ladder(corr, lin0: LinearEstimate, seed: int, residuals_mod):
         cs = [classes.classify(v, k * e) for v, e in zip(views, extents)]
         bad = [(view, c) for view, c in enumerate(cs, 1) if c.fit is None]
         if bad:
+            # Rays this close to a degenerate configuration fit many poses about equally:
+            # whatever the residuals say, no estimate of them is to be trusted.
             view, c = bad[0]
-            if k <= 1e-3:
-                where = f"{corr.name}: " if corr.name else ""
-                raise DegenerateError(
-                    f"{where}the rays of view {view} are of the degenerate class {c.name} "
-                    f"(Table 1) within {k:g} of their extent: no essential matrix, no pose "
-                    f"from them alone", evidence={"view": view, "class": c.name,
-                                                  "tol": c.tol, "null_dim": c.null_dim})
-            break
+            where = f"{corr.name}: " if corr.name else ""
+            raise DegenerateError(
+                f"{where}the rays of view {view} are of the degenerate class {c.name} "
+                f"(Table 1) within {k:g} of their extent: no essential matrix, no pose "
+                f"from them alone (force --model or --tol to estimate anyway)",
+                evidence={"view": view, "class": c.name, "tol": c.tol, "null_dim": c.null_dim})
         key = (cs[0].fit.name, cs[1].fit.name)
         if key in seen:
             continue
