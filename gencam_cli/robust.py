@@ -751,8 +751,11 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
 #: only lets in outliers whose residuals are not uniform near 0, which biases the fit.
 WINDOW_SIGMAS = 3.0
 
-# EM-and-refine rounds of the final refinement (at most).
+# EM-and-refine rounds of the final refinement (at most), and the residual evaluations of
+# each (the model moves between rounds, so each needs only to follow it; LM on the
+# reweighted residuals creeps at the end, where a round would spend most of its work).
 _MIXTURE_ROUNDS = 4
+_MIXTURE_NFEV = 8
 
 
 def _mixture_refinement(rays, pose, inliers, kind, widen: bool):
@@ -779,7 +782,7 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool):
             break
         refinement = refine(rays.subset(window), pose, residual=kind,
                             loss=mixture_loss(share, sigma, half_width, odds[window]),
-                            f_scale=sigma)
+                            f_scale=sigma, max_nfev=_MIXTURE_NFEV)
         pose = refinement.pose
         r, parts = ray_residuals(rays, pose.R_2_1, pose.t_2_1, kind, with_parts=True)
         if widen:
@@ -843,3 +846,51 @@ def _loss_scale(rays, pose, kind) -> float:
     r = ray_residuals(rays, pose.R_2_1, pose.t_2_1, kind)
     s = 1.4826 * float(np.median(np.abs(r)))
     return s if s > 0 else 1.0
+
+
+#: ``robust=None`` runs RANSAC when there are at least this many times the linear minimum of
+#: correspondences (and at least ``AUTO_ROBUST_MIN`` in all): enough redundancy for outliers
+#: to be outvoted.
+AUTO_ROBUST_FACTOR = 2
+AUTO_ROBUST_MIN = 3 * minimal.SAMPLE_SIZE
+
+
+def from_linear(corr: CorrespondenceSet, linear, robust: bool | None = None,
+                refine: bool = True, seed: int = 0, confidence: float = 0.999,
+                max_iterations: int = 10_000, threshold: float | None = None,
+                threshold_deg: float | None = None) -> RobustEstimate | None:
+    """What ``estimate(..., robust=, refine=)`` adds to a linear estimate
+    (:class:`estimate.LinearEstimate`): LO-RANSAC, the nonlinear solve when the linear system
+    is rank-deficient, and the refinement, in the linear estimate's canonical frames.
+
+    Parameters
+    ----------
+    robust : bool, optional
+        Default: when ``len(corr)`` is at least ``AUTO_ROBUST_FACTOR`` times the linear
+        minimum and at least ``AUTO_ROBUST_MIN``.
+    refine : bool
+        Refine on the inliers.
+    seed, confidence, max_iterations, threshold, threshold_deg
+        As in :func:`ransac`.
+
+    Returns
+    -------
+    RobustEstimate or None
+        None for ``robust=False, refine=False`` (the plain linear estimate stands).
+    """
+    n = len(corr)
+    if robust is None:
+        robust = n >= max(AUTO_ROBUST_FACTOR * linear.n_min, AUTO_ROBUST_MIN)
+    if not robust and not refine:
+        if threshold is not None or threshold_deg is not None:
+            raise InputError("a threshold needs robust estimation (--robust)")
+        return None
+    if robust and n < minimal.SAMPLE_SIZE:
+        raise InputError(f"{corr.name + ': ' if corr.name else ''}robust estimation needs "
+                         f"at least {minimal.SAMPLE_SIZE} correspondences, got {n}")
+    return estimate_robust(corr, linear.fit1, linear.fit2, start=linear.pose,
+                           start_determined=linear.determined, robust=robust,
+                           refine_pose=refine, seed=seed, confidence=confidence,
+                           max_iterations=max_iterations, threshold=threshold,
+                           threshold_deg=threshold_deg,
+                           rank_deficient=linear.null_dim > 1 and n >= minimal.SAMPLE_SIZE)
