@@ -717,10 +717,18 @@ def _fit_axial_infinite(fr, sample, ctx):
 
 
 def _fit_axial(fr, sample, ctx):
-    line = _as_line(plucker.OMEGA @ ctx["V"][:, 0])
-    if line is None:
+    # Starting lines: the smallest singular vector (a 1-D null space), and the lines of the
+    # pencil of the two smallest (a 2-D null space: two slits, or the double line of a
+    # parabolic congruence, which the smallest vector alone need not be).
+    X, q, E = ctx["pencil"]
+    starts = [plucker.OMEGA @ ctx["V"][:, 0], X @ E[:, np.argmin(np.abs(q))]]
+    starts += list(_pencil_roots(X, q, E) or ())
+    lines = [line for line in map(_as_line, starts) if line is not None]
+    if not lines:
         return _fail("axial", "the line touching the rays best is at infinity "
                               "(see axial_infinite)")
+    probe = ctx["coarse"] or sample
+    line = min(lines, key=lambda pu: float(np.mean(_line_signed(probe, *pu) ** 2)))
     return _axial_candidate(fr, [_fit_line(sample, ctx, *line)])
 
 
@@ -1160,8 +1168,10 @@ class Classification:
                 out["pencil"]["note"] = ("the rays form an elliptic linear congruence: "
                                          "non-central, but the 17-point system is degenerate")
             elif self.pencil == "parabolic":
-                out["pencil"]["note"] = ("a parabolic linear congruence: one double line "
-                                         "touches every ray, with a second-order contact")
+                out["pencil"]["note"] = ("a parabolic linear congruence: every ray meets "
+                                         "the pencil's one (double) line, the axis, but the "
+                                         "rays span only 4 dimensions of line space, so "
+                                         "an axial estimate may be degenerate on them")
         return out
 
 

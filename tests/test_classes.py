@@ -123,6 +123,24 @@ def test_pencil_types_are_reported():
         assert out["pencil"]["type"] == kind
 
 
+def test_parabolic_congruence_is_axial_about_its_double_line():
+    """Rays meeting a line l and lying in a linear complex C that contains l: the pencil
+    (l, C) touches the quadric only at l (a double root)."""
+    rng = np.random.default_rng(0)
+    R = Rotation.random(random_state=rng).as_matrix()
+    c_a, c_b = np.array([1.0, 0, 1]), np.array([1.0, 0, 0])   # c_b . e_z = 0: Z is in C
+    o = np.column_stack([np.zeros(200), np.zeros(200), rng.uniform(-3, 3, 200)])
+    w = c_b + np.cross(o, c_a)                 # rays through o in C are orthogonal to w
+    d = rng.normal(size=(200, 3))
+    d -= (np.einsum("ij,ij->i", d, w) / np.einsum("ij,ij->i", w, w))[:, None] * w
+    o = o + rng.uniform(-2, 2, (200, 1)) * d
+    result = classes.classify(RaySet.from_origins(o @ R.T + 1.0, d @ R.T))
+    assert result.name == "axial" and result.null_dim == 2 and result.pencil == "parabolic"
+    assert _same_line(result.primitives["axis"], {"point": np.ones(3), "direction": R[:, 2]},
+                      1e-9)
+    assert "parabolic" in result.to_json()["pencil"]["note"]
+
+
 def test_fit_matches_its_canonical_subspace():
     """The chosen ClassFit's canonical frame puts the rays in its subspace (section 4)."""
     for name in classes.MODEL_CLASSES + ("linear_complex",):
