@@ -7,8 +7,16 @@ rig), read by the workers through ``gencam_cli.io``. The per-pair task is the on
 batch as ``--same-rig`` does.
 
 - *task alone*: the per-pair function on pairs already in memory, in this process.
-- *overhead*: a batch's wall time per pair minus the task alone, times the workers: what
-  reading, scheduling, ordering and writing JSON Lines cost per pair (in core-ms).
+- *overhead*: a batch's wall time per pair times the workers, minus the task alone: what
+  reading, scheduling, ordering and writing JSON Lines cost per pair (in core-ms; on a busy
+  machine it also holds the time the batch waited for a core, and can even come out
+  negative when the task alone was timed at a busier moment).
+- *parent CPU*: what the batch's own process spends per pair with workers (ordering,
+  writing, bookkeeping): the serial part that bounds the speed-up.
+- *fixed 50 ms CPU*: a task of known cost. Its --jobs 2 speed-up is what the machine gives
+  right now: with Linux's autogroup scheduling (``/proc/sys/kernel/sched_autogroup_enabled``)
+  a batch and its workers share one session's fair share of the cores, so on a machine busy
+  with other sessions --jobs 2 cannot beat --jobs 1, for this task or any other.
 - *memory*: tracemalloc peak of this process for growing batches with ``--jobs 1`` (every
   pair computed here), and with ``--jobs 2`` (what the parent holds: window + writer).
 """
@@ -53,6 +61,16 @@ def _timed_batch(task, names, out, jobs, options):
     return seconds, cpu
 
 
+def fixed_cost_task(corr, cpu_ms: float = 50.0) -> dict:
+    """A per-pair task of a fixed CPU cost (pure Python), so that the --jobs speed-up it gets
+    shows what parallelism the machine gives this batch right now, whatever the estimate
+    costs."""
+    total, end = 0, time.thread_time() + cpu_ms / 1e3
+    while time.thread_time() < end:
+        total += sum(range(1000))
+    return {"n_rays": len(corr), "total": total}
+
+
 def _alone(task, pairs, options) -> float:
     start = time.perf_counter()
     for corr in pairs:
@@ -70,22 +88,25 @@ def throughput(names, directory):
     alone = _alone(batch.estimate_pair, pairs, shared)
     alone_classified = _alone(batch.estimate_pair, pairs[:3], {})
     n = int(min(len(names), max(20, RUN_SECONDS / alone)))
-    names = names[:n]
 
     out = os.path.join(directory, "out.jsonl")
     _timed_batch(batch.estimate_pair, names[:4], out, 2, shared)  # start the worker server
-    rows, rate1 = [], None
+    rows = []
     load = os.getloadavg()[0]
-    for jobs in (1, 2):
-        seconds, cpu = _timed_batch(batch.estimate_pair, names, out, jobs, shared)
-        rate = len(names) / seconds
-        rate1 = rate1 or rate
-        overhead = seconds / len(names) * jobs - alone
-        rows.append([f"--jobs {jobs}", len(names), seconds, rate, rate / rate1,
-                     alone * 1e3, overhead * 1e3, cpu / len(names) * 1e3])
-    print_table(f"batch estimate, non_central, {N_RAYS} correspondences per pair, classes "
+    runs = [("fixed 50 ms CPU", fixed_cost_task, names[:40], {}, 50e-3),
+            ("estimate", batch.estimate_pair, names[:n], shared, alone)]
+    for label, task, run_names, options, task_seconds in runs:
+        rate1 = None
+        for jobs in (1, 2):
+            seconds, cpu = _timed_batch(task, run_names, out, jobs, options)
+            rate = len(run_names) / seconds
+            rate1 = rate1 or rate
+            overhead = seconds / len(run_names) * jobs - task_seconds
+            rows.append([label, f"--jobs {jobs}", len(run_names), seconds, rate, rate / rate1,
+                         task_seconds * 1e3, overhead * 1e3, cpu / len(run_names) * 1e3])
+    print_table(f"batch throughput, non_central pairs of {N_RAYS} correspondences, classes "
                 f"shared (load average {load:.1f} on {os.cpu_count()} cores at the start)",
-                ["run", "pairs", "seconds", "pairs/s", "speed-up", "task alone ms",
+                ["task", "run", "pairs", "seconds", "pairs/s", "speed-up", "task alone ms",
                  "overhead core-ms/pair", "parent CPU ms/pair"], rows)
     print_table("the per-pair task alone, in this process",
                 ["classes", "ms per pair"],
