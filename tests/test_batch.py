@@ -549,6 +549,29 @@ class TestEstimateMany:
                    for r in records)
         assert "classes shared by the batch" in result.stderr
 
+    def test_classify_once_for_the_batch(self, tmp_path):
+        """A rig's classify result given once serves every pair of that rig (no per-pair
+        classify): three pairs cut from one noise-free axial scene, each estimated right."""
+        from gencam_cli import io
+        from gencam_cli.simulate import simulate
+
+        sim = simulate("axial", n=180, seed=3)
+        rec = str(tmp_path / "rig.h5")
+        for k in range(3):
+            io.write_correspondences(f"{rec}:/pair{k}", sim.corr.subset(slice(60 * k, 60 * k + 60)))
+        classified = _gencam("classify", f"{rec}:/pair0")
+        assert classified.exit_code == 0 and json.loads(classified.stdout)["class"] == "axial"
+        (tmp_path / "cam.json").write_text(classified.stdout)
+        for extra in (["--classify1", tmp_path / "cam.json"], ["--same-rig"]):
+            result = _gencam("estimate", rec, *extra)
+            assert result.exit_code == 0, result.stderr
+            records = _stdout_records(result)
+            assert len(records) == 3
+            for r in records:
+                assert r["model"] == {"view1": "axial", "view2": "axial"}
+                np.testing.assert_allclose(r["R"], sim.corr.truth.R_2_1, atol=1e-6)
+                np.testing.assert_allclose(r["t"], sim.corr.truth.t_2_1, atol=1e-6)
+
     def test_dask_cluster(self, scenes):
         distributed = pytest.importorskip("dask.distributed")
         tmp_path, _ = scenes
