@@ -355,20 +355,35 @@ def design_rows(l1: np.ndarray, l2: np.ndarray, U: np.ndarray) -> np.ndarray:
     return K @ U
 
 
-def _ray_rows(lines1, lines2, reduce1, reduce2, U):
-    """Chunks of design rows made from the view-frame rays: unit directions, moved and reduced
-    (``reduce`` is k x 6), kron, times U; the buffers are reused across chunks."""
+def _ray_rows(lines1, lines2, reduce1, reduce2, M):
+    """Chunks of design rows in pose-vector coordinates, ``kron(l2, l1)^T M`` (m x 18), made
+    from the view-frame rays: unit directions, moved and reduced (``reduce`` is k x 6).
+
+    M is sparse (each entry of E is one or two entries of v: 27 of its 36 x 18 entries are
+    non-zero for two non-central views), so each row is a few products ``l2_p l1_q`` summed
+    into its v-columns, about 8x fewer operations than the dense ``kron @ U``.
+    """
+    k1 = reduce1.shape[0]
+    nz = np.abs(M) > _MAP_RANK_TOL * np.abs(M).max()
+    terms = [(j, [(pq // k1, pq % k1, M[pq, j]) for pq in np.flatnonzero(nz[:, j])])
+             for j in range(M.shape[1])]
+
     def gen(chunk_rows):
-        k1, k2 = reduce1.shape[0], reduce2.shape[0]
-        K = np.empty((chunk_rows, k2, k1))
-        D = np.empty((chunk_rows, U.shape[1]))
+        Dt = np.empty((M.shape[1], chunk_rows))
+        tmp = np.empty(chunk_rows)
         for start in range(0, len(lines1), chunk_rows):
-            l1 = unit_lines(lines1[start:start + chunk_rows]) @ reduce1.T
-            l2 = unit_lines(lines2[start:start + chunk_rows]) @ reduce2.T
-            m = len(l1)
-            np.multiply(l2[:, :, None], l1[:, None, :], out=K[:m])
-            np.matmul(K[:m].reshape(m, -1), U, out=D[:m])
-            yield D[:m]
+            l1 = reduce1 @ unit_lines(lines1[start:start + chunk_rows]).T  # (k1, m)
+            l2 = reduce2 @ unit_lines(lines2[start:start + chunk_rows]).T
+            m = l1.shape[1]
+            for j, pqs in terms:
+                row = Dt[j, :m]
+                row[:] = 0.0
+                for p, q, value in pqs:
+                    np.multiply(l2[p], l1[q], out=tmp[:m])
+                    if value != 1.0:
+                        tmp[:m] *= value
+                    row += tmp[:m]
+            yield Dt[:, :m].T
     return gen
 
 
@@ -393,11 +408,14 @@ def solve_rays(lines1_v: np.ndarray, lines2_v: np.ndarray, cond1: Conditioning,
     each chunk of rays is scaled to unit direction, moved, reduced and folded into the solve,
     so no N x 6 copy of the rays is made."""
     gen = _ray_rows(lines1_v, lines2_v, cond1.motion[list(cond1.coords)],
-                    cond2.motion[list(cond2.coords)], emap.U)
-    return _solve(gen, len(lines1_v), emap.rank, chunk_rows, qr_max_rows)
+                    cond2.motion[list(cond2.coords)], emap.M)
+    # Rows in v-coordinates are rows in w-coordinates times pinv(Mw) = V_r S_r^-1.
+    return _solve(gen, len(lines1_v), emap.rank, chunk_rows, qr_max_rows,
+                  to_w=np.linalg.pinv(emap.Mw))
 
 
-def _solve(gen, n: int, r: int, chunk_rows: int, qr_max_rows: int | None) -> LinearSolution:
+def _solve(gen, n: int, r: int, chunk_rows: int, qr_max_rows: int | None,
+           to_w: np.ndarray | None = None) -> LinearSolution:
     """Fold the chunks of design rows D into an r x r matrix and decompose it.
 
     Up to ``qr_max_rows`` rows (default :data:`QR_MAX_ROWS`) they are folded into the
@@ -411,19 +429,27 @@ def _solve(gen, n: int, r: int, chunk_rows: int, qr_max_rows: int | None) -> Lin
     that many rows noise, not rounding, dominates. What it loses is the resolution of the
     smallest singular values below ~sqrt(eps) ~ 1.5e-8 of the largest: the reported values
     have that floor (``floor`` in the result) and exact null directions are judged against it.
+
+    ``to_w`` (width x r) maps rows given in other coordinates (the pose vector's) to M's
+    range coordinates; the fold is done in theirs and mapped once.
     """
     qr_max_rows = QR_MAX_ROWS if qr_max_rows is None else qr_max_rows
+    width = r if to_w is None else to_w.shape[0]
     if n <= qr_max_rows:
-        Rf = np.zeros((0, r))
+        Rf = np.zeros((0, width))
         for D in gen(chunk_rows):
             Rf = np.linalg.qr(np.vstack([Rf, D]), mode="r")
+        if to_w is not None:
+            Rf = Rf @ to_w
         if Rf.shape[0] < r:  # fewer rows than unknowns: the missing singular values are 0
             Rf = np.vstack([Rf, np.zeros((r - Rf.shape[0], r))])
         _, s, Vt = np.linalg.svd(Rf)
         return LinearSolution(s, Vt.T, n, Rf, 0.0)
-    N = np.zeros((r, r))
+    N = np.zeros((width, width))
     for D in gen(chunk_rows):
         N += D.T @ D
+    if to_w is not None:
+        N = to_w.T @ N @ to_w
     lam, V = np.linalg.eigh(N)
     lam, V = np.maximum(lam[::-1], 0.0), V[:, ::-1]
     s = np.sqrt(lam)
