@@ -870,20 +870,25 @@ def _fit_non_central_1d(fr, sample, ctx):
 
 
 def _fit_central_plus_1d(fr, sample, ctx):
+    """Rays through a point P or in a plane through it: the pencil of lines through P in the
+    plane touches them all (section 3, Table 1's two coplanar lines). P may be at infinity
+    (rays parallel to u, or in a plane along u)."""
     X, _, _ = ctx["pencil"]
-    lines = [_as_line(X[:, k]) for k in range(2)]
+    lever = ctx["lever_n"]
+    _, sa, Vt = np.linalg.svd(X[:3, :])
+    if not sa[0] > 0:
+        return _fail("central_plus_1d", "the pencil is at infinity")
+    if sa[1] < 1e-6 * sa[0]:
+        return _central_plus_1d_at_infinity(fr, sample, X @ Vt[0], X @ Vt[1], lever)
+    lines = [_as_line(X @ Vt[0]), _as_line(X @ Vt[1])]
     if any(line is None for line in lines):
         return _fail("central_plus_1d", "a line of the pencil is at infinity")
     (p1, u1), (p2, u2) = lines
-    if np.linalg.norm(_cross(u1, u2)) < 1e-8:
-        return _fail("central_plus_1d", "the pencil's lines are parallel: its centre is at "
-                                        "infinity")
     c1, c2 = plucker.closest_points(_plucker_line(p1, u1), _plucker_line(p2, u2))
     P, n = (c1[0] + c2[0]) / 2, _unit(_cross(u1, u2))
     # Alternate: the rays nearer the point refit it, the others the plane through it.
     for _ in range(5):
-        through = (_point_distance(sample, P)
-                   <= _plane_distance(sample, n, n @ P, ctx["lever_n"]))
+        through = _point_distance(sample, P) <= _plane_distance(sample, n, n @ P, lever)
         if through.sum() >= 2:
             sub = sample.subset(through)
             P_new = _central_point(sub.moments(), sub.n)
@@ -893,8 +898,42 @@ def _fit_central_plus_1d(fr, sample, ctx):
     n = _sign_fixed(n)
     return _Candidate("central_plus_1d", {"center": fr.point(P), "plane": fr.plane(n, n @ P)},
                       lambda r: [("center_or_plane", np.minimum(
-                          _point_distance(r, P), _plane_distance(r, n, n @ P, ctx["lever_n"])),
+                          _point_distance(r, P), _plane_distance(r, n, n @ P, lever)),
                           "length")])
+
+
+def _central_plus_1d_at_infinity(fr, sample, X_finite, X_infinite, lever):
+    """central_plus_1d whose point is at infinity: rays parallel to u, or in a plane along
+    u. The pencil holds parallel lines of that plane and its line at infinity ``(0, n)``."""
+    line = _as_line(X_finite)
+    if line is None:
+        return _fail("central_plus_1d", "the pencil has no finite line")
+    p, u = line
+    n = X_infinite[3:] - (X_infinite[3:] @ u) * u
+    if not np.linalg.norm(n) > 0:
+        return _fail("central_plus_1d", "the pencil's plane is undetermined")
+    n = _unit(n)
+    delta = float(n @ p)
+    # Alternate: the rays nearer parallel refit u, the others the plane along u.
+    for _ in range(5):
+        parallel = (lever * _angle_to_direction(sample, u)
+                    <= _plane_distance(sample, n, delta, lever))
+        if parallel.sum() >= 1:
+            sub = sample.subset(parallel)
+            u = _along(_direction_axes(sub.moments())[0], sub.a.sum(axis=0))
+        if (~parallel).sum() >= 2:
+            sub = sample.subset(~parallel)
+            B = _eigh(np.eye(3) - np.outer(u, u))[1][:, 1:]   # basis of u's normal plane
+            q = sub.feet - sub.feet.mean(axis=0)
+            S = B.T @ (q.T @ q + lever**2 * sub.a.T @ sub.a) @ B
+            n = B @ _eigh(S)[1][:, 0]
+            delta = float(n @ sub.feet.mean(axis=0))
+    if _sign_fixed(n) @ n < 0:
+        n, delta = -n, -delta
+    return _Candidate("central_plus_1d", {"direction": u, "plane": fr.plane(n, delta)},
+                      lambda r: [("direction_or_plane", np.minimum(
+                          lever * _angle_to_direction(r, u),
+                          _plane_distance(r, n, delta, lever)), "length")])
 
 
 def _fit_non_central(fr, sample, ctx):

@@ -141,6 +141,22 @@ def test_parabolic_congruence_is_axial_about_its_double_line():
     assert "parabolic" in result.to_json()["pencil"]["note"]
 
 
+def test_central_plus_1d_with_its_point_at_infinity():
+    """Parallel rays (a telecentric camera) plus rays in a plane along them."""
+    rng = np.random.default_rng(1)
+    R = Rotation.random(random_state=rng).as_matrix()
+    m = 60
+    d_in_plane = np.column_stack([rng.normal(size=m), np.zeros(m), rng.normal(size=m)])
+    o = np.vstack([rng.normal(size=(m, 3)),
+                   np.column_stack([rng.normal(size=m), np.zeros(m), rng.normal(size=m)])])
+    d = np.vstack([np.tile([0, 0, 1.0], (m, 1)), d_in_plane])
+    result = classes.classify(RaySet.from_origins(o @ R.T + 3, d @ R.T))
+    assert result.name == "central_plus_1d" and result.pencil == "pencil_of_lines"
+    assert _parallel(result.primitives["direction"], R[:, 2], 1e-9)
+    assert _same_plane(result.primitives["plane"], {"point": [3, 3, 3], "normal": R[:, 1]},
+                       1e-9)
+
+
 def test_fit_matches_its_canonical_subspace():
     """The chosen ClassFit's canonical frame puts the rays in its subspace (section 4)."""
     for name in classes.MODEL_CLASSES + ("linear_complex",):
