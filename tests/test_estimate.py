@@ -7,10 +7,10 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from scipy.spatial.transform import Rotation
 
-from gencam_cli import classes, essential, simulate
+from gencam_cli import classes, essential, plucker, simulate
 from gencam_cli.errors import DegenerateError, InputError
 from gencam_cli.estimate import estimate, estimate_linear, fit_from_json
-from gencam_cli.rays import CorrespondenceSet, Pose
+from gencam_cli.rays import CorrespondenceSet
 
 CLASSES = ("non_central", "axial", "axial_infinite", "x_slit", "x_slit_infinite", "central",
            "linear_complex")
@@ -93,10 +93,9 @@ def test_central_infinite_reports_the_rotation_family():
 
 
 def residual_alg(corr, pose):
-    from gencam_cli import plucker
-    from gencam_cli.plucker import normalize
-    L1 = plucker.transform(normalize(corr.view1.plucker), pose.R_2_1, pose.t_2_1)
-    return plucker.reciprocal(L1, normalize(corr.view2.plucker))
+    """Eq. 5 with unit directions, per correspondence."""
+    L1 = plucker.transform(plucker.normalize(corr.view1.plucker), pose.R_2_1, pose.t_2_1)
+    return plucker.reciprocal(L1, plucker.normalize(corr.view2.plucker))
 
 
 @pytest.mark.parametrize("cls", ("non_central", "axial", "x_slit", "central"))
