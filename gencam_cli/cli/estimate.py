@@ -50,6 +50,11 @@ def estimate_command(correspondences, model, model1, model2, classify1, classify
     ("determined": two central views fix R and the direction of t, not its length) with the
     evidence (singular values, null-space dimension).
 
+    By default each view's class comes from classifying its rays; when that leaves a view
+    non-central (noisy rays look non-central at the noise-free default tolerance) the views are
+    classified again at looser tolerances and the most specific classes whose estimate fits as
+    well are used ("model_selection" in the JSON). --model, --tol or --classify1 decide instead.
+
     \b
     Examples:
       gencam estimate pair.csv
