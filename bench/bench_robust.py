@@ -49,6 +49,8 @@ def rotation_error_deg(R, R_true) -> float:
 
 def translation_error(t, t_true, scale_free: bool) -> float:
     if scale_free:
+        if not np.linalg.norm(t) > 0:
+            return float("nan")   # no baseline direction (a rank-deficient linear verdict)
         u, v = t / np.linalg.norm(t), t_true / np.linalg.norm(t_true)
         return float(np.degrees(np.arccos(np.clip(u @ v, -1.0, 1.0))))
     return float(np.linalg.norm(t - t_true) / np.linalg.norm(t_true))
