@@ -87,9 +87,13 @@ def _expand_path(path: str) -> list[str]:
     if glob.has_magic(path):
         files = []
         for match in sorted(glob.glob(path, recursive=True), key=_natural_key):
-            files += _files_under(match) if os.path.isdir(match) else [match]
+            if os.path.isdir(match):
+                files += _files_under(match)
+            elif match.lower().endswith(CORRESPONDENCE_SUFFIXES):
+                files.append(match)
         if not files:
-            raise InputError(f"{path}: no file matches this pattern")
+            raise InputError(f"{path}: no correspondence file "
+                             f"({', '.join(CORRESPONDENCE_SUFFIXES)}) matches this pattern")
         return files
     raise InputError(f"{path}: no such file or directory")
 
@@ -122,8 +126,10 @@ def expand_inputs(paths: Sequence[str]) -> list[str]:
     paths : sequence of str
         Each one a correspondence file (CSV or HDF5), ``file.h5:/group``, a directory (its
         ``.csv``/``.h5``/``.hdf5`` files, recursively), or a glob pattern (``*``, ``?``,
-        ``[...]``, ``**``; expanded here too, so a quoted pattern works), or ``-`` (standard
-        input, only alone).
+        ``[...]``, ``**``; expanded here too, so a quoted pattern works; like a directory it
+        contributes its ``.csv``/``.h5``/``.hdf5`` files), or ``-`` (standard input, only
+        alone). The ``NAME.truth.json`` beside a CSV input is its truth, not an input, and is
+        dropped (an unquoted pattern passes it too).
 
     Returns
     -------
@@ -144,6 +150,8 @@ def expand_inputs(paths: Sequence[str]) -> list[str]:
         raise InputError("no input given")
     if "-" in paths and len(paths) > 1:
         raise InputError("-: standard input cannot be combined with other inputs")
+    from .io import truth_path
+
     names, seen = [], set()
     for path in paths:
         for file in _expand_path(path):
@@ -151,7 +159,9 @@ def expand_inputs(paths: Sequence[str]) -> list[str]:
                 if name not in seen:
                     seen.add(name)
                     names.append(name)
-    return names
+    # A shell-expanded pattern also lists the truth files beside CSV inputs: not inputs.
+    companions = {truth_path(n) for n in names if n.lower().endswith(".csv")}
+    return [n for n in names if n not in companions]
 
 
 # ---------------------------------------------------------------------------------------------

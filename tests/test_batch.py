@@ -309,6 +309,20 @@ class TestExpandInputs:
         names = batch.expand_inputs([str(data / "c.hdf5"), str(data / "a" / "pair*.csv")])
         assert names == [str(data / "c.hdf5")] + [n for n in sizes if n.endswith(".csv")]
 
+    def test_patterns_skip_truth_files(self, tmp_path):
+        """A CSV's truth JSON is not an input, whether a quoted pattern or the shell lists it."""
+        from gencam_cli import io
+        from gencam_cli.simulate import simulate
+
+        for k in (1, 2):
+            io.write_correspondences(str(tmp_path / f"frame{k}.csv"),
+                                     simulate("central", n=20, seed=k).corr)
+        expected = [str(tmp_path / "frame1.csv"), str(tmp_path / "frame2.csv")]
+        assert (tmp_path / "frame1.truth.json").exists()
+        assert batch.expand_inputs([str(tmp_path / "frame*")]) == expected
+        shell = sorted(str(p) for p in tmp_path.iterdir())  # frame1.csv frame1.truth.json ...
+        assert len(shell) == 4 and batch.expand_inputs(shell) == expected
+
     def test_explicit_group_and_duplicates_kept_once(self, data_dir):
         data, _ = data_dir
         one = f"{data / 'b.h5'}:/seq1/pair2"
@@ -317,7 +331,7 @@ class TestExpandInputs:
 
     @pytest.mark.parametrize("typed, message", [
         ("missing.csv", r"missing.csv: no such file or directory"),
-        ("nothing*.csv", r"nothing\*.csv: no file matches this pattern"),
+        ("nothing*.csv", r"nothing\*.csv: no correspondence file \(.csv, .h5, .hdf5\) matches"),
         ("missing.h5:/g", r"missing.h5: no such file"),
     ])
     def test_bad_paths_are_input_errors(self, tmp_path, monkeypatch, typed, message):
