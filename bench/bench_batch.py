@@ -119,6 +119,32 @@ def cheap_task(corr):
     return {"n_rays": len(corr), "first_origin": corr.view1.origins[0]}
 
 
+def overhead(names, directory):
+    """What the batch costs per pair beyond the task: reading, and the engine itself
+    (scheduling, ordering, JSON Lines), with a task of negligible cost."""
+    out = os.path.join(directory, "overhead.jsonl")
+    names = names[:200]
+
+    def read_all():
+        start = time.perf_counter()
+        for name in names:
+            cheap_task(io.read_correspondences(name))
+        return time.perf_counter() - start
+
+    read = min(read_all() for _ in range(3)) / len(names)  # best of 3: a busy machine
+    rows = [["read the pair (gencam_cli.io), in this process", read * 1e3]]
+    for jobs in (1, 2):
+        seconds, cpu = min(_timed_batch(cheap_task, names, out, jobs, {}) for _ in range(3))
+        per_pair = seconds / len(names)
+        rows.append([f"batch --jobs {jobs}, wall per pair", per_pair * 1e3])
+        if jobs == 1:
+            rows.append(["batch --jobs 1 minus reading: the engine", (per_pair - read) * 1e3])
+        else:
+            rows.append(["batch --jobs 2, parent CPU per pair", cpu / len(names) * 1e3])
+    print_table(f"per-pair overhead with a negligible task ({len(names)} pairs of "
+                f"{N_RAYS} correspondences, HDF5 groups)", ["", "ms"], rows)
+
+
 def memory(names, directory):
     out = os.path.join(directory, "mem.jsonl")
     names = names[:100]
@@ -141,6 +167,7 @@ def main():
         names = make_data(directory, N_PAIRS)
         print(f"{len(names)} pairs written in {time.perf_counter() - start:.1f} s", flush=True)
         throughput(names, directory)
+        overhead(names, directory)
         memory(names, directory)
 
 
