@@ -67,6 +67,16 @@ def _error_line(record: dict) -> str:
     return f"gencam: error: {message if message.startswith(name) else f'{name}: {message}'}"
 
 
+def _check_failed_line(record: dict) -> str:
+    """What a pair's failed check exceeded, as ``gencam check`` says it for one pair."""
+    limits = record.get("limits") or {}
+    over = [f"{key} {limit['value']:.4g} > {limit['limit']:.4g}"
+            for key, limit in limits.items()
+            if isinstance(limit, dict) and limit.get("pass") is False
+            and isinstance(limit.get("value"), (int, float))]
+    return f"gencam: check failed: {record['input']}" + (f": {'; '.join(over)}" if over else "")
+
+
 def _print_summary(console: Console, summary: batch.Summary, total: int) -> None:
     table = Table(title="gencam batch", title_justify="left")
     table.add_column("")
@@ -116,9 +126,8 @@ def run_many(task, names, options: dict, output: str | None, jobs: int | None,
             nonlocal failed
             if batch.is_failure(record):
                 failed += 1
-                if "error" in record:
-                    bar.console.print(_error_line(record), markup=False, highlight=False,
-                                      soft_wrap=True)
+                line = _error_line(record) if "error" in record else _check_failed_line(record)
+                bar.console.print(line, markup=False, highlight=False, soft_wrap=True)
             bar.update(bar_task, advance=1, failed=failed)
 
         def on_start(summary):
