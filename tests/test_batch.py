@@ -90,7 +90,7 @@ class _Instant:
         return self.value
 
 
-@settings(max_examples=50, deadline=None)
+@settings(max_examples=50, deadline=None, derandomize=True)
 @given(n=st.integers(0, 60), window=st.integers(1, 9))
 def test_in_order_keeps_order_and_window(n, window):
     """Whatever n and window, results come in submission order, and at most `window` calls are
