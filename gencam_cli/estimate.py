@@ -185,8 +185,14 @@ def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
     # extracted from the 2- and 3-dimensional candidate spaces, and the pose whose structured
     # matrix best fits the data (smallest algebraic residual |D w|) is kept.
     dims = [null_exact]
-    for m in range(null_exact + 1, min(null_exact + 3, emap.rank - 2) + 1):
-        if s[-m] <= NEAR_GAP * s[-null_exact]:
+    if null_exact > 1 and null_exact + 1 <= emap.rank - 2:
+        # An exact multi-dimensional null space in noisy data is structural and may hold only
+        # spurious solutions (a locally-central rig's, where rays meet at the camera centres):
+        # the true one is then the next singular vector.
+        dims.append(null_exact + 1)
+    base = dims[-1]
+    for m in range(base + 1, min(base + 2, emap.rank - 2) + 1):
+        if s[-m] <= NEAR_GAP * s[-base]:
             dims.append(m)
     tried = []
     for m in dims:
@@ -194,8 +200,11 @@ def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
         ext = extract.extract(emap, sol.vectors[:, -m:], cheirality, R_init_n,
                               unit=1.0 / cond1.scale, search=search)
         w = emap.Mw @ essential.pose_vector(ext.R, ext.t)
-        tried.append((sol.residual(w) * (1.0 + 1e-9 * m), m, ext))
-    _, null_dim, ext = min(tried, key=lambda T: T[0])
+        # Residuals at the rounding level (noise-free data) are all equal: the smallest m wins.
+        tried.append((max(sol.residual(w), 1e-12 * s[0]) * (1.0 + 1e-9 * m), m, ext))
+    # Poses whose rays meet in front first, then the smallest algebraic residual.
+    _, null_dim, ext = min(tried, key=lambda T: (T[2].evidence.get("in_front", 1.0) < 0.5,
+                                                 T[0]))
     W = sol.vectors[:, -null_dim:]
     ext.evidence["null_dim_tried"] = {str(m): r for r, m, _ in tried}
     ext.evidence["near_degenerate"] = len(dims) > 1 or null_exact > 1

@@ -167,6 +167,40 @@ def _polish(struct: _Structure, W: np.ndarray, R0: np.ndarray, y0: np.ndarray,
     return R, y, f, sol.jac
 
 
+def _rough_front(struct, W, S, cheirality) -> float:
+    """Cheirality of a roughly polished minimum, on a small sample (1 without cheirality)."""
+    if cheirality is None:
+        return 1.0
+    R, y = S[0], S[1]
+    return cheirality.subset(_FRONT_SUBSAMPLE).front(R, struct.translation(R, W, y))
+
+
+def _score(solutions, struct, W, cheirality, unit, cache):
+    """The solutions (R, y, misfit, jac) with their translations and cheirality, best first.
+
+    Among those whose rays meet in front (share >= 0.5) the smallest misfit wins, and equally
+    small misfits go to the larger share in front; when none meets in front (e.g. ray
+    directions that carry no orientation), the smallest misfit. The spurious minima of rigs
+    fit exactly yet meet at the camera centres, so under noise they out-fit the true pose:
+    cheirality comes first.
+    """
+    rows = []
+    for R, y, f, jac in solutions:
+        key = id(R)
+        if key not in cache:
+            t, det_t, ev_t = _translation(struct, W, R, cheirality, unit)
+            cache[key] = (_front(cheirality, R, t), t, det_t, ev_t)
+        front, t, det_t, ev_t = cache[key]
+        rows.append((front, -f, R, t, det_t, ev_t, jac))
+    ok = [S for S in rows if S[0] >= 0.5] or rows
+    best = max(S[1] for S in ok)
+    tie = 2.0 * -best + 1e-10
+    head = sorted((S for S in ok if -S[1] <= tie), key=lambda S: (S[0], S[1]), reverse=True)
+    rest = sorted((S for S in rows if not any(S is H for H in head)),
+                  key=lambda S: (S[0] >= 0.5, S[1]), reverse=True)
+    return head + rest, None
+
+
 def _nearest_rotation(A: np.ndarray) -> np.ndarray:
     """The rotation nearest ``lambda A`` for the best scale lambda of either sign (the paper's
     section 6.5, step 1: ``R = U V^T`` from the SVD, times -1 if its determinant is -1)."""
@@ -338,31 +372,33 @@ def extract(emap: EssentialMap, W: np.ndarray, cheirality: Cheirality | None = N
         starts = [(R0, np.ones(W.shape[1]) / np.sqrt(W.shape[1]))
                   for R0 in np.asarray(R_init, float).reshape(-1, 3, 3)]
     starts = starts or _starts(struct, W, R_init, cheirality)
-    solutions, scored, lead = [], [], np.inf
+    solutions, scored, lead, scored_cache = [], [], np.inf, {}
     for first in range(0, len(starts), _N_POLISH):
         rough = [_polish(struct, W, R0, y0, max_nfev=_ROUGH_NFEV)
                  for R0, y0 in starts[first:first + _N_POLISH]]
-        lead = min(lead, min(S[2] for S in rough))
-        rough.sort(key=lambda S: S[2])
-        for R0, y0, f0, _ in rough[:_N_FULL]:
-            if f0 > 10.0 * lead + 1e-8 or any(_angle(R0, S[0]) < 1e-3 for S in solutions):
+        # Rough poses whose rays meet in front lead, then the smallest misfits (see _score).
+        front_ok = [_rough_front(struct, W, S, cheirality) >= 0.5 for S in rough]
+        lead = min([lead] + [S[2] for S, ok in zip(rough, front_ok) if ok or
+                             cheirality is None])
+        order = sorted(range(len(rough)), key=lambda i: (not front_ok[i], rough[i][2]))
+        for i in order[:_N_FULL]:
+            R0, y0, f0, _ = rough[i]
+            if (f0 > 10.0 * lead + 1e-8 and not front_ok[i]) \
+                    or any(_angle(R0, S[0]) < 1e-3 for S in solutions):
                 continue
             R, y, f, jac = _polish(struct, W, R0, y0)
             if not any(_angle(R, S[0]) < _SAME_SOLUTION for S in solutions):
                 solutions.append((R, y, f, jac))
         solutions.sort(key=lambda S: S[2])
-        best = solutions[0][2]
-        ties = [S for S in solutions if S[2] <= 2.0 * best + 1e-10]
-        scored = []
-        for R, y, f, jac in ties:
-            t, det_t, ev_t = _translation(struct, W, R, cheirality, unit)
-            scored.append((_front(cheirality, R, t), -f, R, t, det_t, ev_t, jac))
-        scored.sort(key=lambda S: (S[0], S[1]), reverse=True)
+        scored, scores = _score(solutions, struct, W, cheirality, unit, scored_cache)
         if scored[0][0] >= _IN_FRONT:
             break
     score, neg_f, R, t, det_t, ev_t, jac = scored[0]
     # Equally good minima that cheirality cannot tell apart leave R ambiguous.
-    rivals = [S for S in scored[1:] if S[0] >= score - 0.02 and _angle(S[2], R) > 1e-3]
+    tie = 2.0 * -neg_f + 1e-10
+    rivals = [S for S in scored[1:] if -S[1] <= tie and S[0] >= score - 0.02
+              and _angle(S[2], R) > 1e-3]
+    ties = [S for S in scored if -S[1] <= tie]
 
     # R is free along the Jacobian's null directions that turn it (not those that only mix
     # the candidate solutions y).
@@ -374,7 +410,7 @@ def extract(emap: EssentialMap, W: np.ndarray, cheirality: Cheirality | None = N
                   "scale": bool(det_t["scale"])}
     evidence = {"misfit": float(-neg_f), "jacobian_singular_values": sj.tolist(),
                 "translation_system": ev_t, "minima": len(solutions),
-                "equal_minima": len(scored), "in_front": float(score),
+                "equal_minima": len(ties), "in_front": float(score),
                 "ambiguous_rotations": len(rivals)}
     return Extraction(R, t, determined, float(-neg_f), evidence)
 

@@ -289,3 +289,15 @@ def test_refit_from_a_given_rotation_without_search():
     quick = estimate_linear(sim.corr, f1, f2, R_init=R0, search=False)
     np.testing.assert_allclose(quick.pose.R_2_1, full.pose.R_2_1, atol=1e-8)
     np.testing.assert_allclose(quick.pose.t_2_1, full.pose.t_2_1, atol=1e-7)
+
+
+def test_noisy_stereo_pair_tracked_over_time():
+    # Pixel noise keeps every ray through its camera's centre: the spurious solutions of the
+    # locally-central rig stay exact while the true one is only near-null; cheirality finds it.
+    sim = simulate.simulate("axial", n=300, seed=24, model1="stereo", rig_pairs="same",
+                            noise_deg=0.057)
+    lin = estimate_linear(sim.corr, true_fit(sim.camera1), true_fit(sim.camera2))
+    assert all(lin.determined.values())
+    assert lin.extraction.evidence["in_front"] > 0.9
+    assert rotation_error_deg(lin.pose.R_2_1, sim.truth.R_2_1) < 0.5
+    assert translation_error(lin, sim.truth) < 0.1
