@@ -416,26 +416,39 @@ def _run_alone(args: tuple, context) -> dict:
 
 
 class _DaskSubmitter:
-    """``submit(process_pair, task, name, ...)`` on a Dask client, whose futures' ``result()``
-    turn a task the cluster lost (e.g. ``KilledWorker``) into that pair's error record."""
+    """``submit(process_pair, task, name, ...)`` on a Dask client. Its futures' ``result()``
+    turn a task the cluster gave up on (``KilledWorker``: it took down workers again and
+    again, e.g. out of memory) into that pair's error record; any other failure of the
+    cluster itself (scheduler lost, cancelled) stops the batch, whose records written so far
+    stay complete for ``--resume``, rather than marking every remaining pair as failed."""
 
     def __init__(self, client):
-        self.client = client
+        from dask.distributed import KilledWorker
+
+        self.client, self.killed = client, KilledWorker
 
     def __call__(self, func, task, name, *args):
-        return _DaskResult(self.client.submit(func, task, name, *args, pure=False), name)
+        return _DaskResult(self.client.submit(func, task, name, *args, pure=False), name,
+                           self.killed)
 
 
 @dataclass
 class _DaskResult:
     future: object
     name: str
+    killed: type
 
     def result(self):
         try:
             return self.future.result()
+        except self.killed as e:
+            return {"input": self.name, "error": _one_line(
+                f"the Dask cluster gave up on this pair (its workers died computing it): {e}")}
         except Exception as e:
-            return {"input": self.name, "error": _one_line(f"dask: {type(e).__name__}: {e}")}
+            raise GencamError(_one_line(
+                f"--scheduler: the cluster failed while computing {self.name}: "
+                f"{type(e).__name__}: {e}; every record written so far is complete: rerun "
+                f"with --resume to go on")) from None
 
 
 def _iter_dask(task, names, options, scheduler: str, window: int | None, read):

@@ -679,3 +679,44 @@ def test_a_real_kill_then_resume(tmp_path):
     resumed = subprocess.run(command + [str(out), "--resume"], capture_output=True)
     assert resumed.returncode == 0, resumed.stderr
     assert out.read_bytes() == full.read_bytes()
+
+
+def test_dask_task_lost_stops_the_batch():
+    """A cluster failure that is not the pair's (here: the task cancelled) must not be
+    written as that pair's error (resume would then skip it): the batch stops instead."""
+    distributed = pytest.importorskip("dask.distributed")
+    from gencam_cli.errors import GencamError
+
+    names = fake_names(2)
+    with distributed.LocalCluster(processes=False, n_workers=1, threads_per_worker=1,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        submitter = batch._DaskSubmitter(client)
+        done = submitter(batch.process_pair, ray_sum, names[0], {}, None, fake_read)
+        assert done.result() == expected_record(names[0])
+        lost = submitter(batch.process_pair, slow_ray_sum, names[1], {}, None, fake_read)
+        lost.future.cancel()
+        with pytest.raises(GencamError, match=r"the cluster failed while computing "
+                                              r"x.h5:/seq/pair1: \w*CancelledError"):
+            lost.result()
+        # A task the scheduler gave up on (KilledWorker) is that pair's failure: a record.
+        given_up = submitter(raise_killed_worker, ray_sum, names[1]).result()
+        assert list(given_up) == ["input", "error"] and given_up["input"] == names[1]
+        assert given_up["error"].startswith("the Dask cluster gave up on this pair (its "
+                                            "workers died computing it): ")
+        assert "tcp://worker:1" in given_up["error"]
+
+
+def raise_killed_worker(task, name):
+    from types import SimpleNamespace
+
+    from dask.distributed import KilledWorker
+
+    raise KilledWorker(name, SimpleNamespace(address="tcp://worker:1"), 3)
+
+
+def slow_ray_sum(corr):
+    import time
+
+    time.sleep(1)
+    return ray_sum(corr)
