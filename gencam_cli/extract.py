@@ -52,6 +52,8 @@ _N_FULL = 2
 _MAX_STARTS = 15
 # Grid minima whose rough pose is tested for cheirality, on this many correspondences.
 _FRONT_CHECKED = 150
+# Largest misfit (relative to the estimate) of a minimum preferred for its cheirality.
+_FRONT_MISFIT = 0.1
 _FRONT_SUBSAMPLE = 64
 # Share of correspondences in front of both views above which a minimum is accepted without
 # searching further.
@@ -192,7 +194,9 @@ def _score(solutions, struct, W, cheirality, unit, cache):
             cache[key] = (_front(cheirality, R, t), t, det_t, ev_t)
         front, t, det_t, ev_t = cache[key]
         rows.append((front, -f, R, t, det_t, ev_t, jac))
-    ok = [S for S in rows if S[0] >= 0.5] or rows
+    # In front only counts for minima that fit (a misfit of at most 10% of the estimate):
+    # rays whose directions carry no orientation put even the true pose "behind".
+    ok = [S for S in rows if S[0] >= 0.5 and -S[1] <= _FRONT_MISFIT] or rows
     best = max(S[1] for S in ok)
     tie = 2.0 * -best + 1e-10
     head = sorted((S for S in ok if -S[1] <= tie), key=lambda S: (S[0], S[1]), reverse=True)
