@@ -664,58 +664,60 @@ def estimate_pair(corr, shared_from=None, **options) -> dict:
 
 def shared_fits(names: Sequence[str], tol: float | None = None, n_pairs: int = 3,
                 read: Callable | None = None):
-    """Classify each camera of a one-rig batch once, from the rays of its first pairs.
+    """Classify each camera of a one-rig batch once, from its first pairs.
 
-    Every pair of a batch recorded by one rig has view 1's rays in that rig's frame, and view
-    2's too (the rig, moved), so the rays of the first ``n_pairs`` readable pairs together
-    classify each view better than any one pair, and the batch need not classify again.
+    Each of the first ``n_pairs`` readable pairs chooses its views' classes as a single
+    ``estimate`` does (classifying its rays, with the model selection of noisy rays); the
+    classes most of them chose are then fitted to the rays of those pairs together. Every
+    pair of a batch recorded by one rig has view 1's rays in that rig's frame, and view 2's
+    too (the rig, moved), so the pooled rays fix each primitive better than any one pair, and
+    the batch need not classify again.
 
     Returns
     -------
     fits : (ClassFit, ClassFit)
         The classes of views 1 and 2, for ``estimate(..., fits=fits)``.
     used : list of str
-        The pairs whose rays were used.
+        The pairs whose rays were fitted.
 
     Raises
     ------
-    InputError
-        None of the pairs can be read (the first error is named).
-    DegenerateError
-        A view's rays are of a degenerate class of Table 1.
+    GencamError
+        No pair among the first could be read and estimated (the first error is given).
     """
     import numpy as np
 
-    from .classes import classify
+    from . import classes
+    from .estimate import estimate
     from .rays import RaySet
 
     if read is None:
         from .io import read_correspondences as read
-    used, views, first_error = [], ([], []), None
+    chosen, first_error = [], None  # (name, corr, (class1, class2))
     for name in names:
         try:
             corr = read(name)
+            lin = estimate(corr, tol=tol).linear
         except GencamError as e:
             first_error = first_error or e
             continue
-        used.append(name)
-        views[0].append(corr.view1.plucker)
-        views[1].append(corr.view2.plucker)
-        if len(used) == n_pairs:
+        chosen.append((name, corr, (lin.fit1.name, lin.fit2.name)))
+        if len(chosen) == n_pairs:
             break
-    if not used:
-        raise InputError(f"cannot classify the rig: no pair could be read ({first_error})")
+    if not chosen:
+        raise GencamError(f"cannot classify the rig from its first pairs: {first_error}")
+    votes = Counter(c[2] for c in chosen)
+    best = max(votes, key=lambda k: (votes[k], -[c[2] for c in chosen].index(k)))
+    used = [c for c in chosen if c[2] == best]
     fits = []
-    for view, lines in enumerate(views, start=1):
-        c = classify(RaySet.from_plucker(np.concatenate(lines)), tol)
-        if c.fit is None:
-            raise DegenerateError(
-                f"the rays of view {view} of {', '.join(used)} are of the degenerate class "
-                f"{c.name} (Table 1): no essential matrix, no pose from them alone",
-                evidence={"view": view, "class": c.name, "null_dim": c.null_dim,
-                          "singular_values": c.singular_values.tolist()})
-        fits.append(c.fit)
-    return tuple(fits), used
+    for view, class_name in enumerate(best):
+        if class_name == "non_central":
+            fits.append(classes.non_central())
+            continue
+        lines = np.concatenate([(c[1].view1 if view == 0 else c[1].view2).plucker
+                                for c in used])
+        fits.append(classes.fit_class(RaySet.from_plucker(lines), class_name))
+    return tuple(fits), [c[0] for c in used]
 
 
 def check_pair(corr, pose="truth", pose_source=None, **limits) -> dict:

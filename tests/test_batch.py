@@ -586,6 +586,24 @@ class TestEstimateMany:
                 np.testing.assert_allclose(r["R"], sim.corr.truth.R_2_1, atol=1e-6)
                 np.testing.assert_allclose(r["t"], sim.corr.truth.t_2_1, atol=1e-6)
 
+    def test_same_rig_chooses_classes_as_a_single_estimate_does(self, tmp_path):
+        """Noisy rays: the shared classes are those a single estimate's model selection picks
+        (not the noise-free default classification, which calls noisy rays non-central)."""
+        from gencam_cli import io
+        from gencam_cli.simulate import simulate
+
+        sim = simulate("axial", n=300, noise=1e-3, seed=5)
+        rec = str(tmp_path / "rig.h5")
+        for k in range(3):
+            io.write_correspondences(f"{rec}:/pair{k}",
+                                     sim.corr.subset(slice(100 * k, 100 * k + 100)))
+        single = json.loads(_gencam("estimate", f"{rec}:/pair0").stdout)
+        result = _gencam("estimate", rec, "--same-rig")
+        assert result.exit_code == 0, result.stderr
+        records = _stdout_records(result)
+        assert [r["model"] for r in records] == [single["model"]] * 3
+        assert single["model"] == {"view1": "axial", "view2": "axial"}
+
     def test_dask_cluster(self, scenes):
         distributed = pytest.importorskip("dask.distributed")
         tmp_path, _ = scenes
