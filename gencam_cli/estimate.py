@@ -28,6 +28,8 @@ NULL_TOL = 1e-8
 #: Singular values within this factor of the smallest make the system *nearly* degenerate:
 #: the pose is then also sought in the larger candidate space (see :func:`estimate_linear`).
 NEAR_GAP = 10.0
+# Largest null-space dimension from which larger candidate spaces are also tried.
+_NEAR_MAX = 3
 #: A scene thinner than this (smallest over largest extent of the triangulated points) is
 #: planar.
 PLANAR_TOL = 1e-3
@@ -185,13 +187,15 @@ def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
     # extracted from the 2- and 3-dimensional candidate spaces, and the pose whose structured
     # matrix best fits the data (smallest algebraic residual |D w|) is kept.
     dims = [null_exact]
-    if null_exact > 1 and null_exact + 1 <= emap.rank - 2:
+    if null_exact > _NEAR_MAX:
+        pass  # a model far more general than the data (estimate() re-classifies): no more
+    elif null_exact > 1 and null_exact + 1 <= emap.rank - 2:
         # An exact multi-dimensional null space in noisy data is structural and may hold only
         # spurious solutions (a locally-central rig's, where rays meet at the camera centres):
         # the true one is then the next singular vector.
         dims.append(null_exact + 1)
     base = dims[-1]
-    for m in range(base + 1, min(base + 2, emap.rank - 2) + 1):
+    for m in range(base + 1, min(base + 2, emap.rank - 2, _NEAR_MAX + 1) + 1):
         if s[-m] <= NEAR_GAP * s[-base]:
             dims.append(m)
     tried = []

@@ -66,6 +66,8 @@ _DISTINCT_START = np.radians(25.0)
 _SAME_SOLUTION = 1e-6
 # Function evaluations of the first, rough polish of every start.
 _ROUGH_NFEV = 24
+# Function evaluations of a full polish at most (converged problems take ~5-30).
+_MAX_NFEV = 400
 # Relative singular value below which a direction is undetermined (noise-free data gives
 # ~1e-15; a determined direction of noisy data is O(1)).
 _RANK_TOL = 1e-7
@@ -162,7 +164,7 @@ def _polish(struct: _Structure, W: np.ndarray, R0: np.ndarray, y0: np.ndarray,
     n_res = W.shape[0] + (m > 1)
     method = "lm" if n_res >= len(x0) else "trf"
     sol = least_squares(fun, x0, method=method, xtol=1e-12, ftol=1e-12, gtol=1e-12,
-                        max_nfev=max_nfev or 100 * (len(x0) + 1))
+                        max_nfev=max_nfev or min(100 * (len(x0) + 1), _MAX_NFEV))
     R = Rotation.from_rotvec(sol.x[:3]).as_matrix() @ R0
     y = sol.x[3:] / np.linalg.norm(sol.x[3:]) if m > 1 else np.ones(1)
     f = np.linalg.norm(struct.residual(R, W, y))
@@ -376,6 +378,10 @@ def extract(emap: EssentialMap, W: np.ndarray, cheirality: Cheirality | None = N
         starts = [(R0, np.ones(W.shape[1]) / np.sqrt(W.shape[1]))
                   for R0 in np.asarray(R_init, float).reshape(-1, 3, 3)]
     starts = starts or _starts(struct, W, R_init, cheirality)
+    if W.shape[1] > 3:
+        # A large solution space (a model far more general than the data): its minima form
+        # continua; a few starts say as much as many.
+        starts = starts[:_N_POLISH]
     solutions, scored, lead, scored_cache = [], [], np.inf, {}
     for first in range(0, len(starts), _N_POLISH):
         rough = [_polish(struct, W, R0, y0, max_nfev=_ROUGH_NFEV)
