@@ -60,7 +60,10 @@ class LinearEstimate:
         Correspondences used, the minimum for these classes (``unknowns - 1``) and the rank of
         the map from the pose vector to the reduced matrix.
     null_dim : int
-        Dimension of the design matrix's (numerical) null space: 1 for a unique matrix.
+        Dimension of the solution space the pose was extracted from: the design matrix's exact
+        null space (1 for a unique matrix; more for a rig's or a too-general model's), or under
+        noise a larger near-null space when that fits the data better (see
+        ``extraction.evidence["null_dim_exact"]`` and ``["null_dim_tried"]``).
     singular_values : ndarray
         Of the design matrix, descending, relative to the largest.
     E : ndarray, shape (k2, k1)
@@ -105,6 +108,7 @@ class LinearEstimate:
             "linear_system": {
                 "unknowns": self.unknowns, "rank": self.unknowns - self.null_dim,
                 "null_dim": self.null_dim,
+                "null_dim_exact": self.extraction.evidence.get("null_dim_exact", self.null_dim),
                 "smallest_singular_values": self.singular_values[-4:].tolist(),
                 "singular_values": self.singular_values.tolist(),
                 "relative_to": "the largest singular value of the conditioned design matrix",
@@ -212,6 +216,7 @@ def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
     W = sol.vectors[:, -null_dim:]
     ext.evidence["null_dim_tried"] = {str(m): r for r, m, _ in tried}
     ext.evidence["near_degenerate"] = len(dims) > 1 or null_exact > 1
+    ext.evidence["null_dim_exact"] = null_exact
     ext.evidence["planarity"] = _planarity(cheirality, ext.R, ext.t)
     determined = dict(ext.determined)
     if fit1.name == fit2.name == "central":
@@ -410,11 +415,20 @@ def estimate(corr: CorrespondenceSet, model: str | None = None, fits=None, stric
 
     if not all(lin.determined.values()) or lin.null_dim > 1:
         undetermined = [k for k, v in lin.determined.items() if not v]
-        if lin.null_dim > 1:
+        exact = lin.extraction.evidence.get("null_dim_exact", lin.null_dim)
+        outcome = ("the pose was recovered from that solution space" if not undetermined
+                   else "the data do not fix the pose")
+        if lin.null_dim > 1 and exact >= lin.null_dim:
             warnings.append(f"the linear system has a null space of dimension {lin.null_dim} "
-                            f"(rank {lin.unknowns - lin.null_dim} of {lin.unknowns}): "
-                            + ("the pose was recovered from that solution space"
-                               if not undetermined else "the data do not fix the pose"))
+                            f"(rank {lin.unknowns - lin.null_dim} of {lin.unknowns}): {outcome}")
+        elif lin.null_dim > 1:
+            warnings.append(f"the linear system is nearly degenerate (its {lin.null_dim} "
+                            f"smallest singular values {_fmt(lin.singular_values[-lin.null_dim:])} "
+                            f"are within a factor {NEAR_GAP:g}; exact null space of dimension "
+                            f"{exact}): the pose was "
+                            f"taken from that {lin.null_dim}-dimensional candidate space, where "
+                            f"it fits the data best" + ("" if not undetermined
+                                                        else "; the data do not fix the pose"))
         if undetermined and _expected_undetermined(lin) != set(undetermined):
             msg = (f"the data do not determine the {', '.join(undetermined)} of the pose "
                    f"(model {_class_label(fit1, fit2)})")
