@@ -286,6 +286,11 @@ class EstimateResult:
     selection : dict or None
         How the classes were chosen when the rays were classified again at looser tolerances
         (see :func:`_noise_ladder`).
+    robust : dict or None
+        What robust estimation and refinement add (:meth:`robust.RobustEstimate.to_json`:
+        ``n_inliers``, ``inlier_mask``, ``robust``, ``refine``, ...) when they ran; the pose,
+        ``determined`` and the essential matrix are then theirs, the residuals are over the
+        inliers.
     """
 
     pose: Pose
@@ -295,6 +300,7 @@ class EstimateResult:
     residuals: dict | None = None
     warnings: list = field(default_factory=list)
     selection: dict | None = None
+    robust: dict | None = None
 
     def to_json(self) -> dict:
         out = {**self.pose.to_json(), "model": dict(self.model),
@@ -302,6 +308,10 @@ class EstimateResult:
         out.update(self.linear.to_json())
         if self.selection is not None:
             out["model_selection"] = self.selection
+        if self.robust is not None:
+            extra = dict(self.robust)
+            out["essential"] = {**out["essential"], "matrix": extra.pop("essential_matrix")}
+            out.update(extra)
         if self.residuals is not None:
             out["residuals"] = self.residuals
         out["warnings"] = list(self.warnings)
@@ -339,7 +349,10 @@ def _fits_for(corr, model, model1, model2, fits, tol):
 
 def estimate(corr: CorrespondenceSet, model: str | None = None, fits=None, strict=False,
              model1: str | None = None, model2: str | None = None, tol: float | None = None,
-             seed: int = 0) -> EstimateResult:
+             seed: int = 0, robust: bool | None = False, refine: bool = False,
+             confidence: float = 0.999, max_iterations: int = 10_000,
+             threshold: float | None = None,
+             threshold_deg: float | None = None) -> EstimateResult:
     """Estimate the pose ``X_2 = R X_1 + t`` of two views from ray correspondences.
 
     Parameters
@@ -360,13 +373,28 @@ def estimate(corr: CorrespondenceSet, model: str | None = None, fits=None, stric
     tol : float, optional
         Tolerance of :func:`classes.classify` (file units) when classifying the views.
     seed : int
-        Seeds the subsamples.
+        Seeds the subsamples and the RANSAC sampler.
+    robust : bool or None
+        LO-RANSAC against wrong matches (:func:`robust.from_linear`); None: when there are
+        at least twice the linear minimum of correspondences (what ``gencam estimate``
+        does).
+    refine : bool
+        Refine the pose on the inliers (:mod:`refine`: angular error, covariance, the
+        Jacobian's verdict on what is determined); a rank-deficient linear system is then
+        solved nonlinearly.
+    confidence, max_iterations, threshold, threshold_deg
+        RANSAC's stopping confidence, its sample limit, and the inlier limit on the ray-ray
+        distance (file units) or on the angular residual (degrees): :func:`robust.ransac`.
 
     Returns
     -------
     EstimateResult
     """
     from . import residuals as residuals_mod
+
+    robust_options = dict(robust=robust, refine=refine, seed=seed, confidence=confidence,
+                          max_iterations=max_iterations, threshold=threshold,
+                          threshold_deg=threshold_deg)
 
     fit1, fit2, how = _fits_for(corr, model, model1, model2, fits, tol)
     warnings = []
@@ -389,7 +417,7 @@ def estimate(corr: CorrespondenceSet, model: str | None = None, fits=None, stric
                    f"(null space of dimension {lin.null_dim}, section 3): the rays are "
                    f"{_class_label(b1, b2)}; estimated with that model")
             lin2 = estimate_linear(corr, b1, b2, seed=seed)
-            result = _result(corr, lin2, [msg], residuals_mod)
+            result = _result(corr, lin2, [msg], residuals_mod, robust_options=robust_options)
             if strict:
                 raise DegenerateError(msg, evidence=_evidence(lin), result=result.to_json())
             return result
@@ -437,9 +465,15 @@ def estimate(corr: CorrespondenceSet, model: str | None = None, fits=None, stric
             if cause is not None:
                 msg = f"{msg}: {cause}"
             if strict:
-                result = _result(corr, lin, warnings, residuals_mod)
-                raise DegenerateError(msg, evidence=_evidence(lin), result=result.to_json())
-    return _result(corr, lin, warnings, residuals_mod, selection)
+                result = _result(corr, lin, warnings, residuals_mod, selection,
+                                 robust_options)
+                # A nonlinear solve may fix what the linear system could not.
+                if result.robust is None or {k for k, v in result.determined.items()
+                                             if not v} - _expected_undetermined(lin):
+                    raise DegenerateError(msg, evidence=_evidence(lin),
+                                          result=result.to_json())
+                return result
+    return _result(corr, lin, warnings, residuals_mod, selection, robust_options)
 
 
 def _expected_undetermined(lin: LinearEstimate) -> set:
@@ -490,18 +524,36 @@ def _evidence(lin: LinearEstimate) -> dict:
 RESIDUAL_SAMPLE = 200_000
 
 
-def _result(corr, lin: LinearEstimate, warnings, residuals_mod, selection=None) -> EstimateResult:
+def _result(corr, lin: LinearEstimate, warnings, residuals_mod, selection=None,
+            robust_options=None) -> EstimateResult:
+    from . import robust as robust_mod
+
+    rob = robust_mod.from_linear(corr, lin, **robust_options) if robust_options else None
+    pose, determined, extra = lin.pose, dict(lin.determined), None
+    if rob is not None:
+        pose, determined = rob.pose, dict(rob.determined)
+        extra = {**rob.to_json(), "essential_matrix": _essential_of(pose, lin).tolist()}
+        warnings = list(warnings) + list(rob.notes)
+        if rob.inliers.any() and not rob.inliers.all():
+            corr = corr.subset(rob.inliers)
     sample = corr
     if len(corr) > RESIDUAL_SAMPLE:
         idx = np.sort(np.random.default_rng(0).choice(len(corr), RESIDUAL_SAMPLE, replace=False))
         sample = corr.subset(idx)
-    res = residuals_mod.check(sample, lin.pose, determined=lin.determined)
+    res = residuals_mod.check(sample, pose, determined=determined)
     if sample is not corr:
         res = {**res, "sampled": True, "n_sampled": RESIDUAL_SAMPLE,
                "n_correspondences": len(corr)}
+    if rob is not None and rob.ransac is not None:
+        res = {**res, "on": "inliers"}
     model = {"view1": _model_name(lin.fit1), "view2": _model_name(lin.fit2)}
-    return EstimateResult(lin.pose, dict(lin.determined), model, lin, res, list(warnings),
-                          selection)
+    return EstimateResult(pose, determined, model, lin, res, list(warnings), selection, extra)
+
+
+def _essential_of(pose: Pose, lin: LinearEstimate) -> np.ndarray:
+    """The reduced essential matrix of ``pose`` in the linear estimate's canonical frames."""
+    R_c, t_c = essential.canonical_pose(pose.R_2_1, pose.t_2_1, lin.fit1, lin.fit2)
+    return essential.reduced_essential(R_c, t_c, lin.fit1.basis, lin.fit2.basis)
 
 
 #: Tolerances, relative to each view's extent, at which the views are classified again when

@@ -284,3 +284,68 @@ class TestEstimateRobust:
         assert res.ransac.residual == "distance"
         assert rotation_error_deg(res.pose.R_2_1, sim.truth.R_2_1) < 0.2
         assert any("nearly parallel" in note for note in res.notes)
+
+
+class TestEstimateCommand:
+    """`gencam estimate` with the robust and refinement flags."""
+
+    @pytest.fixture()
+    def pair(self, tmp_path):
+        from gencam_cli import io
+        sim = simulate("non_central", n=200, seed=61, noise_deg=HALF_PIXEL_DEG, outliers=0.3)
+        path = tmp_path / "pair.h5"
+        io.write_correspondences(str(path), sim.corr)
+        return sim, str(path)
+
+    def run(self, *args):
+        from click.testing import CliRunner
+        from gencam_cli.cli import main
+        return CliRunner().invoke(main, ["estimate", *map(str, args)])
+
+    def test_default_is_robust_and_refined(self, pair):
+        import json
+        sim, path = pair
+        result = self.run(path, "--model", "non_central")
+        assert result.exit_code == 0, result.output
+        out = json.loads(result.stdout)
+        assert rotation_error_deg(np.array(out["R"]), sim.truth.R_2_1) < 0.1
+        assert out["n_inliers"] == sum(out["inlier_mask"])
+        assert np.mean(np.array(out["inlier_mask"], bool) == sim.inlier) > 0.97
+        assert out["robust"]["iterations"] >= 1
+        assert out["refine"]["cost_after"] <= out["refine"]["cost_before"]
+        assert len(out["refine"]["std"]["rotation_deg"]) == 3
+
+    def test_no_robust_no_refine_is_the_linear_estimate(self, pair):
+        import json
+        sim, path = pair
+        out = json.loads(self.run(path, "--model", "non_central", "--no-robust",
+                                  "--no-refine").stdout)
+        lin = est.estimate(sim.corr, model="non_central")
+        np.testing.assert_allclose(np.array(out["R"]), lin.pose.R_2_1, atol=1e-12)
+        assert "robust" not in out and "refine" not in out
+
+    def test_seed_is_deterministic_and_inliers_out(self, pair, tmp_path):
+        import json
+        sim, path = pair
+        a = self.run(path, "--model", "non_central", "--seed", 3)
+        b = self.run(path, "--model", "non_central", "--seed", 3)
+        assert a.stdout == b.stdout
+        mask_file = tmp_path / "inliers.csv"
+        c = self.run(path, "--model", "non_central", "--seed", 3, "--inliers-out", mask_file)
+        assert c.exit_code == 0, c.output
+        out = json.loads(c.stdout)
+        assert "inlier_mask" not in out
+        lines = mask_file.read_text().strip().splitlines()
+        assert lines[0] == "index,inlier" and len(lines) == 201
+        mask = [int(line.split(",")[1]) for line in lines[1:]]
+        assert mask == json.loads(a.stdout)["inlier_mask"]
+
+    def test_thresholds(self, pair):
+        import json
+        sim, path = pair
+        out = json.loads(self.run(path, "--model", "non_central", "--threshold-deg", 0.5,
+                                  "--confidence", 0.99, "--max-iterations", 500).stdout)
+        assert out["robust"]["threshold_deg"] == 0.5
+        both = self.run(path, "--threshold", 0.01, "--threshold-deg", 0.5)
+        assert both.exit_code == 2 and "Traceback" not in both.stderr
+        assert len(both.stderr.strip().splitlines()) == 1

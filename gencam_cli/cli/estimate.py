@@ -31,13 +31,35 @@ _CLASSES = ("non_central", "axial", "axial_infinite", "x_slit", "x_slit_infinite
 @click.option("--strict", is_flag=True,
               help="Exit 1 (printing the result) when the data cannot determine what the model "
                    "asks: a model more general than the data, a degenerate configuration.")
+@click.option("--robust/--no-robust", default=None,
+              help="LO-RANSAC against wrong matches (default: on with at least twice the "
+                   "linear minimum of correspondences). --no-robust --no-refine gives the "
+                   "plain linear estimate.")
+@click.option("--refine/--no-refine", default=True, show_default=True,
+              help="Refine the pose on the inliers (angular error), with standard deviations "
+                   "and the Jacobian's verdict on what the data determine.")
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Seeds the RANSAC sampler: the same seed gives the same output.")
+@click.option("--confidence", type=float, default=0.999, show_default=True,
+              help="RANSAC stops when an all-inlier sample was drawn with this probability.")
+@click.option("--max-iterations", type=click.IntRange(min=1), default=10_000,
+              show_default=True, help="At most this many RANSAC samples.")
+@click.option("--threshold", type=float, default=None, metavar="D",
+              help="Inlier limit on the ray-to-ray distance after moving ray 1 into view 2 "
+                   "(file units).")
+@click.option("--threshold-deg", type=float, default=None, metavar="DEG",
+              help="Inlier limit on the angular residual (degrees; default 0.35, about 3 px "
+                   "at 500 px).")
+@click.option("--inliers-out", default=None, metavar="FILE.csv",
+              help="Write the inlier mask (index,inlier) to FILE.csv instead of the JSON.")
 @click.option("-o", "--output", default="-", show_default=True, metavar="OUT",
               help="Where the JSON goes (- for stdout).")
 @batch_options
 @same_rig_option
 @handle_errors
 def estimate_command(correspondences, model, model1, model2, classify1, classify2, tol, strict,
-                     output, jobs, scheduler, resume, progress, jsonl, same_rig):
+                     robust, refine, seed, confidence, max_iterations, threshold, threshold_deg,
+                     inliers_out, output, jobs, scheduler, resume, progress, jsonl, same_rig):
     """Estimate the pose X2 = R X1 + t of the two views in CORR (CSV, HDF5, - for stdin).
 
     Many inputs (several files, quoted globs, directories, HDF5 files of many groups) give
@@ -73,15 +95,30 @@ def estimate_command(correspondences, model, model1, model2, classify1, classify
     fits = None
     if classify1 or classify2:
         fits = _fits(estimate_mod, io, classify1, classify2)
-    options = dict(model=model, model1=model1, model2=model2, fits=fits, strict=strict, tol=tol)
+    options = dict(model=model, model1=model1, model2=model2, fits=fits, strict=strict, tol=tol,
+                   robust=robust, refine=refine, seed=seed, confidence=confidence,
+                   max_iterations=max_iterations, threshold=threshold,
+                   threshold_deg=threshold_deg)
     if wants_batch(names, output, jsonl, resume):
+        if inliers_out is not None:
+            raise click.UsageError("--inliers-out takes a single input (the mask of one pair)")
         return estimate_many(names, output, dict(jobs=jobs, scheduler=scheduler, resume=resume,
                                                  progress=progress), same_rig, **options)
     corr = io.read_correspondences(names[0])
     result = estimate_mod.estimate(corr, **options)
     for message in result.warnings:
         warn(f"{corr.name}: {message}" if corr.name else message)
-    write_json({"input": corr.name, **result.to_json()}, output)
+    out = {"input": corr.name, **result.to_json()}
+    if inliers_out is not None:
+        import numpy as np
+
+        from .check import write_per_ray
+        mask = out.pop("inlier_mask", None)
+        mask = np.ones(len(corr), dtype=np.int64) if mask is None else np.asarray(mask)
+        write_per_ray({"index": np.arange(len(corr)), "inlier": mask.astype(np.int64)},
+                      inliers_out)
+        out["inliers_out"] = inliers_out
+    write_json(out, output)
 
 
 def _fits(estimate_mod, io, classify1, classify2):
