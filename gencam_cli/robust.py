@@ -740,6 +740,14 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
     if global_solution is not None and global_solution.alternatives:
         determined = {"rotation": False, "translation": False,
                       "scale": determined.get("scale", False)}
+    if start_determined and refinement is not None:
+        fixed = [k for k, v in determined.items() if v and not start_determined.get(k, True)]
+        if fixed:
+            notes.append(f"the refined estimate determines the {', '.join(fixed)} that the "
+                         f"linear estimate did not (refined Jacobian: null space of dimension "
+                         f"{refinement.null_space_dim}, smallest singular value "
+                         f"{refinement.singular_values[-1]:.3g} of "
+                         f"{refinement.singular_values[0]:.3g})")
     pose = view_pose(pose_c.R_2_1, pose_c.t_2_1, fit1, fit2)
     return RobustEstimate(pose, determined, inliers, result, refinement, covariance,
                           global_solution, mixture, notes)
