@@ -30,13 +30,15 @@ def skew(v: np.ndarray) -> np.ndarray:
     return S
 
 
-def cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+def cross(u: np.ndarray, v: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """``u x v`` over the last axis, shapes (..., 3) broadcast: the same numbers as
     ``np.cross`` (same products and differences), ~4x faster on (N, 3) arrays because it
-    writes into one output instead of copying its inputs."""
+    writes into one output instead of copying its inputs (``out``, if given, e.g. a column
+    block of a larger array)."""
     u = np.asarray(u, dtype=float)
     v = np.asarray(v, dtype=float)
-    out = np.empty(np.broadcast_shapes(u.shape, v.shape))
+    if out is None:
+        out = np.empty(np.broadcast_shapes(u.shape, v.shape))
     np.multiply(u[..., 1], v[..., 2], out=out[..., 0])
     out[..., 0] -= u[..., 2] * v[..., 1]
     np.multiply(u[..., 2], v[..., 0], out=out[..., 1])
@@ -57,7 +59,10 @@ def from_origins(origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
     """Plücker coordinates ``(d, d x o)`` of rays; origins, directions shape (N, 3) -> (N, 6)."""
     origins = np.asarray(origins, dtype=float)
     directions = np.asarray(directions, dtype=float)
-    return np.concatenate([directions, cross(directions, origins)], axis=-1)
+    lines = np.empty(np.broadcast_shapes(origins.shape, directions.shape)[:-1] + (6,))
+    lines[..., :3] = directions
+    cross(directions, origins, out=lines[..., 3:])
+    return lines
 
 
 def to_origins(lines: np.ndarray):
