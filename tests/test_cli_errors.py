@@ -113,7 +113,7 @@ READERS = {
     "estimate": lambda corr, pose: ["estimate", corr],
     "check": lambda corr, pose: ["check", corr, "--pose", pose],
 }
-REGISTERED = [name for name in READERS if name in main.commands]
+REGISTERED = [name for name in READERS if name in main.list_commands(None)]
 
 
 def run(args, input=None):
@@ -158,7 +158,7 @@ def test_bad_standard_input(pose_file, command):
     assert_one_line_error(result, "<stdin>: line 3, column dx1: cannot read 'oops'")
 
 
-@pytest.mark.skipif("simulate" not in main.commands, reason="simulate is not registered")
+@pytest.mark.skipif("simulate" not in main.list_commands(None), reason="simulate is not registered")
 @pytest.mark.parametrize("target, words", [
     ("missing_dir/out.csv", "cannot write: No such file or directory"),
     ("missing_dir/out.h5", "cannot write: No such file or directory"),
@@ -171,7 +171,7 @@ def test_simulate_output_that_cannot_be_written(tmp_path, target, words):
     assert not any(n.startswith(".gencam-") for n in os.listdir(tmp_path))
 
 
-@pytest.mark.skipif("simulate" not in main.commands, reason="simulate is not registered")
+@pytest.mark.skipif("simulate" not in main.list_commands(None), reason="simulate is not registered")
 def test_simulate_into_a_group_of_a_file_that_is_not_hdf5(tmp_path):
     path = tmp_path / "notes.h5"
     path.write_text("my notes\n")

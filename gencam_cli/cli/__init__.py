@@ -2,31 +2,44 @@
 
 from __future__ import annotations
 
+import importlib
+
 import click
 
 from .. import __version__
 
+# Each command lives in its own module, imported only when that command runs (so `gencam
+# check` does not pay for scipy.spatial, which only the simulator and the estimator need).
+COMMANDS = {
+    "simulate": ("simulate", "simulate_command"),
+    "classify": ("classify", "classify_command"),
+    "estimate": ("estimate", "estimate_command"),
+    "check": ("check", "check_command"),
+}
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+
+class _LazyGroup(click.Group):
+    def list_commands(self, ctx):
+        return list(COMMANDS)
+
+    def get_command(self, ctx, name):
+        if name not in COMMANDS:
+            return None
+        module, attr = COMMANDS[name]
+        return getattr(importlib.import_module(f"{__name__}.{module}"), attr)
+
+
+@click.group(cls=_LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="gencam")
 def main():
     """Relative pose of two views of a general camera from ray correspondences.
 
     Results are JSON on standard output (or -o FILE); messages go to standard error.
     Exit status: 0 success, 1 the answer fails what was asked, 2 bad usage or input.
+
+    \b
+      gencam simulate --class1 axial --n 300 --noise-deg 0.05 -o pair.h5
+      gencam classify pair.h5
+      gencam estimate pair.h5 -o pose.json
+      gencam check pair.h5 --pose pose.json --max-rms-angle 0.1
     """
-
-
-# Each command lives in its own module; register it here.
-from .simulate import simulate_command  # noqa: E402
-
-main.add_command(simulate_command)
-from .check import check_command  # noqa: E402
-
-main.add_command(check_command)
-from .estimate import estimate_command  # noqa: E402
-
-main.add_command(estimate_command)
-from .classify import classify_command  # noqa: E402
-
-main.add_command(classify_command)
