@@ -3,8 +3,9 @@
 Data: seeded non-central scenes (``simulate("non_central", n=200)``, 0.5 mm-like noise and
 10 % outliers), 25 pairs per HDF5 file as groups ``/seqS/pairK`` (the layout of a recorded
 rig), read by the workers through ``gencam_cli.io``. The per-pair task is the one
-``gencam estimate`` runs for each pair (its defaults), with the rig's classes shared by the
-batch as ``--same-rig`` does.
+``gencam estimate`` runs for each pair with its defaults (robust when there are enough
+correspondences, then refined), with the rig's classes shared by the batch as ``--same-rig``
+does.
 
 - *task alone*: the per-pair function on pairs already in memory, in this process.
 - *overhead*: a batch's wall time per pair times the workers, minus the task alone: what
@@ -39,6 +40,8 @@ N_RAYS = 200
 N_PAIRS = 300
 RUN_SECONDS = 12.0
 PER_FILE = 25
+#: What `gencam estimate` does by default (the library's estimate() defaults to linear only).
+CLI_DEFAULTS = {"robust": None, "refine": True}
 
 
 def make_data(directory: str, n_pairs: int) -> list[str]:
@@ -83,10 +86,10 @@ def throughput(names, directory):
     task alone with and without classifying each pair."""
     pairs = [io.read_correspondences(n) for n in names[:8]]
     fits, _ = batch.shared_fits(names)
-    shared = {"fits": fits}
+    shared = {"fits": fits, **CLI_DEFAULTS}
     batch.estimate_pair(pairs[0], **shared)  # warm caches and imports
     alone = _alone(batch.estimate_pair, pairs, shared)
-    alone_classified = _alone(batch.estimate_pair, pairs[:3], {})
+    alone_classified = _alone(batch.estimate_pair, pairs[:3], CLI_DEFAULTS)
     n = int(min(len(names), max(20, RUN_SECONDS / alone)))
 
     out = os.path.join(directory, "out.jsonl")
@@ -104,8 +107,8 @@ def throughput(names, directory):
             overhead = seconds / len(run_names) * jobs - task_seconds
             rows.append([label, f"--jobs {jobs}", len(run_names), seconds, rate, rate / rate1,
                          task_seconds * 1e3, overhead * 1e3, cpu / len(run_names) * 1e3])
-    print_table(f"batch throughput, non_central pairs of {N_RAYS} correspondences, classes "
-                f"shared (load average {load:.1f} on {os.cpu_count()} cores at the start)",
+    print_table(f"batch throughput, non_central pairs of {N_RAYS} correspondences (10 % "
+                f"outliers), robust + refine, classes shared (load average {load:.1f} on {os.cpu_count()} cores at the start)",
                 ["task", "run", "pairs", "seconds", "pairs/s", "speed-up", "task alone ms",
                  "overhead core-ms/pair", "parent CPU ms/pair"], rows)
     print_table("the per-pair task alone, in this process",
