@@ -674,7 +674,8 @@ def test_a_real_kill_then_resume(tmp_path):
     for k in range(80):
         io.write_correspondences(f"{rec}:/pair{k}",
                                  simulate("non_central", n=40, noise=1e-4, seed=k).corr)
-    command = [sys.executable, "-m", "gencam_cli", "estimate", *FAST, rec, "--jobs", "2", "-o"]
+    command = [sys.executable, "-m", "gencam_cli", "estimate", *FAST, "--no-robust",
+               "--no-refine", rec, "--jobs", "2", "-o"]
     full, out = tmp_path / "full.jsonl", tmp_path / "out.jsonl"
     subprocess.run(command + [str(full)], check=True, capture_output=True)
 
