@@ -484,7 +484,7 @@ class Previous:
     """What an earlier run already wrote to a JSON Lines output."""
 
     names: set = field(default_factory=set)
-    failed: int = 0
+    failed: set = field(default_factory=set)  # the names whose records failed
     dropped_partial_line: bool = False
 
 
@@ -516,7 +516,8 @@ def read_previous(path: str) -> Previous:
                 except InputError as e:
                     raise InputError(f"{e}; cannot resume into it") from None
                 previous.names.add(record["input"])
-                previous.failed += is_failure(record)
+                if is_failure(record):
+                    previous.failed.add(record["input"])
             good_end += len(line)
         f.truncate(good_end)
     return previous
@@ -540,7 +541,8 @@ class Summary:
 
     @property
     def failed(self) -> int:
-        """Failed records of this run plus those already in a resumed output."""
+        """Failed records of this run plus those of this batch's pairs already in a resumed
+        output."""
         return self.errors + self.not_passed + self.previous_failed
 
     def add(self, record: dict) -> None:
@@ -622,7 +624,7 @@ def run_batch(task: Callable[..., dict], names: Sequence[str], options=None,
             raise InputError("--resume needs -o OUT.jsonl (a file to resume into)")
         previous = read_previous(output)
         summary.skipped = sum(1 for n in names if n in previous.names)
-        summary.previous_failed = previous.failed
+        summary.previous_failed = sum(1 for n in names if n in previous.failed)
         names = [n for n in names if n not in previous.names]
     if on_start is not None:
         on_start(summary)

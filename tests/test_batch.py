@@ -204,6 +204,20 @@ def test_resume_after_kill_has_no_duplicates(tmp_path):
     assert (summary.previous_failed, summary.errors, summary.failed) == (2, 1, 3)
 
 
+def test_resume_judges_only_this_batchs_pairs(tmp_path):
+    """A failure already in OUT counts (exit 1) only if its pair is in the resumed batch."""
+    names = fake_names(6, bad={1})
+    out = tmp_path / "out.jsonl"
+    batch.run_batch(ray_sum, names[:3], {}, str(out), jobs=1, read=fake_read)
+    again = batch.run_batch(ray_sum, names[:3], {}, str(out), jobs=1, resume=True,
+                            read=fake_read)
+    assert (again.skipped, again.previous_failed, again.failed) == (3, 1, 1)
+    others = batch.run_batch(ray_sum, [names[0], names[2], names[3]], {}, str(out), jobs=1,
+                             resume=True, read=fake_read)
+    assert (others.skipped, others.done, others.previous_failed, others.failed) == (2, 1, 0, 0)
+    assert [r["input"] for r in _lines(out)] == names[:4]
+
+
 def test_resume_of_a_finished_run_does_nothing(tmp_path):
     names = fake_names(4)
     out = tmp_path / "out.jsonl"
