@@ -313,7 +313,8 @@ def essential_rotations(a1: np.ndarray, a2: np.ndarray) -> np.ndarray:
 
 
 def solve(L1: np.ndarray, L2: np.ndarray, R_starts: np.ndarray | None = None,
-          central: bool = False, iterations: int = _LM_ITERATIONS, best_only: bool = True):
+          central: bool = False, iterations: int = _LM_ITERATIONS, best_only: bool = True,
+          essential_starts: bool = True):
     """Candidate poses of S ray sets (minimal samples or whole inlier sets), batched.
 
     Parameters
@@ -328,6 +329,9 @@ def solve(L1: np.ndarray, L2: np.ndarray, R_starts: np.ndarray | None = None,
         system, t is a unit vector.
     iterations : int
         Levenberg-Marquardt iterations per start.
+    essential_starts : bool
+        Start from the two rotations of the direction-only essential matrix too (exact for
+        central rays; for others a guess that costs two more starts per set).
     best_only : bool
         Return only the start with the smallest eigenvalue. Otherwise every start's
         solution is a candidate: the eigenvalue cannot tell the true pose from a spurious
@@ -348,8 +352,9 @@ def solve(L1: np.ndarray, L2: np.ndarray, R_starts: np.ndarray | None = None,
     L1 = np.asarray(L1, dtype=float)
     L2 = np.asarray(L2, dtype=float)
     S = L1.shape[0]
-    starts = [essential_rotations(L1[..., :3], L2[..., :3]),
-              np.broadcast_to(np.eye(3), (S, 1, 3, 3))]
+    starts = [np.broadcast_to(np.eye(3), (S, 1, 3, 3))]
+    if essential_starts or central:
+        starts.insert(0, essential_rotations(L1[..., :3], L2[..., :3]))
     if R_starts is not None:
         R_starts = np.asarray(R_starts, dtype=float)
         if R_starts.ndim == 3:

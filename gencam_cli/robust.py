@@ -56,6 +56,10 @@ LO_MAX_RAYS = 2000
 PROBE_SIZE = 256
 FULL_SCORES = 8
 
+#: Inlier share of the best hypothesis beyond which non-central samples no longer start from
+#: the direction-only essential matrix's rotations (only from the identity and the best).
+ESSENTIAL_STARTS_UNTIL = 0.25
+
 #: Distinct hypotheses kept (and locally optimised at the end).
 POOL_SIZE = 3
 
@@ -272,7 +276,10 @@ def ransac(corr: CorrespondenceSet, threshold: float | None = None,
         if pool:
             starts = pool[0][2].R_2_1[None] if starts is None else np.concatenate(
                 [starts, pool[0][2].R_2_1[None]])
-        R, t, _ = minimal.solve(L1[idx], L2[idx], starts, central=central, best_only=False)
+        # Once a hypothesis explains a good share (ESSENTIAL_STARTS_UNTIL), it is a better
+        # start for non-central samples than the direction-only essential matrix's guesses.
+        R, t, _ = minimal.solve(L1[idx], L2[idx], starts, central=central, best_only=False,
+                                essential_starts=best_count < ESSENTIAL_STARTS_UNTIL * n)
         R, t = R.reshape(-1, 3, 3), t.reshape(-1, 3) * size
         ok = np.all(np.isfinite(t), axis=1)
         drawn += count
@@ -525,6 +532,9 @@ class GlobalSolution:
 #: error has a degenerate valley there (a huge translation makes every pair meet far away at
 #: a tiny angle), so RANSAC scores them by the ray-ray distance.
 PLANE_PARALLEL_CLASSES = ("central_infinite", "axial_infinite", "x_slit_infinite")
+# Confidence of the first, depth-scale pass of RANSAC for rays near one plane.
+_DEPTH_PASS_CONFIDENCE = 0.95
+
 #: Rays of other classes count as nearly parallel to a plane within this angle (degrees).
 PLANE_PARALLEL_DEG = 2.0
 
@@ -686,9 +696,10 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
             # first pass with the rays' size as the depth finds a pose, whose inliers' median
             # depth sets the threshold of the second pass.
             deg = thr_deg if thr_deg is not None else DEFAULT_THRESHOLD_DEG
+            # The first pass only sets the depth scale: a lower confidence does.
             first = ransac(corr_c, threshold=math.tan(math.radians(deg)) * rays.size(),
-                           confidence=confidence, max_iterations=max_iterations, seed=seed,
-                           R_starts=R_starts)
+                           confidence=min(confidence, _DEPTH_PASS_CONFIDENCE),
+                           max_iterations=max_iterations, seed=seed, R_starts=R_starts)
             depth = _depth_scale(rays.subset(first.inliers), first.pose)
             thr, thr_deg = math.tan(math.radians(deg)) * depth, None
             R_starts = first.pose.R_2_1[None]
