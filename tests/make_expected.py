@@ -2,10 +2,11 @@
 ``estimate`` to.
 
 For every correspondence sample of :data:`gencam_cli.sample_data.FILES` this runs
-:func:`gencam_cli.estimate.estimate` with no options (what ``gencam estimate FILE`` does),
-measures the estimate's errors against the file's truth, and checks both the truth and the
-estimate on the data with limits derived from the sample's noise (:func:`limits`). Regenerate
-after a deliberate change of the estimator or of sample_data, and review the diff::
+``gencam estimate FILE`` (in-process, :data:`MODES`: the defaults, robust estimation and
+refinement, and the plain linear estimate of the paper, ``--no-robust --no-refine``), measures
+each estimate's errors against the file's truth, and checks the truth and each estimate on the
+data with limits derived from the sample's noise (:func:`limits`). Regenerate after a
+deliberate change of the estimator or of sample_data, and review the diff::
 
     .venv/bin/python tests/make_expected.py
 
@@ -40,12 +41,17 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from click.testing import CliRunner  # noqa: E402
+
 from gencam_cli import io, plucker, residuals, sample_data, simulate  # noqa: E402
-from gencam_cli.errors import GencamError  # noqa: E402
-from gencam_cli.estimate import estimate  # noqa: E402
+from gencam_cli.cli import main as gencam  # noqa: E402
+from gencam_cli.rays import Pose  # noqa: E402
 
 SAMPLES = ROOT / "sample_data"
 EXPECTED = SAMPLES / "expected"
+
+#: How ``gencam estimate`` runs on each sample: its defaults, and the linear estimate alone.
+MODES = {"default": [], "linear": ["--no-robust", "--no-refine"]}
 
 #: Noise-free samples: the residuals are rounding, ~1e-13 in scenes up to 15 units deep; the
 #: project's noise-free standard is ~1e-9 relative (DEVELOPERS.md), i.e. 1e-8 file units and
@@ -124,14 +130,14 @@ def limits(entry, prediction: dict | None, scale_determined: bool, truth_rms_deg
     return truth, est, why
 
 
-def pose_errors(result, corr) -> dict:
-    """Rotation error (deg) and translation error of an estimate against the truth; None for
-    what the data do not determine. Translation: relative error ``|t - t_true| / |t_true|``,
-    or with undetermined scale the angle (deg) between the baselines, ``b = t - (c2 - R c1)``
-    from the centres the estimate fitted (``t`` is only a member of the family
-    ``c2 - R c1 + lambda b``)."""
-    truth, det = corr.truth, result.determined
-    R, t = result.pose.R_2_1, result.pose.t_2_1
+def pose_errors(out: dict, corr) -> dict:
+    """Rotation error (deg) and translation error of an estimate (its JSON) against the truth;
+    None for what the data do not determine. Translation: relative error
+    ``|t - t_true| / |t_true|``, or with undetermined scale the angle (deg) between the
+    baselines, ``b = t - (c2 - R c1)`` from the centres the estimate fitted (``t`` is only a
+    member of the family ``c2 - R c1 + lambda b``)."""
+    truth, det = corr.truth, out["determined"]
+    R, t = np.array(out["R"]), np.array(out["t"])
     rotation = (float(np.degrees(Rotation.from_matrix(R @ truth.R_2_1.T).magnitude()))
                 if det["rotation"] else None)
     translation, measure = None, None
@@ -139,8 +145,8 @@ def pose_errors(result, corr) -> dict:
         translation = float(np.linalg.norm(t - truth.t_2_1) / np.linalg.norm(truth.t_2_1))
         measure = "relative"
     elif det["translation"] and det["rotation"]:
-        frames = result.to_json()["frames"]
-        if "center" in frames["view1"] and "center" in frames["view2"]:
+        frames = out.get("frames", {})
+        if "center" in frames.get("view1", {}) and "center" in frames.get("view2", {}):
             c1, c2 = np.array(frames["view1"]["center"]), np.array(frames["view2"]["center"])
             b = t - (c2 - R @ c1)
             b_true = truth.t_2_1 - (c2 - truth.R_2_1 @ c1)
@@ -157,27 +163,40 @@ def _check_record(corr, pose, kwargs: dict, determined=None) -> dict:
             "distance": result["distance"], "angle_deg": result["angle_deg"]}
 
 
-def evaluate(entry) -> dict:
-    """The record of one sample (what is stored in its expected file)."""
+def run_estimate(path: str, mode: str) -> tuple[int, dict | None, str]:
+    """``gencam estimate PATH`` with the options of ``mode``: (exit code, JSON or None, the
+    last line on stderr with the repository's path cut out)."""
+    run = CliRunner().invoke(gencam, ["estimate", str(ROOT / path), *MODES[mode]])
+    lines = run.stderr.strip().splitlines()
+    message = lines[-1].replace(f"{ROOT}{os.sep}", "") if lines else ""
+    try:
+        out = json.loads(run.stdout) if run.stdout.strip() else None
+    except ValueError:
+        out = None
+    return run.exit_code, out, message
+
+
+def _estimate_record(path, mode, corr, est_limits_of) -> dict:
+    code, out, message = run_estimate(path, mode)
+    record = {"exit_code": code}
+    if code != 0 or out is None:
+        record["message"] = message
+        return record
+    det = dict(out["determined"])
+    record.update({"model": out["model"], "determined": det, "R": out["R"], "t": out["t"],
+                   "n_inliers": out.get("n_inliers"), "warnings": out.get("warnings", []),
+                   "errors": pose_errors(out, corr)})
+    pose = Pose(np.array(out["R"]), np.array(out["t"]))
+    record["check"] = _check_record(corr, pose, est_limits_of(det["scale"]), det)
+    return record
+
+
+def _sample(entry):
+    """(path, correspondences, correspondences to judge the truth on, limits_of(scale))."""
     path = f"sample_data/{entry.path}"
     corr = io.read_correspondences(str(ROOT / path))
-    record = {"input": path, "class1": entry.class1, "class2": entry.class2 or entry.class1,
-              "noise": {"position": entry.noise, "direction_deg": entry.noise_deg,
-                        "outliers": entry.kwargs.get("outliers", 0.0)},
-              "generated_by": "tests/make_expected.py"}
-    try:
-        result = estimate(corr)
-    except GencamError as e:
-        record.update({"outcome": type(e).__name__, "message": str(e)})
-        return record
-    det = dict(result.determined)
-    record.update({"outcome": "estimate", "model": dict(result.model), "determined": det,
-                   "R": result.pose.R_2_1.tolist(), "t": result.pose.t_2_1.tolist(),
-                   "warnings": list(result.warnings),
-                   "errors": pose_errors(result, corr)})
-
     truth_set = corr
-    if record["noise"]["outliers"]:
+    if entry.kwargs.get("outliers"):
         sim = simulate.simulate(entry.class1, entry.class2, n=entry.n, noise=entry.noise,
                                 noise_deg=entry.noise_deg, seed=entry.seed, **entry.kwargs)
         if not np.array_equal(sim.corr.view1.origins, corr.view1.origins):
@@ -186,11 +205,34 @@ def evaluate(entry) -> dict:
     single_line = entry.class1 == "single_ray"
     prediction = None if single_line else noise_prediction(truth_set, entry)
     truth_rms_deg = residuals.check(truth_set, "truth")["angle_deg"]["rms"]
-    truth_limits, est_limits, why = limits(entry, prediction, det["scale"], truth_rms_deg)
-    record["noise_prediction"] = prediction
-    record["why"] = why
-    record["truth_check"] = _check_record(truth_set, "truth", truth_limits)
-    record["estimate_check"] = _check_record(corr, result.pose, est_limits, det)
+
+    def limits_of(scale_determined):
+        return limits(entry, prediction, scale_determined, truth_rms_deg)
+
+    return path, corr, truth_set, prediction, limits_of
+
+
+def evaluate_truth(entry) -> dict:
+    """The sample, its noise prediction and the check of its truth."""
+    path, _, truth_set, prediction, limits_of = _sample(entry)
+    truth_limits, _, why = limits_of(True)
+    return {"input": path, "class1": entry.class1, "class2": entry.class2 or entry.class1,
+            "noise": {"position": entry.noise, "direction_deg": entry.noise_deg,
+                      "outliers": entry.kwargs.get("outliers", 0.0)},
+            "generated_by": "tests/make_expected.py", "noise_prediction": prediction,
+            "why": why, "truth_check": _check_record(truth_set, "truth", truth_limits)}
+
+
+def evaluate_estimate(entry, mode: str) -> dict:
+    """``gencam estimate`` in ``mode`` on the sample, its errors and its check."""
+    path, corr, _, _, limits_of = _sample(entry)
+    return _estimate_record(path, mode, corr, lambda scale: limits_of(scale)[1])
+
+
+def evaluate(entry) -> dict:
+    """The record of one sample (what is stored in its expected file)."""
+    record = evaluate_truth(entry)
+    record["estimates"] = {mode: evaluate_estimate(entry, mode) for mode in MODES}
     return record
 
 
@@ -202,11 +244,13 @@ def main() -> int:
         target = expected_path(entry)
         target.write_text(json.dumps(record, indent=2) + "\n")
         keep.add(target.name)
-        verdict = record.get("outcome")
-        if verdict == "estimate":
-            verdict = (f"truth {'ok' if record['truth_check']['pass'] else 'OVER'}, estimate "
-                       f"{'ok' if record['estimate_check']['pass'] else 'OVER its limits'}, "
-                       f"errors {record['errors']}")
+        verdict = f"truth {'ok' if record['truth_check']['pass'] else 'OVER'}"
+        for mode, est in record["estimates"].items():
+            if est["exit_code"] != 0:
+                verdict += f"; {mode}: exit {est['exit_code']}"
+            else:
+                verdict += (f"; {mode}: {'ok' if est['check']['pass'] else 'OVER'} "
+                            f"{est['errors']['rotation_deg']}")
         print(f"{entry.path:32s} {verdict}", file=sys.stderr)
     for stale in EXPECTED.glob("*.json"):
         if stale.name not in keep:

@@ -1,9 +1,10 @@
 """Regression suite: every sample of sample_data/ against its baseline in sample_data/expected/.
 
-For each sample, ``estimate`` runs as ``gencam estimate FILE`` does, and then:
+For each sample, ``gencam estimate FILE`` runs as a user runs it (its defaults: robust
+estimation and refinement) and as the paper's plain linear estimate (``--no-robust
+--no-refine``), and then:
 
-- the outcome (an estimate, or the error it raised), the model and what is ``determined`` are
-  those of the baseline;
+- the exit status, the model and what is ``determined`` are those of the baseline;
 - the rotation and translation errors against the file's truth are no worse than the
   baseline's (10 % + 1e-9), nor is the estimate's RMS angular residual on the data;
 - the truth fits the data as the sample's noise predicts (limits in tests/make_expected.py:
@@ -57,30 +58,38 @@ def test_every_sample_has_a_baseline():
 
 
 @pytest.mark.parametrize("entry", ENTRIES, ids=[e.path for e in ENTRIES])
-def test_sample(entry):
+def test_truth_fits_its_noise(entry):
     expected = _expected(entry)
-    got = mx.evaluate(entry)
-    assert got["outcome"] == expected["outcome"], got.get("message")
-    if got["outcome"] != "estimate":
+    got = mx.evaluate_truth(entry)
+    if not got["truth_check"]["limits"]:
+        pytest.skip(got["why"])
+    assert got["truth_check"]["pass"], (
+        f"the truth does not fit the data as the noise predicts ({got['why']}): "
+        f"{got['truth_check']}")
+    assert got["truth_check"]["limits"] == expected["truth_check"]["limits"]
+
+
+@pytest.mark.parametrize("mode", list(mx.MODES))
+@pytest.mark.parametrize("entry", ENTRIES, ids=[e.path for e in ENTRIES])
+def test_estimate(entry, mode):
+    expected = _expected(entry)["estimates"][mode]
+    got = mx.evaluate_estimate(entry, mode)
+    assert got["exit_code"] == expected["exit_code"], got.get("message")
+    if got["exit_code"] != 0:
         return
     assert got["model"] == expected["model"]
     assert got["determined"] == expected["determined"]
     _no_worse(got["errors"]["rotation_deg"], expected["errors"]["rotation_deg"], "rotation")
     _no_worse(got["errors"]["translation"], expected["errors"]["translation"],
               f"translation ({expected['errors']['translation_measure']})")
-    _no_worse(got["estimate_check"]["angle_deg"]["rms"],
-              expected["estimate_check"]["angle_deg"]["rms"], "RMS angular residual")
+    _no_worse(got["check"]["angle_deg"]["rms"], expected["check"]["angle_deg"]["rms"],
+              "RMS angular residual")
 
-    if got["truth_check"]["limits"]:
-        assert got["truth_check"]["pass"], (
-            f"the truth does not fit the data as the noise predicts ({got['why']}): "
-            f"{got['truth_check']}")
-
-    verdict = got["estimate_check"]
+    verdict = got["check"]
     summary = (f"estimate {got['model']} {got['determined']}, errors {got['errors']}, "
                f"RMS angle {verdict['angle_deg']['rms']:.3g} deg, limits {verdict['limits']}")
-    if expected["estimate_check"]["pass"]:
-        assert verdict["pass"], f"over the noise limits ({got['why']}): {summary}"
+    if expected["check"]["pass"]:
+        assert verdict["pass"], f"over the noise limits: {summary}"
     elif verdict["pass"]:
         pytest.fail(f"now within its limits (baseline was not): regenerate the baseline "
                     f"with tests/make_expected.py. {summary}")
@@ -97,10 +106,10 @@ def test_estimate_piped_into_check():
     runner = CliRunner()
     est = runner.invoke(main, ["estimate", path])
     assert est.exit_code == 0, est.output
-    limit = expected["estimate_check"]["limits"]["max_rms_angle_deg"]
+    limit = expected["estimates"]["default"]["check"]["limits"]["max_rms_angle_deg"]
     check = runner.invoke(main, ["check", path, "--pose", "-", "--max-rms-angle", str(limit)],
                           input=est.stdout)
     assert check.exit_code == 0, check.output
     out = json.loads(check.stdout)
-    assert out["angle_deg"] == expected["estimate_check"]["angle_deg"]
+    assert out["angle_deg"] == expected["estimates"]["default"]["check"]["angle_deg"]
     assert out["pass"] is True
