@@ -12,6 +12,8 @@ Target: 1,000,000 rays in under 1 s on the 2-core machine.
   themselves (N x 6 Plücker + origins and directions, 72 bytes a ray) are not counted.
 - *error*: distance from the fitted centre / axis / finite slits to the truth (file units;
   for a line, the distance of the truth's point to it plus 5 x the sine of their angle).
+- *ladder*: with the sample data's noise (1 mm, 0.057 deg), how often each class is found at
+  the tolerances ``gencam estimate`` classifies noisy rays again at (1e-4..1e-2 x extent).
 """
 
 from __future__ import annotations
@@ -82,10 +84,40 @@ def accuracy():
                 f"seeds", ["class", "rays", "error", "found"], rows)
 
 
+#: Sample-data noise (sample_data/README.md): 1 mm and 0.057 deg (0.5 px); the rays of one
+#: centre have none in position.
+LADDER_CASES = [("x_slit_infinite", 1e-3), ("axial_infinite", 1e-3), ("non_central_1d", 1e-3),
+                ("central_plus_1d", 1e-3), ("central_1d", 0.0), ("single_ray", 0.0),
+                ("axial", 1e-3), ("x_slit", 1e-3)]
+
+
+def ladder(n=300, seeds=10):
+    """How often each class is found at estimate's re-classification tolerances (1e-4, 1e-3,
+    1e-2 x extent) under the sample data's noise: the loosest must find every class."""
+    rows = []
+    for name, noise in LADDER_CASES:
+        found = {k: [] for k in (1e-4, 1e-3, 1e-2)}
+        seconds = []
+        for seed in range(seeds):
+            rays, _ = simulate_rays(name, n, seed=seed, noise=noise, noise_deg=0.057)
+            ext = classes.extent(rays)
+            for k in found:
+                t0 = time.perf_counter()
+                found[k].append(classes.classify(rays, k * ext).name)
+                seconds.append(time.perf_counter() - t0)
+        rows.append([name, noise, *[f"{found[k].count(name)}/{seeds}" for k in found],
+                     ",".join(sorted(set(found[1e-2]) - {name})) or "-",
+                     float(np.median(seconds))])
+    print_table(f"classify at the noise ladder's tolerances ({n} rays, noise as sample_data, "
+                f"{seeds} seeds): how often the class is found",
+                ["class", "noise", "1e-4", "1e-3", "1e-2", "else at 1e-2", "median s"], rows)
+
+
 def main():
     timing()
     timing(noise=1e-4, sizes=(1_000_000,))
     accuracy()
+    ladder()
 
 
 if __name__ == "__main__":

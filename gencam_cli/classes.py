@@ -117,6 +117,71 @@ class ClassFit:
             "basis_dim": self.dim,
         }
 
+    @classmethod
+    def from_json(cls, obj: dict, where: str = "") -> "ClassFit":
+        """The ClassFit of a ``gencam classify`` result (or of :meth:`to_json`): the class and
+        its primitive in the view frame, rebuilt with the canonical constructors
+        (:func:`central`, :func:`axial`, ...).
+
+        Parameters
+        ----------
+        obj : dict
+            The JSON object: ``"class"`` and the class's primitive keys (view frame, file
+            units); ``"linear_complex": true`` with ``"complex"`` for a linear complex.
+        where : str
+            Named in error messages (e.g. the file).
+
+        Raises
+        ------
+        InputError
+            Not a classify result of a class with an essential matrix, or a primitive missing
+            or malformed.
+        """
+        prefix = f"{where}: " if where else ""
+        name = obj.get("class") if isinstance(obj, dict) else None
+        if name in DEGENERATE_CLASSES:
+            raise InputError(f"{prefix}class {name} is a degenerate class of Table 1: no "
+                             f"essential matrix, no pose from it")
+        if name not in MODEL_CLASSES:
+            raise InputError(f"{prefix}expected a classify result with \"class\" one of "
+                             f"{', '.join(MODEL_CLASSES)}, got {name!r}")
+
+        def vec(*keys):
+            value = obj
+            for key in keys:
+                if not isinstance(value, (dict, list)) or (isinstance(value, dict)
+                                                            and key not in value):
+                    raise InputError(f"{prefix}class {name}: missing "
+                                     f"{'.'.join(map(str, keys))}")
+                value = value[key]
+            try:
+                out = np.asarray(value, dtype=float)
+            except (TypeError, ValueError):
+                raise InputError(f"{prefix}class {name}: {'.'.join(map(str, keys))} is not "
+                                 f"numeric") from None
+            if out.ndim != 1 or not np.all(np.isfinite(out)):
+                raise InputError(f"{prefix}class {name}: {'.'.join(map(str, keys))} must be "
+                                 f"a finite vector, got {value!r}")
+            return out
+
+        if name == "central":
+            return central(vec("center"))
+        if name == "central_infinite":
+            return central_infinite(vec("direction"))
+        if name == "axial":
+            return axial(vec("axis", "point"), vec("axis", "direction"))
+        if name == "axial_infinite":
+            return axial_infinite(vec("plane_normal"))
+        if name == "x_slit":
+            return x_slit((vec("slits", 0, "point"), vec("slits", 0, "direction")),
+                          (vec("slits", 1, "point"), vec("slits", 1, "direction")))
+        if name == "x_slit_infinite":
+            return x_slit_infinite((vec("slits", 0, "point"), vec("slits", 0, "direction")),
+                                   vec("slits", 1, "plane_normal"))
+        if obj.get("linear_complex"):
+            return linear_complex(vec("complex"))
+        return non_central()
+
 
 def _jsonable(obj):
     if isinstance(obj, dict):
@@ -1214,6 +1279,47 @@ class Classification:
         return out
 
 
+def degenerate_error(classification: "Classification", view: int, where: str = "",
+                     rel_tol: float | None = None) -> DegenerateError:
+    """The error for rays that ``classify`` put in a degenerate row of Table 1 (no essential
+    matrix, no pose from them alone), with the classification's evidence.
+
+    Parameters
+    ----------
+    classification : Classification
+        A result whose ``fit`` is None (its class is one of :data:`DEGENERATE_CLASSES`).
+    view : int
+        Which view's rays (1 or 2), named in the message.
+    where : str
+        The correspondence set's name (file, dataset), named first in the message.
+    rel_tol : float, optional
+        The tolerance relative to the rays' extent at which they were classified, when it
+        was chosen by the caller (estimate's noise ladder) rather than given by the user.
+
+    Returns
+    -------
+    DegenerateError
+        ``evidence``: ``view``, ``class``, ``tol`` (file units), ``tol_relative``,
+        ``null_dim``, ``singular_values``.
+    """
+    c = classification
+    prefix = f"{where}: " if where else ""
+    within = f" within {rel_tol:g} of their extent" if rel_tol is not None else ""
+    hint = " (force --model or --tol to estimate anyway)" if rel_tol is not None else ""
+    return DegenerateError(
+        f"{prefix}the rays of view {view} are of the degenerate class {c.name} (Table 1)"
+        f"{within}: no essential matrix, no pose from them alone{hint}",
+        evidence={"view": view, "class": c.name, "tol": c.tol,
+                  "tol_relative": c.tol / c.extent if c.extent > 0 else None,
+                  "null_dim": c.null_dim, "singular_values": c.singular_values.tolist()})
+
+
+def extent(rays) -> float:
+    """A ray set's extent (file units): the RMS distance of the rays from the centroid of
+    their origins (at least the origins' RMS spread), the length tolerances are relative to."""
+    return _frame(rays).s
+
+
 def default_tol(rays) -> float:
     """The default tolerance of :func:`classify` for a ray set (file units)."""
     return _default_tol(_frame(rays))
@@ -1227,8 +1333,10 @@ def _default_tol(fr: _Frame) -> float:
 #: Two primitives (slits) closer than this many tolerances cannot be told apart by rays
 #: that touch each within the tolerance: such an x_slit is taken for the axial class.
 _SEPARATION_MARGIN = 10.0
-#: The default lever (see :func:`classify`) is at least this many tolerances.
-_LEVER_MIN = 1000.0
+#: The default lever (see :func:`classify`) is at least this many tolerances: the angle
+#: tolerance is at most 1 / _LEVER_MIN rad, the relative tolerance of the loosest rung of
+#: estimate's noise ladder (1e-2), so that up to it lengths and angles are judged alike.
+_LEVER_MIN = 100.0
 
 
 def classify(rays, tol: float | None = None, seed: int = 0, full_residuals: bool = False,
@@ -1260,7 +1368,9 @@ def classify(rays, tol: float | None = None, seed: int = 0, full_residuals: bool
     tol_angle : float, optional
         Largest RMS angle (radians) for the angular residuals (primitives at infinity, ray
         directions of the 1-D classes). Angles count as angle x lever with
-        ``lever = tol / tol_angle``; default lever ``max(extent, 1000 tol)``.
+        ``lever = tol / tol_angle``; default lever ``max(extent, 100 tol)``, so that up to a
+        tolerance of 1e-2 x extent lengths and angles are held to the same relative
+        tolerance (``tol / extent`` radians), and angles never to more than 1e-2 rad.
     seed : int
         Seed of the subsample (:data:`FIT_SAMPLE` rays) used by the iterative fits.
     full_residuals : bool
@@ -1290,9 +1400,13 @@ def classify(rays, tol: float | None = None, seed: int = 0, full_residuals: bool
         if not (np.isfinite(tol_angle) and tol_angle > 0):
             raise InputError(f"angle tolerance must be a finite number > 0, got {tol_angle}")
     # Angles count as angle x lever: the length at which tol_angle matches tol. By default
-    # the extent, but at least 1000 tol, so that rays that all pass within tol of one point
-    # (a central camera whose origins are its centre, plus noise) do not make every angle
-    # negligible.
+    # the extent, but at least _LEVER_MIN tol, so that rays that all pass within tol of one
+    # point (a central camera whose origins are its centre, plus noise) do not make every
+    # angle negligible. The lever must not outgrow the extent at the tolerances noisy rays
+    # are classified at (estimate's ladder: up to 1e-2 x extent): there, angle x lever would
+    # grow with the tolerance itself, capping the angle tolerance below the relative one and
+    # refusing every class with a primitive at infinity (x_slit_infinite, axial_infinite) or
+    # a plane (the 1-D rows) to rays whose angular noise is 1e-3 rad.
     lever = tol / tol_angle if tol_angle is not None else max(fr.s, _LEVER_MIN * tol)
     if not lever > 0:
         lever = fr.s

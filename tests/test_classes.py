@@ -9,6 +9,7 @@ from scipy.spatial.transform import Rotation
 
 from gencam_cli import classes, plucker, simulate
 from gencam_cli.errors import DegenerateError, InputError
+from gencam_cli.estimate import estimate
 from gencam_cli.rays import RaySet
 
 #: simulate's class -> (classify's class, linear_complex flag)
@@ -446,3 +447,125 @@ def test_far_from_the_origin_the_default_tol_stays_relative_to_the_extent(name):
     assert result.name == name
     assert result.extent == pytest.approx(classes.classify(rays).extent, rel=1e-6)
     assert result.tol < 1e-7     # 1e-9 x extent plus the rounding of 1e6 coordinates
+
+
+# -- noisy rays at the tolerances estimate's noise ladder uses ----------------------------------
+
+#: Sample-data noise (README): 1 mm and 0.057 deg (0.5 px), but none in position for the rays
+#: of one centre (the line camera, the single ray).
+LADDER_NOISE = {"x_slit_infinite": (1e-3, 0.057), "axial_infinite": (1e-3, 0.057),
+                "non_central_1d": (1e-3, 0.057), "central_plus_1d": (1e-3, 0.057),
+                "central_1d": (0.0, 0.057), "single_ray": (0.0, 0.057)}
+
+
+@pytest.mark.parametrize("name", sorted(LADDER_NOISE))
+@pytest.mark.parametrize("seed", range(3))
+def test_noisy_rays_are_their_class_at_1e_2_of_their_extent(name, seed):
+    """At the loosest tolerance of estimate's ladder (1e-2 x extent) 1 mm and 1e-3 rad of
+    noise are well within it; angles (a slit at infinity, a plane's tilt) must count as
+    lengths do, not be held to a tolerance that shrinks as the lever grows."""
+    noise, noise_deg = LADDER_NOISE[name]
+    rays, cam = simulate.simulate_rays(name, 300, seed=seed, noise=noise, noise_deg=noise_deg)
+    extent = classes.classify(rays).extent
+    result = classes.classify(rays, 1e-2 * extent)
+    assert result.name == name, result.residuals
+    # Lengths within 1e-2 of the extent, angles within 1e-2 rad.
+    assert result.tol / result.lever == pytest.approx(1e-2)
+
+
+@pytest.mark.parametrize("name", ["x_slit_infinite", "axial_infinite", "non_central_1d"])
+def test_angle_residuals_do_not_grow_with_the_tolerance(name):
+    """A fitted primitive does not depend on the tolerance, nor should its residual: up to
+    1e-2 x extent the lever (angles x lever) is the extent."""
+    noise, noise_deg = LADDER_NOISE[name]
+    rays, _ = simulate.simulate_rays(name, 300, seed=11, noise=noise, noise_deg=noise_deg)
+    extent = classes.classify(rays).extent
+    rms = [classes.classify(rays, k * extent).residuals[name]["rms"] for k in (1e-3, 1e-2)]
+    assert rms[1] == pytest.approx(rms[0], rel=1e-9)
+
+
+def test_the_angle_tolerance_is_capped_where_rays_have_no_extent():
+    """Rays through one point from origins at that point (extent ~ the noise): a tolerance
+    near the extent must not make every angle negligible (they would be one ray)."""
+    rng = np.random.default_rng(5)
+    d = rng.normal(size=(200, 3))
+    o = np.array([1.0, 2.0, 3.0]) + 1e-3 * rng.normal(size=(200, 3))
+    result = classes.classify(RaySet.from_origins(o, d), tol=1e-2)
+    assert result.name == "central"
+    assert result.tol / result.lever <= 1e-2
+
+
+# -- from classify JSON, and the degenerate rows' error -------------------------------------------
+
+@pytest.mark.parametrize("name", ["central", "central_infinite", "axial", "axial_infinite",
+                                  "x_slit", "x_slit_infinite", "linear_complex", "non_central"])
+def test_class_fit_from_its_classify_json_is_the_same_subspace(name):
+    rays, _ = simulate.simulate_rays(name, 200, seed=4)
+    result = classes.classify(rays)
+    fit = classes.ClassFit.from_json(result.to_json(), "rays.csv")
+    assert fit.name == result.fit.name and fit.coords == result.fit.coords
+    np.testing.assert_allclose(fit.R_c_v, result.fit.R_c_v, atol=1e-12)
+    np.testing.assert_allclose(fit.t_c_v, result.fit.t_c_v, atol=1e-9)
+    # The rays lie in the rebuilt subspace: zero in the canonical coordinates left out.
+    L_c = fit.canonical_lines(rays.plucker)
+    rest = [i for i in range(6) if i not in fit.coords]
+    L_back = L_c[:, list(fit.coords)] @ fit.basis.T
+    np.testing.assert_allclose(L_back[:, rest], L_c[:, rest], atol=1e-8)
+
+
+@pytest.mark.parametrize("obj, message", [
+    ({"class": "central_1d"}, "rays.json: class central_1d is a degenerate class"),
+    ({"class": "pinhole"}, "rays.json: expected a classify result"),
+    ({"class": "axial", "axis": {"point": [0, 0, 0]}}, "missing axis.direction"),
+    ({"class": "central", "center": [0, "x", 0]}, "center is not numeric"),
+    ({"class": "central", "center": [0, np.nan, 0]}, "must be a finite vector"),
+])
+def test_class_fit_from_json_names_the_file_and_what_is_wrong(obj, message):
+    with pytest.raises(InputError, match=message):
+        classes.ClassFit.from_json(obj, "rays.json")
+
+
+def test_degenerate_error_carries_the_classification_evidence():
+    rays, _ = simulate.simulate_rays("non_central_1d", 300, seed=2, noise=1e-3,
+                                     noise_deg=0.057)
+    c = classes.classify(rays, 1e-2 * classes.classify(rays).extent)
+    err = classes.degenerate_error(c, 2, "pair.h5", rel_tol=1e-2)
+    assert isinstance(err, DegenerateError)
+    assert str(err).startswith("pair.h5: the rays of view 2 are of the degenerate class "
+                               "non_central_1d (Table 1) within 0.01 of their extent")
+    assert err.evidence["class"] == "non_central_1d" and err.evidence["view"] == 2
+    assert err.evidence["null_dim"] == c.null_dim == 3
+    assert err.evidence["tol_relative"] == pytest.approx(1e-2)
+    assert err.evidence["singular_values"] == c.singular_values.tolist()
+    plain = classes.degenerate_error(c, 1)
+    assert str(plain).startswith("the rays of view 1") and "within" not in str(plain)
+
+
+# -- what estimate makes of the noisy classes (it classifies again at 1e-4..1e-2) -------------
+
+def _rotation_error_deg(R, R_true):
+    return np.degrees(np.linalg.norm(Rotation.from_matrix(R @ R_true.T).as_rotvec()))
+
+
+@pytest.mark.parametrize("seed", [31, 32])
+def test_noisy_push_broom_is_estimated_as_x_slit_infinite(seed):
+    """Once offered x_slit_infinite, estimate takes it (it was axial or non_central, wrong by
+    140-180 deg while reporting the rotation determined)."""
+    sim = simulate.simulate("x_slit_infinite", n=300, seed=seed, noise=1e-3, noise_deg=0.057)
+    result = estimate(sim.corr)
+    assert result.model == {"view1": "x_slit_infinite", "view2": "x_slit_infinite"}
+    assert all(result.determined.values())
+    assert _rotation_error_deg(result.pose.R_2_1, sim.truth.R_2_1) < 0.5
+
+
+@pytest.mark.parametrize("name, noise, seed", [("non_central_1d", 1e-3, 40),
+                                               ("non_central_1d", 1e-3, 41),
+                                               ("central_1d", 0.0, 1),
+                                               ("central_1d", 0.0, 5)])
+def test_noisy_rays_of_a_degenerate_row_make_estimate_refuse(name, noise, seed):
+    """Rays in one plane (within 1e-2 of their extent) give no pose: estimate says so rather
+    than answer one (it answered wrongly by 90-170 deg, 'rotation determined')."""
+    sim = simulate.simulate(name, n=300, seed=seed, noise=noise, noise_deg=0.057)
+    with pytest.raises(DegenerateError, match=f"degenerate class {name} ") as info:
+        estimate(sim.corr)
+    assert info.value.evidence["class"] == name
