@@ -336,12 +336,7 @@ def _fits_for(corr, model, model1, model2, fits, tol):
             continue
         c = classes.classify(rays, tol)
         if c.fit is None:
-            where = f"{corr.name}: " if corr.name else ""
-            raise DegenerateError(
-                f"{where}the rays of view {view} are of the degenerate class {c.name} "
-                f"(Table 1): no essential matrix, no pose from them alone",
-                evidence={"view": view, "class": c.name, "null_dim": c.null_dim,
-                          "singular_values": c.singular_values.tolist()})
+            raise classes.degenerate_error(c, view, corr.name)
         out.append(c.fit)
     how = "forced" if any(names) else "classified"
     return out[0], out[1], how
@@ -404,10 +399,11 @@ def estimate(corr: CorrespondenceSet, model: str | None = None, fits=None, stric
             "non_central" in (fit1.name, fit2.name)
             or lin.extraction.evidence.get("near_degenerate")
             or {k for k, v in lin.determined.items() if not v} - _expected_undetermined(lin)):
-        lin, selection, note = _noise_ladder(corr, lin, seed, residuals_mod)
-        if note:
-            warnings.append(note)
+        lin, selection, notes = _noise_ladder(corr, lin, seed, residuals_mod)
+        warnings.extend(notes)
         fit1, fit2 = lin.fit1, lin.fit2
+    elif how == "classified" and tol is None:
+        _refuse_degenerate(corr, seed)
 
     if lin.null_dim > 1 and how != "classified":
         better = _more_specific(corr, fit1, fit2, tol)
@@ -576,7 +572,10 @@ def _noise_ladder(corr, lin0: LinearEstimate, seed: int, residuals_mod):
     best. Rays that are a degenerate class of Table 1 within 1e-2 of their extent raise
     :class:`DegenerateError`.
 
-    Returns (LinearEstimate, selection dict for the JSON, warning or None).
+    Rays that form an elliptic linear congruence at some tolerance are reported
+    (``selection["congruence"]`` and a warning): the 17-point system is degenerate on them.
+
+    Returns (LinearEstimate, selection dict for the JSON, list of warnings).
     """
     rng = np.random.default_rng(seed)
     n = len(corr)
@@ -594,6 +593,7 @@ def _noise_ladder(corr, lin0: LinearEstimate, seed: int, residuals_mod):
     extents = [classes.classify(v).extent for v in views]
     cands = [(0.0, lin0, score(lin0))]
     seen = {(lin0.fit1.name, lin0.fit2.name)}
+    congruence = None
     for k in LADDER:
         cs = [classes.classify(v, k * e) for v, e in zip(views, extents)]
         bad = [(view, c) for view, c in enumerate(cs, 1) if c.fit is None]
@@ -601,12 +601,10 @@ def _noise_ladder(corr, lin0: LinearEstimate, seed: int, residuals_mod):
             # Rays this close to a degenerate configuration fit many poses about equally:
             # whatever the residuals say, no estimate of them is to be trusted.
             view, c = bad[0]
-            where = f"{corr.name}: " if corr.name else ""
-            raise DegenerateError(
-                f"{where}the rays of view {view} are of the degenerate class {c.name} "
-                f"(Table 1) within {k:g} of their extent: no essential matrix, no pose "
-                f"from them alone (force --model or --tol to estimate anyway)",
-                evidence={"view": view, "class": c.name, "tol": c.tol, "null_dim": c.null_dim})
+            raise classes.degenerate_error(c, view, corr.name, rel_tol=k)
+        for view, c in enumerate(cs, 1):
+            if congruence is None and c.pencil == "elliptic" and c.name == "non_central":
+                congruence = _congruence_evidence(c, view, k)
         key = (cs[0].fit.name, cs[1].fit.name)
         if key in seen:
             continue
@@ -621,66 +619,51 @@ def _noise_ladder(corr, lin0: LinearEstimate, seed: int, residuals_mod):
     selection = {"tolerance_relative": k, "rms_angle_deg": rms, "candidates": [
         {"model": {"view1": _model_name(c[1].fit1), "view2": _model_name(c[1].fit2)},
          "tolerance_relative": c[0], "rms_angle_deg": c[2]} for c in cands]}
-    note = None
+    notes = []
     if lin is not lin0:
-        note = (f"the rays are {_class_label(lin0.fit1, lin0.fit2)} at the noise-free default "
-                f"tolerance but {_class_label(lin.fit1, lin.fit2)} within {k:g} of their extent, "
-                f"whose estimate fits as well (RMS angular residual {rms:.3g} deg, against "
-                f"{cands[0][2]:.3g}): estimated with it (--tol or --classify1 decide instead)")
-    return lin, selection, note
+        notes.append(
+            f"the rays are {_class_label(lin0.fit1, lin0.fit2)} at the noise-free default "
+            f"tolerance but {_class_label(lin.fit1, lin.fit2)} within {k:g} of their extent, "
+            f"whose estimate fits as well (RMS angular residual {rms:.3g} deg, against "
+            f"{cands[0][2]:.3g}): estimated with it (--tol or --classify1 decide instead)")
+    if congruence is not None and "non_central" in (_model_name(lin.fit1),
+                                                    _model_name(lin.fit2)):
+        selection["congruence"] = congruence
+        notes.append(
+            f"the rays of view {congruence['view']} form an elliptic linear congruence within "
+            f"{congruence['tolerance_relative']:g} of their extent (classify: null space of "
+            f"dimension {congruence['null_dim']}, smallest singular values "
+            f"{_fmt(congruence['singular_values'][-3:])}; pencil form eigenvalues "
+            f"{_fmt(congruence['form_eigenvalues'])} of one sign: no real line meets every "
+            f"ray): non-central, but they span only 4 dimensions of line space, so the "
+            f"17-point system is degenerate on them (no reduced system exists for this "
+            f"class)")
+    return lin, selection, notes
+
+
+def _refuse_degenerate(corr, seed: int):
+    """Raise, as :func:`_noise_ladder` does, when either view's rays are a degenerate class
+    of Table 1 within the loosest tolerance of :data:`LADDER`: also when the noise-free
+    classes needed no ladder (noisy coplanar rays through one centre are central at the
+    default tolerance, and their 8-point estimate looks determined but is not)."""
+    rng = np.random.default_rng(seed)
+    n, k = len(corr), LADDER[-1]
+    for view, rays in enumerate((corr.view1, corr.view2), 1):
+        if n > _LADDER_CLASSIFY:
+            rays = rays.subset(rng.choice(n, _LADDER_CLASSIFY, replace=False))
+        c = classes.classify(rays, k * classes.extent(rays))
+        if c.fit is None:
+            raise classes.degenerate_error(c, view, corr.name, rel_tol=k)
+
+
+def _congruence_evidence(c: classes.Classification, view: int, k: float) -> dict:
+    """Why the 17-point system is degenerate on an elliptic linear congruence: the
+    classification's null space and the pencil's definite form (JSON-ready)."""
+    return {"view": view, "type": c.pencil, "tolerance_relative": k, "null_dim": c.null_dim,
+            "singular_values": c.singular_values.tolist(),
+            "form_eigenvalues": c.pencil_form.tolist()}
 
 
 def fit_from_json(obj: dict, where: str = "") -> ClassFit:
-    """The ClassFit of a ``gencam classify`` result (or ``ClassFit.to_json()``): the class
-    and its primitive in the view frame, rebuilt with the canonical constructors of
-    :mod:`classes`.
-
-    Raises
-    ------
-    InputError
-        Not a classify result of a class with an essential matrix, or a primitive missing or
-        malformed (the message names ``where``, e.g. the file).
-    """
-    prefix = f"{where}: " if where else ""
-    name = obj.get("class") if isinstance(obj, dict) else None
-    if name in classes.DEGENERATE_CLASSES:
-        raise InputError(f"{prefix}class {name} is a degenerate class of Table 1: no essential "
-                         f"matrix, no pose from it")
-    if name not in classes.MODEL_CLASSES:
-        raise InputError(f"{prefix}expected a classify result with \"class\" one of "
-                         f"{', '.join(classes.MODEL_CLASSES)}, got {name!r}")
-
-    def vec(*keys):
-        value = obj
-        for key in keys:
-            if not isinstance(value, (dict, list)) or (isinstance(value, dict)
-                                                        and key not in value):
-                raise InputError(f"{prefix}class {name}: missing {'.'.join(map(str, keys))}")
-            value = value[key]
-        try:
-            out = np.asarray(value, dtype=float)
-        except (TypeError, ValueError):
-            raise InputError(f"{prefix}class {name}: {'.'.join(map(str, keys))} is not "
-                             f"numeric") from None
-        if out.ndim != 1 or not np.all(np.isfinite(out)):
-            raise InputError(f"{prefix}class {name}: {'.'.join(map(str, keys))} must be a "
-                             f"finite vector, got {value!r}")
-        return out
-
-    if name == "central":
-        return classes.central(vec("center"))
-    if name == "central_infinite":
-        return classes.central_infinite(vec("direction"))
-    if name == "axial":
-        return classes.axial(vec("axis", "point"), vec("axis", "direction"))
-    if name == "axial_infinite":
-        return classes.axial_infinite(vec("plane_normal"))
-    if name == "x_slit":
-        return classes.x_slit((vec("slits", 0, "point"), vec("slits", 0, "direction")),
-                              (vec("slits", 1, "point"), vec("slits", 1, "direction")))
-    if name == "x_slit_infinite":
-        return classes.x_slit_infinite((vec("slits", 0, "point"), vec("slits", 0, "direction")),
-                                       vec("slits", 1, "plane_normal"))
-    if obj.get("linear_complex"):
-        return classes.linear_complex(vec("complex"))
-    return classes.non_central()
+    """The ClassFit of a ``gencam classify`` result: :meth:`classes.ClassFit.from_json`."""
+    return ClassFit.from_json(obj, where)

@@ -301,3 +301,38 @@ def test_noisy_stereo_pair_tracked_over_time():
     assert lin.extraction.evidence["in_front"] > 0.9
     assert rotation_error_deg(lin.pose.R_2_1, sim.truth.R_2_1) < 0.5
     assert translation_error(lin, sim.truth) < 0.1
+
+
+# --- what classify's evidence tells the estimate ------------------------------------------
+
+
+def test_noisy_elliptic_congruence_says_why_the_17_point_system_is_degenerate():
+    sim = simulate.simulate("elliptic_congruence", n=300, seed=25, noise=1e-3, noise_deg=0.057)
+    result = estimate(sim.corr)
+    assert result.model == {"view1": "non_central", "view2": "non_central"}
+    ev = result.selection["congruence"]
+    assert ev["type"] == "elliptic" and ev["null_dim"] == 2
+    assert ev["form_eigenvalues"][0] * ev["form_eigenvalues"][1] > 0   # no real line
+    assert any("elliptic linear congruence" in w and "17-point system is degenerate" in w
+               for w in result.warnings)
+    assert "congruence" in result.to_json()["model_selection"]
+
+
+def test_rays_without_a_congruence_get_no_congruence_warning():
+    sim = simulate.simulate("axial", n=300, seed=21, noise=1e-3, noise_deg=0.057)
+    result = estimate(sim.corr)
+    assert "congruence" not in result.selection
+    assert not any("congruence" in w for w in result.warnings)
+
+
+def test_a_degenerate_row_raises_the_same_evidence_at_a_given_tol_and_on_the_ladder():
+    sim = simulate.simulate("non_central_1d", n=300, seed=40, noise=1e-3, noise_deg=0.057)
+    with pytest.raises(DegenerateError) as ladder:
+        estimate(sim.corr)
+    tol = 1e-2 * classes.extent(sim.corr.view1)
+    with pytest.raises(DegenerateError) as given:
+        estimate(sim.corr, tol=tol)
+    assert set(ladder.value.evidence) == set(given.value.evidence)
+    assert ladder.value.evidence["class"] == given.value.evidence["class"] == "non_central_1d"
+    assert "within 0.01 of their extent" in str(ladder.value)
+    assert "within" not in str(given.value)
