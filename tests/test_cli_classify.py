@@ -141,3 +141,15 @@ def test_full_residuals_flag(tmp_path, monkeypatch):
     assert quick["class"] == full["class"] == "central"
     assert any("n_rays" in r for r in quick["residuals"].values())
     assert not any("n_rays" in r for r in full["residuals"].values())
+
+
+def test_noisy_push_broom_at_a_tolerance_above_its_noise(tmp_path):
+    """1 mm and 0.057 deg of noise, --tol 1 cm: the slit at infinity's angle (1e-3 rad) is
+    within tol / lever, so the class is x_slit_infinite, not axial."""
+    rays, _ = simulate_rays("x_slit_infinite", 300, seed=305, noise=1e-3, noise_deg=0.057)
+    path = tmp_path / "pushbroom.csv"
+    io.write_rays(str(path), rays)
+    out = ok_json(run(path, "--tol", "0.01"))
+    assert out["class"] == "x_slit_infinite"
+    assert out["lever"] == pytest.approx(out["extent"])
+    assert out["residuals"]["x_slit_infinite"]["rms"] <= 0.01
