@@ -33,6 +33,8 @@ ENTRIES = mx.entries()
 #: noisy estimates, 1e-9 (deg, relative) that of noise-free ones.
 WORSE_REL = 0.10
 WORSE_ABS = 1e-9
+#: Said by every failure: a deliberate change updates the baseline, reviewed in its diff.
+HINT = " (if the change is deliberate: .venv/bin/python tests/make_expected.py, review the diff)"
 
 
 def _expected(entry) -> dict:
@@ -44,11 +46,11 @@ def _expected(entry) -> dict:
 
 def _no_worse(got, baseline, what: str):
     if baseline is None:
-        assert got is None, f"{what}: now {got}, baseline had none"
+        assert got is None, f"{what}: now {got}, baseline had none{HINT}"
         return
-    assert got is not None, f"{what}: now none, baseline {baseline}"
+    assert got is not None, f"{what}: now none, baseline {baseline}{HINT}"
     limit = baseline * (1 + WORSE_REL) + WORSE_ABS
-    assert got <= limit, f"{what} got worse: {got:.6g} > baseline {baseline:.6g}"
+    assert got <= limit, f"{what} got worse: {got:.6g} > baseline {baseline:.6g}{HINT}"
 
 
 def test_every_sample_has_a_baseline():
@@ -74,11 +76,12 @@ def test_truth_fits_its_noise(entry):
 def test_estimate(entry, mode):
     expected = _expected(entry)["estimates"][mode]
     got = mx.evaluate_estimate(entry, mode)
-    assert got["exit_code"] == expected["exit_code"], got.get("message")
+    assert got["exit_code"] == expected["exit_code"], (
+        f"exit {got['exit_code']}, baseline {expected['exit_code']}: {got.get('message')}{HINT}")
     if got["exit_code"] != 0:
         return
-    assert got["model"] == expected["model"]
-    assert got["determined"] == expected["determined"]
+    assert got["model"] == expected["model"], HINT
+    assert got["determined"] == expected["determined"], HINT
     _no_worse(got["errors"]["rotation_deg"], expected["errors"]["rotation_deg"], "rotation")
     _no_worse(got["errors"]["translation"], expected["errors"]["translation"],
               f"translation ({expected['errors']['translation_measure']})")
