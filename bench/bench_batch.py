@@ -14,6 +14,9 @@ does.
   negative when the task alone was timed at a busier moment).
 - *parent CPU*: what the batch's own process spends per pair with workers (ordering,
   writing, bookkeeping): the serial part that bounds the speed-up.
+- *workers busy*: the share of (workers x wall time) the workers spent inside the task
+  (near 1: the engine keeps them fed); *CPU per busy s*: the CPU seconds a worker got per
+  second inside the task (below 1: the machine gave the batch less than a core per worker).
 - *fixed 50 ms CPU*: a task of known cost. Its --jobs 2 speed-up is what the machine gives
   right now: with Linux's autogroup scheduling (``/proc/sys/kernel/sched_autogroup_enabled``)
   a batch and its workers share one session's fair share of the cores, so on a machine busy
@@ -68,10 +71,32 @@ def fixed_cost_task(corr, cpu_ms: float = 50.0) -> dict:
     """A per-pair task of a fixed CPU cost (pure Python), so that the --jobs speed-up it gets
     shows what parallelism the machine gives this batch right now, whatever the estimate
     costs."""
+    wall, cpu = time.perf_counter(), time.process_time()
     total, end = 0, time.thread_time() + cpu_ms / 1e3
     while time.thread_time() < end:
         total += sum(range(1000))
-    return {"n_rays": len(corr), "total": total}
+    return {"n_rays": len(corr), "total": total, "bench_wall_s": time.perf_counter() - wall,
+            "bench_cpu_s": time.process_time() - cpu}
+
+
+def timed_estimate(corr, **options) -> dict:
+    """The estimate task, with the wall and CPU seconds the worker spent in it (for the
+    workers' busy share and the CPU share they got from the machine)."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    result = batch.estimate_pair(corr, **options)
+    return {**result, "bench_wall_s": time.perf_counter() - wall,
+            "bench_cpu_s": time.process_time() - cpu}
+
+
+def _worker_shares(out: str, jobs: int, seconds: float):
+    """(share of the batch's wall time the workers spent in the task, CPU seconds they got
+    per second in the task), from the timings the records carry."""
+    records = list(batch.iter_jsonl(out))
+    in_task = sum(r.get("bench_wall_s", 0.0) for r in records)
+    cpu = sum(r.get("bench_cpu_s", 0.0) for r in records)
+    if not in_task:
+        return float("nan"), float("nan")
+    return in_task / (jobs * seconds), cpu / in_task
 
 
 def _alone(task, pairs, options) -> float:
@@ -97,7 +122,7 @@ def throughput(names, directory):
     rows = []
     load = os.getloadavg()[0]
     runs = [("fixed 50 ms CPU", fixed_cost_task, names[:40], {}, 50e-3),
-            ("estimate", batch.estimate_pair, names[:n], shared, alone)]
+            ("estimate", timed_estimate, names[:n], shared, alone)]
     for label, task, run_names, options, task_seconds in runs:
         rate1 = None
         for jobs in (1, 2):
@@ -105,12 +130,18 @@ def throughput(names, directory):
             rate = len(run_names) / seconds
             rate1 = rate1 or rate
             overhead = seconds / len(run_names) * jobs - task_seconds
+            busy, cpu_share = _worker_shares(out, jobs, seconds)
             rows.append([label, f"--jobs {jobs}", len(run_names), seconds, rate, rate / rate1,
-                         task_seconds * 1e3, overhead * 1e3, cpu / len(run_names) * 1e3])
+                         task_seconds * 1e3, overhead * 1e3, cpu / len(run_names) * 1e3,
+                         busy, cpu_share])
     print_table(f"batch throughput, non_central pairs of {N_RAYS} correspondences (10 % "
-                f"outliers), robust + refine, classes shared (load average {load:.1f} on {os.cpu_count()} cores at the start)",
-                ["task", "run", "pairs", "seconds", "pairs/s", "speed-up", "task alone ms",
-                 "overhead core-ms/pair", "parent CPU ms/pair"], rows)
+                f"outliers), robust + refine, classes shared (load average {load:.1f} on "
+                f"{os.cpu_count()} cores at the start)",
+                ["task", "run", "pairs", "seconds", "pairs/s", "speed-up"],
+                [r[:6] for r in rows])
+    print_table("where the time goes (same runs)",
+                ["task", "run", "task alone ms", "overhead core-ms/pair", "parent CPU ms/pair",
+                 "workers busy", "CPU per busy s"], [r[:2] + r[6:] for r in rows])
     print_table("the per-pair task alone, in this process",
                 ["classes", "ms per pair"],
                 [["classified per pair (default)", alone_classified * 1e3],
