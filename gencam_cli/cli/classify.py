@@ -22,7 +22,7 @@ from ._common import handle_errors, write_json
 @click.option("--tol-angle", type=float, default=None, metavar="RAD",
               help="Largest RMS angle (radians) for angular residuals (primitives at "
                    "infinity, directions of 1-D classes). Default: --tol / max(extent, "
-                   "1000 x --tol).")
+                   "100 x --tol).")
 @click.option("--group", default=None, metavar="G",
               help="HDF5 group holding the ray set or correspondence set.")
 @click.option("--view", type=click.IntRange(1, 2), default=None, metavar="1|2",
