@@ -401,6 +401,10 @@ _COST_FLOOR = 1e-24
 #: Candidates of :func:`solve_global` refined geometrically (the distinct ones with the
 #: smallest algebraic cost).
 GLOBAL_CANDIDATES = 6
+#: The multi-start search of :func:`solve_global` runs on a seeded sample of this many
+#: correspondences (48 eigensolver starts and up to 6 refinements on all of 160,000 inliers
+#: took 24 s); only the chosen solutions are then refined on every correspondence.
+GLOBAL_SEARCH_ROWS = 5000
 
 
 def global_starts(R_extra=None) -> np.ndarray:
@@ -426,8 +430,10 @@ def solve_global(corr: CorrespondenceSet, R_extra=None, residual: str = "angular
     generalized eigensolver runs on every correspondence at once from 48 rotations spread over
     SO(3) (plus ``R_extra``), the distinct solutions with the smallest algebraic cost are
     refined on the geometric error (:func:`refine.refine`), and the one with the smallest
-    cost among those with most correspondences in front of both rays wins. What the data
-    determine is then read off the refined Jacobian.
+    cost among those with most correspondences in front of both rays wins. Beyond
+    :data:`GLOBAL_SEARCH_ROWS` correspondences that search runs on a seeded sample and the
+    winners are refined on all. What the data determine is then read off the refined
+    Jacobian.
 
     Parameters
     ----------
@@ -449,7 +455,12 @@ def solve_global(corr: CorrespondenceSet, R_extra=None, residual: str = "angular
     if len(corr) < minimal.SAMPLE_SIZE:
         raise InputError(f"{where}the nonlinear solve needs at least {minimal.SAMPLE_SIZE} "
                          f"correspondences, got {len(corr)}")
-    rays = RayArrays.from_correspondences(corr)
+    all_rays = RayArrays.from_correspondences(corr)
+    if len(corr) > GLOBAL_SEARCH_ROWS:
+        rays = all_rays.subset(np.sort(np.random.default_rng(0).choice(
+            len(corr), GLOBAL_SEARCH_ROWS, replace=False)))
+    else:
+        rays = all_rays
     central = rays.central()
     size = 1.0 if central else rays.size()
     L1 = np.concatenate([rays.a1, rays.b1 / size], axis=1)[None]
@@ -494,6 +505,9 @@ def solve_global(corr: CorrespondenceSet, R_extra=None, residual: str = "angular
             if all((np.trace(a.pose.R_2_1.T @ ref.pose.R_2_1) - 1) / 2 <= _SAME_ROTATION_COS
                    for a in [best] + alternatives):
                 alternatives.append(ref)
+    if rays is not all_rays:
+        best, *alternatives = [refine(all_rays, r.pose, residual=residual)
+                               for r in [best] + alternatives]
     return GlobalSolution(best, alternatives)
 
 
