@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 GENCAM := $(VENV)/bin/gencam
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench bench-peers sample-data clean
+.PHONY: demo test bench bench-peers sample-data expected clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -29,6 +29,11 @@ bench-peers: $(STAMP)
 
 sample-data: $(STAMP)
 	$(PY) -m gencam_cli.sample_data sample_data
+
+# The regression baseline of tests/test_regression.py: regenerate after a deliberate change of
+# the estimator or of sample_data/, then review `git diff sample_data/expected`.
+expected: $(STAMP)
+	$(PY) tests/make_expected.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis
