@@ -27,6 +27,12 @@ meet far away at a tiny angle. It assumes ray directions point from the camera i
 scene and origins lie on the camera side (as every physical model and the simulator give
 them); pass ``cheirality=False`` for rays given as undirected lines.
 
+Large N: with more than :data:`SCORE_ROWS` correspondences, hypotheses are scored (and
+locally optimised, and the stopping rule's inlier share counted) on a seeded uniform sample
+of ``SCORE_ROWS`` of them, which estimates an inlier share to about ``1 / sqrt(SCORE_ROWS)``;
+only the final inlier mask and score are computed on all rows (``scored_on`` in the JSON says
+how many rows the hypotheses were scored on).
+
 Everything is seeded: ``numpy.random.default_rng(seed)`` draws the samples, so the same
 input and seed give the same output bit for bit.
 """
@@ -69,6 +75,10 @@ _SAME_ROTATION_COS = np.cos(np.radians(0.8))
 # Depths below this share of the rays' size count as at the origin, not in front.
 _FRONT_EPS = 1e-6
 
+#: Above this many correspondences, hypotheses are scored on a seeded sample of this many
+#: (module docstring); the final inliers are always judged on all rows.
+SCORE_ROWS = 20_000
+
 # Residual evaluations per scoring chunk (hypotheses x correspondences): bounds memory.
 _CHUNK = 1_500_000
 
@@ -96,6 +106,8 @@ class RansacResult:
         Both views central with the centre at the origin: t is a unit vector.
     lo_runs : int
         Local optimisations run.
+    scored_on : int
+        Correspondences the hypotheses were scored on (all, or ``SCORE_ROWS``).
     """
 
     pose: Pose
@@ -107,12 +119,13 @@ class RansacResult:
     threshold: float
     central: bool
     lo_runs: int
+    scored_on: int = 0
 
     def to_json(self, with_mask: bool = True) -> dict:
         out = {"n_inliers": self.n_inliers, "iterations": self.iterations,
                "score": self.score, "residual": self.residual,
                ("threshold_deg" if self.residual == "angular" else "threshold"): self.threshold,
-               "lo_runs": self.lo_runs}
+               "lo_runs": self.lo_runs, "scored_on": self.scored_on}
         if with_mask:
             out["inlier_mask"] = self.inliers.astype(int).tolist()
         return out
@@ -252,7 +265,7 @@ def ransac(corr: CorrespondenceSet, threshold: float | None = None,
     central = rays.central()
     kind = "distance" if threshold is not None else "angular"
     thr = threshold if threshold is not None else math.radians(threshold_deg)
-    scorer = _Scorer(rays, kind, thr, cheirality or central)
+    full_scorer = _Scorer(rays, kind, thr, cheirality or central)
     # The solver sees moments in units of the scene size, for conditioning; t scales back.
     size = 1.0 if central else rays.size()
     L1 = np.concatenate([rays.a1, rays.b1 / size], axis=1)
@@ -260,10 +273,18 @@ def ransac(corr: CorrespondenceSet, threshold: float | None = None,
     extra = None if R_starts is None else np.asarray(R_starts, dtype=float).reshape(-1, 3, 3)
 
     rng = np.random.default_rng(seed)
+    # Large N: hypotheses are scored on a seeded sample of the rows (module docstring).
+    scored = rays
+    if n > SCORE_ROWS:
+        scored = rays.subset(np.sort(rng.choice(n, SCORE_ROWS, replace=False)))
+        scorer = _Scorer(scored, kind, thr, cheirality or central)
+    else:
+        scorer = full_scorer
+    n_scored = len(scored)
     # Preemptive scoring: every candidate is scored on a fixed random subset first, and only
     # the most promising few of each batch on all correspondences.
-    probe = scorer if n <= PROBE_SIZE else _Scorer(
-        rays.subset(np.sort(rng.choice(n, PROBE_SIZE, replace=False))), kind, thr,
+    probe = scorer if n_scored <= PROBE_SIZE else _Scorer(
+        scored.subset(np.sort(rng.choice(n_scored, PROBE_SIZE, replace=False))), kind, thr,
         cheirality or central)
     pool = []                     # the best distinct hypotheses: (score, count, pose)
     best_count = 0
@@ -279,7 +300,8 @@ def ransac(corr: CorrespondenceSet, threshold: float | None = None,
         # Once a hypothesis explains a good share (ESSENTIAL_STARTS_UNTIL), it is a better
         # start for non-central samples than the direction-only essential matrix's guesses.
         R, t, _ = minimal.solve(L1[idx], L2[idx], starts, central=central, best_only=False,
-                                essential_starts=best_count < ESSENTIAL_STARTS_UNTIL * n)
+                                essential_starts=(best_count
+                                                  < ESSENTIAL_STARTS_UNTIL * n_scored))
         R, t = R.reshape(-1, 3, 3), t.reshape(-1, 3) * size
         ok = np.all(np.isfinite(t), axis=1)
         drawn += count
@@ -297,24 +319,24 @@ def ransac(corr: CorrespondenceSet, threshold: float | None = None,
             pose = Pose(R[k], t[k])
             entry = (float(scores[k]), int(counts[k]), pose)
             if improves and local_optimization and counts[k] >= m:
-                entry = _local_optimization(rays, scorer, *entry, kind, rng)
+                entry = _local_optimization(scored, scorer, *entry, kind, rng)
                 lo_runs += 1
             pool = _add_to_pool(pool, entry)
         best_count = pool[0][1] if pool else 0
-        needed = required_iterations(best_count / n, confidence)
+        needed = required_iterations(best_count / n_scored, confidence)
     if not pool:
         raise InputError(f"{where}no finite pose from any of {drawn} samples")
     # The runners-up get their local optimisation too: on degenerate data (a locally central
     # rig above a plane) a spurious solution can score close to the true one until refined.
     if local_optimization:
-        pool = [_local_optimization(rays, scorer, *e, kind, rng) if i else e
+        pool = [_local_optimization(scored, scorer, *e, kind, rng) if i else e
                 for i, e in enumerate(pool)]
         lo_runs += len(pool) - 1
         pool.sort(key=lambda e: e[0])
     best_pose = pool[0][2]
-    inliers, score = scorer.inliers(best_pose)
+    inliers, score = full_scorer.inliers(best_pose)
     return RansacResult(best_pose, inliers, int(inliers.sum()), drawn, score, kind,
-                        float(value), central, lo_runs)
+                        float(value), central, lo_runs, n_scored)
 
 
 def _add_to_pool(pool, entry):
@@ -746,7 +768,7 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
         if robust and loss == "auto":
             refinement, inliers, mixture = _mixture_refinement(
                 rays, pose_c, inliers, refine_kind,
-                widen=threshold is None and threshold_deg is None)
+                widen=threshold is None and threshold_deg is None, seed=seed)
         else:
             plain = "linear" if loss == "auto" else loss
             refinement = refine(used, pose_c, residual=refine_kind, loss=plain,
@@ -790,8 +812,15 @@ WINDOW_SIGMAS = 3.0
 _MIXTURE_ROUNDS = 4
 _MIXTURE_NFEV = 8
 
+#: Above this many correspondences, the EM-and-refine rounds run on a seeded uniform sample of
+#: this many (all rows, so the window's inlier share is that of the whole), and one final
+#: refinement on every row in the window starts from their pose (at most
+#: ``FINAL_NFEV`` residual evaluations: it starts within the sample's noise of the optimum).
+REFINE_ROWS = 50_000
+FINAL_NFEV = 2
 
-def _mixture_refinement(rays, pose, inliers, kind, widen: bool):
+
+def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0):
     """Refine on the likelihood of inliers ~ N(0, sigma^2) plus outliers uniform over the
     residuals' window, fitted by EM (:func:`refine.fit_mixture`).
 
@@ -800,9 +829,22 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool):
     and, with ``widen``, grows to ``WINDOW_SIGMAS`` fitted sigmas when that is wider. Returns
     the refinement, the final inlier mask (residual within the window where an inlier is the
     likelier explanation) and the mixture's parameters.
+
+    Large N (more than :data:`REFINE_ROWS` rows): the rounds (EM fits, depth evidence and
+    refinements) run on a seeded uniform sample of ``REFINE_ROWS`` of all rows (``seed``);
+    then the window, the depth evidence and one refinement of at most :data:`FINAL_NFEV`
+    residual evaluations are on all rows, with the sample's (share, sigma), and so is the
+    final mask. ``mixture["fitted_on"]`` says how many rows the rounds used;
+    ``refinement.n_used`` counts the final refinement's.
     """
+    all_rays, n = rays, len(rays)
     r, parts = ray_residuals(rays, pose.R_2_1, pose.t_2_1, kind, with_parts=True)
     half_width = float(np.max(np.abs(r[inliers])))
+    sampled = n > REFINE_ROWS
+    if sampled:
+        sample = np.sort(np.random.default_rng(seed).choice(n, REFINE_ROWS, replace=False))
+        rays = all_rays.subset(sample)
+        r, parts = ray_residuals(rays, pose.R_2_1, pose.t_2_1, kind, with_parts=True)
     refinement, share, sigma = None, None, None
     for _ in range(_MIXTURE_ROUNDS):
         window = np.abs(r) <= half_width
@@ -821,7 +863,17 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool):
         if widen:
             half_width = max(half_width, WINDOW_SIGMAS * sigma)
     if refinement is None:
-        refinement = refine(rays.subset(inliers), pose, residual=kind)
+        refinement = refine(all_rays.subset(inliers), pose, residual=kind)
+    elif sampled:   # every row, from the sample's pose and mixture (docstring)
+        r, parts = ray_residuals(all_rays, pose.R_2_1, pose.t_2_1, kind, with_parts=True)
+        window = np.abs(r) <= half_width
+        odds = _depth_odds(parts, window)
+        refinement = refine(all_rays.subset(window), pose, residual=kind,
+                            loss=mixture_loss(share, sigma, half_width, odds[window]),
+                            f_scale=sigma, max_nfev=FINAL_NFEV)
+        pose = refinement.pose
+    if sampled:
+        r, parts = ray_residuals(all_rays, pose.R_2_1, pose.t_2_1, kind, with_parts=True)
     window = np.abs(r) <= half_width
     # Inlier where g N(r; sigma) > (1 - g) odds / (2 w): the likelier explanation.
     odds = _depth_odds(parts, window)
@@ -832,7 +884,8 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool):
     final = window & (np.abs(r) <= np.minimum(crossing, half_width))
     mixture = {"inlier_share": share, "sigma": sigma, "half_width": half_width,
                "depth_evidence": bool(np.any(odds != 1.0)),
-               "unit": "radians" if kind == "angular" else "file units"}
+               "unit": "radians" if kind == "angular" else "file units",
+               "fitted_on": len(rays)}
     return refinement, final, mixture
 
 
