@@ -386,6 +386,7 @@ def estimate(corr: CorrespondenceSet, model: str | None = None, fits=None, stric
     EstimateResult
     """
     from . import residuals as residuals_mod
+    from . import robust as robust_mod
 
     robust_options = dict(robust=robust, refine=refine, seed=seed, confidence=confidence,
                           max_iterations=max_iterations, threshold=threshold,
@@ -405,17 +406,23 @@ def estimate(corr: CorrespondenceSet, model: str | None = None, fits=None, stric
     elif how == "classified" and tol is None:
         _refuse_degenerate(corr, seed)
 
-    if lin.null_dim > 1 and how != "classified":
-        better = _more_specific(corr, fit1, fit2, tol)
-        if better is not None:
-            b1, b2 = better
-            msg = (f"model {_class_label(fit1, fit2)} is more general than the data "
-                   f"(null space of dimension {lin.null_dim}, section 3): the rays are "
-                   f"{_class_label(b1, b2)}; estimated with that model")
-            lin2 = estimate_linear(corr, b1, b2, seed=seed)
-            result = _result(corr, lin2, [msg], residuals_mod, robust_options=robust_options)
+    rob = None
+    if how != "classified":
+        # Section 3: a class's estimator on rays of a sub-class has a multi-dimensional
+        # solution space, exact without noise, only near under noise (where the exact null
+        # space is 1-dimensional and any pose extracted from it may be far off). Wrong
+        # matches would blur the comparison: it is made on the robust stage's inliers.
+        rob = robust_mod.from_linear(corr, lin, **robust_options)
+        inliers = None if rob is None or rob.inliers.all() or not rob.inliers.any() \
+            else rob.inliers
+        specific = _forced_too_general(corr, lin, tol, seed, residuals_mod, inliers)
+        if specific is not None:
+            lin2, selection, msg = specific
+            result = _result(corr, lin2, [msg], residuals_mod, selection, robust_options)
             if strict:
-                raise DegenerateError(msg, evidence=_evidence(lin), result=result.to_json())
+                raise DegenerateError(msg, evidence={**_evidence(lin),
+                                                     "model_selection": selection},
+                                      result=result.to_json())
             return result
 
     ev = lin.extraction.evidence
@@ -462,14 +469,14 @@ def estimate(corr: CorrespondenceSet, model: str | None = None, fits=None, stric
                 msg = f"{msg}: {cause}"
             if strict:
                 result = _result(corr, lin, warnings, residuals_mod, selection,
-                                 robust_options)
+                                 robust_options, rob)
                 # A nonlinear solve may fix what the linear system could not.
                 if result.robust is None or {k for k, v in result.determined.items()
                                              if not v} - _expected_undetermined(lin):
                     raise DegenerateError(msg, evidence=_evidence(lin),
                                           result=result.to_json())
                 return result
-    return _result(corr, lin, warnings, residuals_mod, selection, robust_options)
+    return _result(corr, lin, warnings, residuals_mod, selection, robust_options, rob)
 
 
 def _expected_undetermined(lin: LinearEstimate) -> set:
@@ -493,16 +500,111 @@ def _structural(fit1: ClassFit, fit2: ClassFit) -> dict:
     return ext.determined
 
 
-def _more_specific(corr, fit1, fit2, tol):
-    """Classes of the views' rays when more specific than the given ones, else None."""
-    b1 = classes.classify(corr.view1, tol).fit
-    b2 = classes.classify(corr.view2, tol).fit
-    if b1 is None or b2 is None:
+#: The classes whose rays are all rays of a class (Table 1): the class's estimator has a
+#: multi-dimensional solution space on them (section 3).
+SUBCLASSES = {
+    "non_central": ("axial", "axial_infinite", "x_slit", "x_slit_infinite", "central",
+                    "central_infinite", classes.LINEAR_COMPLEX),
+    classes.LINEAR_COMPLEX: ("axial", "axial_infinite", "x_slit", "x_slit_infinite",
+                             "central", "central_infinite"),
+    "axial": ("x_slit", "x_slit_infinite", "central"),
+    "axial_infinite": ("x_slit_infinite", "central_infinite"),
+}
+# Relative floor of the RMS angular residual (deg) at which noise-free candidates tie.
+_RMS_FLOOR = 1e-9
+
+
+def _rms_angle_deg(corr, pose: Pose, residuals_mod) -> float:
+    """RMS angular residual (degrees, scale-free) of a pose: how model selection compares
+    candidate classes."""
+    a = residuals_mod.residuals(corr, pose).angle_deg
+    return float(np.sqrt(np.mean(a[np.isfinite(a)] ** 2)))
+
+
+def _forced_too_general(corr, lin0: LinearEstimate, tol, seed: int, residuals_mod,
+                        inliers=None):
+    """Whether the forced (or given) classes of ``lin0`` are more general than the rays.
+
+    Each view's rays are fitted with every sub-class of its class (:data:`SUBCLASSES`), the
+    pose is estimated with each candidate pair, and the model-selection rule of
+    :func:`_noise_ladder` decides: the most specific pair whose estimate fits (RMS angular
+    residual) within :data:`LADDER_FACTOR` of the best. With ``tol`` the views are instead
+    classified at it and only that classification is a candidate. With ``inliers`` (bool,
+    shape (N,): a robust stage's), the candidates, the forced classes included, are
+    estimated and compared on those correspondences only.
+
+    Returns None when the forced classes are kept, else (LinearEstimate of the specific
+    classes on all correspondences, selection dict for the JSON, warning).
+    """
+    fit1, fit2 = lin0.fit1, lin0.fit2
+    rng = np.random.default_rng(seed)
+    n = len(corr)
+    idx = np.flatnonzero(inliers) if inliers is not None else np.arange(n)
+    if len(idx) > _LADDER_SAMPLE:
+        idx = np.sort(rng.choice(idx, _LADDER_SAMPLE, replace=False))
+    sub = corr if len(idx) == n else corr.subset(idx)
+    views = (corr.view1, corr.view2) if n <= _LADDER_CLASSIFY else \
+        tuple(v.subset(rng.choice(n, _LADDER_CLASSIFY, replace=False))
+              for v in (corr.view1, corr.view2))
+    if tol is not None:
+        pairs = [tuple(classes.classify(v, tol).fit for v in views)]
+    else:
+        subs = (SUBCLASSES.get(fit1.name, ()), SUBCLASSES.get(fit2.name, ()))
+        pairs = []
+        for name in dict.fromkeys(subs[0] + subs[1]):
+            try:
+                pairs.append(tuple(classes.fit_class(v, name, seed) if name in s else f
+                                   for v, s, f in zip(views, subs, (fit1, fit2))))
+            except (InputError, DegenerateError):
+                continue  # these rays cannot be fitted with this class at all
+    lin_forced = lin0
+    if sub is not corr:
+        try:
+            lin_forced = estimate_linear(sub, fit1, fit2, seed=seed)
+        except (InputError, DegenerateError):
+            return None  # too few inliers to compare classes on
+    cands = [(lin_forced, _rms_angle_deg(sub, lin_forced.pose, residuals_mod))]
+    for b1, b2 in pairs:
+        if b1 is None or b2 is None or not (b1.dim <= fit1.dim and b2.dim <= fit2.dim
+                                            and b1.dim + b2.dim < fit1.dim + fit2.dim):
+            continue
+        try:
+            lin = estimate_linear(sub, b1, b2, seed=seed)
+        except (InputError, DegenerateError):
+            continue
+        cands.append((lin, _rms_angle_deg(sub, lin.pose, residuals_mod)))
+    best = max(min(c[1] for c in cands), _RMS_FLOOR)
+    # Most specific: the smallest reduced coordinates, then the fewest sub-classes (an axis
+    # before a linear complex, both of dimension 5), then the best fit.
+    lin, rms = min((c for c in cands if c[1] <= LADDER_FACTOR * best),
+                   key=lambda c: (c[0].fit1.dim + c[0].fit2.dim,
+                                  len(SUBCLASSES.get(c[0].fit1.name, ()))
+                                  + len(SUBCLASSES.get(c[0].fit2.name, ())), c[1]))
+    if lin is lin_forced:
         return None
-    k_old = fit1.dim + fit2.dim
-    if b1.dim + b2.dim < k_old and b1.dim <= fit1.dim and b2.dim <= fit2.dim:
-        return b1, b2
-    return None
+    if sub is not corr:
+        lin = estimate_linear(corr, lin.fit1, lin.fit2, seed=seed)
+    label0, label = _class_label(fit1, fit2), _class_label(lin.fit1, lin.fit2)
+    s0 = lin0.singular_values
+    selection = {
+        "forced": {"view1": _model_name(fit1), "view2": _model_name(fit2)},
+        "rms_angle_deg": rms, "forced_rms_angle_deg": cands[0][1],
+        "forced_smallest_singular_values": s0[-4:].tolist(),
+        "forced_null_dim": lin0.null_dim,
+        "forced_null_dim_exact": lin0.extraction.evidence.get("null_dim_exact",
+                                                              lin0.null_dim),
+        "candidates": [
+            {"model": {"view1": _model_name(c[0].fit1), "view2": _model_name(c[0].fit2)},
+             "rms_angle_deg": c[1],
+             "class_residuals": {"view1": c[0].fit1.residuals, "view2": c[0].fit2.residuals}}
+            for c in cands]}
+    msg = (f"model {label0} is more general than the data (section 3: its linear system has "
+           f"a multi-dimensional solution space on them, exact null space of dimension "
+           f"{selection['forced_null_dim_exact']}, smallest singular values "
+           f"{_fmt(s0[-3:])}): the rays are {label} within the noise (RMS angular residual "
+           f"{rms:.3g} deg, against {cands[0][1]:.3g} for {label0}); estimated with that "
+           f"model")
+    return lin, selection, msg
 
 
 def _fmt(values) -> str:
@@ -521,10 +623,13 @@ RESIDUAL_SAMPLE = 200_000
 
 
 def _result(corr, lin: LinearEstimate, warnings, residuals_mod, selection=None,
-            robust_options=None) -> EstimateResult:
+            robust_options=None, rob=None) -> EstimateResult:
+    """The result of ``lin``, with robust estimation and refinement when ``robust_options``
+    ask for them (``rob``: already run on ``lin``)."""
     from . import robust as robust_mod
 
-    rob = robust_mod.from_linear(corr, lin, **robust_options) if robust_options else None
+    if rob is None and robust_options:
+        rob = robust_mod.from_linear(corr, lin, **robust_options)
     pose, determined, extra = lin.pose, dict(lin.determined), None
     if rob is not None:
         pose, determined = rob.pose, dict(rob.determined)
@@ -583,8 +688,7 @@ def _noise_ladder(corr, lin0: LinearEstimate, seed: int, residuals_mod):
         else corr
 
     def score(lin):
-        a = residuals_mod.residuals(sub, lin.pose).angle_deg
-        return float(np.sqrt(np.mean(a[np.isfinite(a)] ** 2)))
+        return _rms_angle_deg(sub, lin.pose, residuals_mod)
 
     # A camera's class does not need a million rays: classify a seeded sample of each view.
     views = (corr.view1, corr.view2) if n <= _LADDER_CLASSIFY else \

@@ -336,3 +336,62 @@ def test_a_degenerate_row_raises_the_same_evidence_at_a_given_tol_and_on_the_lad
     assert ladder.value.evidence["class"] == given.value.evidence["class"] == "non_central_1d"
     assert "within 0.01 of their extent" in str(ladder.value)
     assert "within" not in str(given.value)
+
+
+# --- forced models more general than noisy rays (section 3) -------------------------------
+
+TOO_GENERAL = (("x_slit_infinite", "axial"), ("axial", "non_central"),
+               ("central", "non_central"), ("x_slit", "non_central"),
+               ("x_slit_infinite", "non_central"), ("central", "axial"))
+
+
+@pytest.mark.parametrize("data,model", TOO_GENERAL, ids=lambda v: v)
+def test_noisy_rays_under_a_too_general_forced_model_get_the_specific_class(data, model):
+    # 1 mm and 0.057 deg of noise: the forced system's exact null space is 1-dimensional, and
+    # the pose from it was up to ~150 deg off (x_slit_infinite under axial), marked determined.
+    sim = simulate.simulate(data, n=300, seed=31, noise=1e-3, noise_deg=0.057)
+    result = estimate(sim.corr, model=model)
+    assert any("more general than the data" in w for w in result.warnings)
+    forced_dim = classes.non_central().dim if model == "non_central" \
+        else classes.fit_class(sim.corr.view1, model).dim
+    assert result.linear.fit1.dim < forced_dim and result.linear.fit2.dim < forced_dim
+    assert result.selection["forced"] == {"view1": model, "view2": model}
+    assert len(result.selection["forced_smallest_singular_values"]) == 4
+    assert rotation_error_deg(result.pose.R_2_1, sim.truth.R_2_1) < 1.0
+    assert result.determined["rotation"]
+
+
+@pytest.mark.parametrize("data,model", TOO_GENERAL[:2], ids=lambda v: v)
+def test_noisy_rays_under_a_too_general_forced_model_strict_is_degenerate(data, model):
+    sim = simulate.simulate(data, n=300, seed=32, noise=1e-3, noise_deg=0.057)
+    with pytest.raises(DegenerateError, match="more general than the data") as info:
+        estimate(sim.corr, model=model, strict=True)
+    evidence = info.value.evidence
+    assert evidence["model_selection"]["forced"] == {"view1": model, "view2": model}
+    assert len(evidence["smallest_singular_values"]) == 4
+    chosen = info.value.result
+    assert chosen["model"] != {"view1": model, "view2": model}
+    assert rotation_error_deg(np.array(chosen["R"]), sim.truth.R_2_1) < 1.0
+
+
+def test_push_broom_rays_forced_axial_robust_and_refined():
+    # The reported case, through the robust stage and refinement as `gencam estimate` runs it.
+    sim = simulate.simulate("x_slit_infinite", n=300, seed=33, noise=1e-3, noise_deg=0.057)
+    result = estimate(sim.corr, model="axial", robust=None, refine=True)
+    assert result.model == {"view1": "x_slit_infinite", "view2": "x_slit_infinite"}
+    assert rotation_error_deg(result.pose.R_2_1, sim.truth.R_2_1) < 1.0
+
+
+@pytest.mark.parametrize("cls", ("axial", "x_slit_infinite", "non_central", "central"))
+def test_an_honest_forced_model_is_left_untouched(cls):
+    sim = simulate.simulate(cls, n=300, seed=34, noise=1e-3, noise_deg=0.057)
+    result = estimate(sim.corr, model=cls)
+    assert result.model == {"view1": cls, "view2": cls}
+    assert result.selection is None
+    assert not any("more general than the data" in w for w in result.warnings)
+    fits = [classes.non_central() if cls == "non_central" else classes.fit_class(v, cls)
+            for v in (sim.corr.view1, sim.corr.view2)]
+    plain = estimate_linear(sim.corr, *fits)
+    np.testing.assert_array_equal(result.pose.R_2_1, plain.pose.R_2_1)
+    np.testing.assert_array_equal(result.pose.t_2_1, plain.pose.t_2_1)
+    assert rotation_error_deg(result.pose.R_2_1, sim.truth.R_2_1) < 1.0
