@@ -817,7 +817,7 @@ _MIXTURE_NFEV = 8
 #: refinement on every row in the window starts from their pose (at most
 #: ``FINAL_NFEV`` residual evaluations: it starts within the sample's noise of the optimum).
 REFINE_ROWS = 50_000
-FINAL_NFEV = 2
+FINAL_NFEV = 4
 
 
 def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0):

@@ -349,3 +349,37 @@ class TestEstimateCommand:
         both = self.run(path, "--threshold", 0.01, "--threshold-deg", 0.5)
         assert both.exit_code == 2 and "Traceback" not in both.stderr
         assert len(both.stderr.strip().splitlines()) == 1
+
+
+class TestLargeN:
+    """Above SCORE_ROWS / REFINE_ROWS rows, RANSAC scores and the mixture rounds run on seeded
+    samples and one refinement on all rows finishes (robust module docstrings)."""
+
+    @pytest.mark.parametrize("name", ["non_central", "central"])
+    def test_subsampled_path_gives_the_full_pose(self, name, monkeypatch):
+        sim = simulate(name, n=12_000, seed=71, noise_deg=HALF_PIXEL_DEG, outliers=0.2)
+        fit1, fit2 = (classes.fit_class(sim.corr.view1, name),
+                      classes.fit_class(sim.corr.view2, name))
+        full = robust.estimate_robust(sim.corr, fit1, fit2, seed=3)
+        assert full.ransac.scored_on == 12_000 and full.mixture["fitted_on"] < 12_000 + 1
+        monkeypatch.setattr(robust, "SCORE_ROWS", 3_000)
+        monkeypatch.setattr(robust, "REFINE_ROWS", 6_000)
+        sub = robust.estimate_robust(sim.corr, fit1, fit2, seed=3)
+        out = sub.to_json()
+        assert out["robust"]["scored_on"] == 3_000
+        assert out["refine"]["mixture"]["fitted_on"] == 6_000
+        assert out["refine"]["n_used"] > 0.75 * 12_000    # the final refinement: all rows
+        # Same pose to 2.5 of the full estimate's own standard deviations: RANSAC's pose and
+        # the mixture's (share, sigma, window) come from samples, so the two minimise slightly
+        # different likelihoods from different starts.
+        std_rot = float(np.max(np.sqrt(np.diag(full.covariance))[:3]))
+        diff = np.linalg.norm(Rotation.from_matrix(sub.pose.R_2_1 @ full.pose.R_2_1.T)
+                              .as_rotvec())
+        assert diff < 2.5 * std_rot
+        std_t = np.sqrt(np.diag(full.covariance))[3:]
+        assert np.all(np.abs(sub.pose.t_2_1 - full.pose.t_2_1) < 2.5 * std_t + 1e-12)
+        assert np.mean(sub.inliers == full.inliers) > 0.99
+        # Seeded: the sampled path repeats bit for bit.
+        again = robust.estimate_robust(sim.corr, fit1, fit2, seed=3)
+        assert np.array_equal(again.pose.R_2_1, sub.pose.R_2_1)
+        assert np.array_equal(again.inliers, sub.inliers)
