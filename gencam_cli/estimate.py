@@ -420,7 +420,8 @@ def estimate(corr: CorrespondenceSet, model: str | None = None, fits=None, stric
             lin2, selection, msg = specific
             result = _result(corr, lin2, [msg], residuals_mod, selection, robust_options)
             if strict:
-                raise DegenerateError(msg, evidence={**_evidence(lin),
+                where = f"{corr.name}: " if corr.name else ""
+                raise DegenerateError(where + msg, evidence={**_evidence(lin),
                                                      "model_selection": selection},
                                       result=result.to_json())
             return result
