@@ -505,6 +505,7 @@ def refine(corr: CorrespondenceSet | RayArrays, pose: Pose, residual: str = "ang
         R, t, v = unpack(x)
         same = "x" in last and np.array_equal(last["x"], x)
         r, J = residual_jacobian(rays, R, t, residual, last["evaluated"] if same else None)
+        last.update(jac_x=x.copy(), raw=(r, J))
         _, J = _robustified(r, J, rho, f_scale)
         Jw = J[:, :3] @ _left_jacobian(x[:3])
         if fix_scale:
@@ -532,7 +533,10 @@ def refine(corr: CorrespondenceSet | RayArrays, pose: Pose, residual: str = "ang
         x, nfev, status = x0, 1, 0
     R, t, _ = unpack(x)
     R = Rotation.from_matrix(R).as_matrix()  # re-orthonormalise
-    r1, J = residual_jacobian(rays, R, t, residual)
+    if "jac_x" in last and np.array_equal(last["jac_x"], x):
+        r1, J = last["raw"]   # least_squares' own last Jacobian was at the solution
+    else:
+        r1, J = residual_jacobian(rays, R, t, residual)
     if fix_scale:
         B = tangent_basis(t / np.linalg.norm(t))
         J = np.concatenate([J[:, :3], J[:, 3:] @ B], axis=1)
