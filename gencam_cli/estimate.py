@@ -386,7 +386,6 @@ def estimate(corr: CorrespondenceSet, model: str | None = None, fits=None, stric
     EstimateResult
     """
     from . import residuals as residuals_mod
-    from . import robust as robust_mod
 
     robust_options = dict(robust=robust, refine=refine, seed=seed, confidence=confidence,
                           max_iterations=max_iterations, threshold=threshold,
@@ -412,7 +411,7 @@ def estimate(corr: CorrespondenceSet, model: str | None = None, fits=None, stric
         # solution space, exact without noise, only near under noise (where the exact null
         # space is 1-dimensional and any pose extracted from it may be far off). Wrong
         # matches would blur the comparison: it is made on the robust stage's inliers.
-        rob = robust_mod.from_linear(corr, lin, **robust_options)
+        rob = _robust_stage(corr, lin, robust_options)
         inliers = None if rob is None or rob.inliers.all() or not rob.inliers.any() \
             else rob.inliers
         specific = _forced_too_general(corr, lin, tol, seed, residuals_mod, inliers)
@@ -487,6 +486,19 @@ def _expected_undetermined(lin: LinearEstimate) -> set:
     if names == {"central"}:
         return {"scale"}
     return {k for k, v in _structural(lin.fit1, lin.fit2).items() if not v}
+
+
+def _robust_stage(corr, lin: LinearEstimate, robust_options: dict):
+    """:func:`robust.from_linear` on ``lin``, unless the classes leave the rotation
+    undetermined whatever the data (two central_infinite views: a one-parameter family):
+    then no refinement can choose a member, and it only wanders along the family (its
+    angular error is not even suited to parallel rays), so None and the linear estimate
+    stands."""
+    from . import robust as robust_mod
+
+    if _structural(lin.fit1, lin.fit2)["rotation"] is False:
+        return None
+    return robust_mod.from_linear(corr, lin, **robust_options)
 
 
 def _structural(fit1: ClassFit, fit2: ClassFit) -> dict:
@@ -627,10 +639,13 @@ def _result(corr, lin: LinearEstimate, warnings, residuals_mod, selection=None,
             robust_options=None, rob=None) -> EstimateResult:
     """The result of ``lin``, with robust estimation and refinement when ``robust_options``
     ask for them (``rob``: already run on ``lin``)."""
-    from . import robust as robust_mod
-
     if rob is None and robust_options:
-        rob = robust_mod.from_linear(corr, lin, **robust_options)
+        rob = _robust_stage(corr, lin, robust_options)
+        if rob is None and _structural(lin.fit1, lin.fit2)["rotation"] is False:
+            warnings = list(warnings) + [
+                f"{_class_label(lin.fit1, lin.fit2)}: the rotation is not determined by any "
+                "method, so robust estimation and refinement do not apply: the linear "
+                "estimate stands (one member of the solution family)"]
     pose, determined, extra = lin.pose, dict(lin.determined), None
     if rob is not None:
         pose, determined = rob.pose, dict(rob.determined)
