@@ -496,9 +496,15 @@ def _robust_stage(corr, lin: LinearEstimate, robust_options: dict):
     stands."""
     from . import robust as robust_mod
 
-    if _structural(lin.fit1, lin.fit2)["rotation"] is False:
+    if _rotation_free(lin):
         return None
     return robust_mod.from_linear(corr, lin, **robust_options)
+
+
+def _rotation_free(lin: LinearEstimate) -> bool:
+    """Two centres at infinity (orthographic views): their reduced matrix (Table 3, E_ci)
+    holds R only up to a rotation family, whatever the data."""
+    return lin.fit1.name == lin.fit2.name == "central_infinite"
 
 
 def _structural(fit1: ClassFit, fit2: ClassFit) -> dict:
@@ -641,7 +647,7 @@ def _result(corr, lin: LinearEstimate, warnings, residuals_mod, selection=None,
     ask for them (``rob``: already run on ``lin``)."""
     if rob is None and robust_options:
         rob = _robust_stage(corr, lin, robust_options)
-        if rob is None and _structural(lin.fit1, lin.fit2)["rotation"] is False:
+        if rob is None and _rotation_free(lin):
             warnings = list(warnings) + [
                 f"{_class_label(lin.fit1, lin.fit2)}: the rotation is not determined by any "
                 "method, so robust estimation and refinement do not apply: the linear "
