@@ -43,7 +43,7 @@ def rotation_error_deg(R, R_true) -> float:
 
 def truth_of(path: Path):
     side = path.with_name(path.stem + ".truth.json")
-    if side.exists():
+    if path.suffix == ".csv" and side.exists():
         return json.loads(side.read_text())
     if path.suffix == ".h5":
         import h5py
