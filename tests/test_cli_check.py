@@ -13,6 +13,7 @@ from gencam_cli import io, residuals
 from gencam_cli.cli import main
 from gencam_cli.rays import CorrespondenceSet
 from gencam_cli.simulate import simulate
+from _cli import one_line_error
 
 N = 150
 
@@ -43,15 +44,6 @@ def run(*args, input=None):
 
 def expected(noisy, **limits):
     return residuals.check(noisy, noisy.truth, **limits)
-
-
-def one_line_error(result, *words):
-    assert result.exit_code == 2, (result.exit_code, result.output)
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1, result.stderr
-    assert "Traceback" not in result.stderr and result.stdout == ""
-    for word in words:
-        assert word in lines[0], (word, lines[0])
 
 
 class TestVerdict:

@@ -13,6 +13,7 @@ from gencam_cli import classes, io
 from gencam_cli.cli import main
 from gencam_cli.rays import CorrespondenceSet, RaySet
 from gencam_cli.simulate import simulate, simulate_rays
+from _cli import one_line_error
 
 
 def run(*args, input=None):
@@ -23,15 +24,6 @@ def ok_json(result):
     assert result.exit_code == 0, (result.exit_code, result.output)
     assert result.stderr == ""
     return json.loads(result.stdout)
-
-
-def one_line_error(result, *words):
-    assert result.exit_code == 2, (result.exit_code, result.output)
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1, result.stderr
-    assert "Traceback" not in result.stderr and result.stdout == ""
-    for word in words:
-        assert word in lines[0], (word, lines[0])
 
 
 @pytest.fixture(scope="module")
