@@ -63,10 +63,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
-from . import plucker
+from . import lm, plucker
 from .errors import InputError
 from .rays import CorrespondenceSet, Pose
 
@@ -219,18 +218,22 @@ def ray_residuals(rays: RayArrays, R: np.ndarray, t: np.ndarray, kind: str = "an
     lead = np.broadcast_shapes(R.shape[:-2], t.shape[:-1])
     Rf = np.broadcast_to(R, lead + (3, 3)).reshape(-1, 9)            # (H, 9)
     tf = np.broadcast_to(t, lead + (3,)).reshape(-1, 3)              # (H, 3)
-    T = rays.tables()
     n = len(rays)
-    # numerator = a2 . (R b1 - t x R a1) + b2 . R a1 = h + t . g   (eq. 5, minimal.py)
-    g = (T["g"].reshape(n * 3, 9) @ Rf.T).reshape(n, 3, -1)           # (N, 3, H)
-    numerator = (T["h"] @ Rf.T + np.einsum("nmh,hm->nh", g, tf)).T    # (H, N)
-    cosine = Rf @ T["cos"].T                                          # a2 . R a1
+    if len(Rf) == 1 and "_tables" not in rays.__dict__:
+        # One pose: the same terms directly, without building the tables (N x 63 floats).
+        numerator, cosine, e1, e2 = _one_pose_terms(rays, Rf[0].reshape(3, 3), tf[0])
+    else:
+        T = rays.tables()
+        # numerator = a2 . (R b1 - t x R a1) + b2 . R a1 = h + t . g   (eq. 5, minimal.py)
+        g = (T["g"].reshape(n * 3, 9) @ Rf.T).reshape(n, 3, -1)           # (N, 3, H)
+        numerator = (T["h"] @ Rf.T + np.einsum("nmh,hm->nh", g, tf)).T    # (H, N)
+        cosine = Rf @ T["cos"].T                                          # a2 . R a1
+        # w = R o1 + t - o2; e1 = (R a1) . w, e2 = a2 . w
+        Rt_t = np.einsum("hji,hj->hi", Rf.reshape(-1, 3, 3), tf)          # R^T t
+        e1 = T["a1o1"] + Rt_t @ rays.a1.T - Rf @ T["po2"].T
+        e2 = Rf @ T["o1a2"].T + tf @ rays.a2.T - T["o2a2"]
     sine = np.sqrt(np.maximum(1.0 - cosine * cosine, 0.0))
     sine = np.maximum(sine, _MIN_SINE)
-    # w = R o1 + t - o2; e1 = (R a1) . w, e2 = a2 . w
-    Rt_t = np.einsum("hji,hj->hi", Rf.reshape(-1, 3, 3), tf)          # R^T t
-    e1 = T["a1o1"] + Rt_t @ rays.a1.T - Rf @ T["po2"].T
-    e2 = Rf @ T["o1a2"].T + tf @ rays.a2.T - T["o2a2"]
     den = sine * sine
     lam1 = (cosine * e2 - e1) / den
     lam2 = (e2 - cosine * e1) / den
@@ -260,6 +263,20 @@ def ray_residuals(rays: RayArrays, R: np.ndarray, t: np.ndarray, kind: str = "an
             parts["rho"] = rho
         return r, {k: v.reshape(shape) for k, v in parts.items()}
     return r
+
+
+def _one_pose_terms(rays: RayArrays, R: np.ndarray, t: np.ndarray):
+    """:func:`ray_residuals`' bilinear terms for one pose, each (1, N): the numerator
+    ``a2 . (R b1 - t x R a1) + b2 . R a1``, the cosine ``a2 . R a1`` and, with
+    ``w = R o1 + t - o2``, ``e1 = (R a1) . w``, ``e2 = a2 . w``."""
+    p, q, w = rays.a1 @ R.T, rays.b1 @ R.T, rays.o1 @ R.T + (t - rays.o2)
+
+    def dot(u, v):
+        return np.einsum("ij,ij->i", u, v)[None, :]
+
+    numerator = dot(rays.a2, q) + dot(rays.b2, p) + dot(_cross(rays.a2, p), np.broadcast_to(
+        t, p.shape))
+    return numerator, dot(rays.a2, p), dot(p, w), dot(rays.a2, w)
 
 
 def _cross(a, b):
@@ -334,16 +351,6 @@ def residual_jacobian(rays: RayArrays, R: np.ndarray, t: np.ndarray, kind: str =
     return r, J
 
 
-def _left_jacobian(w: np.ndarray) -> np.ndarray:
-    """``J_l(w)``: ``exp([w + dw]x) = exp([J_l dw]x) exp([w]x)`` to first order."""
-    theta = np.linalg.norm(w)
-    W = plucker.skew(w)
-    if theta < 1e-8:
-        return np.eye(3) + 0.5 * W
-    return (np.eye(3) + (1 - np.cos(theta)) / theta ** 2 * W
-            + (theta - np.sin(theta)) / theta ** 3 * W @ W)
-
-
 def tangent_basis(u: np.ndarray) -> np.ndarray:
     """Two orthonormal vectors orthogonal to the unit vector u, as the columns of (3, 2)."""
     helper = np.array([1.0, 0.0, 0.0]) if abs(u[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
@@ -384,8 +391,9 @@ class Refinement:
     determined : dict
         ``{"rotation", "translation", "scale"}`` booleans from the null space.
     nfev : int
+        Passes over the rows (residuals and Jacobian at one pose each).
     status : int
-        least_squares' status (> 0 converged).
+        :func:`lm.minimize`'s status (> 0 converged; 0 out of passes).
     """
 
     pose: Pose
@@ -427,12 +435,57 @@ class Refinement:
         }
 
 
-def _rms(r, kind):
-    if len(r) == 0:
+def _rms(sum_r2: float, n: int, kind: str) -> float:
+    """RMS of ``r_i / sqrt(2)`` in degrees (angular) or of ``r_i`` (distance), from the sum
+    of squares of n residuals."""
+    if n == 0:
         return float("nan")
     if kind == "angular":
-        return float(np.degrees(np.sqrt(np.mean(r * r) / 2.0)))
-    return float(np.sqrt(np.mean(r * r)))
+        return float(np.degrees(np.sqrt(sum_r2 / n / 2.0)))
+    return float(np.sqrt(sum_r2 / n))
+
+
+#: Rows per block of the refinement's passes over the correspondences: the Jacobian exists
+#: one block at a time (N x 6 floats for all rows was 3 GB at a million rows).
+CHUNK_ROWS = 16384
+
+_MAX_PASSES = 100
+
+
+def _accumulate(rays: RayArrays, R, t, kind, rho, f_scale, t_basis) -> lm.Factor:
+    """Residuals and Jacobians block by block (:data:`CHUNK_ROWS`), folded into the
+    triangular factor of ``[J_w | r_w]``, the robustified Jacobian beside the robustified
+    residuals (:mod:`lm`). ``t_basis`` (3, 2): t moves on the sphere, columns
+    ``J_t @ t_basis``. ``extra["sum_r2"]``: the raw residuals' sum of squares."""
+    factor = lm.empty_factor(5 if t_basis is not None else 6)
+    cost = sum_r2 = 0.0
+    # One block is the rays themselves, whose coefficient tables stay cached between passes.
+    blocks = ([rays] if len(rays) <= CHUNK_ROWS else
+              (rays.subset(slice(i, i + CHUNK_ROWS)) for i in range(0, len(rays), CHUNK_ROWS)))
+    for block in blocks:
+        block.__dict__["_size"] = rays.size()   # the floors scale with all the rays
+        r, J = residual_jacobian(block, R, t, kind)
+        if t_basis is not None:
+            J = np.concatenate([J[:, :3], J[:, 3:] @ t_basis], axis=1)
+        r_w, J_w = _robustified(r, J, rho, f_scale)
+        if not (np.all(np.isfinite(r_w)) and np.all(np.isfinite(J_w))):
+            return lm.Factor((R, t), factor, math.inf, finite=False)
+        cost += 0.5 * float(r_w @ r_w)
+        sum_r2 += float(r @ r)
+        factor = lm.fold(factor, J_w, r_w)
+    return lm.Factor((R, t), factor, cost, extra={"sum_r2": sum_r2})
+
+
+def _moved(pose, dx, norm_t0):
+    """The pose ``(R, t)`` after the step ``dx = (w, tau)``: ``R' = exp([w]x) R``;
+    ``t' = t + tau``, or on the sphere ``t' = |t0| (t + B tau) / |t + B tau|`` (B the
+    tangent basis at t)."""
+    R, t = pose
+    R_new = Rotation.from_rotvec(dx[:3]).as_matrix() @ R
+    if norm_t0 is None:
+        return R_new, t + dx[3:]
+    v = t + tangent_basis(t / np.linalg.norm(t)) @ dx[3:]
+    return R_new, norm_t0 * v / np.linalg.norm(v)
 
 
 @single_threaded_blas
@@ -441,6 +494,13 @@ def refine(corr: CorrespondenceSet | RayArrays, pose: Pose, residual: str = "ang
            max_nfev: int | None = None) -> Refinement:
     """Refine ``pose`` by nonlinear least squares on the geometric error of the module
     docstring, with its covariance and determinacy.
+
+    Levenberg-Marquardt on the manifold (``R = exp([w]x) R``) with the exact Jacobian of
+    :func:`residual_jacobian`, whose normal equations are accumulated in blocks of rows
+    (:func:`_accumulate`): memory O(1) in N besides the rays, time O(N) per pass. A robust
+    loss enters as the residuals ``s sign(r) sqrt(rho((r / s)^2))`` and their exact Jacobian
+    (the square-rooted form of iteratively reweighted least squares), whose least squares is
+    the loss's minimum; the covariance comes from the same sums at the solution.
 
     Parameters
     ----------
@@ -460,7 +520,7 @@ def refine(corr: CorrespondenceSet | RayArrays, pose: Pose, residual: str = "ang
         Keep |t| (refine t on the sphere). Default: when both views are central in frames
         with the centre at the origin (all moments 0), where the scale is undetermined.
     max_nfev : int, optional
-        Limit on residual evaluations.
+        Limit on the passes over the rows (residual and Jacobian evaluations).
 
     Returns
     -------
@@ -477,90 +537,51 @@ def refine(corr: CorrespondenceSet | RayArrays, pose: Pose, residual: str = "ang
     if fix_scale and norm_t0 <= 1e-9 * rays.size():
         raise InputError("cannot refine t on the sphere |t| = |t0|: the starting t is zero "
                          f"(|t0| = {norm_t0:.3g}), so its direction is undetermined")
-    u0 = t0 / norm_t0 if fix_scale else None
-    B0 = tangent_basis(u0) if fix_scale else None
-
-    def unpack(x):
-        R = Rotation.from_rotvec(x[:3]).as_matrix() @ R0
-        if fix_scale:
-            v = t0 + B0 @ x[3:]
-            return R, norm_t0 * v / np.linalg.norm(v), v
-        return R, t0 + x[3:], None
-
     rho = loss if isinstance(loss, tuple) else _LOSSES.get(loss)
     if rho is None:
         raise InputError(f"unknown loss {loss!r}; expected one of {', '.join(_LOSSES)}")
     if not (np.isfinite(f_scale) and f_scale > 0):
         raise InputError(f"the loss scale must be a finite number > 0, got {f_scale}")
 
-    last = {}   # MINPACK evaluates fun and then jac at the same x: share the work
+    def evaluate(pose_rt):
+        R, t = pose_rt
+        basis = tangent_basis(t / np.linalg.norm(t)) if fix_scale else None
+        return _accumulate(rays, R, t, residual, rho, f_scale, basis)
 
-    def fun(x):
-        R, t, _ = unpack(x)
-        evaluated = ray_residuals(rays, R, t, residual, with_parts=True)
-        last.update(x=x.copy(), evaluated=evaluated)
-        return _robustified(evaluated[0], None, rho, f_scale)[0]
-
-    def jac(x):
-        R, t, v = unpack(x)
-        same = "x" in last and np.array_equal(last["x"], x)
-        r, J = residual_jacobian(rays, R, t, residual, last["evaluated"] if same else None)
-        last.update(jac_x=x.copy(), raw=(r, J))
-        _, J = _robustified(r, J, rho, f_scale)
-        Jw = J[:, :3] @ _left_jacobian(x[:3])
-        if fix_scale:
-            nv = np.linalg.norm(v)
-            u = v / nv
-            dt = norm_t0 / nv * (np.eye(3) - np.outer(u, u)) @ B0
-            return np.concatenate([Jw, J[:, 3:] @ dt], axis=1)
-        return np.concatenate([Jw, J[:, 3:]], axis=1)
-
-    x0 = np.zeros(5 if fix_scale else 6)
-    R_start, t_start, _ = unpack(x0)
-    r0 = ray_residuals(rays, R_start, t_start, residual)
-    if not np.all(np.isfinite(r0)):
+    start = evaluate((R0, t0))
+    if not start.finite:
         raise InputError("the starting pose gives non-finite residuals (rays parallel to "
                          "their counterparts or at infinity)")
-    if len(r0) >= len(x0):
-        # MINPACK's Levenberg-Marquardt (a QR of the N x p Jacobian per step; scipy's
-        # 'trf', which takes robust losses itself, needs an SVD per step, several times
-        # slower on large N). A robust loss enters as residuals sign(r) sqrt(rho(r^2)) with
-        # their exact Jacobian, whose least squares is the loss's minimum.
-        sol = least_squares(fun, x0, jac=jac, method="lm", x_scale="jac",
-                            max_nfev=max_nfev, xtol=1e-12, ftol=1e-12, gtol=1e-12)
-        x, nfev, status = sol.x, int(sol.nfev), int(sol.status)
+    p = 5 if fix_scale else 6
+    if len(rays) >= p:
+        end, nfev, status = lm.minimize(
+            start, evaluate, lambda pose_rt, dx: _moved(pose_rt, dx,
+                                                        norm_t0 if fix_scale else None),
+            _MAX_PASSES if max_nfev is None else max(int(max_nfev), 1), dof=len(rays) - p)
     else:  # fewer equations than unknowns: nothing to refine, only the evidence below
-        x, nfev, status = x0, 1, 0
-    R, t, _ = unpack(x)
-    R = Rotation.from_matrix(R).as_matrix()  # re-orthonormalise
-    if "jac_x" in last and np.array_equal(last["jac_x"], x):
-        r1, J = last["raw"]   # least_squares' own last Jacobian was at the solution
-    else:
-        r1, J = residual_jacobian(rays, R, t, residual)
-    if fix_scale:
-        B = tangent_basis(t / np.linalg.norm(t))
-        J = np.concatenate([J[:, :3], J[:, 3:] @ B], axis=1)
+        end, nfev, status = start, 1, 0
+    R_end, t_end = end.state
+    R = Rotation.from_matrix(R_end).as_matrix()  # re-orthonormalise
     # With a robust loss the covariance is that of the reweighted problem (first order,
     # outliers down-weighted as the loss does).
-    r_w, J_w = _robustified(r1, J, rho, f_scale)
-    evidence = _determinacy(J_w, fix_scale)
-    cov_local = evidence.pop("covariance_unit") * _sigma2(r_w, J.shape[1] - evidence[
-        "null_space_dim"])
+    evidence = _determinacy(end.factor[:p, :p], len(rays), fix_scale)
+    sigma2 = _sigma2(2.0 * end.cost, len(rays), p - evidence["null_space_dim"])
+    cov_local = evidence.pop("covariance_unit") * sigma2
     if fix_scale:
         T = np.zeros((6, 5))
         T[:3, :3] = np.eye(3)
-        T[3:, 3:] = B
+        T[3:, 3:] = tangent_basis(t_end / np.linalg.norm(t_end))
         cov = T @ cov_local @ T.T
     else:
         cov = cov_local
     std = np.sqrt(np.maximum(np.diag(cov), 0.0))
     return Refinement(
-        pose=Pose(R, t), residual=residual,
-        cost_before=_cost(r0, rho, f_scale), cost_after=_cost(r1, rho, f_scale),
-        rms_before=_rms(r0, residual), rms_after=_rms(r1, residual), n_used=len(rays),
+        pose=Pose(R, t_end), residual=residual,
+        cost_before=start.cost, cost_after=end.cost,
+        rms_before=_rms(start.extra["sum_r2"], len(rays), residual),
+        rms_after=_rms(end.extra["sum_r2"], len(rays), residual), n_used=len(rays),
         scale_fixed=bool(fix_scale), covariance=cov,
-        std_rotation_deg=np.degrees(std[:3]), std_t=std[3:],
-        sigma=float(np.sqrt(_sigma2(r_w, J.shape[1] - evidence["null_space_dim"]))),
+        std_rotation_deg=np.degrees(std[:3]), std_t=std[3:], sigma=float(np.sqrt(sigma2)),
         singular_values=evidence["singular_values"], null_space_dim=evidence["null_space_dim"],
         determined=evidence["determined"], nfev=nfev, status=status)
 
@@ -656,42 +677,37 @@ def _robustified(r, J, rho, s):
     return rr, J * g[:, None]
 
 
-def _cost(r, rho, s) -> float:
-    """The minimised cost: ``0.5 * sum r^2``, or ``0.5 * s^2 * sum rho((r / s)^2)``."""
-    rr = _robustified(r, None, rho, s)[0]
-    return float(0.5 * rr @ rr)
+def _sigma2(sum_r2: float, m: int, p: int) -> float:
+    dof = m - p
+    return float(sum_r2 / dof) if dof > 0 else float("nan")
 
 
-def _sigma2(r, p):
-    dof = len(r) - p
-    return float(r @ r / dof) if dof > 0 else float("nan")
-
-
-def _determinacy(J: np.ndarray, scale_fixed: bool) -> dict:
-    """Null space of the Jacobian (columns: 3 rotation, then 3 or 2 translation).
+def _determinacy(factor: np.ndarray, m: int, scale_fixed: bool) -> dict:
+    """Null space of the Jacobian (columns: 3 rotation, then 3 or 2 translation) from its
+    p x p triangular factor (``J = Q factor``: the same singular values and right singular
+    vectors, from an SVD of p x p instead of N x p), over m rows.
 
     Columns are normalised first so that the verdict does not depend on units (radians
     against metres or millimetres).
     """
-    norms = np.linalg.norm(J, axis=0)
+    p = factor.shape[1]
+    norms = np.linalg.norm(factor, axis=0)
     safe = np.where(norms > 0, norms, 1.0)
-    # Singular values of the tall J from its small triangular factor (same values, and
-    # an SVD of p x p instead of N x p).
-    Rfac = np.linalg.qr(J / safe, mode="r") if J.shape[0] > J.shape[1] else J / safe
-    _, s, Vt = np.linalg.svd(Rfac, full_matrices=False)
+    _, s, Vt = np.linalg.svd(factor / safe)
+    s = s[:min(m, p)]          # an m < p Jacobian has only m singular values
     top = s[0] if len(s) and s[0] > 0 else 1.0
-    null = s < NULL_TOL * top
-    n_null = int(np.count_nonzero(null)) + max(J.shape[1] - len(s), 0)
+    null = np.concatenate([s < NULL_TOL * top, np.ones(p - len(s), dtype=bool)])
+    n_null = int(np.count_nonzero(null))
     null_vectors = Vt[null]
     rot_free = bool(np.any(np.linalg.norm(null_vectors[:, :3], axis=1) > 1e-3))
     t_free = bool(np.any(np.linalg.norm(null_vectors[:, 3:], axis=1) > 1e-3))
     # Covariance of the determined part: pseudo-inverse over the non-null singular values,
     # undoing the column normalisation.
     keep = ~null
-    inv = (Vt[keep].T / s[keep] ** 2) @ Vt[keep]
+    inv = (Vt[keep].T / s[keep[:len(s)]] ** 2) @ Vt[keep]
     cov_unit = inv / np.outer(safe, safe)
-    determined = {"rotation": not rot_free and J.shape[0] >= J.shape[1],
-                  "translation": not t_free and J.shape[0] >= J.shape[1],
-                  "scale": not scale_fixed and not t_free and J.shape[0] >= J.shape[1]}
+    determined = {"rotation": not rot_free and m >= p,
+                  "translation": not t_free and m >= p,
+                  "scale": not scale_fixed and not t_free and m >= p}
     return {"singular_values": s, "null_space_dim": n_null, "determined": determined,
             "covariance_unit": cov_unit}

@@ -223,3 +223,74 @@ def test_to_canonical_round_trip():
     np.testing.assert_allclose(back.R_2_1, sim.truth.R_2_1, atol=1e-12)
     np.testing.assert_allclose(back.t_2_1, sim.truth.t_2_1, atol=1e-12)
     assert rs.residuals(c, c.truth).distance.max() < 1e-9
+
+
+class TestChunkedOptimizer:
+    """The chunked Levenberg-Marquardt (lm.py) reaches least_squares' optimum."""
+
+    @staticmethod
+    def reference(rays, pose, kind, rho, f_scale):
+        """scipy's least_squares on the same robustified residuals, from the same start, in
+        the same local coordinates (R = exp([w]x) R0, t = t0 + tau)."""
+        from scipy.optimize import least_squares
+
+        R0, t0 = pose.R_2_1, pose.t_2_1
+
+        def fun(x):
+            R = Rotation.from_rotvec(x[:3]).as_matrix() @ R0
+            r = rf.ray_residuals(rays, R, t0 + x[3:], kind)
+            return rf._robustified(r, None, rho, f_scale)[0]
+
+        sol = least_squares(fun, np.zeros(6), method="lm", x_scale="jac", xtol=1e-14,
+                            ftol=1e-14, gtol=1e-14)
+        return Pose(Rotation.from_rotvec(sol.x[:3]).as_matrix() @ R0, t0 + sol.x[3:]), sol.cost
+
+    @pytest.mark.parametrize("name,loss", [("non_central", "linear"), ("axial", "soft_l1"),
+                                           ("x_slit", "cauchy"), ("non_central", "mixture")])
+    def test_same_optimum_as_least_squares(self, name, loss):
+        sim = simulate(name, n=200, seed=21, noise_deg=0.1, outliers=0.1)
+        rays = rf.RayArrays.from_correspondences(sim.corr)
+        start = perturbed(sim.truth, np.random.default_rng(6), 0.01, 0.02)
+        f_scale = np.radians(0.2)
+        rho = (rf.mixture_loss(0.9, np.radians(0.1), np.radians(2.0)) if loss == "mixture"
+               else rf._LOSSES[loss])
+        ours = rf.refine(rays, start, loss=rho, f_scale=f_scale, fix_scale=False)
+        pose, cost = self.reference(rays, start, "angular", rho, f_scale)
+        assert ours.status > 0
+        assert ours.cost_after <= cost * (1 + 1e-10)
+        # The same point to far within the noise: 1e-4 of the pose's standard deviation.
+        assert rotation_error_deg(ours.pose.R_2_1, pose.R_2_1) < 1e-4 * min(
+            ours.std_rotation_deg)
+        assert np.all(np.abs(ours.pose.t_2_1 - pose.t_2_1) < 1e-4 * ours.std_t)
+
+    @pytest.mark.parametrize("name", ["central", "non_central"])
+    def test_blocks_do_not_change_the_result(self, name, monkeypatch):
+        """Rows folded in blocks of 7 (some smaller than the 6 unknowns) give the result of
+        one block: pose, cost, covariance and the singular values of the evidence."""
+        sim, corr = canonical_sim(name, n=100, seed=22, noise_deg=0.1)
+        start = perturbed(corr.truth, np.random.default_rng(7), 0.01, 0.02)
+        if name == "central":
+            start = Pose(start.R_2_1, start.t_2_1 / np.linalg.norm(start.t_2_1))
+        one = rf.refine(corr, start)
+        monkeypatch.setattr(rf, "CHUNK_ROWS", 7)
+        many = rf.refine(corr, start)
+        assert rotation_error_deg(one.pose.R_2_1, many.pose.R_2_1) < 1e-9
+        np.testing.assert_allclose(many.pose.t_2_1, one.pose.t_2_1, atol=1e-9)
+        np.testing.assert_allclose(many.cost_after, one.cost_after, rtol=1e-9)
+        np.testing.assert_allclose(many.covariance, one.covariance, rtol=1e-6,
+                                   atol=1e-12 * np.abs(one.covariance).max())
+        np.testing.assert_allclose(many.singular_values, one.singular_values, rtol=1e-8)
+
+    def test_exact_invariance_stays_at_rounding_level(self):
+        """The QR factor keeps an exact null direction near 1e-15 of the largest singular
+        value (normal equations squared would put it near 1e-8, beside NULL_TOL)."""
+        sim, corr = canonical_sim("central_infinite", n=5000, seed=14)
+        ref = rf.refine(corr, corr.truth, residual="distance")
+        assert ref.singular_values[-1] < 1e-12 * ref.singular_values[0]
+
+    def test_max_nfev_bounds_the_passes(self):
+        sim = simulate("non_central", n=100, seed=23, noise_deg=0.1)
+        start = perturbed(sim.truth, np.random.default_rng(8), 0.01, 0.02)
+        ref = rf.refine(sim.corr, start, max_nfev=3)
+        assert ref.nfev <= 3
+        assert ref.cost_after < ref.cost_before
