@@ -6,9 +6,7 @@ import json
 import sys
 
 import click
-import numpy as np
 
-from .. import batch, io, residuals
 from ..errors import InputError
 from ._batch import batch_options, check_many, wants_batch
 from ._common import handle_errors, write_json, write_text_atomic
@@ -63,6 +61,8 @@ def check_command(correspondences, pose_path, max_rms, max_distance, max_angle, 
     \b
       gencam estimate 'rec/*.h5' -o est.jsonl && gencam check 'rec/*.h5' --pose est.jsonl
     """
+    from .. import batch, io, residuals
+
     if "-" in correspondences and pose_path == "-":
         raise InputError("CORR and --pose cannot both read standard input")
     if per_ray == "-" and output == "-":
@@ -96,6 +96,8 @@ def check_command(correspondences, pose_path, max_rms, max_distance, max_angle, 
 def _read_pose(path: str):
     """The pose of a POSE.json ('-' = stdin), validated by io, and its ``"determined"``
     (None when the object has none)."""
+    from .. import io
+
     where = "<stdin>" if path == "-" else path
     obj = io.read_json(path)
     pose, determined = io.pose_from_json(obj, where), obj.get("determined")
@@ -109,6 +111,8 @@ def write_per_ray(table: dict, path: str) -> None:
     """The per-ray table (column name -> (N,) array) as CSV, atomically ('-' = stdout):
     integer columns as integers, residuals with 10 significant digits (diagnostics, not data
     to round-trip)."""
+    import numpy as np
+
     columns = list(table.values())
     row = ",".join("%d" if np.issubdtype(c.dtype, np.integer) else "%.10g" for c in columns)
     values = np.column_stack([c.astype(float) for c in columns])

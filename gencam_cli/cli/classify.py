@@ -7,7 +7,6 @@ import sys
 
 import click
 
-from .. import classes, io
 from ..errors import InputError
 from ._common import handle_errors, write_json
 
@@ -51,6 +50,8 @@ def classify_command(rays, tol, tol_angle, group, view, full_residuals, output):
       gencam classify rig.h5:/pair3 --view 2 --tol 1e-4
       gencam simulate --class1 axial --rays --n 500 -o - | gencam classify - | jq .class
     """
+    from .. import classes, io
+
     where = "<stdin>" if rays == "-" else rays
     ray_set = io.read_rays(rays, group=group, view=view)
     try:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .. import io, simulate as sim
+from .. import catalog as sim
 from ._common import handle_errors
 
 
@@ -56,7 +56,9 @@ def simulate_command(class1, class2, model1, model2, n, noise, noise_deg, outlie
       gencam simulate --class1 central --class2 axial --n 100 -o - | gencam estimate -
       gencam simulate --class1 x_slit --rays --n 300 -o slit_rays.csv
     """
-    result = sim.simulate(class1, class2, n=n, noise=noise, noise_deg=noise_deg,
+    from .. import io, simulate
+
+    result = simulate.simulate(class1, class2, n=n, noise=noise, noise_deg=noise_deg,
                           outliers=outliers, seed=seed, scene=scene, motion=motion,
                           rig_pairs=rig_pairs, canonical=canonical, model1=model1,
                           model2=model2)

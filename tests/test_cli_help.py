@@ -1,0 +1,33 @@
+"""`gencam --help` and `gencam COMMAND --help` import neither numpy nor scipy nor h5py: the
+command modules import the library inside the command functions (issue 13: the help took
+0.7 s, most of it importing scipy)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from gencam_cli.cli import COMMANDS
+
+HEAVY = ("numpy", "scipy", "h5py")
+
+_PROBE = """
+import sys
+from gencam_cli.cli import main
+try:
+    main(sys.argv[1:], prog_name="gencam")
+except SystemExit as e:
+    assert e.code == 0, e.code
+print("imported:" + ",".join(m for m in {heavy!r} if m in sys.modules))
+"""
+
+
+@pytest.mark.parametrize("command", [None, *COMMANDS])
+def test_help_imports_no_numerics(command):
+    args = ([command] if command else []) + ["--help"]
+    out = subprocess.run([sys.executable, "-c", _PROBE.format(heavy=HEAVY), *args],
+                         capture_output=True, text=True, check=True).stdout
+    assert "Usage:" in out
+    assert out.splitlines()[-1] == "imported:", f"gencam {' '.join(args)}: {out.splitlines()[-1]}"
