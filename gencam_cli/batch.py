@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 from typing import Callable, Iterable, Iterator, Sequence
 
 from .errors import DegenerateError, GencamError, InputError
+from .serialize import dumps_record
 
 #: What a directory given as input contributes: its files with these endings.
 CORRESPONDENCE_SUFFIXES = (".csv", ".h5", ".hdf5")
@@ -472,11 +473,6 @@ def _iter_dask(task, names, options, scheduler: str, window: int | None, read):
 # JSON Lines output and resume
 
 
-def dumps_record(record: dict) -> str:
-    """One record as one line of JSON (NaN and inf as null, numpy as lists)."""
-    from .cli._common import to_jsonable
-
-    return json.dumps(to_jsonable(record), allow_nan=False, separators=(",", ":"))
 
 
 @dataclass

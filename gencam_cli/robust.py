@@ -50,6 +50,7 @@ from .errors import InputError
 from .rays import CorrespondenceSet, Pose, RaySet
 from .refine import (RayArrays, fit_mixture, mixture_loss, ray_residuals, refine,
                      single_threaded_blas)
+from .serialize import mask_json
 
 #: Default angular threshold when none is given (degrees): about 3 sigma for 1 px of noise
 #: at a focal length of 500 px.
@@ -630,8 +631,8 @@ class RobustEstimate:
             out["refine"] = ref
         if self.global_solution is not None:
             out["nonlinear_solve"] = self.global_solution.to_json()
-        if with_mask:
-            out["inlier_mask"] = self.inliers.astype(int).tolist()
+        if with_mask:   # a list of 0/1 up to 10,000 rows, the outliers' indices above
+            out.update(mask_json(self.inliers))
         out["notes"] = list(self.notes)
         return out
 

@@ -7,49 +7,12 @@ Exit status (CONVENTIONS.md): 0 success; 1 the work ran but its answer fails wha
 from __future__ import annotations
 
 import functools
-import json
-import math
 import sys
 
 import click
-import numpy as np
 
-from .. import io
 from ..errors import DegenerateError, GencamError
-
-
-def to_jsonable(obj):
-    """Numpy arrays and scalars to lists and floats; NaN and inf to None (JSON has neither)."""
-    if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
-    if isinstance(obj, (np.bool_, bool)):
-        return bool(obj)
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        x = float(obj)
-        return x if math.isfinite(x) else None
-    return obj
-
-
-def dumps(obj) -> str:
-    """Indented JSON whose innermost lists (a row of R, t, a mask) stay on one line, so a 3x3
-    matrix reads as three rows."""
-    return _format(to_jsonable(obj), "")
-
-
-def _format(obj, pad: str) -> str:
-    inner = pad + "  "
-    if isinstance(obj, dict) and obj:
-        items = [f"{inner}{json.dumps(k)}: {_format(v, inner)}" for k, v in obj.items()]
-        return "{\n" + ",\n".join(items) + "\n" + pad + "}"
-    if isinstance(obj, list) and any(isinstance(v, (dict, list)) for v in obj):
-        return "[\n" + ",\n".join(inner + _format(v, inner) for v in obj) + "\n" + pad + "]"
-    return json.dumps(obj, allow_nan=False)
+from ..serialize import dumps, to_jsonable  # noqa: F401  (re-exported for the commands)
 
 
 def write_text_atomic(text: str, path: str) -> None:
@@ -59,6 +22,8 @@ def write_text_atomic(text: str, path: str) -> None:
         sys.stdout.write(text)
         sys.stdout.flush()
         return
+    from .. import io
+
     with io.atomic_path(path) as tmp:
         with open(tmp, "w") as f:
             f.write(text)

@@ -112,9 +112,12 @@ def estimate_command(correspondences, model, model1, model2, classify1, classify
     if inliers_out is not None:
         import numpy as np
 
+        from ..serialize import mask_from_json
         from .check import write_per_ray
-        mask = out.pop("inlier_mask", None)
-        mask = np.ones(len(corr), dtype=np.int64) if mask is None else np.asarray(mask)
+        mask = mask_from_json(out, len(corr))
+        for key in ("inlier_mask", "outlier_indices"):
+            out.pop(key, None)
+        mask = np.ones(len(corr), dtype=bool) if mask is None else mask
         write_per_ray({"index": np.arange(len(corr)), "inlier": mask.astype(np.int64)},
                       inliers_out)
         out["inliers_out"] = inliers_out
