@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import plucker
+from .blas import single_threaded_blas
 from .classes import ClassFit
 
 #: Names of the six Plücker coordinates, for labelling reduced matrices.
@@ -414,6 +415,7 @@ def solve_rays(lines1_v: np.ndarray, lines2_v: np.ndarray, cond1: Conditioning,
                   to_w=np.linalg.pinv(emap.Mw))
 
 
+@single_threaded_blas
 def _solve(gen, n: int, r: int, chunk_rows: int, qr_max_rows: int | None,
            to_w: np.ndarray | None = None) -> LinearSolution:
     """Fold the chunks of design rows D into an r x r matrix and decompose it.

@@ -57,8 +57,6 @@ touch. An undetermined pose is returned with that evidence, never presented as d
 
 from __future__ import annotations
 
-import contextlib
-import functools
 import math
 from dataclasses import dataclass
 
@@ -66,6 +64,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from . import lm, plucker
+from .blas import single_threaded_blas  # noqa: F401  (robust.py imports it from here)
 from .errors import InputError
 from .rays import CorrespondenceSet, Pose
 
@@ -83,39 +82,6 @@ _MIN_RHO = 1e-12
 
 # Sines below this are treated as parallel rays (their distance is ill-conditioned).
 _MIN_SINE = 1e-12
-
-
-_BLAS = {"controller": None, "depth": 0}
-
-
-def single_threaded_blas(func):
-    """Run ``func`` with one BLAS thread (threadpoolctl, when installed).
-
-    Every matrix product here is small (9 or 6 wide): BLAS threads only add synchronisation,
-    and on a loaded machine or under ``--jobs`` workers they oversubscribe the cores (2.5
-    times the wall time measured on 2 busy cores). Nested calls enter the limit once.
-    """
-
-    @functools.wraps(func)
-    def wrapper(*args, **kwargs):
-        if _BLAS["depth"]:
-            return func(*args, **kwargs)
-        if _BLAS["controller"] is None:
-            try:
-                from threadpoolctl import ThreadpoolController
-                _BLAS["controller"] = ThreadpoolController()
-            except ImportError:
-                _BLAS["controller"] = False
-        limit = (_BLAS["controller"].limit(limits=1, user_api="blas") if _BLAS["controller"]
-                 else contextlib.nullcontext())
-        _BLAS["depth"] += 1
-        try:
-            with limit:
-                return func(*args, **kwargs)
-        finally:
-            _BLAS["depth"] -= 1
-
-    return wrapper
 
 
 @dataclass(frozen=True, eq=False)
