@@ -425,15 +425,15 @@ def _accumulate(rays: RayArrays, R, t, kind, rho, f_scale, t_basis) -> lm.Factor
     ``J_t @ t_basis``. ``extra["sum_r2"]``: the raw residuals' sum of squares."""
     factor = lm.empty_factor(5 if t_basis is not None else 6)
     cost = sum_r2 = 0.0
-    # One block is the rays themselves, whose coefficient tables stay cached between passes.
-    blocks = ([rays] if len(rays) <= CHUNK_ROWS else
-              (rays.subset(slice(i, i + CHUNK_ROWS)) for i in range(0, len(rays), CHUNK_ROWS)))
-    for block in blocks:
+    for start in range(0, len(rays), CHUNK_ROWS):
+        rows = slice(start, start + CHUNK_ROWS)
+        # One block is the rays themselves, whose coefficient tables stay cached.
+        block = rays if len(rays) <= CHUNK_ROWS else rays.subset(rows)
         block.__dict__["_size"] = rays.size()   # the floors scale with all the rays
         r, J = residual_jacobian(block, R, t, kind)
         if t_basis is not None:
             J = np.concatenate([J[:, :3], J[:, 3:] @ t_basis], axis=1)
-        r_w, J_w = _robustified(r, J, rho, f_scale)
+        r_w, J_w = _robustified(r, J, _rows_of(rho, rows), f_scale)
         if not (np.all(np.isfinite(r_w)) and np.all(np.isfinite(J_w))):
             return lm.Factor((R, t), factor, math.inf, finite=False)
         cost += 0.5 * float(r_w @ r_w)
@@ -585,14 +585,26 @@ def mixture_loss(inlier_share: float, sigma: float, half_width: float, outlier_o
     if np.all(e == 0.0):
         return _LOSSES["linear"]
 
-    def rho(z):
-        return -2.0 * np.log((g * np.exp(-0.5 * z) + e) / (g + e))
+    def rho(z, rows=slice(None)):   # rows: the block of residuals z is (per-row odds)
+        e_r = e[rows] if e.ndim else e
+        return -2.0 * np.log((g * np.exp(-0.5 * z) + e_r) / (g + e_r))
 
-    def drho(z):
+    def drho(z, rows=slice(None)):
+        e_r = e[rows] if e.ndim else e
         q = g * np.exp(-0.5 * z)
-        return q / (q + e) * (g + e) / g
+        return q / (q + e_r) * (g + e_r) / g
 
+    rho.per_row = drho.per_row = bool(e.ndim)
     return rho, drho
+
+
+def _rows_of(loss, rows: slice):
+    """The loss of the residuals in ``rows`` (a block of :func:`_accumulate`): the loss
+    itself unless its parameters are one per correspondence (``per_row``)."""
+    f, df = loss
+    if not getattr(f, "per_row", False):
+        return loss
+    return (lambda z: f(z, rows)), (lambda z: df(z, rows))
 
 
 def fit_mixture(r: np.ndarray, half_width: float, iterations: int = 30, outlier_odds=1.0):

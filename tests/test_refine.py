@@ -271,9 +271,12 @@ class TestChunkedOptimizer:
         start = perturbed(corr.truth, np.random.default_rng(7), 0.01, 0.02)
         if name == "central":
             start = Pose(start.R_2_1, start.t_2_1 / np.linalg.norm(start.t_2_1))
-        one = rf.refine(corr, start)
+        # A loss with one parameter per row (the mixture's outlier odds) follows the blocks.
+        odds = np.random.default_rng(8).uniform(0.5, 2.0, len(corr))
+        loss = rf.mixture_loss(0.9, np.radians(0.1), np.radians(1.0), odds)
+        one = rf.refine(corr, start, loss=loss, f_scale=np.radians(0.1))
         monkeypatch.setattr(rf, "CHUNK_ROWS", 7)
-        many = rf.refine(corr, start)
+        many = rf.refine(corr, start, loss=loss, f_scale=np.radians(0.1))
         assert rotation_error_deg(one.pose.R_2_1, many.pose.R_2_1) < 1e-9
         np.testing.assert_allclose(many.pose.t_2_1, one.pose.t_2_1, atol=1e-9)
         np.testing.assert_allclose(many.cost_after, one.cost_after, rtol=1e-9)
