@@ -60,6 +60,8 @@ def _convert(obj, np):
             return obj.tolist()
         return _convert(obj.tolist(), np)
     if isinstance(obj, (list, tuple)):
+        if all(type(v) is int for v in obj):   # an index list: JSON as it is
+            return list(obj)
         return [_convert(v, np) for v in obj]
     if isinstance(obj, (np.bool_, bool)):
         return bool(obj)
