@@ -651,30 +651,72 @@ def _as_line(X):
     return _cross(xb / na, u), u   # b = u x p with p . u = 0  =>  p = b x u
 
 
+def _line_chart(u):
+    """The chart of :func:`_refine_line` at a line of unit direction u: ``e1, e2``,
+    orthonormal and orthogonal to u (any such pair: the fits do not depend on it)."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(u[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = _unit(_cross(u, helper))
+    return e1, _cross(u, e1)
+
+
+def _line_rows(a, b, p, u, e1, e2):
+    """Signed distances of the rays (a, b) (|a| = 1) from the line (p, u) and their exact
+    Jacobian (N, 4) in the chart ``(x, y, alpha, beta)``: the line through
+    ``p + x e1 + y e2`` with direction ``unit(u + alpha e1 + beta e2)``. Rays within
+    1e3 x ``plucker._PARALLEL_SINE`` of parallel to the line are left out (their distance
+    is not the reciprocal product over the sine); returns (mask of the rows kept, r, J)."""
+    # Every term is a product of a or b with a fixed vector: two matrix products.
+    A = a @ np.column_stack([u, e1, e2, _cross(u, p), _cross(u, e1), _cross(u, e2),
+                             _cross(e1, p), _cross(e2, p)])
+    B = b @ np.column_stack([u, e1, e2])
+    cos = A[:, 0]
+    sine = np.sqrt(np.maximum(1.0 - cos * cos, 0.0))
+    near = sine < 1e-4      # where 1 - cos^2 has lost its digits: the cross product
+    if near.any():
+        sine[near] = plucker.norm(_cross(a[near], u))
+    ok = sine > 1e3 * plucker._PARALLEL_SINE
+    A, B, sine, cos = A[ok], B[ok], sine[ok], cos[ok]
+    rec = A[:, 3] + B[:, 0]
+    # d sine / d alpha = (a x u) . (a x e1) / sine = -(a . e1)(a . u) / sine (e1 _|_ u).
+    ds1 = -A[:, 1] * cos / sine
+    ds2 = -A[:, 2] * cos / sine
+    J = np.column_stack([A[:, 4], A[:, 5], A[:, 6] + B[:, 1] - rec * ds1 / sine,
+                         A[:, 7] + B[:, 2] - rec * ds2 / sine]) / sine[:, None]
+    return ok, rec / sine, J
+
+
 def _refine_line(r: _Rays, p0, u0):
-    """Least squares (scipy ``least_squares``) on the distance of rays r to a line, in a
-    4-parameter chart around (p0, u0): the line through ``p0 + R^T (x, y, 0)`` with direction
-    ``R^T (alpha, beta, 1)``, where R takes u0 to Z. Returns (point, unit direction)."""
-    from scipy.optimize import least_squares
+    """Least squares on the distance of rays r to a line: Levenberg-Marquardt
+    (:func:`lm.minimize`) with the exact Jacobian of :func:`_line_rows`, re-centred on the
+    current line after each step. Returns (point, unit direction)."""
+    from . import lm
 
-    R = _rotation_to_z(u0)
+    def evaluate(line):
+        p, u = line
+        ok, r_ok, J = _line_rows(r.a, r.b, p, u, *_line_chart(u))
+        r_all = np.empty(r.n)
+        r_all[ok] = r_ok
+        if not ok.all():   # nearly parallel to the line: plucker.distance (_line_signed)
+            r_all[~ok] = _line_signed(r.subset(~ok), p, u)
+        factor = lm.fold(lm.empty_factor(4), J, r_ok)
+        return lm.Factor(line, factor, 0.5 * float(r_all @ r_all),
+                         finite=bool(np.all(np.isfinite(r_all))))
 
-    def line(theta):
-        x, y, al, be = theta
-        return p0 + R.T @ np.array([x, y, 0.0]), _unit(R.T @ np.array([al, be, 1.0]))
+    def retract(line, dx):
+        p, u = line
+        e1, e2 = _line_chart(u)
+        u_new = _unit(u + dx[2] * e1 + dx[3] * e2)
+        p_new = p + dx[0] * e1 + dx[1] * e2
+        return p_new - (p_new @ u_new) * u_new, u_new
 
-    def fun(theta):
-        return _line_signed(r, *line(theta))
-
-    r0 = fun(np.zeros(4))
-    p, u = p0, u0
-    # Nothing to refine at rounding level (noise-free rays and an exact null vector); "lm"
-    # needs at least as many residuals as parameters.
-    if r.n >= 4 and np.sqrt(np.mean(r0 * r0)) > 1e-14:
-        sol = least_squares(fun, np.zeros(4), method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12,
-                            max_nfev=400)
-        if np.sum(sol.fun ** 2) < np.sum(r0 ** 2):
-            p, u = line(sol.x)
+    start = evaluate((p0, u0))
+    # Nothing to refine at rounding level (noise-free rays and an exact null vector), nor
+    # with fewer residuals than parameters.
+    if r.n < 4 or not np.sqrt(2.0 * start.cost / r.n) > 1e-14:
+        return p0 - (p0 @ u0) * u0, u0
+    end, _, _ = lm.minimize(start, evaluate, retract, max_passes=400, dof=r.n - 4,
+                            ftol=1e-12)
+    p, u = end.state if end.cost < start.cost else (p0, u0)
     return p - (p @ u) * u, u
 
 
@@ -692,6 +734,16 @@ _SAMPLE_MARGIN = 10.0
 def _fit_line(sample: "_Rays", ctx, p0, u0):
     """A line touching the rays: least squares on a coarse sample, then on the whole sample
     unless the coarse fit is already far outside the tolerance."""
+    # Several classes start from the same line of the same null space (axial, x_slit and
+    # x_slit_infinite): each distinct fit runs once per classification.
+    key = (id(sample), np.asarray(p0, float).tobytes(), np.asarray(u0, float).tobytes())
+    fits = ctx.setdefault("line_fits", {})
+    if key not in fits:   # the sample is kept with its fit, so that its id stays its own
+        fits[key] = (sample, _fit_line_once(sample, ctx, p0, u0))
+    return fits[key][1]
+
+
+def _fit_line_once(sample: "_Rays", ctx, p0, u0):
     coarse = ctx["coarse"]
     if coarse is not None:
         p0, u0 = _refine_line(coarse, p0, u0)
@@ -854,31 +906,16 @@ def _polish_lines(fr: _Frame, lines):
     """One Gauss-Newton step on all rays for each line (p, u) (normalised frame), from a fit
     on the subsample: the normal equations of the signed distances, with the analytic
     Jacobian in the chart of :func:`_refine_line`, accumulated over chunks in one pass."""
-    frames = []
-    for p, u in lines:
-        R = _rotation_to_z(u)
-        e1, e2 = R[0], R[1]    # R^T e_x, R^T e_y: the chart's directions, orthogonal to u
-        frames.append((p, u, e1, e2, _cross(u, p), _cross(u, e1), _cross(u, e2),
-                       _cross(e1, p), _cross(e2, p)))
+    frames = [(p, u, *_line_chart(u)) for p, u in lines]
     JTJ = np.zeros((len(lines), 4, 4))
     JTr = np.zeros((len(lines), 4))
     for r in fr.chunks():
-        for k, (p, u, e1, e2, m, u_e1, u_e2, e1_p, e2_p) in enumerate(frames):
-            axu = _cross(r.a, u)
-            sine = plucker.norm(axu)
-            ok = sine > 1e3 * plucker._PARALLEL_SINE
-            a, b, axu, sine = r.a[ok], r.b[ok], axu[ok], sine[ok]
-            rec = a @ m + b @ u
-            # d sine / d alpha = (a x u) . (a x e1) / sine, and likewise for beta.
-            ds1 = np.einsum("ij,ij->i", axu, _cross(a, e1)) / sine
-            ds2 = np.einsum("ij,ij->i", axu, _cross(a, e2)) / sine
-            J = np.column_stack([a @ u_e1, a @ u_e2,
-                                 a @ e1_p + b @ e1 - rec * ds1 / sine,
-                                 a @ e2_p + b @ e2 - rec * ds2 / sine]) / sine[:, None]
+        for k, (p, u, e1, e2) in enumerate(frames):
+            _, res, J = _line_rows(r.a, r.b, p, u, e1, e2)
             JTJ[k] += J.T @ J
-            JTr[k] += J.T @ (rec / sine)
+            JTr[k] += J.T @ res
     out = []
-    for k, (p, u, e1, e2, *_) in enumerate(frames):
+    for k, (p, u, e1, e2) in enumerate(frames):
         try:
             x, y, al, be = -np.linalg.solve(JTJ[k], JTr[k])
         except np.linalg.LinAlgError:

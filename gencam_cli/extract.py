@@ -147,6 +147,26 @@ class _Structure:
         Wy = W @ y
         return Wy - Uq @ (Uq.T @ Wy)
 
+    def residual_jacobian(self, R: np.ndarray, W: np.ndarray, y: np.ndarray):
+        """The residual ``r = (I - P) W y`` (P the projector onto the rank-q column space of
+        H(R)) and its exact derivatives: (r, D_w (r, 3), D_y (r, m)), w the rotation vector
+        of ``exp([w]x) R`` at w = 0.
+
+        With ``v = H^+ W y``: ``dP W y = (I - P) dH v + H^+^T dH^T r`` (the derivative of a
+        projector of constant rank), and H is linear in R: ``dH_k = H([e_k]x R)``.
+        """
+        U, s, Vt = np.linalg.svd(self.H(R[None])[0], full_matrices=False)
+        Uq, sq, Vq = U[:, :self.q], s[:self.q], Vt[:self.q].T
+        Wy = W @ y
+        r = Wy - Uq @ (Uq.T @ Wy)
+        v = Vq @ ((Uq.T @ Wy) / sq)                                   # H^+ W y
+        dH = self.H(plucker.skew(np.eye(3)) @ R)                       # (3, r, 4)
+        dHv = dH @ v                                                   # (3, r)
+        first = dHv - (dHv @ Uq) @ Uq.T                                # (I - P) dH v
+        second = ((dH.transpose(0, 2, 1) @ r) @ Vq / sq) @ Uq.T        # H^+^T dH^T r
+        D_y = W - Uq @ (Uq.T @ W)
+        return r, -(first + second).T, D_y
+
 
 def _polish(struct: _Structure, W: np.ndarray, R0: np.ndarray, y0: np.ndarray,
             max_nfev: int | None = None):
@@ -160,15 +180,34 @@ def _polish(struct: _Structure, W: np.ndarray, R0: np.ndarray, y0: np.ndarray,
         y = x[3:]
         return np.concatenate([struct.residual(R, W, y), [y @ y - 1.0]])
 
+    def jac(x):
+        R = Rotation.from_rotvec(x[:3]).as_matrix() @ R0
+        _, D_w, D_y = struct.residual_jacobian(R, W, x[3:] if m > 1 else np.ones(1))
+        D_x = D_w @ _left_jacobian(x[:3])     # w of exp([w]x) R against the rotation vector x
+        if m == 1:
+            return D_x
+        last = np.concatenate([np.zeros(3), 2.0 * x[3:]])
+        return np.vstack([np.hstack([D_x, D_y]), last])
+
     x0 = np.concatenate([np.zeros(3), y0]) if m > 1 else np.zeros(3)
     n_res = W.shape[0] + (m > 1)
     method = "lm" if n_res >= len(x0) else "trf"
-    sol = least_squares(fun, x0, method=method, xtol=1e-12, ftol=1e-12, gtol=1e-12,
+    sol = least_squares(fun, x0, jac=jac, method=method, xtol=1e-12, ftol=1e-12, gtol=1e-12,
                         max_nfev=max_nfev or min(100 * (len(x0) + 1), _MAX_NFEV))
     R = Rotation.from_rotvec(sol.x[:3]).as_matrix() @ R0
     y = sol.x[3:] / np.linalg.norm(sol.x[3:]) if m > 1 else np.ones(1)
     f = np.linalg.norm(struct.residual(R, W, y))
     return R, y, f, sol.jac
+
+
+def _left_jacobian(w: np.ndarray) -> np.ndarray:
+    """``J_l(w)``: ``exp([w + dw]x) = exp([J_l dw]x) exp([w]x)`` to first order."""
+    theta = np.linalg.norm(w)
+    K = plucker.skew(w)
+    if theta < 1e-8:
+        return np.eye(3) + 0.5 * K
+    return (np.eye(3) + (1 - np.cos(theta)) / theta ** 2 * K
+            + (theta - np.sin(theta)) / theta ** 3 * K @ K)
 
 
 def _rough_front(struct, W, S, cheirality) -> float:
@@ -216,7 +255,12 @@ def _nearest_rotation(A: np.ndarray) -> np.ndarray:
 
 
 def _angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
-    return float(np.linalg.norm(Rotation.from_matrix(Ra @ Rb.T).as_rotvec()))
+    """The angle (radians) of ``Ra Rb^T``, in closed form: ``|D - D^T|_F = 2 sqrt(2) sin``,
+    ``trace D = 1 + 2 cos`` (full precision near 0 and pi; scipy's Rotation costs ~1 ms a
+    call, and this is called for every pair of candidate solutions)."""
+    D = Ra @ Rb.T
+    sine = np.linalg.norm(D - D.T) / (2.0 * np.sqrt(2.0))
+    return float(np.arctan2(sine, (np.trace(D) - 1.0) / 2.0))
 
 
 def _starts(struct, W, R_init, cheirality=None):

@@ -68,7 +68,8 @@ def fold(factor: np.ndarray, J: np.ndarray, r: np.ndarray) -> np.ndarray:
 
 
 def minimize(start: Factor, evaluate: Callable[[Any], Factor],
-             retract: Callable[[Any, np.ndarray], Any], max_passes: int, dof: int):
+             retract: Callable[[Any, np.ndarray], Any], max_passes: int, dof: int,
+             ftol: float | None = None):
     """Minimise ``0.5 |r|^2`` from ``start`` by Levenberg-Marquardt with Marquardt's scaling
     (the Jacobian's column norms, as least_squares' ``x_scale="jac"``) and Nielsen's update
     of the damping.
@@ -76,14 +77,16 @@ def minimize(start: Factor, evaluate: Callable[[Any], Factor],
     ``retract(state, dx)`` is the state after the local step ``dx`` (p,), at which the
     Jacobian's columns are derivatives at dx = 0 (a manifold's tangent coordinates).
     Each trial costs one ``evaluate`` (one pass); ``max_passes`` bounds them, the starting
-    pass included. ``dof``: rows minus unknowns, for the residuals' sigma.
+    pass included. ``dof``: rows minus unknowns, for the residuals' sigma. ``ftol``: also
+    stop when an accepted step lowers the cost by less than this share (MINPACK's rule: for
+    fits that need no more than a few digits, such as a candidate that does not fit at all).
 
     Returns
     -------
     (Factor at the solution, passes, status): status 1 the Gauss-Newton step is below
     :data:`STEP_SIGMAS` standard deviations or its decrease below :data:`ROUNDING`, 2 the
     cost is at its rounding floor (:data:`MAX_REJECTED` trials failed), 3 the
-    gradient is zero (:data:`GTOL`), 0 out of passes.
+    gradient is zero (:data:`GTOL`), 4 the decrease is below ``ftol``, 0 out of passes.
     """
     cur, passes, lam, rejected = start, 1, 1e-3, 0
     p = start.factor.shape[0] - 1
@@ -108,8 +111,11 @@ def minimize(start: Factor, evaluate: Callable[[Any], Factor],
         gain = ((cur.cost - trial.cost) / predicted if trial.finite and predicted > 0
                 else -1.0)
         if gain > 0:
+            decrease = cur.cost - trial.cost
             cur, rejected = trial, 0
             lam *= max(1.0 / 3.0, 1.0 - (2.0 * gain - 1.0) ** 3)
+            if ftol is not None and decrease <= ftol * cur.cost:
+                return cur, passes, 4
         else:
             lam, rejected = lam * 10.0, rejected + 1
             if rejected >= MAX_REJECTED:

@@ -1,0 +1,53 @@
+"""R, t from a reduced essential matrix (gencam_cli/extract.py): the polish's Jacobian."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from gencam_cli import classes, essential, extract
+from gencam_cli.simulate import simulate
+
+
+@pytest.mark.parametrize("name,m", [("non_central", 1), ("axial", 2), ("central", 1),
+                                    ("x_slit", 3)])
+def test_residual_jacobian_matches_finite_differences(name, m):
+    """The exact derivative of the projected residual (I - P(R)) W y, in R and in y."""
+    sim = simulate(name, n=60, seed=3, canonical=True)
+    fit1 = classes.fit_class(sim.corr.view1, name)
+    fit2 = classes.fit_class(sim.corr.view2, name)
+    struct = extract._Structure(essential.factor_map(fit1.basis, fit2.basis))
+    rng = np.random.default_rng(4)
+    r = struct.Mw.shape[0]
+    W, y = rng.normal(size=(r, m)), rng.normal(size=m)
+    R = Rotation.random(random_state=rng).as_matrix()
+    res, D_w, D_y = struct.residual_jacobian(R, W, y)
+    np.testing.assert_allclose(res, struct.residual(R, W, y), atol=1e-12)
+    h = 1e-6
+    fd_w = np.column_stack([
+        (struct.residual(Rotation.from_rotvec(h * e).as_matrix() @ R, W, y)
+         - struct.residual(Rotation.from_rotvec(-h * e).as_matrix() @ R, W, y)) / (2 * h)
+        for e in np.eye(3)])
+    fd_y = np.column_stack([(struct.residual(R, W, y + h * e)
+                             - struct.residual(R, W, y - h * e)) / (2 * h) for e in np.eye(m)])
+    np.testing.assert_allclose(D_w, fd_w, atol=1e-7 * max(1.0, np.abs(fd_w).max()))
+    np.testing.assert_allclose(D_y, fd_y, atol=1e-7 * max(1.0, np.abs(fd_y).max()))
+
+
+def test_left_jacobian_composes_rotation_vectors():
+    rng = np.random.default_rng(5)
+    w, dw = rng.normal(size=3), 1e-7 * rng.normal(size=3)
+    lhs = Rotation.from_rotvec(w + dw).as_matrix()
+    rhs = Rotation.from_rotvec(extract._left_jacobian(w) @ dw).as_matrix() @ \
+        Rotation.from_rotvec(w).as_matrix()
+    np.testing.assert_allclose(lhs, rhs, atol=1e-13)
+
+
+def test_angle_between_rotations_in_closed_form():
+    rng = np.random.default_rng(6)
+    for angle in (0.0, 1e-9, 1e-4, 0.5, 3.0, np.pi - 1e-6):
+        axis = rng.normal(size=3)
+        Rb = Rotation.random(random_state=rng).as_matrix()
+        Ra = Rotation.from_rotvec(angle * axis / np.linalg.norm(axis)).as_matrix() @ Rb
+        assert abs(extract._angle(Ra, Rb) - angle) < 1e-12 + 1e-9 * angle
