@@ -35,3 +35,24 @@ def print_table(title: str, columns: list[str], rows: list[list]) -> None:
     for r in rows:
         table.add_row(*[x if isinstance(x, str) else f"{x:.4g}" for x in r])
     console.print(table)
+
+
+def run_process(args: list[str]) -> tuple[float, float, float, str]:
+    """Run a command to its end: (wall seconds, CPU seconds (user + system), peak RSS MiB,
+    standard output). The whole process: start-up, imports, reading, writing."""
+    import os
+    import subprocess
+
+    start = time.perf_counter()
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    out = proc.stdout.read()
+    _, status, usage = os.wait4(proc.pid, 0)
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    wall = time.perf_counter() - start
+    return wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024.0, out
+
+
+def min_median(values) -> str:
+    """``min / median`` of a few runs (a shared machine: one slow run must not decide)."""
+    values = sorted(values)
+    return f"{values[0]:.3g} / {values[len(values) // 2]:.3g}"

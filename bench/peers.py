@@ -18,15 +18,18 @@ never returns): that row has gencam alone.
 
 from __future__ import annotations
 
+import json
 import math
 import os
+import sys
+import tempfile
 import time
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from bench._util import print_table
-from gencam_cli import classes, robust
+from bench._util import print_table, run_process
+from gencam_cli import classes, io, robust
 from gencam_cli.simulate import simulate
 
 FOCAL_PX = 500.0
@@ -113,6 +116,16 @@ def run_gencam(corr, seed):
     return res.pose.R_2_1, res.pose.t_2_1, time.perf_counter() - start
 
 
+def run_gencam_process(corr, tmp):
+    """The default ``gencam estimate`` as users run it, a whole process on an HDF5 file of
+    the same correspondences: (R, t, wall seconds, CPU seconds)."""
+    path = os.path.join(tmp, "pair.h5")
+    io.write_correspondences(path, corr)
+    wall, cpu, _, out = run_process([sys.executable, "-m", "gencam_cli", "estimate", path])
+    result = json.loads(out)
+    return np.asarray(result["R"]), np.asarray(result["t"]), wall, cpu
+
+
 def main():
     try:
         import poselib
@@ -120,9 +133,9 @@ def main():
         print("bench.peers: PoseLib is not installed (pip install poselib, or make bench-peers)")
         return
     sizes = (1_000, 10_000) if not QUICK else (1_000,)
-    rows = []
+    rows, process_rows = [], []
     for n in sizes:
-        stats = {"gencam": [], "poselib": []}
+        stats = {"gencam": [], "poselib": [], "process": []}
         for trial in range(TRIALS):
             sim = simulate("non_central", n=n, seed=500 + trial,
                            noise_deg=math.degrees(1.0 / FOCAL_PX), outliers=0.3,
@@ -133,10 +146,16 @@ def main():
                 R, t, seconds = run(sim.corr, trial)
                 stats[name].append((rotation_error_deg(R, truth.R_2_1),
                                     translation_error(t, truth.t_2_1), seconds))
+            with tempfile.TemporaryDirectory() as tmp:
+                R, t, wall, cpu = run_gencam_process(sim.corr, tmp)
+            stats["process"].append((rotation_error_deg(R, truth.R_2_1), wall, cpu))
         g = np.median(np.array(stats["gencam"]), axis=0)
         p = np.median(np.array(stats["poselib"]), axis=0)
+        w = np.median(np.array(stats["process"]), axis=0)
         rows.append([f"4-pinhole rig, N = {n:,}", g[0], p[0], g[0] / p[0], g[1], p[1],
                      g[1] / p[1], g[2], p[2], g[2] / p[2]])
+        process_rows.append([f"4-pinhole rig, N = {n:,}", w[0], p[0], w[1], w[2], p[2],
+                             w[1] / p[2]])
     # Fully non-central rays: one camera per ray.
     sim = simulate("non_central", model1="ellipsoid_mirror", n=1_000, seed=600,
                    noise_deg=math.degrees(1.0 / FOCAL_PX), outliers=0.3)
@@ -149,6 +168,11 @@ def main():
                 f"median of {TRIALS} trials, wall time on this machine",
                 ["data", "gencam rot deg", "PoseLib rot deg", "ratio", "gencam t rel",
                  "PoseLib t rel", "ratio", "gencam s", "PoseLib s", "ratio"], rows)
+    print_table(f"the default `gencam estimate FILE.h5` as users run it (whole process: "
+                f"start-up, reading, classification, robust, refinement, JSON) against "
+                f"PoseLib's call, median of {TRIALS} trials",
+                ["data", "gencam rot deg", "PoseLib rot deg", "gencam wall s", "gencam cpu s",
+                 "PoseLib s", "wall ratio"], process_rows)
 
 
 if __name__ == "__main__":
