@@ -39,3 +39,30 @@ def test_non_finite_numbers_become_null_in_arrays_lists_and_scalars():
 def test_rows_of_a_matrix_stay_on_one_line():
     text = serialize.dumps({"R": np.eye(3)})
     assert "[1.0, 0.0, 0.0]" in text and len(text.splitlines()) == 7
+
+
+def test_estimate_above_the_list_limit_writes_outlier_indices(tmp_path, monkeypatch):
+    """`gencam estimate` past MASK_LIST_MAX (lowered here to keep the test small): the JSON
+    holds the outliers' indices, which --inliers-out turns back into the whole mask."""
+    from click.testing import CliRunner
+
+    from gencam_cli import io
+    from gencam_cli.cli import main
+    from gencam_cli.simulate import simulate
+
+    sim = simulate("non_central", n=200, seed=61, noise_deg=0.05, outliers=0.3)
+    path = tmp_path / "pair.h5"
+    io.write_correspondences(str(path), sim.corr)
+    args = ["estimate", str(path), "--model", "non_central", "--seed", "3"]
+    small = json.loads(CliRunner().invoke(main, args).stdout)
+    monkeypatch.setattr(serialize, "MASK_LIST_MAX", 100)
+    large = json.loads(CliRunner().invoke(main, args).stdout)
+    assert "inlier_mask" not in large
+    mask = np.asarray(small["inlier_mask"], dtype=bool)
+    assert large["outlier_indices"] == np.flatnonzero(~mask).tolist()
+    mask_file = tmp_path / "inliers.csv"
+    result = CliRunner().invoke(main, args + ["--inliers-out", str(mask_file)])
+    assert result.exit_code == 0, result.output
+    assert "outlier_indices" not in json.loads(result.stdout)
+    rows = np.loadtxt(mask_file, delimiter=",", skiprows=1, dtype=int)
+    np.testing.assert_array_equal(rows[:, 1], mask.astype(int))
