@@ -1,6 +1,8 @@
 """Whole-process time and peak memory of ``gencam classify``, ``gencam estimate`` (linear:
 ``--no-robust --no-refine``; default: robust + refine) and ``gencam check`` against N, on
-the same simulated files (a 4-pinhole rig, 1 px at 500 px, 30 % wrong matches, HDF5).
+the same simulated files (``gencam simulate``'s rig, 1 px at 500 px, 30 % wrong matches,
+HDF5). The benchmark process itself imports no numpy, so that its children's peak RSS is
+their own.
 
 Each cell is ``min / median`` over ``REPEAT`` runs of the whole command (start-up, imports,
 reading, the work, writing the JSON), with CPU seconds beside wall seconds: the machine is
@@ -16,8 +18,6 @@ import sys
 import tempfile
 
 from bench._util import min_median, print_table, run_process
-from gencam_cli import io
-from gencam_cli.simulate import simulate
 
 QUICK = bool(os.environ.get("BENCH_QUICK"))
 SIZES = (1_000, 10_000) if QUICK else (1_000, 10_000, 100_000, 1_000_000)
@@ -38,10 +38,13 @@ def main(sizes=SIZES, repeat=REPEAT):
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for n in sizes:
-            sim = simulate("non_central", n=n, seed=1, noise_deg=0.115, outliers=0.3,
-                           options1={"n_cameras": 4})
+            # The data come from `gencam simulate` in a process of its own: a child forked
+            # from a parent that holds a million simulated rays counts the parent's pages in
+            # its peak RSS until it execs.
             path = os.path.join(tmp, f"rig_{n}.h5")
-            io.write_correspondences(path, sim.corr)
+            run_process(GENCAM + ["simulate", "--class1", "non_central", "--model1", "rig",
+                                  "--n", str(n), "--noise-deg", "0.115", "--outliers", "0.3",
+                                  "--seed", "1", "-o", path])
             pose = os.path.join(tmp, f"pose_{n}.json")
             with open(pose, "w") as f:
                 f.write(run_process(GENCAM + ["estimate", path])[3])
