@@ -31,7 +31,12 @@ written.
 Values are kept exactly as read in the form the file gives (:meth:`RaySet.from_origins` and
 :meth:`RaySet.from_plucker` keep their arrays bit for bit), and CSV floats are written with 17
 significant digits, so a file written in the form it was read in round-trips exactly. Writes
-are atomic: a temporary file beside the target, then ``os.replace``.
+to regular files are atomic: a temporary file beside the target, then ``os.replace``
+(:func:`atomic_path`: a symlink's target is replaced, devices and FIFOs are written as
+streams, read-only files are refused).
+
+Values beyond :data:`MAX_ABS` in magnitude, and directions shorter than
+:data:`MIN_DIRECTION`, are rejected at read: the computations would overflow.
 
 Every reader error is an :class:`~gencam_cli.errors.InputError` with one line naming the file
 and the line (CSV, counted as the user counts lines in the file, from 1) or the dataset and row
@@ -47,8 +52,10 @@ import os
 import posixpath
 import re
 import shutil
+import stat
 import sys
 import tempfile
+import types
 import warnings
 
 import h5py
@@ -73,6 +80,17 @@ PLUCKER_TOL = 1e-5
 #: Largest accepted ``max |R^T R - I|`` of a rotation read from a file: float64 output is at
 #: ~1e-15; 1e-6 still accepts rotations typed or exported with about 7 significant digits.
 ROTATION_TOL = 1e-6
+
+#: Largest magnitude of any value read (coordinates, Plücker entries, a pose's t, and the
+#: origins derived from Plücker lines), in file units. The estimators square and multiply
+#: coordinates (moments, normal equations, fourth powers in the fits), which overflows float64
+#: (1.8e308) from about 1e77 on; 1e30 leaves that headroom and is still ~1e4 times the size of
+#: the observable universe in nanometres. Beyond it a file is rejected at read, with its row.
+MAX_ABS = 1e30
+
+#: Smallest accepted largest component of a ray's direction (a, or d): shorter directions
+#: cannot be normalised without underflow (|d|^2 < 1e-60 is still exact in float64).
+MIN_DIRECTION = 1e-30
 
 #: CSV float format: 17 significant digits round-trip every float64 exactly.
 CSV_FLOAT = "%.17g"
@@ -216,6 +234,21 @@ def _first_not_finite(blocks: list[np.ndarray]) -> tuple[int, int] | None:
     return row, int(np.flatnonzero(bad[row])[0])
 
 
+def _first_beyond(blocks: list[np.ndarray]) -> tuple[int, int] | None:
+    """(row, column) of the first value of magnitude above :data:`MAX_ABS`, or None."""
+    if all(np.abs(b).max(initial=0.0) <= MAX_ABS for b in blocks):
+        return None
+    big = np.abs(np.concatenate(blocks, axis=1)) > MAX_ABS
+    row = _first(big.any(axis=1))
+    return row, int(np.flatnonzero(big[row])[0])
+
+
+def _first_short(v: np.ndarray) -> int | None:
+    """The first row of an (N, 3) direction array whose largest |component| is below
+    :data:`MIN_DIRECTION` but not all 0 (those have their own message), or None."""
+    return _first((np.abs(v).max(axis=1) < MIN_DIRECTION) & ~_all_zero(v))
+
+
 def _all_zero(v: np.ndarray) -> np.ndarray:
     """Rows of an (N, 3) array whose three entries are all 0 (column tests: no squaring, so
     tiny vectors are not mistaken for zero)."""
@@ -240,6 +273,16 @@ def _rays_from_values(blocks: list[np.ndarray], form: str, camera, at) -> RaySet
     bad = _first_not_finite(blocks)
     if bad is not None:
         raise InputError(f"{at(*bad)}: NaN or infinite value")
+    bad = _first_beyond(blocks)
+    if bad is not None:
+        value = float(np.concatenate(blocks, axis=1)[bad])
+        raise InputError(f"{at(*bad)}: value {value:.3g} out of range (|value| > {MAX_ABS:g} "
+                         f"file units)")
+    direction = blocks[1] if form == "origins" else blocks[0][:, :3]
+    i = _first_short(direction)
+    if i is not None:
+        raise InputError(f"{at(i, None)}: direction too short to normalise (largest component "
+                         f"below {MIN_DIRECTION:g})")
     if form == "origins":
         origins, directions = blocks
         i = _first(_all_zero(directions))
@@ -264,9 +307,12 @@ def _rays_from_values(blocks: list[np.ndarray], form: str, camera, at) -> RaySet
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             rays = RaySet.from_plucker(lines, None)
         derived, what = rays.origins, "its origin (b x a)/|a|^2"
-    bad = _first_not_finite([derived])
-    if bad is not None:
-        raise InputError(f"{at(bad[0], None)}: values out of range: {what} overflows")
+    with np.errstate(invalid="ignore"):
+        beyond = ~(np.abs(derived) <= MAX_ABS)
+    i = _first(beyond.any(axis=1))
+    if i is not None:
+        raise InputError(f"{at(i, None)}: values out of range: {what} exceeds {MAX_ABS:g} in "
+                         f"magnitude")
     if camera is None:
         return rays
     camera = np.asarray(camera)
@@ -294,10 +340,16 @@ def _json_numbers(value, shape: tuple, key: str, where: str) -> np.ndarray:
         raise InputError(f"{where}: {key} must have shape {shape}, got {got}")
     flat = arr.reshape(-1)
     for k, entry in enumerate(flat):
+        index = list(map(int, np.unravel_index(k, shape)))
         if bad(entry):
-            index = np.unravel_index(k, shape)
-            raise InputError(f"{where}: {key}{list(map(int, index))} is {json.dumps(entry)}, "
-                             f"not a number")
+            shown = json.dumps(entry)
+            shown = shown if len(shown) <= 40 else shown[:37] + "..."
+            raise InputError(f"{where}: {key}{index} is {shown}, not a number")
+        # Python ints are exact and unbounded: compare before converting (10**400 would
+        # raise OverflowError in float()).
+        if isinstance(entry, int) and abs(entry) > MAX_ABS:
+            raise InputError(f"{where}: {key}{index} is an integer of {len(str(abs(entry)))} "
+                             f"digits, out of range (|value| > {MAX_ABS:g})")
     return np.array(flat.tolist(), dtype=float).reshape(shape)
 
 
@@ -312,6 +364,9 @@ def _checked_pose(R, t, where: str) -> Pose:
     for key, arr in (("R", R), ("t", t)):
         if not np.isfinite(arr).all():
             raise InputError(f"{where}: {key} has NaN or infinite entries")
+    if np.abs(t).max() > MAX_ABS:
+        raise InputError(f"{where}: t = {t.tolist()} is out of range (|t_i| > {MAX_ABS:g} "
+                         f"file units)")
     orth = float(np.max(np.abs(R.T @ R - np.eye(3))))
     if orth > ROTATION_TOL:
         raise InputError(f"{where}: R is not a rotation: max|R^T R - I| = {orth:.3g} exceeds "
@@ -390,21 +445,26 @@ class _CsvFile:
         file walked again to say which line and column is wrong.
         """
         usecols = [self.index(c) for c in columns]
-        # All-known columns: read every field so that numpy also checks each row's field count.
+        # All-known columns: read every field so that numpy also checks each row's field count;
+        # otherwise the counts are checked apart (numpy's usecols reads short and long rows).
         every = sorted(usecols) == list(range(len(self.header)))
+        if not every:
+            self._check_field_counts()
         source = self.lines() if self._stdin is not None else self.file
         try:
-            with warnings.catch_warnings():
-                warnings.filterwarnings("ignore", message=".*input contained no data")
-                values = np.loadtxt(source, dtype=np.float64, delimiter=",", comments="#",
-                                    skiprows=self.header_line, ndmin=2, encoding="utf-8-sig",
-                                    usecols=None if every else usecols)
+            values = self._loadtxt(source, None if every else usecols)
         except UnicodeDecodeError:                       # a ValueError too: caught first
             raise InputError(f"{self.name}: line {self._first_undecodable_line()}: not text "
                              f"(UTF-8)") from None
         except ValueError as e:
             self._diagnose(usecols, every)
-            raise InputError(f"{self.name}: {e}") from None
+            # No line is malformed: numpy stops at lines of spaces only, which are blank here.
+            try:
+                with self.lines() as f:
+                    values = self._loadtxt((line for line in f if line.strip()),
+                                           None if every else usecols)
+            except ValueError:
+                raise InputError(f"{self.name}: {_one_line(e)}") from None
         if len(values) == 0:
             raise InputError(f"{self.name}: no data rows after the header "
                              f"(line {self.header_line})")
@@ -414,6 +474,55 @@ class _CsvFile:
         if every and usecols != list(range(len(usecols))):
             values = values[:, usecols]
         return values
+
+    def _loadtxt(self, source, usecols) -> np.ndarray:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*input contained no data")
+            skip = self.header_line if not isinstance(source, types.GeneratorType) else \
+                self._nonblank_header_lines()
+            return np.loadtxt(source, dtype=np.float64, delimiter=",", comments="#",
+                              skiprows=skip, ndmin=2, encoding="utf-8-sig", usecols=usecols)
+
+    def _nonblank_header_lines(self) -> int:
+        """Lines up to the header that are not blank (what to skip in a blank-free stream)."""
+        with self.lines() as f:
+            return sum(1 for number, line in zip(range(self.header_line), f) if line.strip())
+
+    def _check_field_counts(self) -> None:
+        """Raise the InputError for the first data line whose field count differs from the
+        header's. Commas and newlines are counted by numpy over the raw bytes, chunk by chunk;
+        only lines that look wrong (or hold a '#') are looked at in Python."""
+        want = len(self.header) - 1
+        binary = io.BytesIO(self._stdin) if self._stdin is not None else open(self.file, "rb")
+        with binary:
+            number, carry = 0, b""
+            while True:
+                block = binary.read(1 << 23)
+                data = carry + block
+                end = data.rfind(b"\n") + 1 if block else len(data)
+                chunk, carry = data[:end], data[end:]
+                if not chunk:
+                    return
+                arr = np.frombuffer(chunk, dtype=np.uint8)
+                ends = np.flatnonzero(arr == 10)
+                if not len(ends) or ends[-1] != len(arr) - 1:
+                    ends = np.append(ends, len(arr) - 1)
+                commas = np.diff(np.searchsorted(np.flatnonzero(arr == 44), ends, "right"),
+                                 prepend=0)
+                hashes = np.diff(np.searchsorted(np.flatnonzero(arr == 35), ends, "right"),
+                                 prepend=0)
+                starts = np.concatenate([[0], ends[:-1] + 1])
+                for k in np.flatnonzero((commas != want) | (hashes > 0)):
+                    line_number = number + int(k) + 1
+                    if line_number <= self.header_line:
+                        continue
+                    line = chunk[starts[k]:ends[k] + 1].decode("utf-8", "replace")
+                    content = line.split("#", 1)[0]
+                    if content.strip() and content.count(",") != want:
+                        raise InputError(f"{self.name}: line {line_number}: "
+                                         f"{content.count(',') + 1} fields, the header has "
+                                         f"{len(self.header)}")
+                number += len(ends)
 
     def _diagnose(self, usecols: list[int], every: bool) -> None:
         """Raise the InputError for the first malformed data line (called only on failure)."""
@@ -528,10 +637,18 @@ def _read_csv_rays(file: str, view: int | None) -> RaySet:
             raise InputError(f"{csv.name}: holds one ray set, not correspondences; there is "
                              f"no view 2")
         columns, build = _csv_rays(csv, "", "camera", "the ray set")
-    else:
-        v = 1 if view is None else view
-        columns, build = _csv_rays(csv, str(v), f"cam{v}", f"view {v}")
-    return build(csv.load(columns))
+        return build(csv.load(columns))
+    # Both views are read and checked: a file whose other view is broken is a broken file.
+    views = _csv_views(csv)
+    return views[0] if view in (None, 1) else views[1]
+
+
+def _csv_views(csv: _CsvFile) -> tuple[RaySet, RaySet]:
+    """Both views of a correspondence CSV, each checked."""
+    columns1, build1 = _csv_rays(csv, "1", "cam1", "view 1")
+    columns2, build2 = _csv_rays(csv, "2", "cam2", "view 2")
+    values = csv.load(columns1 + columns2)
+    return build1(values[:, :len(columns1)]), build2(values[:, len(columns1):])
 
 
 def _read_csv_correspondences(file: str) -> CorrespondenceSet:
@@ -539,11 +656,7 @@ def _read_csv_correspondences(file: str) -> CorrespondenceSet:
     if _csv_layout(csv) == "rays":
         raise InputError(f"{csv.name}: holds one ray set (columns ox.. or ax..), not "
                          f"correspondences (columns ox1..dz2 or ax1..bz2)")
-    columns1, build1 = _csv_rays(csv, "1", "cam1", "view 1")
-    columns2, build2 = _csv_rays(csv, "2", "cam2", "view 2")
-    values = csv.load(columns1 + columns2)
-    view1 = build1(values[:, :len(columns1)])
-    view2 = build2(values[:, len(columns1):])
+    view1, view2 = _csv_views(csv)
     truth = None
     if file != "-" and os.path.isfile(truth_path(file)):
         truth = read_pose(truth_path(file))
@@ -554,23 +667,37 @@ def _read_csv_correspondences(file: str) -> CorrespondenceSet:
 # HDF5 reading
 
 
+#: What h5py raises for a corrupt or unreadable file: HDF5 library errors are mapped to
+#: OSError, KeyError (a bad object header), RuntimeError (a failed group visit), ValueError
+#: and TypeError (a datatype it cannot convert).
+_H5_ERRORS = (OSError, KeyError, RuntimeError, ValueError, TypeError)
+
+
 @contextlib.contextmanager
 def _open_h5(file: str):
     try:
         f = h5py.File(file, "r")
-    except OSError as e:
+    except _H5_ERRORS as e:
         raise InputError(f"{file}: cannot open as HDF5: {_one_line(e)}") from None
-    with f:
+    try:
+        yield f
+    except InputError:
+        raise
+    except _H5_ERRORS as e:                              # a corrupt dataset, a broken link
+        raise InputError(f"{file}: cannot read HDF5 data: {_one_line(e)}") from None
+    finally:
         try:
-            yield f
-        except OSError as e:                             # a corrupt dataset, a broken link
-            raise InputError(f"{file}: cannot read HDF5 data: {_one_line(e)}") from None
+            f.close()
+        except _H5_ERRORS:
+            pass
 
 
 def _one_line(error: Exception) -> str:
-    """The first line of a library's error message (messages here are one line)."""
-    lines = str(error).strip().splitlines()
-    return lines[0] if lines else type(error).__name__
+    """The first line of a library's error message (messages here are one line), shortened
+    to 200 characters."""
+    lines = str(error).strip().strip("'\"").splitlines()
+    line = lines[0] if lines else type(error).__name__
+    return line if len(line) <= 200 else line[:197] + "..."
 
 
 def _h5_group(f: h5py.File, file: str, group: str | None) -> h5py.Group:
@@ -654,22 +781,13 @@ def _h5_rays(g: h5py.Group, file: str) -> RaySet:
     return _rays_from_values(blocks, form, camera, at)
 
 
-def _h5_row_count(g: h5py.Group) -> int | None:
-    """The number of rays a ray-set group declares (from a dataset's shape, without reading
-    it), or None if it has no ray dataset."""
-    for key in ("plucker", "origins", "directions"):
-        obj = g.get(key)
-        if isinstance(obj, h5py.Dataset) and obj.ndim:
-            return obj.shape[0]
-    return None
-
-
 def _is_correspondence_group(obj) -> bool:
     return (isinstance(obj, h5py.Group) and isinstance(obj.get("view1"), h5py.Group)
             and isinstance(obj.get("view2"), h5py.Group))
 
 
-def _h5_correspondences(g: h5py.Group, file: str) -> CorrespondenceSet:
+def _h5_views(g: h5py.Group, file: str) -> tuple[RaySet, RaySet]:
+    """Both views of a correspondence group, each checked, of equal length."""
     where = _h5_location(g, file)
     missing = [v for v in ("view1", "view2") if not isinstance(g.get(v), h5py.Group)]
     if missing:
@@ -680,6 +798,12 @@ def _h5_correspondences(g: h5py.Group, file: str) -> CorrespondenceSet:
     if len(view1) != len(view2):
         raise InputError(f"{where}: views of unequal length: view1 has {len(view1)} rays, "
                          f"view2 has {len(view2)}")
+    return view1, view2
+
+
+def _h5_correspondences(g: h5py.Group, file: str) -> CorrespondenceSet:
+    where = _h5_location(g, file)
+    view1, view2 = _h5_views(g, file)
     truth = None
     if "truth" in g:
         t = g["truth"]
@@ -753,15 +877,10 @@ def read_rays(path: str, group: str | None = None, view: int | None = None) -> R
                 raise InputError(f"{_h5_location(g, file)}: holds one ray set, not "
                                  f"correspondences; there is no view 2")
             return _h5_rays(g, file)
-        if _is_correspondence_group(g):
-            v = view or 1
-            rays = _h5_rays(g[f"view{v}"], file)
-            # The other view is not read, but a set whose views differ in length is broken.
-            other = _h5_row_count(g[f"view{3 - v}"])
-            if other is not None and other != len(rays):
-                raise InputError(f"{_h5_location(g, file)}: views of unequal length: view{v} "
-                                 f"has {len(rays)} rays, view{3 - v} has {other}")
-            return rays
+        if "view1" in g or "view2" in g:
+            # Both views are read and checked: a set whose other view is broken is broken.
+            corr = _h5_views(g, file)
+            return corr[0] if view in (None, 1) else corr[1]
         raise InputError(f"{_h5_location(g, file)}: holds neither a ray set (origins and "
                          f"directions, or plucker) nor a correspondence set (view1, view2)"
                          f"{_h5_hint(f)}")
@@ -840,6 +959,10 @@ def read_json(path: str) -> dict:
     except json.JSONDecodeError as e:
         raise InputError(f"{name}: not valid JSON: line {e.lineno}, column {e.colno}: "
                          f"{e.msg}") from None
+    except RecursionError:
+        raise InputError(f"{name}: not usable JSON: nested too deeply") from None
+    except ValueError as e:                              # an integer of over 4300 digits
+        raise InputError(f"{name}: not usable JSON: {_one_line(e).split(';')[0]}") from None
     if not isinstance(obj, dict):
         raise InputError(f"{name}: expected a JSON object, got a {type(obj).__name__}")
     return obj
@@ -879,33 +1002,84 @@ def pose_from_json(obj: dict, where: str) -> Pose:
 # Writing
 
 
+def _output_kind(path: str) -> tuple[str, str]:
+    """Where a write to ``path`` goes: ``(target, kind)``, kind "file" (a regular file or a
+    new one: replaced atomically) or "stream" (a device, FIFO or socket: written in place).
+
+    A symlink is followed to its final target (which is then what is replaced or written),
+    so ``-o link.json`` writes the file the link points to and keeps the link.
+    """
+    target = os.path.realpath(path) if os.path.islink(path) else path
+    try:
+        mode = os.stat(target).st_mode
+    except FileNotFoundError:
+        return target, "file"
+    except OSError as e:
+        raise InputError(f"{path}: cannot write: {e.strerror or e}") from None
+    if stat.S_ISDIR(mode):
+        raise InputError(f"{path}: is a directory; give a file name to write")
+    return target, "file" if stat.S_ISREG(mode) else "stream"
+
+
+def check_output(path: str) -> None:
+    """Raise the InputError that writing ``path`` would meet, before any work is done: a
+    directory, a missing or unwritable folder, an existing file without write permission
+    (never overwritten). ``-`` (standard output) always passes; nothing is created."""
+    if path == "-":
+        return
+    target, kind = _output_kind(path)
+    if kind == "stream":
+        if not os.access(target, os.W_OK):
+            raise InputError(f"{path}: cannot write: Permission denied")
+        return
+    directory = os.path.dirname(os.path.abspath(target))
+    if not os.path.isdir(directory):
+        raise InputError(f"{path}: cannot write: No such file or directory "
+                         f"({directory} does not exist)")
+    if os.path.exists(target) and not os.access(target, os.W_OK):
+        raise InputError(f"{path}: cannot write: the file is read-only; not overwriting it")
+    if not os.access(directory, os.W_OK | os.X_OK):
+        raise InputError(f"{path}: cannot write: Permission denied (folder {directory})")
+
+
 @contextlib.contextmanager
 def atomic_path(path: str, copy_existing: bool = False):
-    """Yield a temporary path beside ``path``; on success rename it over ``path``.
+    """Yield a path to write ``path`` through, so that a reader never sees half a file.
 
-    With ``copy_existing`` the temporary file starts as a copy of ``path`` (to modify one group
-    of an HDF5 file). The result gets the mode of the file it replaces, else the umask's.
+    A regular file (or a new one) is written as a temporary file beside it and renamed over
+    it on success: the result gets the mode of the file it replaces, else the umask's; with
+    ``copy_existing`` the temporary file starts as a copy of ``path`` (to modify one group of
+    an HDF5 file). A symlink is followed and its target replaced (the link stays). A device,
+    FIFO or socket (``/dev/null``, ``/dev/stdout``, a named pipe) is not a file to replace:
+    the path itself is yielded and written as a stream. A read-only file is an InputError,
+    never overwritten.
     """
-    directory = os.path.dirname(os.path.abspath(path))
-    if os.path.isdir(path):
-        raise InputError(f"{path}: is a directory; give a file name to write")
+    check_output(path)
+    target, kind = _output_kind(path)
+    if kind == "stream":
+        try:
+            yield target
+        except OSError as e:
+            raise InputError(f"{path}: cannot write: {e.strerror or e}") from None
+        return
+    directory = os.path.dirname(os.path.abspath(target))
     try:
         fd, tmp = tempfile.mkstemp(dir=directory, prefix=".gencam-", suffix=".tmp")
     except OSError as e:
         raise InputError(f"{path}: cannot write: {e.strerror or e}") from None
     os.close(fd)
     try:
-        if os.path.exists(path):
-            mode = os.stat(path).st_mode & 0o777
+        if os.path.exists(target):
+            mode = os.stat(target).st_mode & 0o777
             if copy_existing:
-                shutil.copyfile(path, tmp)
+                shutil.copyfile(target, tmp)
         else:
             umask = os.umask(0)
             os.umask(umask)
             mode = 0o666 & ~umask
         yield tmp
         os.chmod(tmp, mode)
-        os.replace(tmp, path)
+        os.replace(tmp, target)
     except OSError as e:                                 # disk full, permissions, ...
         raise InputError(f"{path}: cannot write: {e.strerror or e}") from None
     finally:

@@ -206,4 +206,4 @@ class TestBadInput:
         one_line_error(run(files["dir"] / "none.csv", "--pose", "truth"), "none.csv")
 
     def test_negative_limit(self, files):
-        one_line_error(run(files["h5"], "--pose", "truth", "--max-angle", -1), "max_angle_deg")
+        one_line_error(run(files["h5"], "--pose", "truth", "--max-angle", -1), "--max-angle")

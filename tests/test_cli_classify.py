@@ -109,7 +109,7 @@ def test_nan_is_refused_naming_the_file(tmp_path):
 def test_bad_options_exit_2(tmp_path, axial_rays):
     path = tmp_path / "rays.csv"
     io.write_rays(str(path), axial_rays[0])
-    one_line_error(run(path, "--tol", -1), "rays.csv", "tolerance")
+    one_line_error(run(path, "--tol", -1), "--tol", "not in the range")
     assert run(path, "--view", 3).exit_code == 2
     one_line_error(run(tmp_path / "missing.csv"), "missing.csv")
 

@@ -428,8 +428,11 @@ def test_written_files_follow_the_umask_not_mkstemp(tmp_path):
      r"line 4: zero direction a .* a line at infinity"),
     ("ax,ay,az,bx,by,bz\n0,0,1,1,0,0\n0,1,1,0,1,1\n",
      r"line 3: not a line: \|a.b\|/\(\|a\|\|b\|\) = 1 exceeds 1e-05"),
-    (ORIGIN_HEADER + "0,0,0,0,0,1e300\n1e300,1e300,0,0,0,1e300\n",
-     r"line 3: values out of range: its Plücker coordinates d x o overflows"),
+    (ORIGIN_HEADER + "0,0,0,0,0,1e20\n1e20,1e20,0,0,0,1e20\n",
+     r"line 3: values out of range: its Plücker coordinates d x o exceeds 1e\+30"),
+    (ORIGIN_HEADER + "0,0,0,0,0,1\n1e31,0,0,0,0,1\n",
+     r"line 3, column ox: value 1e\+31 out of range \(\|value\| > 1e\+30"),
+    (ORIGIN_HEADER + "0,0,0,0,0,1\n0,0,0,1e-31,0,0\n", r"line 3: direction too short"),
     ("ox,oy,oz,dx,dy,dz,camera\n0,0,0,0,0,1,1.5\n", r"line 2, column camera: camera number"),
 ])
 def test_bad_csv_rays(tmp_path, text, message):
@@ -712,7 +715,7 @@ def test_read_rays_of_view_1_still_rejects_views_of_unequal_length(tmp_path):
     with pytest.raises(InputError, match=r"bad.h5:/p: views of unequal length: view1 has 4 "
                                          r"rays, view2 has 5"):
         gio.read_rays(path, "p")
-    with pytest.raises(InputError, match=r"view2 has 5 rays, view1 has 4"):
+    with pytest.raises(InputError, match=r"view1 has 4 rays, view2 has 5"):
         gio.read_rays(path, "p", view=2)
 
 

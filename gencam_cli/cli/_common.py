@@ -1,7 +1,11 @@
-"""What every command shares: error handling, exit codes, atomic JSON output.
+"""What every command shares: option types, error handling, exit codes, atomic JSON output.
 
 Exit status (CONVENTIONS.md): 0 success; 1 the work ran but its answer fails what was asked;
-2 bad usage or bad input, with one line on stderr naming the file and what is wrong.
+2 bad usage or bad input, with one line on stderr naming the file and what is wrong; 130
+interrupted (SIGINT, Ctrl-C), as shells report a command killed by SIGINT.
+
+Options are validated by click types at the boundary (:data:`DISTANCE`, :data:`ANGLE_DEG`,
+...), so a value out of range is click's usage error (exit 2) before any work is done.
 """
 
 from __future__ import annotations
@@ -16,6 +20,63 @@ import numpy as np
 
 from .. import io
 from ..errors import DegenerateError, GencamError
+
+#: Exit status of a command interrupted by SIGINT (128 + 2, what shells report).
+EXIT_INTERRUPTED = 130
+
+
+class FiniteFloat(click.FloatRange):
+    """A float in a range, NaN refused (click's FloatRange lets NaN through: every comparison
+    with it is false); infinities fall outside every finite range."""
+
+    name = "number"
+
+    def convert(self, value, param, ctx):
+        number = super().convert(value, param, ctx)
+        if math.isnan(number):
+            self.fail(f"{value!r} is not a number", param, ctx)
+        return number
+
+
+#: A length in file units (tolerances, thresholds, limits, noise): 0 to :data:`io.MAX_ABS`,
+#: the largest coordinate a file may hold.
+DISTANCE = FiniteFloat(0.0, io.MAX_ABS)
+#: An angle in degrees (thresholds, limits, noise): 0 to 180.
+ANGLE_DEG = FiniteFloat(0.0, 180.0)
+#: An angle in radians (tolerances): 0 to pi.
+ANGLE_RAD = FiniteFloat(0.0, math.pi)
+#: A share of the correspondences: (0, 1].
+SHARE = FiniteFloat(0.0, 1.0, min_open=True)
+#: A probability strictly between 0 and 1 (RANSAC's confidence).
+PROBABILITY = FiniteFloat(0.0, 1.0, min_open=True, max_open=True)
+#: A random seed: any non-negative integer (numpy's SeedSequence takes any size).
+SEED = click.IntRange(min=0)
+
+class OneLineUsageError(click.UsageError):
+    """Click's usage error (exit 2) shown as the contract's one line, with where to read more,
+    instead of click's usage block."""
+
+    def show(self, file=None) -> None:
+        where = f" (see '{self.ctx.command_path} --help')" if self.ctx is not None else ""
+        click.echo(f"gencam: error: {self.message}{where}", err=True)
+
+
+class Command(click.Command):
+    """A gencam command: its usage errors (an option out of range, a missing argument) are
+    one line on stderr, exit 2."""
+
+    def parse_args(self, ctx, args):
+        try:
+            return super().parse_args(ctx, args)
+        except OneLineUsageError:
+            raise
+        except click.UsageError as e:
+            raise OneLineUsageError(e.format_message(), ctx) from None
+
+
+# The options naming files a command writes: checked before the work starts, so that a
+# result is never computed only to be lost (and a read-only file never overwritten).
+_OUTPUT_OPTIONS = ("output", "per_ray", "inliers_out")
 
 
 def to_jsonable(obj):
@@ -89,7 +150,16 @@ def handle_errors(func):
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
         try:
+            for key in _OUTPUT_OPTIONS:
+                if kwargs.get(key) is not None:
+                    io.check_output(io.split_path(kwargs[key])[0])
             return func(*args, **kwargs)
+        except KeyboardInterrupt:
+            fail("interrupted", EXIT_INTERRUPTED)
+        except OneLineUsageError:
+            raise
+        except click.UsageError as e:                   # raised by the command's own checks
+            raise OneLineUsageError(e.format_message(), e.ctx) from None
         except DegenerateError as e:
             if e.result is not None:
                 write_json(e.result, kwargs.get("output") or "-")

@@ -11,26 +11,27 @@ import numpy as np
 from .. import batch, io, residuals
 from ..errors import InputError
 from ._batch import batch_options, check_many, wants_batch
-from ._common import handle_errors, write_json, write_text_atomic
+from ._common import (ANGLE_DEG, DISTANCE, SHARE, Command, handle_errors, write_json,
+                      write_text_atomic)
 
 # Rows of the --per-ray CSV formatted per string operation.
 _CSV_CHUNK_ROWS = 20_000
 
 
-@click.command("check")
+@click.command("check", cls=Command)
 @click.argument("correspondences", metavar="CORR...", nargs=-1, required=True)
 @click.option("--pose", "pose_path", required=True, metavar="POSE.json|truth",
               help="The pose to check: a JSON object with R and t (an estimate result; - "
                    "reads stdin), or 'truth' for the file's own truth.")
-@click.option("--max-rms", type=float, default=None, metavar="D",
+@click.option("--max-rms", type=DISTANCE, default=None, metavar="D",
               help="Fail (exit 1) if the RMS ray-ray distance exceeds D (file units).")
-@click.option("--max-distance", type=float, default=None, metavar="D",
+@click.option("--max-distance", type=DISTANCE, default=None, metavar="D",
               help="Fail if any correspondence's ray-ray distance exceeds D (file units).")
-@click.option("--max-angle", type=float, default=None, metavar="DEG",
+@click.option("--max-angle", type=ANGLE_DEG, default=None, metavar="DEG",
               help="Fail if any correspondence's angular residual exceeds DEG degrees.")
-@click.option("--max-rms-angle", type=float, default=None, metavar="DEG",
+@click.option("--max-rms-angle", type=ANGLE_DEG, default=None, metavar="DEG",
               help="Fail if the RMS angular residual exceeds DEG degrees.")
-@click.option("--min-inliers", type=float, default=None, metavar="SHARE",
+@click.option("--min-inliers", type=SHARE, default=None, metavar="SHARE",
               help="With --max-distance/--max-angle: pass when this share (0 to 1] of the "
                    "correspondences is within them (data with wrong matches); default all.")
 @click.option("--per-ray", default=None, metavar="OUT.csv",

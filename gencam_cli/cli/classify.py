@@ -9,17 +9,17 @@ import click
 
 from .. import classes, io
 from ..errors import InputError
-from ._common import handle_errors, write_json
+from ._common import ANGLE_RAD, DISTANCE, Command, handle_errors, write_json
 
 
-@click.command("classify")
+@click.command("classify", cls=Command)
 @click.argument("rays", metavar="RAYS")
-@click.option("--tol", type=float, default=None, metavar="D",
+@click.option("--tol", type=DISTANCE, default=None, metavar="D",
               help="Largest RMS distance (file units) from the rays to an accepted primitive "
                    "(angles: see --tol-angle). Default: 1e-9 x extent (RMS distance of the "
                    "rays from the centroid of their origins), for noise-free calibrations; "
                    "give the noise level for measured rays.")
-@click.option("--tol-angle", type=float, default=None, metavar="RAD",
+@click.option("--tol-angle", type=ANGLE_RAD, default=None, metavar="RAD",
               help="Largest RMS angle (radians) for angular residuals (primitives at "
                    "infinity, directions of 1-D classes). Default: --tol / max(extent, "
                    "100 x --tol).")

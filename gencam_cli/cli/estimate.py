@@ -5,13 +5,24 @@ from __future__ import annotations
 import click
 
 from ._batch import batch_options, estimate_many, same_rig_option, wants_batch
-from ._common import handle_errors, warn, write_json
+from ..errors import DegenerateError, InputError
+from ._common import (ANGLE_DEG, DISTANCE, PROBABILITY, SEED, Command, fail, handle_errors,
+                      warn, write_json)
+
+#: Fewest correspondences any pose can come from: Table 3's smallest minimum (two
+#: central_infinite views, 4). Fewer is bad input (exit 2), whatever the rays' class: the rays
+#: of 2 or 3 correspondences always look degenerate, which would otherwise read as an answer.
+MIN_CORRESPONDENCES = 4
+
+#: Most RANSAC samples --max-iterations accepts (a thousand times the default; the
+#: confidence rule stops far earlier on data with a usable inlier share).
+MAX_ITERATIONS = 10_000_000
 
 _CLASSES = ("non_central", "axial", "axial_infinite", "x_slit", "x_slit_infinite", "central",
             "central_infinite")
 
 
-@click.command("estimate")
+@click.command("estimate", cls=Command)
 @click.argument("correspondences", metavar="CORR...", nargs=-1, required=True)
 @click.option("--model", type=click.Choice(_CLASSES), default=None,
               help="Force this camera class for both views (default: classify each view's "
@@ -25,7 +36,7 @@ _CLASSES = ("non_central", "axial", "axial_infinite", "x_slit", "x_slit_infinite
 @click.option("--classify2", default=None, metavar="C.json",
               help="View 2's class from a `gencam classify` result (default: the file of "
                    "--classify1: the same camera, moved).")
-@click.option("--tol", type=float, default=None, metavar="D",
+@click.option("--tol", type=DISTANCE, default=None, metavar="D",
               help="Tolerance (file units) when classifying the views' rays; give the noise "
                    "level for measured rays (see `gencam classify --help`).")
 @click.option("--strict", is_flag=True,
@@ -38,16 +49,16 @@ _CLASSES = ("non_central", "axial", "axial_infinite", "x_slit", "x_slit_infinite
 @click.option("--refine/--no-refine", default=True, show_default=True,
               help="Refine the pose on the inliers (angular error), with standard deviations "
                    "and the Jacobian's verdict on what the data determine.")
-@click.option("--seed", type=int, default=0, show_default=True,
+@click.option("--seed", type=SEED, default=0, show_default=True,
               help="Seeds the RANSAC sampler: the same seed gives the same output.")
-@click.option("--confidence", type=float, default=0.999, show_default=True,
+@click.option("--confidence", type=PROBABILITY, default=0.999, show_default=True,
               help="RANSAC stops when an all-inlier sample was drawn with this probability.")
-@click.option("--max-iterations", type=click.IntRange(min=1), default=10_000,
+@click.option("--max-iterations", type=click.IntRange(1, MAX_ITERATIONS), default=10_000,
               show_default=True, help="At most this many RANSAC samples.")
-@click.option("--threshold", type=float, default=None, metavar="D",
+@click.option("--threshold", type=DISTANCE, default=None, metavar="D",
               help="Inlier limit on the ray-to-ray distance after moving ray 1 into view 2 "
                    "(file units).")
-@click.option("--threshold-deg", type=float, default=None, metavar="DEG",
+@click.option("--threshold-deg", type=ANGLE_DEG, default=None, metavar="DEG",
               help="Inlier limit on the angular residual (degrees; default 0.35, about 3 px "
                    "at 500 px).")
 @click.option("--inliers-out", default=None, metavar="FILE.csv",
@@ -105,7 +116,18 @@ def estimate_command(correspondences, model, model1, model2, classify1, classify
         return estimate_many(names, output, dict(jobs=jobs, scheduler=scheduler, resume=resume,
                                                  progress=progress), same_rig, **options)
     corr = io.read_correspondences(names[0])
-    result = estimate_mod.estimate(corr, **options)
+    if len(corr) < MIN_CORRESPONDENCES:
+        raise InputError(f"{corr.name}: {len(corr)} correspondence{'s' * (len(corr) != 1)}: "
+                         f"at least {MIN_CORRESPONDENCES} are needed for any pose (two "
+                         f"central_infinite views; other classes need more, Table 3)")
+    try:
+        result = estimate_mod.estimate(corr, **options)
+    except DegenerateError as e:
+        # The answer is "the data cannot give this", with its evidence: printed as a batch
+        # record prints it (and exit 1), not only said on stderr.
+        write_json({"input": corr.name, **(e.result or {}), "error": str(e),
+                    "evidence": e.evidence}, output)
+        fail(str(e), e.exit_code)
     for message in result.warnings:
         warn(f"{corr.name}: {message}" if corr.name else message)
     out = {"input": corr.name, **result.to_json()}

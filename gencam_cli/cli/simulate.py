@@ -5,34 +5,40 @@ from __future__ import annotations
 import click
 
 from .. import io, simulate as sim
-from ._common import handle_errors
+from ._common import ANGLE_DEG, DISTANCE, SEED, Command, FiniteFloat, handle_errors
+
+#: Most correspondences one simulate call writes (about 1 GB of float64 in memory; larger
+#: sets are better written in pieces, as HDF5 groups).
+MAX_N = 10_000_000
 
 
-@click.command("simulate")
-@click.option("--class1", "class1", required=True, metavar="CLASS",
+@click.command("simulate", cls=Command)
+@click.option("--class1", "class1", required=True, metavar="CLASS", type=click.Choice(sim.CLASSES),
               help=f"Camera class of view 1: {', '.join(sim.CLASSES)}.")
-@click.option("--class2", "class2", default=None, metavar="CLASS",
+@click.option("--class2", "class2", default=None, metavar="CLASS", type=click.Choice(sim.CLASSES),
               help="Camera class of view 2 (default: --class1, the same camera moved).")
 @click.option("--model1", default=None, metavar="MODEL",
               help="Physical model of view 1 (default: the first listed): " + "; ".join(
                   f"{c}: {', '.join(m)}" for c, m in sim.MODELS.items() if len(m) > 1) + ".")
 @click.option("--model2", default=None, metavar="MODEL", help="Physical model of view 2.")
-@click.option("--n", "n", type=int, default=100, show_default=True,
+@click.option("--n", "n", type=click.IntRange(1, MAX_N), default=100, show_default=True,
               help="Number of correspondences (rays with --rays).")
-@click.option("--noise", type=float, default=0.0, show_default=True,
+@click.option("--noise", type=DISTANCE, default=0.0, show_default=True,
               help="Std per axis of each ray's displacement orthogonal to itself "
                    "(file units).")
-@click.option("--noise-deg", type=float, default=0.0, show_default=True,
+@click.option("--noise-deg", type=ANGLE_DEG, default=0.0, show_default=True,
               help="Std per axis of each ray direction's tilt (degrees).")
-@click.option("--outliers", type=float, default=0.0, show_default=True,
+@click.option("--outliers", type=FiniteFloat(0.0, 1.0, max_open=True), default=0.0,
+              show_default=True,
               help="Share in [0, 1) of correspondences replaced by wrong matches.")
-@click.option("--seed", type=int, default=0, show_default=True,
+@click.option("--seed", type=SEED, default=0, show_default=True,
               help="Random seed: the same seed writes the same file.")
-@click.option("--scene", default="random", show_default=True,
+@click.option("--scene", type=click.Choice(sim.SCENES), default="random", show_default=True,
               help="random (a viewing volume) or planar (a calibration board).")
-@click.option("--motion", default="general", show_default=True,
+@click.option("--motion", type=click.Choice(sim.MOTIONS), default="general", show_default=True,
               help="general (rotation and translation) or translation (R = I).")
-@click.option("--rig-pairs", "rig_pairs", default="any", show_default=True,
+@click.option("--rig-pairs", "rig_pairs", type=click.Choice(sim.RIG_PAIRS), default="any",
+              show_default=True,
               help="For a rig: any, same (each match within one camera) or cross.")
 @click.option("--canonical", is_flag=True,
               help="Views in their classes' canonical frames instead of random frames.")
