@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 GENCAM := $(VENV)/bin/gencam
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench bench-peers sample-data expected clean
+.PHONY: demo test fuzz bench bench-peers sample-data expected clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -19,6 +19,11 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest -n 2
+
+# The long fuzz run (tests/_fuzz.py): 10,000 seeded malformed inputs against every command;
+# prints the counts of tracebacks, hangs, wrong exit codes and multi-line errors (all 0).
+fuzz: $(STAMP)
+	$(PY) tests/_fuzz.py --cases 10000
 
 bench: $(STAMP)
 	$(PY) -m bench.run
