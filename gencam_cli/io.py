@@ -367,6 +367,9 @@ def _checked_pose(R, t, where: str) -> Pose:
     if np.abs(t).max() > MAX_ABS:
         raise InputError(f"{where}: t = {t.tolist()} is out of range (|t_i| > {MAX_ABS:g} "
                          f"file units)")
+    if np.abs(R).max() > 1 + ROTATION_TOL:               # and R^T R would overflow
+        raise InputError(f"{where}: R is not a rotation: an entry of magnitude "
+                         f"{np.abs(R).max():.3g} exceeds 1")
     orth = float(np.max(np.abs(R.T @ R - np.eye(3))))
     if orth > ROTATION_TOL:
         raise InputError(f"{where}: R is not a rotation: max|R^T R - I| = {orth:.3g} exceeds "
@@ -1036,7 +1039,10 @@ def check_output(path: str) -> None:
     if not os.path.isdir(directory):
         raise InputError(f"{path}: cannot write: No such file or directory "
                          f"({directory} does not exist)")
-    if os.path.exists(target) and not os.access(target, os.W_OK):
+    # Read-only: no write permission for us, or no write bit at all (root may write anything,
+    # but a file marked read-only for everyone is not one to replace).
+    if os.path.exists(target) and (not os.access(target, os.W_OK)
+                                   or not os.stat(target).st_mode & 0o222):
         raise InputError(f"{path}: cannot write: the file is read-only; not overwriting it")
     if not os.access(directory, os.W_OK | os.X_OK):
         raise InputError(f"{path}: cannot write: Permission denied (folder {directory})")

@@ -257,7 +257,10 @@ def check(corr: CorrespondenceSet, pose: Pose | str, max_rms=None, max_distance=
     min_inliers : float in (0, 1], optional
         With ``max_distance`` and/or ``max_angle_deg``: pass when at least this share of the
         correspondences is within every per-correspondence limit (data with wrong matches),
-        instead of all of them (the default).
+        instead of all of them (the default). The RMS limits (``max_rms``,
+        ``max_rms_angle_deg``) are then judged over those inliers (``"over": "inliers"`` in
+        their entries), so that a few wrong matches, already bounded by this share, do not
+        decide them; without it they are over all correspondences (``"over": "all"``).
     determined : dict, optional
         What the data fixed about ``pose``, as an ``estimate`` result says it:
         ``{"rotation": bool, "translation": bool, "scale": bool}``; missing keys (or None)
@@ -277,9 +280,11 @@ def check(corr: CorrespondenceSet, pose: Pose | str, max_rms=None, max_distance=
         JSON-ready: ``n_correspondences``, ``pose``, ``determined``, the summaries
         ``algebraic``, ``distance`` (null when the scale is undetermined), ``angle_deg``,
         the counts ``at_infinity`` and ``behind``, ``limits`` (for each given limit its
-        ``limit``, the ``value`` judged, ``within`` for per-correspondence limits, ``pass``),
-        ``inliers`` (within every per-correspondence limit), ``pass`` (every limit holds; true
-        when none is given) and ``notes``.
+        ``limit``, the ``value`` judged, ``within`` for per-correspondence limits, ``over``
+        and ``n`` (the rows judged) for RMS limits, ``pass``), ``inliers`` (within every
+        per-correspondence limit), ``inlier_distance`` and ``inlier_angle_deg`` (the
+        summaries over those inliers, given a per-correspondence limit; null when none is
+        within), ``pass`` (every limit holds; true when none is given) and ``notes``.
 
     Raises
     ------
@@ -329,10 +334,18 @@ def check(corr: CorrespondenceSet, pose: Pose | str, max_rms=None, max_distance=
     # Correspondences a per-correspondence limit must hold for: all, or min_inliers of them.
     required = len(res) if min_inliers is None else min_inliers * len(res)
 
+    # RMS limits: over all rows, or over the inliers when their share is gated (min_inliers).
+    judged = inlier if min_inliers is not None else np.ones(len(res), dtype=bool)
+
+    def rms_limit(values, limit):
+        n = int(np.count_nonzero(judged))
+        value = float(np.sqrt(np.mean(values[judged] ** 2))) if n else None
+        return {"limit": limit, "value": value, "over": "inliers" if min_inliers else "all",
+                "n": n, "pass": value is not None and value <= limit}
+
     limits = {}
     if max_rms is not None:
-        limits["max_rms"] = {"limit": max_rms, "value": distance["rms"],
-                             "pass": distance["rms"] <= max_rms}
+        limits["max_rms"] = rms_limit(res.distance, max_rms)
     if max_distance is not None:
         within = int(np.count_nonzero(res.distance <= max_distance))
         limits["max_distance"] = {"limit": max_distance, "value": distance["max"],
@@ -342,8 +355,7 @@ def check(corr: CorrespondenceSet, pose: Pose | str, max_rms=None, max_distance=
         limits["max_angle_deg"] = {"limit": max_angle_deg, "value": angle["max"],
                                    "within": within, "pass": within >= required}
     if max_rms_angle_deg is not None:
-        limits["max_rms_angle_deg"] = {"limit": max_rms_angle_deg, "value": angle["rms"],
-                                       "pass": angle["rms"] <= max_rms_angle_deg}
+        limits["max_rms_angle_deg"] = rms_limit(res.angle_deg, max_rms_angle_deg)
     if min_inliers is not None:
         limits["min_inliers"] = {"limit": min_inliers, "value": n_inliers / len(res),
                                  "within": n_inliers, "pass": n_inliers >= required}
@@ -362,6 +374,37 @@ def check(corr: CorrespondenceSet, pose: Pose | str, max_rms=None, max_distance=
         "pass": all(v["pass"] for v in limits.values()),
         "notes": _notes(determined),
     }
+    if max_distance is not None or max_angle_deg is not None:
+        some = n_inliers > 0
+        result["inlier_distance"] = (summarize(res.distance[inlier], percentiles)
+                                     if some and scale_determined else None)
+        result["inlier_angle_deg"] = summarize(res.angle_deg[inlier], percentiles) if some \
+            else None
     if return_per_ray:
         return result, per_ray_table(res, inlier, scale_determined)
     return result
+
+
+def failed_limits(limits: dict, n: int) -> list[str]:
+    """What each failed limit of a :func:`check` result says, one phrase per limit, for the
+    one line on stderr: ``max_angle_deg 3.6 > 0.5 (3 of 100 over)``, ``min_inliers 0.81 <
+    0.95 (81 of 100 within the limits)``, ``max_rms_angle_deg 0.12 > 0.1 (over the 97
+    inliers)``."""
+    phrases = []
+    for key, limit in limits.items():
+        if not isinstance(limit, dict) or limit.get("pass") is not False:
+            continue
+        value = limit.get("value")
+        shown = "none" if not isinstance(value, (int, float)) else f"{value:.4g}"
+        if key == "min_inliers":
+            phrases.append(f"{key} {shown} < {limit['limit']:.4g} ({limit.get('within')} of "
+                           f"{n} within the limits)")
+        elif "within" in limit:
+            phrases.append(f"{key} {shown} > {limit['limit']:.4g} ({n - limit['within']} of {n} "
+                           f"over)")
+        elif limit.get("over") == "inliers":
+            phrases.append(f"{key} {shown} > {limit['limit']:.4g} (over the {limit['n']} "
+                           f"inliers)")
+        else:
+            phrases.append(f"{key} {shown} > {limit['limit']:.4g}")
+    return phrases

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -62,9 +63,11 @@ def main() -> int:
 
     table = Table(title="gencam on sample_data/ (errors against the truth stored in each file)",
                   title_justify="left")
-    for c in ["file", "classify", "estimate model", "determined", "rot err deg", "t err",
-              "check est", "check truth", "exit c/e/k"]:
-        table.add_column(c, justify="right" if "err" in c else "left")
+    columns = ["file", "classify", "estimate model", "determined", "rot err deg", "t err",
+               "check est", "check truth", "exit c/e/k"]
+    for c in columns:
+        # Reasons are shown whole: long cells wrap inside their column instead of being cut.
+        table.add_column(c, justify="right" if "err" in c else "left", overflow="fold")
     with tempfile.TemporaryDirectory() as tmp:
         for path in files:
             name = str(path.relative_to(ROOT))
@@ -72,11 +75,12 @@ def main() -> int:
             c_code, c_out, c_err = run("classify", name)
             e_code, _, e_err = run("estimate", name, "-o", pose)
             e_out = json.loads(Path(pose).read_text()) if os.path.exists(pose) else None
-            cls = c_out["class"] if c_out else f"[red]{c_err[:40]}[/red]"
+            cls = c_out["class"] if c_out else f"[red]{escape(c_err)}[/red]"
             row = [name.removeprefix("sample_data/"), cls]
             truth = truth_of(path)
-            if e_out is None:
-                row += [f"[yellow]{e_err[:60]}[/yellow]", "", "", "", "", ""]
+            if e_out is None or "error" in e_out:
+                # One cell for the reason, blanks up to "check est", which did not run.
+                row += [f"[yellow]{escape(e_err)}[/yellow]", "", "", "", "-"]
                 k_code = "-"
             else:
                 model = e_out["model"]
@@ -98,6 +102,7 @@ def main() -> int:
             t_code, t_out, _ = run("check", name, "--pose", "truth")
             row.append("pass" if t_out and t_out.get("pass") else "-")
             row.append(f"{c_code}/{e_code}/{k_code}")
+            assert len(row) == len(columns), row
             table.add_row(*row)
     console.print(table)
     return 0

@@ -14,6 +14,7 @@ import dataclasses
 import json
 import os
 import shutil
+import stat
 from pathlib import Path
 
 import h5py
@@ -568,14 +569,15 @@ def _output(rng, folder: Path, index: int):
     if how == "missing dir":
         return str(folder / "no" / "such" / "out.json"), BAD
     if how == "dev null":
-        return "/dev/null", ANY
+        # Only while it is the device: a regular file there (a broken machine) is not ours.
+        return ("/dev/null" if stat.S_ISCHR(os.stat("/dev/null").st_mode) else "-"), ANY
     if how == "stdout":
         return "-", ANY
     target = folder / f"o{index}.txt"
     target.write_text("keep me\n")
     if how == "read-only":
         target.chmod(0o444)
-        return str(target), BAD if os.geteuid() != 0 else ANY
+        return str(target), BAD
     if how == "symlink":
         link = folder / f"link{index}.txt"
         link.symlink_to(target)
@@ -614,7 +616,8 @@ OPTION_VALUES = {
     "--threshold-deg": _choices(ANGLE_DEG),
     # Valid forced models cost seconds (each is checked against its sub-classes): one each.
     "--model": _choices([("bogus", BAD), ("", BAD), ("central", ANY)]),
-    "--model1": _choices([("bogus", BAD), ("Central", BAD), ("axial", ANY)]),
+    # (--model1 axial on these central pairs takes over 20 s: not a validation question.)
+    "--model1": _choices([("bogus", BAD), ("Central", BAD), ("central", ANY)]),
     "--max-rms": _choices(DISTANCE + [("0", ANY)]),
     "--max-distance": _choices(DISTANCE + [("0", ANY)]),
     "--max-angle": _choices(ANGLE_DEG),

@@ -18,7 +18,7 @@ from rich.progress import (BarColumn, MofNCompleteColumn, Progress, ProgressColu
 from rich.table import Table
 from rich.text import Text
 
-from .. import batch
+from .. import batch, residuals
 
 _OPTIONS = [
     click.option("--jobs", "-j", type=click.IntRange(min=1), default=None, metavar="N",
@@ -69,11 +69,8 @@ def _error_line(record: dict) -> str:
 
 def _check_failed_line(record: dict) -> str:
     """What a pair's failed check exceeded, as ``gencam check`` says it for one pair."""
-    limits = record.get("limits") or {}
-    over = [f"{key} {limit['value']:.4g} > {limit['limit']:.4g}"
-            for key, limit in limits.items()
-            if isinstance(limit, dict) and limit.get("pass") is False
-            and isinstance(limit.get("value"), (int, float))]
+    over = residuals.failed_limits(record.get("limits") or {},
+                                   record.get("n_correspondences", 0))
     return f"gencam: check failed: {record['input']}" + (f": {'; '.join(over)}" if over else "")
 
 

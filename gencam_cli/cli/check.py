@@ -86,10 +86,7 @@ def check_command(correspondences, pose_path, max_rms, max_distance, max_angle, 
         write_per_ray(table, per_ray)
     write_json({"input": corr.name, "pose_source": pose_path, **result}, output)
     if not result["pass"]:
-        failed = [f"{key} {limit['value']:.4g} > {limit['limit']:.4g}"
-                  + (f" ({len(corr) - limit['within']} of {len(corr)} over)"
-                     if "within" in limit else "")
-                  for key, limit in result["limits"].items() if not limit["pass"]]
+        failed = residuals.failed_limits(result["limits"], len(corr))
         click.echo(f"gencam: check failed: {corr.name}: {'; '.join(failed)}", err=True)
         sys.exit(1)
 
