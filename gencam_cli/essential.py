@@ -345,8 +345,10 @@ class LinearSolution:
 
     def residual(self, w: np.ndarray) -> float:
         """``|D w| / |w|``: the algebraic residual of eq. 5 over all rows for the range
-        coordinates w of a reduced matrix."""
-        return float(np.linalg.norm(self.R_factor @ w) / np.linalg.norm(w))
+        coordinates w of a reduced matrix; infinite for w = 0 (a pose whose reduced matrix
+        vanishes constrains nothing: never the best fit)."""
+        norm = np.linalg.norm(w)
+        return float(np.linalg.norm(self.R_factor @ w) / norm) if norm > 0 else float("inf")
 
 
 def design_rows(l1: np.ndarray, l2: np.ndarray, U: np.ndarray) -> np.ndarray:

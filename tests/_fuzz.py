@@ -124,13 +124,13 @@ COMMANDS = {
         data=("corr_csv", "corr_plucker_csv", "corr_h5"),
         json_inputs=("truth", "classify"),
         options=("--seed", "--tol", "--confidence", "--max-iterations", "--threshold",
-                 "--threshold-deg", "--model", "--model1", "-o")),
+                 "--threshold-deg", "--model", "--model1", "-o", "--inliers-out")),
     "check": Command(
         argv=lambda p: ["check", p["data"], "--pose", p.get("pose", "truth")],
         data=("corr_csv", "corr_plucker_csv", "corr_h5"),
         json_inputs=("truth", "pose"),
         options=("--max-rms", "--max-distance", "--max-angle", "--max-rms-angle",
-                 "--min-inliers", "--pose", "-o")),
+                 "--min-inliers", "--pose", "-o", "--per-ray")),
     "simulate": Command(
         argv=lambda p: ["simulate", "--class1", "axial", "--n", "30", "-o", p["out"]],
         data=(),

@@ -538,8 +538,39 @@ def json_structure(rng, obj, key):
     return Mutant(f"{key} key {name}: {how}", expect, _dumps(obj))
 
 
+def json_leaf(rng, obj, key):
+    """A number anywhere in the object (a classify result's primitive, a pose) replaced by a
+    huge, tiny, non-finite or non-numeric value, or a list cut short."""
+    leaves = []
+
+    def walk(value, path):
+        if isinstance(value, dict):
+            for k, v in value.items():
+                walk(v, path + [k])
+        elif isinstance(value, list):
+            for k, v in enumerate(value):
+                walk(v, path + [k])
+        elif isinstance(value, (int, float)) and not isinstance(value, bool):
+            leaves.append(path)
+
+    walk(obj, [])
+    path = _pick(rng, leaves)
+    parent = obj
+    for k in path[:-1]:
+        parent = parent[k]
+    placeholder = 12345.678901
+    token = _pick(rng, ["1" + "0" * 400, "1e300", "-1e308", "NaN", "Infinity", "0", "1e-320",
+                        '"x"', "null", "[]", "CUT"])
+    if token == "CUT" and isinstance(parent, list):
+        parent.pop()
+        return Mutant(f"{key}: list at {path[:-1]} cut short", ANY, _dumps(obj))
+    parent[path[-1]] = placeholder
+    body = json.dumps(obj).replace(repr(placeholder), "0" if token == "CUT" else token, 1)
+    return Mutant(f"{key}: {path} = {token[:12]}", ANY, body.encode())
+
+
 JSON_MUTATIONS = [json_number, json_number, json_deep, json_shape, json_pose_values,
-                  json_text, json_structure]
+                  json_text, json_structure, json_leaf, json_leaf]
 
 
 # --------------------------------------------------------------------------------------------
@@ -607,6 +638,8 @@ OPTION_VALUES = {
     "--group": _choices([("/nope", BAD), ("", ANY), ("/", ANY), ("view1", ANY),
                          ("//x", BAD), ("view1/origins", BAD)]),
     "-o": _output,
+    "--per-ray": _output,
+    "--inliers-out": _output,
     "--seed": _choices(SEED),
     "--confidence": _choices([("0", BAD), ("1", BAD), ("1.5", BAD), ("-0.1", BAD),
                               ("nan", BAD), ("0.5", VALID), ("0.99999999", VALID)]),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import click
+import numpy as np
 
 from ._batch import batch_options, estimate_many, same_rig_option, wants_batch
 from ..errors import DegenerateError, InputError
@@ -102,6 +103,8 @@ def estimate_command(correspondences, model, model1, model2, classify1, classify
 
     if (classify1 or classify2) and (model or model1 or model2):
         raise click.UsageError("give either --model/--model1/--model2 or --classify1/--classify2")
+    if inliers_out == "-" and output == "-":
+        raise InputError("--inliers-out - needs -o FILE: standard output carries the JSON")
     names = batch.expand_inputs(correspondences)
     fits = None
     if classify1 or classify2:
@@ -132,8 +135,6 @@ def estimate_command(correspondences, model, model1, model2, classify1, classify
         warn(f"{corr.name}: {message}" if corr.name else message)
     out = {"input": corr.name, **result.to_json()}
     if inliers_out is not None:
-        import numpy as np
-
         from .check import write_per_ray
         mask = out.pop("inlier_mask", None)
         mask = np.ones(len(corr), dtype=np.int64) if mask is None else np.asarray(mask)
@@ -147,5 +148,18 @@ def _fits(estimate_mod, io, classify1, classify2):
     """The two views' ClassFits from classify JSON files; one file serves both views (the
     same camera, moved: each view's rays are in that camera's own frame)."""
     path1, path2 = classify1 or classify2, classify2 or classify1
-    return (estimate_mod.fit_from_json(io.read_json(path1), path1),
-            estimate_mod.fit_from_json(io.read_json(path2), path2))
+    return _fit(estimate_mod, io, path1), _fit(estimate_mod, io, path2)
+
+
+def _fit(estimate_mod, io, path):
+    """One view's ClassFit from a classify JSON; whatever its shape, an InputError naming it."""
+    obj = io.read_json(path)
+    where = "<stdin>" if path == "-" else path
+    try:
+        with np.errstate(over="raise", invalid="raise", divide="raise"):
+            return estimate_mod.fit_from_json(obj, where)
+    except InputError:
+        raise
+    except (ArithmeticError, IndexError, KeyError, TypeError, ValueError) as e:
+        raise InputError(f"{where}: not a usable classify result: "
+                         f"{type(e).__name__}: {str(e).splitlines()[0][:200]}") from None
