@@ -367,7 +367,7 @@ def _checked_pose(R, t, where: str) -> Pose:
     if np.abs(t).max() > MAX_ABS:
         raise InputError(f"{where}: t = {t.tolist()} is out of range (|t_i| > {MAX_ABS:g} "
                          f"file units)")
-    if np.abs(R).max() > 1 + ROTATION_TOL:               # and R^T R would overflow
+    if np.abs(R).max() > 2:                              # far off, and R^T R could overflow
         raise InputError(f"{where}: R is not a rotation: an entry of magnitude "
                          f"{np.abs(R).max():.3g} exceeds 1")
     orth = float(np.max(np.abs(R.T @ R - np.eye(3))))
@@ -675,6 +675,12 @@ def _read_csv_correspondences(file: str) -> CorrespondenceSet:
 #: and TypeError (a datatype it cannot convert).
 _H5_ERRORS = (OSError, KeyError, RuntimeError, ValueError, TypeError)
 
+#: A dataset declaring more than this many bytes must store at least 1/_H5_MAX_RATIO of them:
+#: measured rays compress 1-3 times, so a dataset whose data are almost all missing (never
+#: written, or a dimension bit-flipped to 1e10 rows) is corrupt, not worth a 200 GB read.
+_H5_SMALL = 1 << 20
+_H5_MAX_RATIO = 1000
+
 
 @contextlib.contextmanager
 def _open_h5(file: str):
@@ -732,7 +738,16 @@ def _h5_dataset(g: h5py.Group, key: str, ncols: int | None, where: str) -> np.nd
     want = "(N,)" if ncols is None else f"(N, {ncols})"
     if obj.ndim != (1 if ncols is None else 2) or (ncols is not None and obj.shape[1] != ncols):
         raise InputError(f"{where}/{key}: expected shape {want}, got {obj.shape}")
-    return obj[()]
+    declared = obj.size * obj.dtype.itemsize
+    stored = obj.id.get_storage_size()
+    if declared > _H5_SMALL and declared > _H5_MAX_RATIO * stored:
+        raise InputError(f"{where}/{key}: declares {obj.shape[0]} rows ({declared:.3g} bytes) "
+                         f"but stores {stored} bytes: never written, truncated or corrupt")
+    try:
+        return obj[()]
+    except MemoryError:
+        raise InputError(f"{where}/{key}: {obj.shape[0]} rows ({declared:.3g} bytes) do not "
+                         f"fit in memory") from None
 
 
 def _h5_location(group: h5py.Group, file: str) -> str:

@@ -372,7 +372,7 @@ def h5_structure(rng, base, target, command):
         group, key = _ray_dataset(rng, f)
         name = group.name
         n = len(group[key])
-        how = _pick(rng, ["delete", "both forms", "soft link", "external link", "unequal",
+        how = _pick(rng, ["delete", "both forms", "soft link", "external link", "unequal", "huge",
                           "camera float", "camera nan", "camera length", "camera 2-D",
                           "camera int", "view as dataset", "attribute"])
         if how == "delete":
@@ -386,6 +386,11 @@ def h5_structure(rng, base, target, command):
         elif how == "external link":
             del group[key]
             group[key] = h5py.ExternalLink("missing_file.h5", "/x")
+        elif how == "huge":                              # declared, never written
+            width = group[key].shape[1]
+            del group[key]
+            group.create_dataset(key, shape=(int(_pick(rng, [10**7, 10**10, 2**40])), width),
+                                 chunks=(1000, width), dtype="f8")
         elif how == "unequal":
             _replace(group, key, group[key][()][:-1])
         elif how.startswith("camera"):

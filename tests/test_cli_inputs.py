@@ -151,6 +151,16 @@ def test_a_corrupt_hdf5_group_visit_is_one_line(tmp_path):
     assert found                                        # the corruption was seen
 
 
+def test_an_hdf5_dataset_that_declares_more_than_it_stores(tmp_path):
+    """A dimension of 1e10 rows (bit-flipped, or never written) is refused before reading."""
+    path = tmp_path / "big.h5"
+    with h5py.File(path, "w") as f:
+        for key in ("origins", "directions"):
+            f.create_dataset(key, shape=(10**10, 3), chunks=(1000, 3), dtype="f8")
+    one_line_error(run("classify", path), "big.h5/origins: declares 10000000000 rows",
+                   "never written, truncated or corrupt")
+
+
 def test_too_few_correspondences_is_bad_input_with_the_minimum(tmp_path, pair):
     lines = csv_lines(pair)
     for rows in (1, 2, 3):
