@@ -99,6 +99,9 @@ CSV_FLOAT = "%.17g"
 # overhead vanishes, small enough that the chunk's text stays a few tens of MB.
 _CSV_CHUNK_ROWS = 20_000
 
+# Bytes per block when counting the fields of every line (_CsvFile._check_field_counts).
+_COUNT_BLOCK = 1 << 23
+
 _FORM_COLUMNS = {
     "origins": ("ox", "oy", "oz", "dx", "dy", "dz"),
     "plucker": ("ax", "ay", "az", "bx", "by", "bz"),
@@ -500,12 +503,15 @@ class _CsvFile:
         with binary:
             number, carry = 0, b""
             while True:
-                block = binary.read(1 << 23)
+                block = binary.read(_COUNT_BLOCK)
                 data = carry + block
                 end = data.rfind(b"\n") + 1 if block else len(data)
-                chunk, carry = data[:end], data[end:]
-                if not chunk:
+                if not end:                              # no line ends yet: read on / done
+                    carry = data
+                    if block:
+                        continue
                     return
+                chunk, carry = data[:end], data[end:]
                 arr = np.frombuffer(chunk, dtype=np.uint8)
                 ends = np.flatnonzero(arr == 10)
                 if not len(ends) or ends[-1] != len(arr) - 1:

@@ -175,6 +175,8 @@ def make_case(rng: np.random.Generator, bases: dict, folder: Path, index: int,
         key = command.json_inputs[int(rng.integers(len(command.json_inputs)))]
         mutant = _mutate_json(rng, bases, key)
         target = folder / f"case{index}.json"
+        if key == "classify":                            # the camera of the data it fits
+            paths["data"] = str(bases["corr_csv"])
         if key == "truth":                               # beside a copy of the CSV data
             data = folder / f"case{index}.csv"
             data.write_bytes(bases["corr_csv"].read_bytes())

@@ -100,6 +100,20 @@ def test_rows_of_the_wrong_length_beside_unknown_columns(tmp_path, pair):
     one_line_error(run("classify", bad), "long.csv: line 10: 14 fields, the header has 13")
 
 
+@pytest.mark.parametrize("block", [7, 64, 1 << 23])
+def test_field_counts_are_checked_across_blocks(tmp_path, monkeypatch, block):
+    """The byte-block count of fields carries partial lines over block boundaries."""
+    monkeypatch.setattr(io, "_COUNT_BLOCK", block)
+    rows = ["0,0,0,0,0,1,a", "1,0,0,0,1,1,b", "# note, with, commas", "", "2,0,0,1,0,1,c"] * 4
+    path = tmp_path / "ok.csv"
+    path.write_text("ox,oy,oz,dx,dy,dz,id\n" + "\n".join(rows))        # no final newline
+    assert len(io.read_rays(str(path))) == 12
+    rows[15] += ",extra"
+    path.write_text("ox,oy,oz,dx,dy,dz,id\n" + "\n".join(rows) + "\n")
+    with pytest.raises(io.InputError, match=r"ok.csv: line 17: 8 fields, the header has 7"):
+        io.read_rays(str(path))
+
+
 def test_lines_of_spaces_are_blank_lines(tmp_path, pair):
     lines = csv_lines(pair)
     lines.insert(5, "   ")
