@@ -46,7 +46,7 @@ import numpy as np
 
 from . import minimal
 from .plucker import skew
-from .errors import InputError
+from .errors import DegenerateError, InputError
 from .rays import CorrespondenceSet, Pose, RaySet
 from .refine import (RayArrays, fit_mixture, mixture_loss, ray_residuals, refine,
                      single_threaded_blas)
@@ -763,6 +763,13 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
     determined = dict(start_determined) if start_determined else {
         "rotation": True, "translation": True, "scale": not rays.central()}
     mixture = None
+    if not np.any(inliers):
+        # A threshold below every residual: no consensus to refine on, an answer, not a crash.
+        where = f"{corr.name}: " if corr.name else ""
+        limit = (f"{threshold:g} file units" if threshold is not None else
+                 f"{threshold_deg:g} deg" if threshold_deg is not None else "the default")
+        raise DegenerateError(f"{where}no correspondence is within the inlier threshold "
+                              f"({limit}): no pose to refine", evidence={"inliers": 0, "n": n})
     if refine_pose:
         used = rays.subset(inliers)
         if robust and loss == "auto":

@@ -357,3 +357,16 @@ def test_an_output_in_a_missing_folder_fails_before_the_work(tmp_path, pair):
     target = tmp_path / "no" / "out.json"
     result = run("estimate", pair, "-o", target)
     one_line_error(result, str(target), "No such file or directory")
+
+
+def test_a_threshold_below_every_residual_is_an_answer_not_a_crash(tmp_path):
+    """Found by the fuzzer: --threshold 1e-300 left no inlier and _mixture_refinement raised
+    ValueError (max of an empty array)."""
+    pair = tmp_path / "noisy.csv"
+    io.write_correspondences(str(pair), simulate("central", n=30, noise_deg=0.05, seed=8).corr)
+    result = run("estimate", pair, "--threshold-deg", "1e-9")
+    assert result.exit_code == 1, (result.exception, result.stderr)
+    assert json.loads(result.stdout)["evidence"]["inliers"] == 0
+    assert result.stderr.strip().splitlines() == [
+        f"gencam: error: {pair}: no correspondence is within the inlier threshold (1e-09 deg): "
+        f"no pose to refine"]
