@@ -37,6 +37,13 @@ def run(*args: str):
     return proc.returncode, out, (err[-1] if err else "")
 
 
+def reason(line: str, name: str) -> str:
+    """An error line without the parts every row repeats ("gencam: error: FILE: ")."""
+    for prefix in ("gencam: error: ", f"{name}: "):
+        line = line.removeprefix(prefix)
+    return line
+
+
 def rotation_error_deg(R, R_true) -> float:
     c = (np.trace(np.asarray(R).T @ np.asarray(R_true)) - 1) / 2
     return float(np.degrees(np.arccos(np.clip(c, -1, 1))))
@@ -75,19 +82,19 @@ def main() -> int:
             c_code, c_out, c_err = run("classify", name)
             e_code, _, e_err = run("estimate", name, "-o", pose)
             e_out = json.loads(Path(pose).read_text()) if os.path.exists(pose) else None
-            cls = c_out["class"] if c_out else f"[red]{escape(c_err)}[/red]"
+            cls = c_out["class"] if c_out else f"[red]{escape(reason(c_err, name))}[/red]"
             row = [name.removeprefix("sample_data/"), cls]
             truth = truth_of(path)
             if e_out is None or "error" in e_out:
                 # One cell for the reason, blanks up to "check est", which did not run.
-                row += [f"[yellow]{escape(e_err)}[/yellow]", "", "", "", "-"]
+                row += [f"[yellow]{escape(reason(e_err, name))}[/yellow]", "", "", "", "-"]
                 k_code = "-"
             else:
                 model = e_out["model"]
                 det = e_out["determined"]
                 row += [model["view1"] if model["view1"] == model["view2"]
                         else f'{model["view1"]} / {model["view2"]}',
-                        ",".join(k for k in ("rotation", "translation", "scale") if det[k])
+                        ", ".join(k for k in ("rotation", "translation", "scale") if det[k])
                         or "nothing"]
                 if truth is not None:
                     t, t_true = np.asarray(e_out["t"]), np.asarray(truth["t"])
