@@ -15,6 +15,7 @@ COMMANDS = {
     "classify": ("classify", "classify_command"),
     "estimate": ("estimate", "estimate_command"),
     "check": ("check", "check_command"),
+    "rays": ("rays", "rays_command"),
 }
 
 
