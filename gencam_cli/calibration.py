@@ -474,8 +474,9 @@ def _quaternion_wxyz(q: np.ndarray) -> np.ndarray:
 
 
 def read_ray_table(path: str, camera=None) -> cameras.RayTable:
-    """The ray table of an HDF5 file: ``origins``, ``directions`` (H, W, 3), optional ``u``
-    (W), ``v`` (H)."""
+    """The ray table of an HDF5 file: ``origins``, ``directions`` (H, W, 3) with optional
+    ``u`` (W) and ``v`` (H), or (H x W, 3) in row-major grid order with ``u`` and ``v``
+    required (then the file is also a ray set that ``gencam classify`` reads)."""
     import h5py
 
     if not os.path.exists(path):
@@ -489,6 +490,17 @@ def read_ray_table(path: str, camera=None) -> cameras.RayTable:
                 arrays[key] = np.asarray(f[key], dtype=float)
             elif key in ("origins", "directions"):
                 raise InputError(f"{_where(path, camera, key)}: missing")
+    o, d = arrays["origins"], arrays["directions"]
+    if o.ndim == 2:
+        if "u" not in arrays or "v" not in arrays:
+            raise InputError(f"{_where(path, camera, 'u')}: missing (a flat table of "
+                             f"{len(o)} rays needs the grid's u and v)")
+        grid = (arrays["v"].size, arrays["u"].size, 3)
+        if o.shape != (grid[0] * grid[1], 3) or d.shape != o.shape:
+            raise InputError(f"{_where(path, camera, 'origins')}: expected shape "
+                             f"({grid[0] * grid[1]}, 3) for the {grid[0]} x {grid[1]} grid of "
+                             f"v and u, got {o.shape} and directions {d.shape}")
+        arrays["origins"], arrays["directions"] = o.reshape(grid), d.reshape(grid)
     return _model(lambda: cameras.RayTable(arrays["origins"], arrays["directions"],
                                            arrays.get("u"), arrays.get("v")),
                   path, camera, "origins")

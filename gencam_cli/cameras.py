@@ -41,6 +41,10 @@ import numpy as np
 #: Newton steps wherever the model is invertible.
 UNDISTORT_TOL = 1e-13
 
+#: A point is reached by a ray table's ray when its distance from the interpolated ray is at
+#: most this fraction of its distance from the ray's origin (1e-9 rad, far below any pixel).
+PROJECT_TOL = 1e-9
+
 #: Newton steps before a pixel is declared outside the model's field.
 UNDISTORT_MAX_ITER = 50
 
@@ -565,6 +569,14 @@ class RayTable:
                   & (uv[:, 1] >= self.v[0]) & (uv[:, 1] <= self.v[-1]))
         _raise_outside(inside, f"outside the table's grid u in [{self.u[0]:g}, "
                                f"{self.u[-1]:g}], v in [{self.v[0]:g}, {self.v[-1]:g}]")
+        o, d = self._interpolate(uv)
+        ok = np.all(np.isfinite(o), axis=1) & np.all(np.isfinite(d), axis=1)
+        _raise_outside(ok, "next to a grid pixel of the table without a ray")
+        return o, d
+
+    def _interpolate(self, uv: np.ndarray):
+        """Bilinear origins and unit directions (N, 3) at pixels inside the grid (NaN where a
+        grid pixel used has no ray)."""
         j = np.clip(np.searchsorted(self.u, uv[:, 0], side="right") - 1, 0, len(self.u) - 2)
         i = np.clip(np.searchsorted(self.v, uv[:, 1], side="right") - 1, 0, len(self.v) - 2)
         a = (uv[:, 0] - self.u[j]) / (self.u[j + 1] - self.u[j])
@@ -579,13 +591,59 @@ class RayTable:
             used = w[:, None] > 0
             o += np.where(used, w[:, None] * self.origins[ii, jj], 0.0)
             d += np.where(used, w[:, None] * self.directions[ii, jj], 0.0)
-        ok = np.all(np.isfinite(o), axis=1) & np.all(np.isfinite(d), axis=1)
-        ok[ok] = np.linalg.norm(d[ok], axis=1) > 0
-        _raise_outside(ok, "next to a grid pixel of the table without a ray")
-        return o, _unit(d)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return o, _unit(d)
 
-    def project(self, points):
-        raise NotImplementedError("a ray table has no closed-form projection")
+    def project(self, points) -> np.ndarray:
+        """The pixel whose interpolated ray passes through each point (N, 3) -> (N, 2).
+
+        No closed form: start at the grid pixel whose ray passes nearest, then Gauss-Newton
+        steps on the point's offset from the interpolated ray (central-difference Jacobian
+        over the pixel). Raises OutsideFieldError for points no ray of the table reaches
+        within :data:`PROJECT_TOL` (relative to the point's distance from the ray's origin).
+        """
+        X = _as_points(points, 3, "points")
+        uv = self._nearest_node(X)
+        h = 1e-6 * min(np.diff(self.u).min(), np.diff(self.v).min())
+        for _ in range(UNDISTORT_MAX_ITER):
+            r = self._offset(X, uv)
+            J = np.stack([(self._offset(X, uv + [h, 0]) - self._offset(X, uv - [h, 0])) / (2 * h),
+                          (self._offset(X, uv + [0, h]) - self._offset(X, uv - [0, h])) / (2 * h)],
+                         axis=2)
+            JtJ = np.einsum("nki,nkj->nij", J, J)
+            Jtr = np.einsum("nki,nk->ni", J, r)
+            det = JtJ[:, 0, 0] * JtJ[:, 1, 1] - JtJ[:, 0, 1] * JtJ[:, 1, 0]
+            det = np.where(det > 0, det, np.inf)         # no step where the rays do not move
+            step = -np.stack([JtJ[:, 1, 1] * Jtr[:, 0] - JtJ[:, 0, 1] * Jtr[:, 1],
+                              JtJ[:, 0, 0] * Jtr[:, 1] - JtJ[:, 1, 0] * Jtr[:, 0]],
+                             axis=1) / det[:, None]
+            uv = np.clip(uv + step, [self.u[0], self.v[0]], [self.u[-1], self.v[-1]])
+            if np.all(np.abs(step) < 1e-12 * (1 + np.abs(uv))):
+                break
+        o, d = self._interpolate(uv)
+        miss = np.linalg.norm(np.cross(X - o, d), axis=1)
+        _raise_outside(miss <= PROJECT_TOL * (1 + np.linalg.norm(X - o, axis=1)),
+                       "no ray of the table passes through the point")
+        return uv
+
+    def _nearest_node(self, X: np.ndarray) -> np.ndarray:
+        """The grid pixel (N, 2) whose ray passes nearest each point, in chunks of points."""
+        o = self.origins.reshape(-1, 3)
+        d = self.directions.reshape(-1, 3)
+        usable = np.flatnonzero(np.all(np.isfinite(o), axis=1) & np.all(np.isfinite(d), axis=1))
+        best = np.empty(len(X), dtype=np.int64)
+        for start in range(0, len(X), 256):
+            diff = X[start:start + 256, None, :] - o[None, usable]
+            dist = np.linalg.norm(np.cross(diff, d[None, usable]), axis=2)
+            best[start:start + 256] = usable[np.argmin(dist, axis=1)]
+        i, j = np.divmod(best, len(self.u))
+        return np.column_stack([self.u[j], self.v[i]])
+
+    def _offset(self, X: np.ndarray, uv: np.ndarray) -> np.ndarray:
+        """Each point's offset (N, 3) orthogonal to the interpolated ray of its pixel."""
+        o, d = self._interpolate(uv)
+        w = X - o
+        return w - np.einsum("ij,ij->i", w, d)[:, None] * d
 
     def to_json(self) -> dict:
         return {"model": self.name, "grid": [len(self.v), len(self.u)],

@@ -166,7 +166,9 @@ def main(argv: list[str]) -> int:
     if len(argv) != 1:
         print("usage: python -m gencam_cli.sample_data DIR", file=sys.stderr)
         return 2
-    paths = write_all(argv[0])
+    from . import sample_calibrated             # the calibrated samples of `gencam rays`
+
+    paths = write_all(argv[0]) + sample_calibrated.write_all(os.path.join(argv[0], "calibrated"))
     print(f"wrote {len(paths)} files under {argv[0]}", file=sys.stderr)
     return 0
 

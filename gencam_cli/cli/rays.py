@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import click
 
 from ._common import handle_errors, write_json
@@ -89,7 +91,8 @@ def rays_command(calibration, matches, single_view, frames, combine, rig_file, f
     file says otherwise.
 
     PIXELS: a CSV of pixel pairs (u1,v1,u2,v2[,cam1,cam2]) or a per-view table
-    (frame,camera,point,u,v: the same point id in two frames makes correspondences).
+    (frame,camera,point,u,v: the same point id in two frames makes correspondences). A truth
+    PIXELS.truth.json beside it (the rig's motion, "R", "t") goes with the rays.
 
     The JSON summary gives "frames" (rig frame, conventions, units), the cameras used, and
     the classification of each view's rays (a rig of pinholes with collinear centres is axial).
@@ -102,6 +105,7 @@ def rays_command(calibration, matches, single_view, frames, combine, rig_file, f
     """
     from .. import calibration as calib
     from .. import io, pixels
+    from ..rays import CorrespondenceSet
 
     rig = calib.read_calibration(calibration, rig_file)
     table = pixels.is_table(matches)
@@ -115,6 +119,9 @@ def rays_command(calibration, matches, single_view, frames, combine, rig_file, f
                 raise click.BadParameter("applies only to a per-view table (a frame column)",
                                          param_hint="--frames")
             corr = pixels.pair_rays(rig, matches)
+        truth = io.truth_path(matches)
+        if matches != "-" and os.path.exists(truth):
+            corr = CorrespondenceSet(corr.view1, corr.view2, io.read_pose(truth), corr.name)
         views = [corr.view1, corr.view2]
     summary = {
         "output": output, "n": len(views[0]),
