@@ -433,12 +433,14 @@ def colmap_rig(text: str, file: str, rig_file: str | None = None) -> Rig:
 
 def _colmap_rig_poses(rig: list, rig_file: str) -> int:
     """Set R_rig_cam, t_rig_cam of the cameras from a rig_config.json; return the reference."""
-    from . import io
-
-    config = io.read_json(rig_file) if rig_file.endswith(".json") else None
-    if config is None:
-        raise InputError(f"{rig_file}: expected a JSON rig file (rig_config.json)")
+    try:
+        config = json.loads(_read_text(rig_file))
+    except json.JSONDecodeError as e:
+        raise InputError(f"{rig_file}: not valid JSON (a rig_config.json): line {e.lineno}, "
+                         f"column {e.colno}: {e.msg}") from None
     config = config.get("rigs", [config]) if isinstance(config, dict) else config
+    if not isinstance(config, list) or not all(isinstance(c, dict) for c in config):
+        raise InputError(f"{rig_file}: expected a list of rigs (rig_config.json)")
     if len(config) != 1:
         raise InputError(f"{rig_file}: expected one rig, got {len(config)}")
     cfg = config[0]

@@ -77,7 +77,7 @@ def _unit(v: np.ndarray) -> np.ndarray:
 def _raise_outside(valid: np.ndarray, why: str) -> None:
     if not np.all(valid):
         rows = np.flatnonzero(~valid)
-        raise OutsideFieldError(f"pixel outside the model's valid field ({why})", rows)
+        raise OutsideFieldError(f"outside the model's valid field ({why})", rows)
 
 
 def _check_positive(**values) -> None:
@@ -602,6 +602,13 @@ class RayTable:
         over the pixel). Raises OutsideFieldError for points no ray of the table reaches
         within :data:`PROJECT_TOL` (relative to the point's distance from the ray's origin).
         """
+        uv, reached = self.project_where(points)
+        _raise_outside(reached, "no ray of the table passes through the point")
+        return uv
+
+    def project_where(self, points):
+        """:meth:`project` without raising: pixels (N, 2) and whether each point is reached
+        (N,) (pixels of unreached points are the nearest the search came)."""
         X = _as_points(points, 3, "points")
         uv = self._nearest_node(X)
         h = 1e-6 * min(np.diff(self.u).min(), np.diff(self.v).min())
@@ -621,10 +628,9 @@ class RayTable:
             if np.all(np.abs(step) < 1e-12 * (1 + np.abs(uv))):
                 break
         o, d = self._interpolate(uv)
-        miss = np.linalg.norm(np.cross(X - o, d), axis=1)
-        _raise_outside(miss <= PROJECT_TOL * (1 + np.linalg.norm(X - o, axis=1)),
-                       "no ray of the table passes through the point")
-        return uv
+        with np.errstate(invalid="ignore"):
+            miss = np.linalg.norm(np.cross(X - o, d), axis=1)
+            return uv, miss <= PROJECT_TOL * (1 + np.linalg.norm(X - o, axis=1))
 
     def _nearest_node(self, X: np.ndarray) -> np.ndarray:
         """The grid pixel (N, 2) whose ray passes nearest each point, in chunks of points."""

@@ -151,14 +151,9 @@ def table_matches(table: cameras.RayTable, seed: int = 13):
         uv1 = rng.uniform([table.u[0], table.v[0]], [table.u[-1], table.v[-1]], (N_POINTS, 2))
         o, d = table.unproject(uv1)
         X2 = (o + d * rng.uniform(2.0, 10.0, (N_POINTS, 1))) @ R.T + t
-        for k in range(N_POINTS):
-            try:
-                uv2 = table.project(X2[k:k + 1])[0]
-            except cameras.OutsideFieldError:
-                continue
-            if len(rows) < N_POINTS:
-                rows.append([*uv1[k], *uv2])
-    return np.array(rows), R, t
+        uv2, reached = table.project_where(X2)
+        rows += [[*a, *b] for a, b in zip(uv1[reached], uv2[reached])]
+    return np.array(rows[:N_POINTS]), R, t
 
 
 def _write_csv(path: str, header: list[str], rows: np.ndarray, integer: int = 0) -> None:
