@@ -367,7 +367,7 @@ def kalibr_rig(d: dict, file: str) -> Rig:
         size = _image_size(c, file, name)
         rig.append(RigCamera(n, name, _kalibr_model(c, file, name), R_n_0.T, -R_n_0.T @ t_n_0,
                              size))
-    return Rig(rig, file, "kalibr", f"cam0 of {file}")
+    return Rig(rig, file, "kalibr", f"cam0 of {file}", "m (Kalibr's unit)")
 
 
 # --------------------------------------------------------------------------------------------
@@ -599,22 +599,18 @@ def read_calibration(path: str, rig_file: str | None = None) -> Rig:
         table = read_ray_table(path, "0")
         cam = RigCamera(0, "0", table, np.eye(3), np.zeros(3))
         return Rig([cam], path, "ray_table", f"the frame of the ray table {path}")
-    text = _read_text(path)
     if rig_file is not None and not lower.endswith(".txt"):
         raise InputError(f"{rig_file}: a rig file goes with a COLMAP cameras.txt, not {path}")
+    if lower.endswith(".json"):
+        from . import io
+
+        d = io.read_json(path)
+        return gencam_rig(d, path) if "cameras" in d else opencv_rig(d, path, "opencv-json")
+    text = _read_text(path)
     if lower.endswith(".txt"):
         return colmap_rig(text, path, rig_file)
     if lower.endswith(".xml") or text.lstrip().startswith("<"):
         return opencv_rig(_opencv_xml(text, path), path, "opencv-xml")
-    if lower.endswith(".json"):
-        try:
-            d = json.loads(text)
-        except json.JSONDecodeError as e:
-            raise InputError(f"{path}: not valid JSON: line {e.lineno}, column {e.colno}: "
-                             f"{e.msg}") from None
-        if not isinstance(d, dict):
-            raise InputError(f"{path}: expected a JSON object")
-        return gencam_rig(d, path) if "cameras" in d else opencv_rig(d, path, "opencv-json")
     d = _opencv_yaml(text, path)
     if any(re.fullmatch(r"cam\d+", str(k)) for k in d):
         return kalibr_rig(d, path)
