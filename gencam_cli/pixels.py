@@ -69,6 +69,15 @@ class PixelFile:
     def line(self, row: int) -> int:
         return self.csv.line_of(int(row))
 
+    def is_table(self) -> bool:
+        """Whether this is a per-view table (a frame column and no u1)."""
+        return self.has("frame") and not self.has("u1")
+
+
+def _open(pixels) -> PixelFile:
+    """A PixelFile from a path (``-``: standard input, read once) or an open PixelFile."""
+    return pixels if isinstance(pixels, PixelFile) else PixelFile(pixels)
+
 
 def rays_in_rig(rig: Rig, uv: np.ndarray, camera: np.ndarray, pixels: PixelFile,
                 rows: np.ndarray | None = None) -> RaySet:
@@ -110,9 +119,10 @@ def _default_camera(pixels: PixelFile, column: str, rig: Rig) -> np.ndarray | No
     return None
 
 
-def pair_rays(rig: Rig, path: str) -> CorrespondenceSet:
-    """Correspondences from a pixel-pairs CSV (``u1,v1,u2,v2[,cam1,cam2]``)."""
-    pixels = PixelFile(path)
+def pair_rays(rig: Rig, path) -> CorrespondenceSet:
+    """Correspondences from a pixel-pairs CSV (``u1,v1,u2,v2[,cam1,cam2]``; a path or a
+    :class:`PixelFile`)."""
+    pixels = _open(path)
     pixels.need("u1", "v1", "u2", "v2")
     views = []
     for k in (1, 2):
@@ -120,13 +130,13 @@ def pair_rays(rig: Rig, path: str) -> CorrespondenceSet:
         cam = _default_camera(pixels, f"cam{k}", rig)
         cam = np.full(len(uv), rig.cameras[0].id) if cam is None else cam
         views.append(rays_in_rig(rig, uv, cam, pixels))
-    return CorrespondenceSet(views[0], views[1], name=path)
+    return CorrespondenceSet(views[0], views[1], name=pixels.name)
 
 
-def view_rays(rig: Rig, path: str, frame: int | None = None) -> RaySet:
+def view_rays(rig: Rig, path, frame: int | None = None) -> RaySet:
     """One ray set from a CSV of pixels (``u,v[,camera]``, optionally a ``frame`` column:
     ``frame`` keeps those rows only)."""
-    pixels = PixelFile(path)
+    pixels = _open(path)
     pixels.need("u", "v")
     uv = np.column_stack([pixels.column("u"), pixels.column("v")])
     cam = _default_camera(pixels, "camera", rig)
@@ -193,18 +203,12 @@ def table_pair_rows(pixels: PixelFile, frames=None, combine: str = "all"):
     return rows1, rows2
 
 
-def table_rays(rig: Rig, path: str, frames=None, combine: str = "all") -> CorrespondenceSet:
+def table_rays(rig: Rig, path, frames=None, combine: str = "all") -> CorrespondenceSet:
     """Correspondences between two frames of a per-view table (see :func:`table_pair_rows`)."""
-    pixels = PixelFile(path)
+    pixels = _open(path)
     rows1, rows2 = table_pair_rows(pixels, frames, combine)
     uv = np.column_stack([pixels.column("u"), pixels.column("v")])
     camera = pixels.column("camera", integer=True)
     view1 = rays_in_rig(rig, uv[rows1], camera[rows1], pixels, rows1)
     view2 = rays_in_rig(rig, uv[rows2], camera[rows2], pixels, rows2)
-    return CorrespondenceSet(view1, view2, name=path)
-
-
-def is_table(path: str) -> bool:
-    """Whether a pixel CSV is a per-view table (it has a frame column and no u1)."""
-    pixels = PixelFile(path)
-    return pixels.has("frame") and not pixels.has("u1")
+    return CorrespondenceSet(view1, view2, name=pixels.name)

@@ -146,6 +146,15 @@ def test_single_view_rays_to_stdout(tmp_path):
     assert np.abs(back - [[400.5, 300.25], [10, 20]]).max() < 1e-9
 
 
+def test_pixels_from_stdin(tmp_path):
+    out = tmp_path / "pairs.csv"
+    text = (FISHEYE / "matches.csv").read_text()
+    summary = ok_json(run(FISHEYE / "camchain.yaml", "-", "-o", out, input=text))
+    assert summary["n"] == 200 and summary["pixels"]["layout"] == "pairs"
+    result = run(FISHEYE / "camchain.yaml", "-", "-o", out, input="u1,v1,u2,v2\n1,2,900,3\n")
+    one_line_error(result, "<stdin>: line 2", "camera cam0", "outside the 800 x 800 image")
+
+
 def test_pixel_pairs_default_to_the_first_camera_and_plucker_form(tmp_path):
     calib = tmp_path / "mono.json"
     calib.write_text(json.dumps({"camera_matrix": [[500, 0, 320], [0, 500, 240], [0, 0, 1]],

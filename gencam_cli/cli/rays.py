@@ -108,17 +108,18 @@ def rays_command(calibration, matches, single_view, frames, combine, rig_file, f
     from ..rays import CorrespondenceSet
 
     rig = calib.read_calibration(calibration, rig_file)
-    table = pixels.is_table(matches)
+    pixel_file = pixels.PixelFile(matches)
+    table = pixel_file.is_table()
     if single_view:
-        views = [pixels.view_rays(rig, matches, (_frames(frames, 1) or (None,))[0])]
+        views = [pixels.view_rays(rig, pixel_file, (_frames(frames, 1) or (None,))[0])]
     else:
         if table:
-            corr = pixels.table_rays(rig, matches, _frames(frames, 2), combine)
+            corr = pixels.table_rays(rig, pixel_file, _frames(frames, 2), combine)
         else:
             if frames is not None:
                 raise click.BadParameter("applies only to a per-view table (a frame column)",
                                          param_hint="--frames")
-            corr = pixels.pair_rays(rig, matches)
+            corr = pixels.pair_rays(rig, pixel_file)
         truth = io.truth_path(matches)
         if matches != "-" and os.path.exists(truth):
             corr = CorrespondenceSet(corr.view1, corr.view2, io.read_pose(truth), corr.name)
