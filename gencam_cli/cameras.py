@@ -174,9 +174,10 @@ def invert_distortion(distort, target: np.ndarray, start: np.ndarray | None = No
             if not worse.any():
                 break
             scale[worse] *= 0.5
-        xy[idx], residual[idx], size[idx] = trial, new, new_size
-        stuck = (scale < 1e-8) | ~ok
-        active[idx] = (new_size > UNDISTORT_TOL) & ~stuck
+        better = ~worse                                  # rows still worse keep their estimate
+        xy[idx[better]], residual[idx[better]] = trial[better], new[better]
+        size[idx[better]] = new_size[better]
+        active[idx] = better & ok & (new_size > UNDISTORT_TOL)
     J = _jacobian_2d(distort, xy)
     det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
     return xy, (size <= UNDISTORT_TOL) & (det > 0)

@@ -90,6 +90,11 @@ def rays_in_rig(rig: Rig, uv: np.ndarray, camera: np.ndarray, pixels: PixelFile,
     rows = np.arange(len(uv)) if rows is None else rows
     origins, directions = np.empty((len(uv), 3)), np.empty((len(uv), 3))
     for cid in np.unique(camera):
+        if cid not in {c.id for c in rig.cameras}:
+            k = np.flatnonzero(camera == cid)[0]
+            ids = ", ".join(str(c.id) for c in rig.cameras)
+            raise InputError(f"{pixels.name}: line {pixels.line(rows[k])}: camera {cid} is not "
+                             f"in {rig.file} (its cameras: {ids})")
         cam = rig.camera(int(cid))
         if cam.R_rig_cam is None:
             raise InputError(f"{rig.file}: camera {cam.name}: no pose in the rig (give the rig "

@@ -13,11 +13,15 @@ from gencam_cli import cameras, classes
 from gencam_cli.cameras import OutsideFieldError
 from gencam_cli.rays import RaySet
 
-cv2 = pytest.importorskip("cv2", reason="OpenCV (opencv-python-headless, the test extra) is "
-                                        "the independent implementation compared with")
 
-# cv2.undistortPoints by default runs 5 fixed iterations (its own documentation): converge it.
-CV_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 1000, 1e-15)
+def opencv():
+    return pytest.importorskip("cv2", reason="OpenCV (opencv-python-headless, the test "
+                                             "extra) is the implementation compared with")
+
+
+# cv2.undistortPoints by default runs 5 fixed iterations (its own documentation): converge it
+# (TERM_CRITERIA_COUNT | TERM_CRITERIA_EPS = 3).
+CV_CRITERIA = (3, 1000, 1e-15)
 K = np.array([[512.3, 0.0, 318.7], [0.0, 509.8, 242.1], [0.0, 0.0, 1.0]])
 SIZE = (640, 480)
 
@@ -45,10 +49,14 @@ def angle_deg(d1, d2):
 
 @pytest.mark.parametrize("name", DISTORTIONS)
 def test_opencv_pinhole_matches_cv2(name):
+    cv2 = opencv()
     dist = np.array(DISTORTIONS[name])
     cam = cameras.OpenCVPinhole(K, dist)
     uv = image_pixels()
-    ref = cv2.undistortPoints(uv.reshape(-1, 1, 2), K, dist, criteria=CV_CRITERIA)
+    if hasattr(cv2, "undistortPointsIter"):              # OpenCV 4: criteria there only
+        ref = cv2.undistortPointsIter(uv.reshape(-1, 1, 2), K, dist, None, None, CV_CRITERIA)
+    else:
+        ref = cv2.undistortPoints(uv.reshape(-1, 1, 2), K, dist, criteria=CV_CRITERIA)
     xy = cam.undistort(uv)
     assert np.abs(xy - ref.reshape(-1, 2)).max() < 1e-9
     X = np.column_stack([xy, np.ones(len(xy))]) * 3.0
@@ -85,6 +93,7 @@ FISHEYE_D = np.array([0.0123, -0.0061, 0.00213, -0.00041])
 
 
 def test_fisheye_matches_cv2():
+    cv2 = opencv()
     cam = cameras.KannalaBrandt(FISHEYE_K, FISHEYE_D)
     uv = image_pixels(400, seed=1, size=(800, 800))
     o, d = cam.unproject(uv)

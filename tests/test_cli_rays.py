@@ -222,7 +222,8 @@ def test_bad_pixel_files_and_options(tmp_path):
     one_line_error(run(calib, _pixels(tmp_path, "x,y\n1,2\n"), "-o", tmp_path / "o.h5"),
                    "px.csv", "missing columns u1,v1,u2,v2")
     one_line_error(run(calib, _pixels(tmp_path, "u1,v1,u2,v2,cam1,cam2\n1,2,3,4,0,5\n"),
-                       "-o", tmp_path / "o.h5"), "mono.json", "no camera 5")
+                       "-o", tmp_path / "o.h5"), "px.csv: line 2", "camera 5 is not in",
+                   "mono.json")
     table = _pixels(tmp_path, "frame,camera,point,u,v\n1,0,0,10,10\n2,0,0,20,20\n3,0,0,1,1\n")
     one_line_error(run(calib, table, "-o", tmp_path / "o.h5"), "px.csv", "3 frames",
                    "--frames")
