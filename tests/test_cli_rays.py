@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from scipy.spatial.transform import Rotation
 
 from gencam_cli import calibration, classes, io, pixels, sample_calibrated
 from gencam_cli.cli import main
@@ -259,3 +260,37 @@ def test_rig_of_collinear_pinholes_is_axial_and_of_three_is_non_central(tmp_path
     calib.write_text(json.dumps({"cameras": cams}))
     rays = pixels.view_rays(calibration.read_calibration(str(calib)), str(px))
     assert classes.classify(rays).name == "non_central"
+
+
+def test_rig_frame_change_and_units_move_the_rays_accordingly(tmp_path):
+    """A rigid change of the rig frame moves every ray by it; metres -> millimetres scales the
+    origins only (directions are unit vectors)."""
+    rng = np.random.default_rng(2)
+    K = [[400, 0, 320], [0, 400, 240], [0, 0, 1]]
+    R_b_a = Rotation.from_rotvec([0.3, -0.2, 0.5]).as_matrix()
+    t_b_a = np.array([1.0, -2.0, 0.5])
+    poses = [(np.eye(3), np.zeros(3)),
+             (Rotation.from_rotvec([0.0, 0.4, 0.1]).as_matrix(), np.array([0.3, 0.05, 0.0]))]
+
+    def rig_with(transform, scale):
+        cams = [{"id": k, "model": "kannala_brandt", "K": K,
+                 "distortion": [0.01, -0.002, 0.0005, 0.0],
+                 "R_rig_cam": (transform[0] @ R).tolist(),
+                 "t_rig_cam": (scale * (transform[0] @ t + transform[1])).tolist()}
+                for k, (R, t) in enumerate(poses)]
+        path = tmp_path / f"rig{scale}.json"
+        path.write_text(json.dumps({"cameras": cams}))
+        return calibration.read_calibration(str(path))
+
+    px = tmp_path / "px.csv"
+    uv = rng.uniform([0, 0], [639, 479], (40, 2))
+    px.write_text("u,v,camera\n" + "".join(f"{a:.17g},{b:.17g},{k % 2}\n"
+                                          for k, (a, b) in enumerate(uv)))
+    a = pixels.view_rays(rig_with((np.eye(3), np.zeros(3)), 1.0), str(px))
+    b = pixels.view_rays(rig_with((R_b_a, t_b_a), 1.0), str(px))
+    moved = a.transformed(R_b_a, t_b_a)
+    assert np.abs(b.origins - moved.origins).max() < 1e-12
+    assert np.abs(b.directions - moved.directions).max() < 1e-12
+    mm = pixels.view_rays(rig_with((np.eye(3), np.zeros(3)), 1000.0), str(px))
+    assert np.abs(mm.origins - 1000 * a.origins).max() < 1e-9
+    assert np.array_equal(mm.directions, a.directions)
