@@ -170,6 +170,14 @@ def _frames(pixels: PixelFile, frame_of: np.ndarray, frames) -> tuple[int, int]:
     return frames
 
 
+def table_frames(pixels, frames=None) -> tuple[int, int]:
+    """The two frames of a per-view table to match: ``frames`` checked, or the table's own
+    two frames when it has exactly two."""
+    pixels = _open(pixels)
+    pixels.need("frame")
+    return _frames(pixels, pixels.column("frame", integer=True), frames)
+
+
 def table_pair_rows(pixels: PixelFile, frames=None, combine: str = "all"):
     """Rows of a per-view table that make correspondences between two frames.
 

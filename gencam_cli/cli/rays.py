@@ -52,6 +52,26 @@ def _cameras_used(rig, *views) -> list:
     return summary
 
 
+def _correspondences(rig, pixel_file, matches, frames, combine, table):
+    """(CorrespondenceSet with the truth beside the pixels if any, frames matched or None)."""
+    from .. import io, pixels
+    from ..rays import CorrespondenceSet
+
+    used = None
+    if table:
+        used = pixels.table_frames(pixel_file, _frames(frames, 2))
+        corr = pixels.table_rays(rig, pixel_file, used, combine)
+    else:
+        if frames is not None:
+            raise click.BadParameter("applies only to a per-view table (a frame column)",
+                                     param_hint="--frames")
+        corr = pixels.pair_rays(rig, pixel_file)
+    truth = io.truth_path(matches)
+    if matches != "-" and os.path.exists(truth):
+        corr = CorrespondenceSet(corr.view1, corr.view2, io.read_pose(truth), corr.name)
+    return corr, used
+
+
 @click.command("rays")
 @click.argument("calibration", metavar="CALIBRATION")
 @click.argument("matches", metavar="PIXELS")
@@ -105,31 +125,22 @@ def rays_command(calibration, matches, single_view, frames, combine, rig_file, f
     """
     from .. import calibration as calib
     from .. import io, pixels
-    from ..rays import CorrespondenceSet
 
     rig = calib.read_calibration(calibration, rig_file)
     pixel_file = pixels.PixelFile(matches)
     table = pixel_file.is_table()
     if single_view:
-        views = [pixels.view_rays(rig, pixel_file, (_frames(frames, 1) or (None,))[0])]
+        used = _frames(frames, 1) if frames else None
+        views = [pixels.view_rays(rig, pixel_file, used[0] if used else None)]
     else:
-        if table:
-            corr = pixels.table_rays(rig, pixel_file, _frames(frames, 2), combine)
-        else:
-            if frames is not None:
-                raise click.BadParameter("applies only to a per-view table (a frame column)",
-                                         param_hint="--frames")
-            corr = pixels.pair_rays(rig, pixel_file)
-        truth = io.truth_path(matches)
-        if matches != "-" and os.path.exists(truth):
-            corr = CorrespondenceSet(corr.view1, corr.view2, io.read_pose(truth), corr.name)
+        corr, used = _correspondences(rig, pixel_file, matches, frames, combine, table)
         views = [corr.view1, corr.view2]
     summary = {
         "output": output, "n": len(views[0]),
         "kind": "rays" if single_view else "correspondences",
         "calibration": {"file": calibration, "format": rig.format, "rig": rig_file},
         "pixels": {"file": matches, "layout": "per-view table" if table else "pairs",
-                   "frames": list(_frames(frames, 1 if single_view else 2) or []) or None,
+                   "frames": list(used) if used else None,
                    "combine": combine if table and not single_view else None},
         "frames": rig.frames_json(),
         "cameras": _cameras_used(rig, *views),
