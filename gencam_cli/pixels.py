@@ -118,10 +118,11 @@ def rays_in_rig(rig: Rig, uv: np.ndarray, camera: np.ndarray, pixels: PixelFile,
     return RaySet.from_origins(origins, directions, camera)
 
 
-def _default_camera(pixels: PixelFile, column: str, rig: Rig) -> np.ndarray | None:
+def _cameras(pixels: PixelFile, column: str, rig: Rig, n: int) -> np.ndarray:
+    """The camera ids of ``column``, or the rig's first camera for every row without one."""
     if pixels.has(column):
         return pixels.column(column, integer=True)
-    return None
+    return np.full(n, rig.cameras[0].id)
 
 
 def pair_rays(rig: Rig, path) -> CorrespondenceSet:
@@ -132,8 +133,7 @@ def pair_rays(rig: Rig, path) -> CorrespondenceSet:
     views = []
     for k in (1, 2):
         uv = np.column_stack([pixels.column(f"u{k}"), pixels.column(f"v{k}")])
-        cam = _default_camera(pixels, f"cam{k}", rig)
-        cam = np.full(len(uv), rig.cameras[0].id) if cam is None else cam
+        cam = _cameras(pixels, f"cam{k}", rig, len(uv))
         views.append(rays_in_rig(rig, uv, cam, pixels))
     return CorrespondenceSet(views[0], views[1], name=pixels.name)
 
@@ -144,8 +144,7 @@ def view_rays(rig: Rig, path, frame: int | None = None) -> RaySet:
     pixels = _open(path)
     pixels.need("u", "v")
     uv = np.column_stack([pixels.column("u"), pixels.column("v")])
-    cam = _default_camera(pixels, "camera", rig)
-    cam = np.full(len(uv), rig.cameras[0].id) if cam is None else cam
+    cam = _cameras(pixels, "camera", rig, len(uv))
     rows = np.arange(len(uv))
     if frame is not None:
         if not pixels.has("frame"):
@@ -163,10 +162,10 @@ def _frames(pixels: PixelFile, frame_of: np.ndarray, frames) -> tuple[int, int]:
             raise InputError(f"{pixels.name}: {len(present)} frames in the table; say which "
                              f"two to match with --frames F1 F2")
         return int(present[0]), int(present[1])
+    listed = ", ".join(map(str, present[:10])) + ("..." if len(present) > 10 else "")
     for f in frames:
         if f not in present:
-            raise InputError(f"{pixels.name}: no row of frame {f} (frames: "
-                             f"{', '.join(map(str, present[:10]))}{'...' if len(present) > 10 else ''})")
+            raise InputError(f"{pixels.name}: no row of frame {f} (frames: {listed})")
     return frames
 
 
