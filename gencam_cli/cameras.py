@@ -48,11 +48,12 @@ PROJECT_TOL = 1e-9
 #: Newton steps before a pixel is declared outside the model's field.
 UNDISTORT_MAX_ITER = 50
 
-# Central-difference step for the 2 x 2 Jacobian of a distortion model (normalised units):
-# truncation error ~h^2 = 1e-14, rounding error ~1e-16 / h = 1e-9 relative. Newton's fixed point
-# is set by the residual, which is evaluated exactly; a Jacobian good to 1e-9 only slows
-# convergence to a contraction factor of ~1e-9 per step.
-_JACOBIAN_STEP = 1e-7
+# Forward-difference step for the 2 x 2 Jacobian of a distortion model (normalised units):
+# truncation and rounding errors are both ~1e-8 relative at h = 1e-8. Newton's fixed point is
+# set by the residual, which is evaluated exactly; a Jacobian good to 1e-8 only slows
+# convergence to a contraction factor of ~1e-8 per step, and costs two model evaluations
+# (the residual's is reused) instead of four.
+_JACOBIAN_STEP = 1e-8
 
 
 class OutsideFieldError(ValueError):
@@ -116,14 +117,20 @@ class _Intrinsics:
 # Vectorised inversion of a 2-D distortion map
 
 
-def _jacobian_2d(distort, xy: np.ndarray) -> np.ndarray:
-    """(N, 2, 2) Jacobian of ``distort`` at ``xy`` by central differences."""
+def _jacobian_2d(distort, xy: np.ndarray, at: np.ndarray | None = None) -> np.ndarray:
+    """(N, 2, 2) Jacobian of ``distort`` at ``xy`` by forward differences (``at``: the values
+    ``distort(xy)`` if already known)."""
+    at = distort(xy) if at is None else at
     J = np.empty((len(xy), 2, 2))
     for k in range(2):
         step = np.zeros(2)
         step[k] = _JACOBIAN_STEP
-        J[:, :, k] = (distort(xy + step) - distort(xy - step)) / (2 * _JACOBIAN_STEP)
+        J[:, :, k] = (distort(xy + step) - at) / _JACOBIAN_STEP
     return J
+
+
+def _det(J: np.ndarray) -> np.ndarray:
+    return J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
 
 
 def invert_distortion(distort, target: np.ndarray, start: np.ndarray | None = None):
@@ -151,12 +158,14 @@ def invert_distortion(distort, target: np.ndarray, start: np.ndarray | None = No
     residual = distort(xy) - target
     size = np.abs(residual).max(axis=1)
     active = size > UNDISTORT_TOL
+    det_last = np.full(len(xy), np.nan)      # det J at each row's last Newton step
     for _ in range(UNDISTORT_MAX_ITER):
         if not active.any():
             break
         idx = np.flatnonzero(active)
-        J = _jacobian_2d(distort, xy[idx])
-        det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
+        J = _jacobian_2d(distort, xy[idx], residual[idx] + target[idx])
+        det = _det(J)
+        det_last[idx] = det
         ok = np.abs(det) > 1e-300
         det = np.where(ok, det, 1.0)
         r = residual[idx]
@@ -165,22 +174,30 @@ def invert_distortion(distort, target: np.ndarray, start: np.ndarray | None = No
         step[~ok] = 0.0
         # Backtracking: halve the step of rows whose residual would grow (strong distortion
         # far from the centre makes the full step overshoot).
-        scale = np.ones(len(idx))
-        for _ in range(30):
-            trial = xy[idx] + scale[:, None] * step
-            new = distort(trial) - target[idx]
-            new_size = np.abs(new).max(axis=1)
-            worse = new_size > size[idx]
+        trial = xy[idx] + step
+        new = distort(trial) - target[idx]
+        new_size = np.abs(new).max(axis=1)
+        worse = new_size > size[idx]
+        scale = 1.0
+        for _ in range(30):                              # only the rows that got worse
             if not worse.any():
                 break
-            scale[worse] *= 0.5
+            scale *= 0.5
+            w = np.flatnonzero(worse)
+            trial[w] = xy[idx[w]] + scale * step[w]
+            new[w] = distort(trial[w]) - target[idx[w]]
+            new_size[w] = np.abs(new[w]).max(axis=1)
+            worse[w] = new_size[w] > size[idx[w]]
         better = ~worse                                  # rows still worse keep their estimate
         xy[idx[better]], residual[idx[better]] = trial[better], new[better]
         size[idx[better]] = new_size[better]
         active[idx] = better & ok & (new_size > UNDISTORT_TOL)
-    J = _jacobian_2d(distort, xy)
-    det = J[:, 0, 0] * J[:, 1, 1] - J[:, 0, 1] * J[:, 1, 0]
-    return xy, (size <= UNDISTORT_TOL) & (det > 0)
+    # Rows that never stepped (no distortion there) get their Jacobian now; the others keep
+    # the one of their last step, one converging Newton step from the solution: its sign.
+    fresh = np.flatnonzero(np.isnan(det_last))
+    if len(fresh):
+        det_last[fresh] = _det(_jacobian_2d(distort, xy[fresh]))
+    return xy, (size <= UNDISTORT_TOL) & (det_last > 0)
 
 
 def _first_fold(radius_map, r_end: float) -> float:
