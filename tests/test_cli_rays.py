@@ -230,8 +230,12 @@ def test_bad_pixel_files_and_options(tmp_path):
                    "--frames")
     one_line_error(run(calib, table, "--frames", "1,7", "-o", tmp_path / "o.h5"),
                    "px.csv", "no row of frame 7")
-    result = run(calib, table, "--frames", "1", "-o", tmp_path / "o.h5")
-    assert result.exit_code == 2 and "--frames" in result.stderr
+    one_line_error(run(calib, table, "--frames", "1", "-o", tmp_path / "o.h5"),
+                   "--frames: expected 2 integer frame id(s)")
+    pairs = _pixels(tmp_path, "u1,v1,u2,v2\n1,2,3,4\n")
+    one_line_error(run(calib, pairs, "--frames", "1,2", "-o", tmp_path / "o.h5"),
+                   "--frames: applies only to a per-view table", "px.csv")
+    one_line_error(run(calib, pairs, "--json", "-"), "--json")
 
 
 def test_colmap_rig_without_extrinsics_says_so(tmp_path):

@@ -6,6 +6,7 @@ import os
 
 import click
 
+from ..errors import InputError
 from ._common import handle_errors, write_json
 
 # Keys of a classify result kept in the summary: the class and where its primitive is.
@@ -21,14 +22,13 @@ def _frames(text: str | None, count: int) -> tuple | None:
     except ValueError:
         frames = ()
     if len(frames) != count:
-        raise click.BadParameter(f"expected {count} integer frame id(s) separated by a comma, "
-                                 f"got {text!r}", param_hint="--frames")
+        raise InputError(f"--frames: expected {count} integer frame id(s) separated by a "
+                         f"comma, got {text!r}")
     return frames
 
 
 def _classify(rays, tol) -> dict:
     from .. import classes
-    from ..errors import InputError
 
     try:
         out = classes.classify(rays, tol=tol).to_json()
@@ -63,8 +63,8 @@ def _correspondences(rig, pixel_file, matches, frames, combine, table):
         corr = pixels.table_rays(rig, pixel_file, used, combine)
     else:
         if frames is not None:
-            raise click.BadParameter("applies only to a per-view table (a frame column)",
-                                     param_hint="--frames")
+            raise InputError(f"--frames: applies only to a per-view table (a frame column); "
+                             f"{pixel_file.name} holds pixel pairs")
         corr = pixels.pair_rays(rig, pixel_file)
     truth = io.truth_path(matches)
     if matches != "-" and os.path.exists(truth):
@@ -126,6 +126,9 @@ def rays_command(calibration, matches, single_view, frames, combine, rig_file, f
     from .. import calibration as calib
     from .. import io, pixels
 
+    if output == "-" and json_out == "-":
+        raise InputError("--json: the rays already go to stdout (-o -); give the summary a "
+                         "file")
     rig = calib.read_calibration(calibration, rig_file)
     pixel_file = pixels.PixelFile(matches)
     table = pixel_file.is_table()
