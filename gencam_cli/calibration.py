@@ -146,6 +146,8 @@ def _matrix(value, shape: tuple, file: str, camera, key: str, sizes=None) -> np.
     elif a.shape != shape:
         if len(shape) == 1 and a.size == shape[0] and max(a.shape, default=0) == a.size:
             a = a.ravel()
+        elif shape == () and a.size == 1:              # a scalar stored as a 1 x 1 matrix
+            a = a.reshape(())
         else:
             raise InputError(f"{where}: expected shape {shape}, got {a.shape}")
     if not np.all(np.isfinite(a)):
@@ -270,7 +272,12 @@ _MONO_D = ("distortion_coefficients", "distCoeffs", "dist_coeffs", "dist", "D")
 
 def _opencv_camera(d, K_key, D_key, file, name, camera_id, fisheye):
     K = _matrix(d.get(K_key), (3, 3), file, name, K_key)
-    if fisheye:
+    xi_key = "xi" + K_key[-1] if K_key[-1] in "12" else "xi"
+    if xi_key in d:                          # cv::omnidir: Mei's model, D = k1, k2, p1, p2
+        xi = _matrix(d[xi_key], (), file, name, xi_key)
+        D = _matrix(d.get(D_key, []), None, file, name, D_key, sizes=(4,))
+        model = _model(lambda: cameras.UnifiedOmni(K, xi, D), file, name, xi_key)
+    elif fisheye:
         D = _matrix(d.get(D_key, []), None, file, name, D_key, sizes=(4,))
         model = _model(lambda: cameras.KannalaBrandt(K, D), file, name, D_key)
     else:

@@ -73,6 +73,9 @@ def test_opencv_json_and_single_fisheye_camera(tmp_path):
                                 "distortion_coefficients": [0.01, -0.002, 0.0, 0.0]}))
     rig = calibration.read_calibration(str(path))
     assert isinstance(rig.cameras[0].model, cameras.KannalaBrandt)
+    path.write_text(json.dumps({"K": K0.tolist(), "D": [-0.2, 0.04, 0.0, 0.0], "xi": [[1.1]]}))
+    model = calibration.read_calibration(str(path)).cameras[0].model
+    assert isinstance(model, cameras.UnifiedOmni) and model.xi == 1.1    # cv::omnidir
 
 
 def _T(R, t):
