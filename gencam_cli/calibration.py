@@ -8,7 +8,8 @@ Formats read (chosen from the suffix, then the content):
   ``cameraMatrix1, distCoeffs1, ...``, or ``K_left, dist_left, K_right, dist_right``, with
   ``R, T`` or ``R_left_to_right, T_left_to_right``: ``X_2 = R X_1 + T``, as
   ``cv::stereoCalibrate`` gives them). ``"distortion_model": "fisheye"`` (or
-  ``"equidistant"``) selects :class:`~gencam_cli.cameras.KannalaBrandt`.
+  ``"equidistant"``) selects :class:`~gencam_cli.cameras.KannalaBrandt`; an ``xi`` (``xi1``,
+  ``xi2``) key, as ``cv::omnidir`` writes, :class:`~gencam_cli.cameras.UnifiedOmni`.
 - **Kalibr** ``camchain.yaml``: ``cam0, cam1, ...`` with ``camera_model`` (pinhole, omni, ds),
   ``intrinsics``, ``distortion_model`` (radtan, equidistant, none), ``distortion_coeffs``,
   ``resolution`` and, from cam1 on, ``T_cn_cnm1`` (4 x 4, cam n-1 -> cam n).
