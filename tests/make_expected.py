@@ -199,7 +199,9 @@ def _sample(entry):
     if entry.kwargs.get("outliers"):
         sim = simulate.simulate(entry.class1, entry.class2, n=entry.n, noise=entry.noise,
                                 noise_deg=entry.noise_deg, seed=entry.seed, **entry.kwargs)
-        if not np.array_equal(sim.corr.view1.origins, corr.view1.origins):
+        # The same generator on another machine differs in the last bits (~1e-15), a
+        # different one (seed, formula) at the scale of the scene.
+        if not np.allclose(sim.corr.view1.origins, corr.view1.origins, rtol=1e-12, atol=1e-12):
             raise RuntimeError(f"{path} differs from its generator: run make sample-data")
         truth_set = corr.subset(sim.inlier)
     single_line = entry.class1 == "single_ray"

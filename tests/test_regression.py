@@ -33,6 +33,11 @@ ENTRIES = mx.entries()
 #: noisy estimates, 1e-9 (deg, relative) that of noise-free ones.
 WORSE_REL = 0.10
 WORSE_ABS = 1e-9
+#: Numbers recomputed from the same data by the same code (limits derived from the noise, the
+#: residual summaries of one pose) agree with the baseline's up to the rounding of another
+#: machine: its BLAS kernels and library versions change the last bits (~1e-12 relative seen),
+#: never 1e-9 (the project's noise-free standard).
+SAME_REL = 1e-9
 #: Said by every failure: a deliberate change updates the baseline, reviewed in its diff.
 HINT = " (if the change is deliberate: .venv/bin/python tests/make_expected.py, review the diff)"
 
@@ -68,7 +73,8 @@ def test_truth_fits_its_noise(entry):
     assert got["truth_check"]["pass"], (
         f"the truth does not fit the data as the noise predicts ({got['why']}): "
         f"{got['truth_check']}")
-    assert got["truth_check"]["limits"] == expected["truth_check"]["limits"]
+    assert got["truth_check"]["limits"] == pytest.approx(expected["truth_check"]["limits"],
+                                                         rel=SAME_REL), HINT
 
 
 @pytest.mark.parametrize("mode", list(mx.MODES))
@@ -114,5 +120,6 @@ def test_estimate_piped_into_check():
                           input=est.stdout)
     assert check.exit_code == 0, check.output
     out = json.loads(check.stdout)
-    assert out["angle_deg"] == expected["estimates"]["default"]["check"]["angle_deg"]
+    assert out["angle_deg"] == pytest.approx(
+        expected["estimates"]["default"]["check"]["angle_deg"], rel=SAME_REL), HINT
     assert out["pass"] is True

@@ -416,9 +416,58 @@ def test_command_bad_options_exit_2_with_one_line(args, word):
 
 # --- sample_data ------------------------------------------------------------------------------
 
+#: How far regenerated sample data may be from the committed files, in units of the float64
+#: rounding (machine epsilon) of each array's largest magnitude. The generator takes each value
+#: through a few dozen float64 operations (rotations, normalisations, libm's sin/cos/exp), each
+#: rounding to within an ulp of its operands and libm's results differing by an ulp or two
+#: between CPUs and library versions; measured: 8.9e-16 (4 ulp of 1.0) between two machines.
+#: 64 ulp keeps that margin while any change of the generator (seed, formula, order of draws)
+#: moves values by many orders of magnitude more.
+REGENERATION_ULPS = 64
+
+
+def _assert_regenerated(new, old, what: str):
+    """``new`` is ``old`` up to the float64 rounding of the generator (exactly, for integers)."""
+    new, old = np.asarray(new), np.asarray(old)
+    assert new.shape == old.shape and new.dtype.kind == old.dtype.kind, what
+    if new.dtype.kind != "f":
+        assert np.array_equal(new, old), what
+        return
+    scale = float(np.max(np.abs(old), initial=1.0))
+    limit = REGENERATION_ULPS * np.finfo(np.float64).eps * scale
+    worst = float(np.max(np.abs(new - old), initial=0.0))
+    assert np.array_equal(np.isnan(new), np.isnan(old)) and worst <= limit, (
+        f"{what}: regenerated data differ by up to {worst:.3g} (limit {limit:.3g}): "
+        f"run make sample-data")
+
+
+def _csv_parts(text: str):
+    """(the comment and header lines, the data rows as a float array) of a sample CSV."""
+    lines = text.splitlines()
+    head = [line for line in lines if line.startswith("#")]
+    rest = [line for line in lines if not line.startswith("#") and line.strip()]
+    rows = np.array([[float(x) for x in line.split(",")] for line in rest[1:]])
+    return head + rest[:1], rows
+
+
+def _json_numbers(obj, out=None) -> tuple[list, list]:
+    """(the structure with numbers blanked, the numbers in order) of a JSON document."""
+    out = [] if out is None else out
+    if isinstance(obj, dict):
+        return {k: _json_numbers(v, out)[0] for k, v in obj.items()}, out
+    if isinstance(obj, list):
+        return [_json_numbers(v, out)[0] for v in obj], out
+    if isinstance(obj, (int, float)) and not isinstance(obj, bool):
+        out.append(float(obj))
+        return "#", out
+    return obj, out
+
+
 def test_sample_data_is_what_the_generator_writes(tmp_path):
-    """The committed sample_data/ regenerates exactly (so it never drifts from the code), stays
-    small, and every correspondence file reads back with its truth."""
+    """The committed sample_data/ regenerates (so it never drifts from the code) up to the
+    float64 rounding of another machine (:data:`REGENERATION_ULPS`), stays small, and every
+    correspondence file reads back with its truth."""
+    import json
     import os
     from pathlib import Path
     from gencam_cli import sample_data
@@ -441,8 +490,22 @@ def test_sample_data_is_what_the_generator_writes(tmp_path):
             # Compare the data, not the bytes: another HDF5 library may lay them out otherwise.
             new, old = h5_contents(path), h5_contents(repo / rel)
             assert new.keys() == old.keys(), rel
-            assert all(np.array_equal(new[k], old[k]) for k in new), rel
-        else:
+            for key in new:
+                _assert_regenerated(new[key], old[key], f"{rel}:{key}")
+        elif path.endswith(".csv"):
+            (new_head, new_rows), (old_head, old_rows) = (
+                _csv_parts(Path(p).read_text()) for p in (path, repo / rel))
+            assert new_head == old_head, rel
+            for column in range(new_rows.shape[1] if new_rows.ndim == 2 else 0):
+                _assert_regenerated(new_rows[:, column], old_rows[:, column],
+                                    f"{rel} column {new_head[-1].split(',')[column]}")
+            assert new_rows.shape == old_rows.shape, rel
+        elif path.endswith(".json"):
+            (new_shape, new_values), (old_shape, old_values) = (
+                _json_numbers(json.loads(Path(p).read_text())) for p in (path, repo / rel))
+            assert new_shape == old_shape, rel
+            _assert_regenerated(np.array(new_values), np.array(old_values), rel)
+        else:  # the README: text, exactly
             assert (repo / rel).read_bytes() == Path(path).read_bytes(), rel
         total += os.path.getsize(path)
     assert total < 5 * 2 ** 20
