@@ -103,15 +103,17 @@ def _pairs_in(path: str) -> list[str]:
 
     A file whose groups cannot be listed (corrupt, not HDF5 despite its name, no
     correspondence set) stands for itself: reading it in its worker then gives the pair's
-    error record, and the batch goes on.
+    error record, and the batch goes on. Whatever the HDF5 library raises on a corrupt file
+    (``RuntimeError`` from a failed group visit, ``KeyError``, ``UnicodeDecodeError`` of a
+    damaged name, ...) counts as such a failure here: listing the inputs never ends a batch.
     """
     from . import io
 
-    if path == "-" or io.split_path(path)[1] is not None or not io.is_hdf5(path):
-        return [path]
     try:
+        if path == "-" or io.split_path(path)[1] is not None or not io.is_hdf5(path):
+            return [path]
         groups = io.correspondence_groups(path)
-    except (GencamError, OSError):
+    except Exception:  # noqa: BLE001 - any failure to list is this file's error record
         return [path]
     if not groups:
         return [path]
@@ -340,26 +342,67 @@ def iter_records(task: Callable[..., dict], names: Iterable[str], options=None,
                              window or 16 * jobs, _pool_context(task))
 
 
-def _exit_with(parent_pid: int) -> None:
-    """Worker initializer: end this worker when the batch's process is gone.
+#: How often a worker checks that its batch is still there (seconds).
+_WATCH_PERIOD = 0.25
 
-    A batch killed hard (``kill -9``, the OOM killer) cannot tell its workers; they would wait
-    for work forever (and keep the fork server alive). A daemon thread checks every second.
+
+def _process_gone(pid: int) -> bool:
+    """True when process ``pid`` has ended, including as a zombie not yet reaped.
+
+    ``os.kill(pid, 0)`` alone succeeds on a zombie (a batch killed with ``kill -9`` whose
+    parent shell has not reaped it yet), so on Linux the state in ``/proc/PID/stat`` decides.
+    """
+    try:
+        os.kill(pid, 0)
+    except (ProcessLookupError, PermissionError):  # gone, or the pid reused by someone else
+        return True
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            stat = f.read()
+    except FileNotFoundError:
+        return True
+    except OSError:  # no /proc (not Linux): os.kill said it is there
+        return False
+    state = stat[stat.rindex(b")") + 2:][:1]  # the field after "(command name)"
+    return state in (b"Z", b"X")
+
+
+def _exit_with(batch_pid: int) -> None:
+    """Worker initializer: end this worker as soon as its batch is gone.
+
+    A batch killed hard (``kill -9``, the OOM killer) cannot tell its workers; they would
+    wait for work forever, holding the pipes. A daemon thread checks every
+    :data:`_WATCH_PERIOD` seconds that this worker's parent is still the one that started it
+    (the fork server, which exits when the batch does, or the batch itself) and that the
+    batch process is neither gone nor a zombie.
     """
     import threading
     import time
 
+    import signal
+
+    parent = os.getppid()
+    # Ctrl-C reaches the whole process group: the batch process handles it (it stops its
+    # workers itself), a worker must not turn it into an error record of its pair.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
     def watch():
         while True:
-            time.sleep(1.0)
-            try:
-                os.kill(parent_pid, 0)
-            except ProcessLookupError:
+            if os.getppid() != parent or _process_gone(batch_pid):
                 os._exit(1)
-            except PermissionError:  # alive, owned by someone else: cannot be ours
-                os._exit(1)
+            time.sleep(_WATCH_PERIOD)
 
-    threading.Thread(target=watch, name="gencam-exit-with-parent", daemon=True).start()
+    threading.Thread(target=watch, name="gencam-exit-with-batch", daemon=True).start()
+
+
+def _terminate_workers(pool: ProcessPoolExecutor) -> None:
+    """End a pool's workers without waiting for the pairs they are computing (an interrupted
+    batch must not wait for them, nor leave them running); records already written stay."""
+    for process in list((getattr(pool, "_processes", None) or {}).values()):
+        try:
+            process.terminate()
+        except (OSError, ValueError):  # already gone, or already closed
+            pass
 
 
 def _new_pool(jobs: int, context) -> ProcessPoolExecutor:
@@ -399,6 +442,9 @@ def _pool_records(calls: Iterator[tuple], jobs: int, window: int, context) -> It
             return
         except BrokenProcessPool:
             stranded = [args for args, _ in pending]
+        except BaseException:  # interrupted (Ctrl-C, the consumer gone): stop now
+            _terminate_workers(pool)
+            raise
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
         for args in stranded:
