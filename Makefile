@@ -5,13 +5,19 @@ VENV := .venv
 PY := $(VENV)/bin/python
 GENCAM := $(VENV)/bin/gencam
 STAMP := $(VENV)/.installed
+# The tested versions of every package (transitive ones, pip and setuptools included): .venv
+# installs exactly these, so a fresh clone tests what CI tested. `make lock` rewrites it.
+CONSTRAINTS := constraints.txt
+# A second environment with the newest releases: `make test-latest`, and the source of the lock.
+LATEST := .venv-latest
+EXTRAS := .[test,dask]
 
-.PHONY: demo test bench bench-peers sample-data expected clean
+.PHONY: demo test test-latest latest-venv lock bench bench-peers sample-data expected clean
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml $(CONSTRAINTS)
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test,dask]'
+	$(PY) -m pip install --quiet --upgrade pip -c $(CONSTRAINTS)
+	$(PY) -m pip install --quiet -c $(CONSTRAINTS) -e '$(EXTRAS)'
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -19,6 +25,26 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest -n 2
+
+# The suite against the newest releases of every dependency, in $(LATEST) (not .venv): run it
+# before `make lock` to see whether the new versions pass.
+test-latest: latest-venv
+	$(LATEST)/bin/python -m pytest -n 2
+
+latest-venv:
+	test -x $(LATEST)/bin/python || $(PYTHON) -m venv $(LATEST)
+	$(LATEST)/bin/python -m pip install --quiet --upgrade pip
+	$(LATEST)/bin/python -m pip install --quiet --upgrade --upgrade-strategy eager -e '$(EXTRAS)'
+
+# Regenerate $(CONSTRAINTS) from a fresh environment of the newest releases (then `make test`
+# reinstalls .venv from it); commit it with the test result.
+lock:
+	rm -rf $(LATEST)
+	$(MAKE) latest-venv
+	{ echo "# Tested versions for make test (pip -c): regenerate with make lock, do not edit."; \
+	  echo "# Python $$($(LATEST)/bin/python -c 'import platform; print(platform.python_version())')"; \
+	  $(LATEST)/bin/python -m pip freeze --all --exclude-editable; } > $(CONSTRAINTS).new
+	mv $(CONSTRAINTS).new $(CONSTRAINTS)
 
 bench: $(STAMP)
 	$(PY) -m bench.run
@@ -36,4 +62,4 @@ expected: $(STAMP)
 	$(PY) tests/make_expected.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache .hypothesis
+	rm -rf $(VENV) $(LATEST) .pytest_cache .hypothesis

@@ -34,7 +34,8 @@ only the final inlier mask and score are computed on all rows (``scored_on`` in 
 how many rows the hypotheses were scored on).
 
 Everything is seeded: ``numpy.random.default_rng(seed)`` draws the samples, so the same
-input and seed give the same output bit for bit.
+input and seed give the same output bit for bit on one machine and configuration (the same
+library versions and BLAS thread count: those change the last bits; see the README).
 """
 
 from __future__ import annotations
