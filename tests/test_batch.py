@@ -521,9 +521,11 @@ def _stdout_records(result):
     return [json.loads(line) for line in result.stdout.splitlines()]
 
 
-#: Both views' class given, so that each estimate skips classifying its rays (the slow part
-#: of an estimate, tested on its own in test_estimate): these tests are about the batch.
-FAST = ("--model", "non_central")
+#: A classification tolerance above the scenes' noise, so that each estimate classifies its
+#: rays once (non_central) and skips the noise ladder and the sub-class checks of a forced
+#: --model (those are tested in test_estimate; a forced model cost 5 s of CPU per pair here,
+#: this 0.4 s): these tests are about the batch.
+FAST = ("--tol", "1e-3")
 
 
 class TestEstimateMany:
