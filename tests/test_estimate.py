@@ -145,8 +145,11 @@ def test_units_scale_t_and_nothing_else(cls):
     np.testing.assert_allclose(mm.pose.t_2_1, 1000.0 * base.pose.t_2_1, rtol=1e-7)
 
 
-@settings(max_examples=8, deadline=None)
-@given(st.integers(0, 2**31 - 1), st.sampled_from(("non_central", "axial", "central")))
+# Each class twice (it was 8 examples over the 3 classes drawn at random: 480 s of the suite
+# on a loaded machine, each example two forced-model estimates with their sub-class checks).
+@pytest.mark.parametrize("cls", ("non_central", "axial", "central"))
+@settings(max_examples=2, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
 def test_rigid_change_of_a_view_frame_changes_the_pose_accordingly(seed, cls):
     rng = np.random.default_rng(seed)
     sim = simulate.simulate(cls, n=200, seed=seed % 1000, noise_deg=0.03)
