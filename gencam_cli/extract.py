@@ -297,6 +297,8 @@ def _translation(struct: _Structure, W: np.ndarray, R: np.ndarray, cheirality, u
     side cheirality prefers. Any other family leaves the translation undetermined along its
     directions (e.g. along the viewing direction of an orthographic view).
     """
+    if struct.q < 4:
+        return _central_translation(struct, W, R, cheirality, unit)
     H = np.concatenate([struct.H(R[None])[0], -W], axis=1)  # (r, 4 + m)
     _, s, Vt = np.linalg.svd(H)
     s_full = np.concatenate([s, np.zeros(H.shape[1] - len(s))])
@@ -331,6 +333,34 @@ def _translation(struct: _Structure, W: np.ndarray, R: np.ndarray, cheirality, u
     evidence["free_directions"] = dirs.T.tolist()
     # With a free direction, the length of t is not fixed either.
     return p, {"translation": False, "scale": False}, evidence
+
+
+def _central_translation(struct: _Structure, W: np.ndarray, R: np.ndarray, cheirality,
+                         unit: float):
+    """t for R when the structured matrix does not depend on lambda (two central views,
+    ``c(R) = 0``: E = -[t]x R is linear in t alone, so no length of t is fixed).
+
+    The null space of ``[J, -W]`` (unknowns tau, y) gives the direction of t; it is reported
+    at length ``unit`` on the side cheirality prefers, ``"scale": false`` always, and the
+    direction is determined only when that null space is one-dimensional.
+    """
+    H = np.concatenate([struct.H(R[None])[0][:, :3], -W], axis=1)  # (r, 3 + m)
+    _, s, Vt = np.linalg.svd(H)
+    s_full = np.concatenate([s, np.zeros(H.shape[1] - len(s))])
+    tol = max(_RANK_TOL * s_full[0], 10.0 * s_full[-1])
+    Z = Vt[s_full <= tol].T if np.any(s_full <= tol) else Vt[-1:].T  # (3 + m, d)
+    st = np.linalg.svd(Z[:3], compute_uv=False)
+    rank_t = int(np.count_nonzero(st > 1e-6 * max(st[0], 1e-300)))
+    evidence = {"singular_values": s_full.tolist(), "null_dim": int(Z.shape[1]),
+                "scale_free": True}
+    tau = Z[:3, np.argmax(np.linalg.norm(Z[:3], axis=0))]
+    norm = float(np.linalg.norm(tau))
+    if norm <= 1e-12:
+        return np.zeros(3), {"translation": False, "scale": False}, evidence
+    t = unit * tau / norm
+    if cheirality is not None:
+        t = max((t, -t), key=lambda x: cheirality.front(R, x))
+    return t, {"translation": rank_t == 1, "scale": False}, evidence
 
 
 def extract(emap: EssentialMap, W: np.ndarray, cheirality: Cheirality | None = None,

@@ -395,3 +395,53 @@ def test_an_honest_forced_model_is_left_untouched(cls):
     np.testing.assert_array_equal(result.pose.R_2_1, plain.pose.R_2_1)
     np.testing.assert_array_equal(result.pose.t_2_1, plain.pose.t_2_1)
     assert rotation_error_deg(result.pose.R_2_1, sim.truth.R_2_1) < 1.0
+
+
+# --- issue 10, point 6: two central views and a candidate space of dimension >= 2 ----------
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_central_views_from_a_candidate_space_keep_a_unit_baseline(dim):
+    """E = -[t]x R does not depend on the length of t: whatever the candidate space, two
+    central views give t at unit length with "scale" false (it came out t = 0 with "scale"
+    true, and a 0/0 in the residual of that pose vector)."""
+    import warnings
+
+    from gencam_cli import extract
+
+    sim = simulate.simulate("central", n=100, noise_deg=0.05, seed=1)
+    corr = sim.corr
+    f1, f2 = true_fit(sim.camera1), true_fit(sim.camera2)
+    cond1, cond2 = essential.conditioning(f1, f2, corr.view1.plucker, corr.view2.plucker)
+    emap = essential.factor_map(cond1.basis, cond2.basis)
+    sol = essential.solve_rays(corr.view1.plucker, corr.view2.plucker, cond1, cond2, emap)
+    zeros = np.zeros((len(corr), 3))
+    cheirality = extract.Cheirality(cond1.lines(corr.view1.plucker), zeros,
+                                    cond2.lines(corr.view2.plucker), zeros)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        ext = extract.extract(emap, sol.vectors[:, -dim:], cheirality, unit=2.5)
+        residual = sol.residual(emap.Mw @ essential.pose_vector(ext.R, ext.t))
+    assert ext.determined["scale"] is False
+    assert np.linalg.norm(ext.t) == pytest.approx(2.5, rel=1e-12)
+    assert np.isfinite(residual)
+    R, t = essential.similarity_pose(ext.R, ext.t, f1, cond1, f2, cond2)
+    assert rotation_error_deg(R, corr.truth.R_2_1) < 1.0
+    assert ext.evidence["in_front"] > 0.9
+
+
+# --- issue 10, point 7: an elliptic linear congruence is no reduced system -----------------
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_linear_estimate_on_an_elliptic_congruence_does_not_claim_the_rotation(seed):
+    """The 17-point system is degenerate on rays spanning 4 dimensions of line space: the
+    linear estimate (tens of degrees off) must not say the rotation is determined, and
+    ``strict`` exits 1 with the evidence."""
+    sim = simulate.simulate("elliptic_congruence", n=300, noise=1e-3, noise_deg=0.057,
+                            seed=seed)
+    result = estimate(sim.corr)
+    assert "congruence" in result.selection
+    error = rotation_error_deg(result.pose.R_2_1, sim.corr.truth.R_2_1)
+    assert not result.determined["rotation"] or error < 1.0, error
+    assert any("congruence" in w for w in result.warnings)
+    with pytest.raises(DegenerateError):
+        estimate(sim.corr, strict=True)
