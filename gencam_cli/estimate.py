@@ -12,7 +12,7 @@ themselves or work on subsets (robust estimation): one pass over the rays, no si
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -763,7 +763,12 @@ def _noise_ladder(corr, lin0: LinearEstimate, seed: int, residuals_mod):
             f"{_fmt(congruence['form_eigenvalues'])} of one sign: no real line meets every "
             f"ray): non-central, but they span only 4 dimensions of line space, so the "
             f"17-point system is degenerate on them (no reduced system exists for this "
-            f"class)")
+            f"class): the linear estimate determines none of the pose, it is one member "
+            f"of that solution space (a robust/nonlinear estimate may fix it)")
+        # Whatever the extraction's algebra said of its candidate space: a 4-dimensional
+        # span of line space leaves the 17-point system without a unique solution.
+        lin = replace(lin, determined={"rotation": False, "translation": False,
+                                       "scale": False})
     return lin, selection, notes
 
 

@@ -96,6 +96,10 @@ def test_estimate(entry, mode):
     elif verdict["pass"]:
         pytest.fail(f"now within its limits (baseline was not): regenerate the baseline "
                     f"with tests/make_expected.py. {summary}")
+    elif not got["determined"]["rotation"]:
+        # An honest answer: over the limits, and saying that the data do not fix the pose
+        # (the estimate is one member of its solution family), never a confident wrong one.
+        assert got["errors"]["rotation_deg"] is None, summary
     else:
         pytest.xfail(f"known: over the noise limits at baseline too: {summary}")
 
