@@ -255,10 +255,15 @@ class Cheirality:
         The rays of view 1 and view 2 (in the frames the poses relate, unit directions).
     o1, o2 : ndarray, shape (N, 3)
         Where each ray is observed from (its origin; a central camera's centre).
+    slack1, slack2 : float or None
+        For a view whose points are derived (Plücker input, ``RaySet.points_derived``, other
+        than a central view's centre): the depth behind them beyond which a point is behind
+        the camera (``RaySet.front_slack``, normalised units); None for observation points.
     """
 
-    def __init__(self, L1, o1, L2, o2):
+    def __init__(self, L1, o1, L2, o2, slack1=None, slack2=None):
         self.L1, self.o1, self.L2, self.o2 = L1, o1, L2, o2
+        self.slack1, self.slack2 = slack1, slack2
 
     def depths(self, R, t):
         """(N,), (N,): signed distances along ray 1 and ray 2 from their origins to their
@@ -271,14 +276,18 @@ class Cheirality:
 
     def subset(self, n: int) -> "Cheirality":
         """The first n correspondences (the caller's sample is already random)."""
-        return Cheirality(self.L1[:n], self.o1[:n], self.L2[:n], self.o2[:n])
+        return Cheirality(self.L1[:n], self.o1[:n], self.L2[:n], self.o2[:n], self.slack1,
+                          self.slack2)
 
     def front(self, R, t) -> float:
         """The share of correspondences meeting in front of both origins. Meeting at an origin
         (depth ~0) is not in front: the identity motion of a locally-central rig makes every
-        pair of rays meet at its camera's centre."""
+        pair of rays meet at its camera's centre. Derived points count as in front unless the
+        point is behind them by more than their slack."""
         d1, d2 = self.depths(R, t)
-        return float(np.mean((d1 > 1e-6) & (d2 > 1e-6)))
+        s1 = 1e-6 if self.slack1 is None else -self.slack1
+        s2 = 1e-6 if self.slack2 is None else -self.slack2
+        return float(np.mean((d1 > s1) & (d2 > s2)))
 
 
 def _front(cheirality, R, t) -> float:

@@ -275,7 +275,7 @@ def _rays_from_values(blocks: list[np.ndarray], form: str, camera, at) -> RaySet
                      & (np.abs(camera) < 2.0**53)))
         if i is not None:
             raise InputError(f"{at(i, 6)}: camera number {float(camera[i])!r} is not an integer")
-    return RaySet(rays.origins, rays.directions, rays.plucker, camera.astype(np.int64))
+    return rays.with_camera(camera.astype(np.int64))
 
 
 def _json_numbers(value, shape: tuple, key: str, where: str) -> np.ndarray:

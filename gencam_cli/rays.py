@@ -27,6 +27,14 @@ class RaySet:
         The paper's Plücker coordinates ``(a, b) = (d, d x o)`` (section 2, eq. 1).
     camera : ndarray of int, shape (N,), or None
         Which physical camera of a rig saw each ray.
+    viewpoint : ndarray, shape (3,), or None
+        None when the origins are observation points (the file gave them). Rays given as
+        Plücker lines carry no such point: their ``origins`` are then *derived*, the feet of
+        the perpendiculars from ``viewpoint``, the point nearest all the view's rays in the
+        least-squares sense (a central camera's centre; near a rig's cameras), which is
+        intrinsic to the rays and moves with them under a change of frame. Angles are then
+        measured from the viewpoint, and cheirality judges only points clearly behind, by
+        more than :func:`front_slack` (:attr:`points_derived`).
 
     Build one with :meth:`from_origins` or :meth:`from_plucker`; each keeps the arrays it was
     given bit for bit (so a file written in the form it was read in round-trips exactly) and
@@ -37,6 +45,7 @@ class RaySet:
     directions: np.ndarray
     plucker: np.ndarray
     camera: np.ndarray | None = None
+    viewpoint: np.ndarray | None = None
 
     @classmethod
     def from_origins(cls, origins, directions, camera=None) -> "RaySet":
@@ -46,10 +55,38 @@ class RaySet:
                    _camera(camera, len(origins)))
 
     @classmethod
-    def from_plucker(cls, lines, camera=None) -> "RaySet":
+    def from_plucker(cls, lines, camera=None, derived: bool = True) -> "RaySet":
+        """Rays from paper Plücker lines (N, 6). With ``derived`` (lines from a file) the
+        origins are the feet of the perpendiculars from the rays' least-squares viewpoint
+        (class docstring); ``derived=False`` is for callers that know the lines pass through
+        their observation point nearest the frame's origin (a central view in its canonical
+        frame: the centre)."""
         lines = np.ascontiguousarray(lines, dtype=float)
         origins, directions = plucker.to_origins(lines)
-        return cls(origins, directions, lines, _camera(camera, len(lines)))
+        viewpoint = None
+        if derived:
+            viewpoint = nearest_point(origins, directions)
+            origins = _feet(origins, directions, viewpoint)
+        return cls(origins, directions, lines, _camera(camera, len(lines)), viewpoint)
+
+    @property
+    def points_derived(self) -> bool:
+        """The origins are not observation points (Plücker input): see ``viewpoint``."""
+        return self.viewpoint is not None
+
+    def viewpoint_distance2(self) -> np.ndarray | None:
+        """(N,): squared distance from ``viewpoint`` to each ray (to its derived origin), or
+        None when the origins are observation points."""
+        if self.viewpoint is None:
+            return None
+        w = self.origins - self.viewpoint
+        return np.einsum("ij,ij->i", w, w)
+
+    def front_slack(self) -> float | None:
+        """How far behind a derived point a meeting point must lie to count as behind the
+        camera (cheirality) whichever point of the ray observed it, None for observation
+        points: :func:`front_slack` of :meth:`viewpoint_distance2`."""
+        return front_slack(self.viewpoint_distance2())
 
     def __len__(self) -> int:
         return len(self.plucker)
@@ -57,14 +94,59 @@ class RaySet:
     def subset(self, index) -> "RaySet":
         """The rays selected by ``index`` (boolean mask or integer array)."""
         cam = None if self.camera is None else self.camera[index]
-        return RaySet(self.origins[index], self.directions[index], self.plucker[index], cam)
+        return RaySet(self.origins[index], self.directions[index], self.plucker[index], cam,
+                      self.viewpoint)
+
+    def with_camera(self, camera) -> "RaySet":
+        """The same rays with camera numbers ``camera`` (N,)."""
+        return RaySet(self.origins, self.directions, self.plucker,
+                      _camera(camera, len(self)), self.viewpoint)
 
     def transformed(self, R_b_a, t_b_a) -> "RaySet":
         """The same rays expressed in frame b, given ``X_b = R_b_a @ X_a + t_b_a``."""
         R_b_a = np.asarray(R_b_a, dtype=float)
         t_b_a = np.asarray(t_b_a, dtype=float)
+        viewpoint = None if self.viewpoint is None else R_b_a @ self.viewpoint + t_b_a
         return RaySet(self.origins @ R_b_a.T + t_b_a, self.directions @ R_b_a.T,
-                      plucker.transform(self.plucker, R_b_a, t_b_a), self.camera)
+                      plucker.transform(self.plucker, R_b_a, t_b_a), self.camera, viewpoint)
+
+
+#: A camera whose rays are given as lines is assumed to observe them within this many times
+#: the largest distance of its rays from its viewpoint (a rig's cameras, a push-broom's sensor).
+FRONT_SLACK_FACTOR = 2.0
+
+
+def front_slack(q) -> float | None:
+    """For squared distances q (N,) from a view's viewpoint to its rays (or None): the depth
+    behind a derived point (the foot from the viewpoint) beyond which a point is behind the
+    camera wherever it observed the ray, ``FRONT_SLACK_FACTOR * sqrt(max q)`` (0 for a
+    central view: its viewpoint is its centre); None for observation points. The true
+    observation point o is at ``|o - c|^2 = q + s^2`` from the viewpoint c, so the shift s along
+    the ray is within ``|o - c|``."""
+    if q is None:
+        return None
+    return FRONT_SLACK_FACTOR * float(np.sqrt(np.max(q))) if len(q) else 0.0
+
+
+def nearest_point(origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """The point nearest N lines (points ``origins``, directions ``directions``, (N, 3)) in
+    the least-squares sense, ``argmin_c sum_i |(I - u_i u_i^T)(c - o_i)|^2`` with unit u_i;
+    along directions the lines do not fix (all parallel, or parallel to one plane) the
+    minimum-norm solution about the origins' mean. Shape (3,)."""
+    u = directions / np.linalg.norm(directions, axis=1)[:, None]
+    centre = origins.mean(axis=0) if len(origins) else np.zeros(3)
+    w = origins - centre
+    P = len(u) * np.eye(3) - u.T @ u                     # sum of I - u u^T
+    rhs = w.sum(axis=0) - u.T @ np.einsum("ij,ij->i", u, w)
+    c, *_ = np.linalg.lstsq(P, rhs, rcond=1e-9)
+    return centre + c
+
+
+def _feet(origins, directions, point):
+    """The foot of the perpendicular from ``point`` (3,) on each line, (N, 3)."""
+    u = directions / np.linalg.norm(directions, axis=1)[:, None]
+    along = np.einsum("ij,ij->i", point - origins, u)
+    return origins + along[:, None] * u
 
 
 def _camera(camera, n: int):

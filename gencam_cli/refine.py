@@ -28,8 +28,12 @@ near ones; it is available where a metric error is wanted and the scale is deter
 ``angle_rms`` below is ``r_i / sqrt(2)``: the RMS over the two rays of their angle to the
 optimal point, the per-ray angle a pixel-noise user thinks in.
 
-Origins are the file's (``RaySet.origins``); for Plücker input they are the points of the
-lines nearest the view's origin, which is where the angles are then measured.
+This is gencam's one angular residual (:mod:`residuals` defines it for ``check``: ``r_i /
+sqrt(2)`` is its ``angle_deg``, in radians; ``--threshold-deg`` bounds the same). Origins are
+the file's (``RaySet.origins``). Rays given as Plücker lines have no observation points: for
+such a view ``lambda`` is the distance from its viewpoint (``RaySet.viewpoint``, the point
+nearest all its rays) to the foot, ``lambda^2 = depth^2 + q`` with ``q`` the squared distance
+from the viewpoint to the ray (``RayArrays.q1, q2``), on either side of it.
 
 Parametrisation: ``R = exp([w]x) R0`` (a rotation vector, scipy's ``Rotation``) and
 ``t = t0 + tau``. When the scale of t is undetermined (both views central in frames with the
@@ -129,6 +133,11 @@ class RayArrays:
         View 1: unit directions, moments (paper convention, ``b = a x o``), origins.
     a2, b2, o2 : ndarray, shape (N, 3)
         The same for view 2.
+    q1, q2 : ndarray, shape (N,), or None
+        For a view whose points are derived (Plücker input, ``RaySet.points_derived``): the
+        squared distance from its viewpoint to each ray, whose foot ``o`` is then. Depths are
+        measured from the viewpoint, ``lambda^2 = depth^2 + q``, on either side, and no
+        cheirality is judged for that view. None: ``o`` are observation points.
     """
 
     a1: np.ndarray
@@ -137,20 +146,24 @@ class RayArrays:
     a2: np.ndarray
     b2: np.ndarray
     o2: np.ndarray
+    q1: np.ndarray | None = None
+    q2: np.ndarray | None = None
 
     @classmethod
     def from_correspondences(cls, corr: CorrespondenceSet) -> "RayArrays":
         L1 = plucker.normalize(corr.view1.plucker)
         L2 = plucker.normalize(corr.view2.plucker)
         return cls(L1[:, :3], L1[:, 3:], corr.view1.origins, L2[:, :3], L2[:, 3:],
-                   corr.view2.origins)
+                   corr.view2.origins, corr.view1.viewpoint_distance2(),
+                   corr.view2.viewpoint_distance2())
 
     def __len__(self) -> int:
         return len(self.a1)
 
     def subset(self, index) -> "RayArrays":
-        return RayArrays(*(x[index] for x in (self.a1, self.b1, self.o1, self.a2, self.b2,
-                                              self.o2)))
+        return RayArrays(*(None if x is None else x[index]
+                           for x in (self.a1, self.b1, self.o1, self.a2, self.b2, self.o2,
+                                     self.q1, self.q2)))
 
     def size(self) -> float:
         """A length scale of the rays' geometry: the RMS distance of origins from the frames'
@@ -236,8 +249,9 @@ def ray_residuals(rays: RayArrays, R: np.ndarray, t: np.ndarray, kind: str = "an
     lam2 = (e2 - cosine * e1) / den
     at_infinity = np.zeros(numerator.shape, dtype=bool)
     if kind == "angular":
-        # Only depths in front count (a point behind a ray's origin is moved to it).
-        rho = np.sqrt(np.maximum(lam1, 0.0) ** 2 + np.maximum(lam2, 0.0) ** 2)
+        # Only depths in front count (a point behind a ray's origin is moved to it); from a
+        # derived point, the distance from the view's viewpoint (RayArrays.q1, q2).
+        rho = np.sqrt(_reach2(lam1, rays.q1) + _reach2(lam2, rays.q2))
         rho = np.maximum(rho, _MIN_RHO * rays.size())
         weight = 1.0 / (sine * rho)
         r = numerator * weight
@@ -260,6 +274,12 @@ def ray_residuals(rays: RayArrays, R: np.ndarray, t: np.ndarray, kind: str = "an
             parts["rho"] = rho
         return r, {k: v.reshape(shape) for k, v in parts.items()}
     return r
+
+
+def _reach2(lam, q):
+    """Squared distance from where a ray is observed to its foot at depth ``lam``: the depth
+    in front (``max(lam, 0)^2``), or from the viewpoint (``lam^2 + q``) for derived points."""
+    return np.maximum(lam, 0.0) ** 2 if q is None else lam * lam + q
 
 
 def _cross(a, b):
@@ -318,7 +338,9 @@ def residual_jacobian(rays: RayArrays, R: np.ndarray, t: np.ndarray, kind: str =
             / den[:, None]
         d_lam2 = (d_e2 - d_c * e1[:, None] - c[:, None] * d_e1 - lam2[:, None] * d_den) \
             / den[:, None]
-        lam1p, lam2p = np.maximum(lam1, 0.0), np.maximum(lam2, 0.0)
+        # d(rho^2) / 2 = lam+ d lam (in front only), or lam d lam from a viewpoint.
+        lam1p = np.maximum(lam1, 0.0) if rays.q1 is None else lam1
+        lam2p = np.maximum(lam2, 0.0) if rays.q2 is None else lam2
         floored = rho <= _MIN_RHO * rays.size()
         d_rho = np.where(floored[:, None], 0.0,
                          (lam1p[:, None] * d_lam1 + lam2p[:, None] * d_lam2)

@@ -19,36 +19,43 @@ perpendicular of L1' and L2, :func:`plucker.distance`::
     d = |a2 . b1' + b2 . a1'| / |a1' x a2|          (skew lines)
     d = |(o2 - o1') x a1'|                            (parallel lines, sin(phi) < 1e-10)
 
-Angular residual, degrees: the angle, seen from where each ray is observed (its origin o, as
-the file gives it; for Plücker input the point of the line nearest the view's origin), between
-the ray and the point that best meets both rays. That point is the midpoint
-``P = (p1 + p2) / 2`` of the common perpendicular (:func:`plucker.closest_points`), so::
+Angular residual, degrees: the one angular residual of gencam (robust scoring, refinement,
+``--threshold-deg`` and ``check --max-angle`` all measure it; :func:`refine.ray_residuals`
+computes the same quantity, batched over poses, as ``r_i = sqrt(2) theta_i`` in radians).
+Real rays come from pixels, so their noise is an angle about where each ray is observed.
+Let ``lambda_i`` be the distance from that place on ray i to its foot ``p_i`` of the common
+perpendicular (the depth along the ray, counted only in front: a negative depth is 0). The
+point on the common perpendicular that both rays miss by the smallest squared angles sum
+(first order) is at ``u = d lambda1^2 / rho^2`` from ray 1, ``rho^2 = lambda1^2 +
+lambda2^2``, and each ray misses it by::
 
-    theta_i = atan2(|a_i x (P - o_i)|, |a_i . (P - o_i)|)     (i = 1, 2; o_1 := o1')
+    theta_i = d lambda_i / rho^2        (i = 1, 2, radians)
+    theta   = sqrt((theta_1^2 + theta_2^2) / 2) = d / (rho sqrt 2)
 
-the angle between line i and the segment from o_i to P, in [0, 90] degrees. Nearly parallel
-rays meet far away, where the midpoint is ill-conditioned: there the point at infinity on
-their bisector is the better meeting point, and each ray misses it by half the angle between
-the two lines::
+``theta`` is the correspondence's angular residual: the RMS over its two rays of their angle
+to the optimal point, the per-ray angle a pixel-noise user thinks in (direction noise sigma
+per axis on both rays gives an RMS theta of about sigma / sqrt(2) for points seen from
+similar distances: 0.04 deg for the 0.057 deg of 0.5 px at f = 500 px; tests/make_expected.py
+has the general formula). Nearly parallel rays meet far away: there the point at infinity
+on their bisector is the better meeting point, and each ray misses it by half the angle
+between the two lines, ``theta_inf = phi / 2``, ``phi = atan2(|a1' x a2|, |a1' . a2|)``; the
+smaller of ``theta`` and ``theta_inf`` is kept (``at_infinity`` says which). It is a ratio of
+lengths, so it is unchanged when the scene, the ray origins and t are scaled together (from
+metres to millimetres, or an estimate's unit t for a central camera whose ray origins are its
+centre); it is the residual to judge by when the pose's scale is undetermined.
 
-    theta_inf = phi / 2,    phi = atan2(|a1' x a2|, |a1' . a2|)
+Where the rays are observed: the file's origins (``RaySet.origins``). Rays given as Plücker
+lines carry no observation point (``RaySet.points_derived``): then ``lambda_i^2 = depth^2 +
+q_i`` is the squared distance from the view's viewpoint (the point nearest all its rays,
+``RaySet.viewpoint``) to the foot ``p_i``, ``q_i`` the squared distance from the viewpoint to
+the ray, whatever the side: only the lines are used.
 
-For each correspondence the candidate with the smaller ``max(theta_1, theta_2)`` is kept
-(``at_infinity`` says which), and the correspondence's angular residual is
-``theta = max(theta_1, theta_2)``, the worse of the two views. A pixel-noise user reads it
-in pixels times the angle of one pixel: with direction noise of sigma per axis on both rays
-(pixel noise / focal length), the rays miss each other by ``sigma * D * sqrt(2)`` along their
-common normal and each misses the midpoint by half of it, so the RMS of theta is about
-``sigma / sqrt(2)`` when both rays see the point from similar distances D (0.04 deg for the
-0.057 deg of 0.5 px at f = 500 px; tests/make_expected.py has the general formula). It is a
-ratio of lengths, so it is unchanged when the scene, the ray origins and t are scaled
-together (from metres to millimetres, or an estimate's unit t for a central camera whose ray
-origins are its centre); it is the residual to judge by when the pose's scale is undetermined.
-
-Lines are undirected in eq. 5, and so are these residuals. The ray directions of the file are
-used only for ``behind``: the correspondences whose meeting point lies behind the origin of
-either ray (``a_i . (P - o_i) < 0``; at infinity: ``a1' . a2 < 0``), evidence of a pose on the
-wrong side (cheirality), reported and not judged.
+Lines are undirected in eq. 5, and so are the algebraic and distance residuals. The ray
+directions of the file enter the angle (depths count in front only) and ``behind``: the correspondences whose foot of the common perpendicular lies
+behind the origin of either ray (``a_i . (p_i - o_i) < 0``; at infinity: ``a1' . a2 < 0``),
+evidence of a pose on the wrong side (cheirality), reported and not judged; for a view whose
+points are derived (Plücker input) only a foot behind the derived point by more than
+``RaySet.front_slack`` counts (behind wherever the camera observed the ray).
 
 Summaries (``rms``, ``median``, ``p90``, ``p99``, ``max``) are over |r_alg|, d and theta.
 """
@@ -62,7 +69,7 @@ import numpy as np
 
 from . import plucker
 from .errors import InputError
-from .rays import CorrespondenceSet, Pose
+from .rays import CorrespondenceSet, Pose, front_slack
 
 #: Percentiles reported in every summary besides the median and the max.
 PERCENTILES = (90, 99)
@@ -98,9 +105,11 @@ class Residuals:
     distance : ndarray
         Shortest distance between ray 1 moved into view 2 and ray 2, file units.
     angle1_deg, angle2_deg : ndarray
-        Angle, at each ray's origin, between the ray and the best meeting point, degrees.
+        Angle, seen from where each ray is observed, between the ray and the optimal meeting
+        point, degrees.
     angle_deg : ndarray
-        ``max(angle1_deg, angle2_deg)``.
+        The angular residual: the RMS of ``angle1_deg, angle2_deg`` (module docstring), the
+        quantity that robust scoring, refinement and ``--threshold-deg`` use too.
     at_infinity : ndarray of bool
         The best meeting point is the point at infinity of the rays' bisector.
     behind : ndarray of bool
@@ -136,17 +145,21 @@ def residuals(corr: CorrespondenceSet, pose: Pose) -> Residuals:
     """
     n = len(corr)
     columns = [np.empty(n) for _ in range(5)] + [np.empty(n, dtype=bool) for _ in range(2)]
+    q1, q2 = corr.view1.viewpoint_distance2(), corr.view2.viewpoint_distance2()
+    slack1, slack2 = front_slack(q1), front_slack(q2)
     for start in range(0, n, _CHUNK_ROWS):
         rows = slice(start, start + _CHUNK_ROWS)
         parts = line_residuals(corr.view1.plucker[rows], corr.view1.origins[rows],
                                corr.view2.plucker[rows], corr.view2.origins[rows],
-                               pose.R_2_1, pose.t_2_1)
+                               pose.R_2_1, pose.t_2_1, None if q1 is None else q1[rows],
+                               None if q2 is None else q2[rows], slack1, slack2)
         for column, part in zip(columns, parts):
             column[rows] = part
     return Residuals(*columns)
 
 
-def line_residuals(L1_1, o1_1, L2_2, o2_2, R_2_1, t_2_1):
+def line_residuals(L1_1, o1_1, L2_2, o2_2, R_2_1, t_2_1, q1=None, q2=None, slack1=None,
+                   slack2=None):
     """The residuals of :class:`Residuals` from arrays, in its field order.
 
     Parameters
@@ -158,6 +171,12 @@ def line_residuals(L1_1, o1_1, L2_2, o2_2, R_2_1, t_2_1):
     R_2_1 : ndarray, shape (3, 3)
     t_2_1 : ndarray, shape (3,)
         The pose, ``X_2 = R_2_1 @ X_1 + t_2_1``.
+    q1, q2 : ndarray, shape (N,), optional
+        For a view whose points are derived (:attr:`RaySet.points_derived`): the squared
+        distance from its viewpoint to each ray (``o`` is then the foot of that
+        perpendicular). Depths are then measured from the viewpoint, and "behind" needs a
+        foot behind the derived point by more than ``slack1`` / ``slack2`` (default
+        :func:`rays.front_slack` of q: give the whole view's when passing chunks).
 
     Returns
     -------
@@ -174,30 +193,36 @@ def line_residuals(L1_1, o1_1, L2_2, o2_2, R_2_1, t_2_1):
     a1, a2 = L1_2[:, :3], L2_2[:, :3]
     o1_2 = o1_1 @ R_2_1.T + t_2_1
     p1, p2 = plucker.closest_points(L1_2, L2_2)
-    meet = 0.5 * (p1 + p2)
-    depth1, theta1 = _angle_to_point(o1_2, a1, meet)
-    depth2, theta2 = _angle_to_point(o2_2, a2, meet)
+    depth1 = np.einsum("ij,ij->i", a1, p1 - o1_2)
+    depth2 = np.einsum("ij,ij->i", a2, p2 - o2_2)
+    # Distances from where each ray is observed to its foot of the common perpendicular:
+    # depths in front only for observation points, from the viewpoint for derived ones.
+    lam1 = np.maximum(depth1, 0.0) ** 2 if q1 is None else depth1 ** 2 + q1
+    lam2 = np.maximum(depth2, 0.0) ** 2 if q2 is None else depth2 ** 2 + q2
+    rho2 = np.maximum(lam1 + lam2, 1e-300)
+    # First-order optimal meeting point on the common perpendicular: each ray misses it by
+    # theta_i = delta lambda_i / rho^2, and theta = delta / (rho sqrt 2) is their RMS.
+    theta1 = distance * np.sqrt(lam1) / rho2
+    theta2 = distance * np.sqrt(lam2) / rho2
+    theta = distance / np.sqrt(2.0 * rho2)
 
     cos_phi = np.einsum("ij,ij->i", a1, a2)
     sin_phi = plucker.norm(plucker.cross(a1, a2))
     theta_inf = 0.5 * np.arctan2(sin_phi, np.abs(cos_phi))
-    at_infinity = theta_inf < np.maximum(theta1, theta2)
+    at_infinity = ~(theta <= theta_inf)    # NaN (parallel rays meeting nowhere): infinity
     theta1 = np.where(at_infinity, theta_inf, theta1)
     theta2 = np.where(at_infinity, theta_inf, theta2)
-    behind = np.where(at_infinity, cos_phi < 0, (depth1 < 0) | (depth2 < 0))
+    theta = np.where(at_infinity, theta_inf, theta)
+    if q1 is not None and slack1 is None:
+        slack1 = front_slack(q1)
+    if q2 is not None and slack2 is None:
+        slack2 = front_slack(q2)
+    behind1 = depth1 < (0.0 if q1 is None else -slack1)
+    behind2 = depth2 < (0.0 if q2 is None else -slack2)
+    behind = np.where(at_infinity, cos_phi < 0, behind1 | behind2)
 
-    angle1_deg, angle2_deg = np.degrees(theta1), np.degrees(theta2)
-    return (algebraic, distance, angle1_deg, angle2_deg, np.maximum(angle1_deg, angle2_deg),
+    return (algebraic, distance, np.degrees(theta1), np.degrees(theta2), np.degrees(theta),
             at_infinity, behind)
-
-
-def _angle_to_point(origins, directions, points):
-    """Signed depth of ``points`` along unit ``directions`` from ``origins``, and the angle
-    (radians, in [0, pi/2]) between each line and the segment origin -> point; (N, 3) -> (N,)."""
-    w = points - origins
-    depth = np.einsum("ij,ij->i", directions, w)
-    off_line = plucker.norm(plucker.cross(directions, w))
-    return depth, np.arctan2(off_line, np.abs(depth))
 
 
 def summarize(values: np.ndarray, percentiles=PERCENTILES) -> dict:

@@ -47,7 +47,7 @@ import numpy as np
 from . import minimal
 from .plucker import skew
 from .errors import InputError
-from .rays import CorrespondenceSet, Pose, RaySet
+from .rays import CorrespondenceSet, Pose, RaySet, front_slack
 from .refine import (RayArrays, fit_mixture, mixture_loss, ray_residuals, refine,
                      single_threaded_blas)
 
@@ -136,7 +136,10 @@ def _in_front(parts, rays) -> np.ndarray:
     ~0) is not in front: a motion that makes every pair of rays meet at a camera's centre
     (t = 0 with a rotation about a rig's axis) explains nothing."""
     eps = _FRONT_EPS * rays.size()
-    finite = (parts["lambda1"] > eps) & (parts["lambda2"] > eps)
+    # A view whose points are derived (Plücker input: RayArrays.q1, q2) votes only on points
+    # clearly behind (rays.front_slack).
+    s1, s2 = (-eps if q is None else -front_slack(q) for q in (rays.q1, rays.q2))
+    finite = (parts["lambda1"] > s1) & (parts["lambda2"] > s2)
     # A pair explained by the point at infinity is in front when the rays point alike.
     return finite | (parts["at_infinity"] & (parts["cosine"] > 0))
 
@@ -394,7 +397,7 @@ def to_canonical(corr: CorrespondenceSet, fit1, fit2) -> CorrespondenceSet:
         if fit.name == "central":
             L = moved.plucker.copy()
             L[:, 3:] = 0.0
-            moved = RaySet.from_plucker(L, rays.camera)
+            moved = RaySet.from_plucker(L, rays.camera, derived=False)  # the centre
         views.append(moved)
     truth = None
     if corr.truth is not None:

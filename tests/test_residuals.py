@@ -90,9 +90,11 @@ class TestPredictedOffsets:
     @settings(max_examples=40, deadline=None, derandomize=True)
     @given(seed=seeds, delta=st.floats(1e-7, 0.5))
     def test_shift_along_common_normal(self, seed, delta):
-        """Ray 1 moved by delta along the common normal at the scene point X: the meeting
-        point is X + delta n / 2, missed by delta / 2 at distance |X - o_i| from each origin,
-        so theta_i = atan2(delta / 2, |X - o_i|) and the distance is delta."""
+        """Ray 1 moved by delta along the common normal at the scene point X: the feet of the
+        common perpendicular are X and X + delta n, at depths lambda_i = |X - o_i| from the
+        origins, so the optimal point is missed by theta_i = delta lambda_i / rho^2
+        (rho^2 = lambda_1^2 + lambda_2^2), the angular residual is their RMS
+        delta / (rho sqrt 2), and the distance is delta."""
         rng = np.random.default_rng(seed)
         corr, X_1, pose = scene(rng)
         a1, o1, a2, o2 = moved_ray1(corr, pose)
@@ -102,32 +104,37 @@ class TestPredictedOffsets:
                                       corr.view1.directions)
         res = rs.residuals(CorrespondenceSet(shifted, corr.view2), pose)
         X_2 = X_1 @ pose.R_2_1.T + pose.t_2_1
-        expect1 = np.degrees(np.arctan2(delta / 2, np.linalg.norm(X_2 - o1, axis=1)))
-        expect2 = np.degrees(np.arctan2(delta / 2, np.linalg.norm(X_2 - o2, axis=1)))
+        lam1, lam2 = np.linalg.norm(X_2 - o1, axis=1), np.linalg.norm(X_2 - o2, axis=1)
+        rho2 = lam1 ** 2 + lam2 ** 2
+        expect1 = np.degrees(delta * lam1 / rho2)
+        expect2 = np.degrees(delta * lam2 / rho2)
+        expect = np.degrees(delta / np.sqrt(2 * rho2))
         # Where the rays are so close to parallel that half their angle is smaller still, the
         # point at infinity on the bisector is the better meeting point.
         half_phi = np.degrees(np.arccos(np.abs(np.sum(a1 * a2, axis=1)))) / 2
-        at_infinity = half_phi < np.maximum(expect1, expect2)
+        at_infinity = half_phi < expect
         expect1 = np.where(at_infinity, half_phi, expect1)
         expect2 = np.where(at_infinity, half_phi, expect2)
+        expect = np.where(at_infinity, half_phi, expect)
         np.testing.assert_array_equal(res.at_infinity, at_infinity)
         # Absolute tolerances: rounding at the scene's scale (~10 units) is ~1e-15.
         np.testing.assert_allclose(res.distance, delta, rtol=1e-8, atol=1e-13)
         np.testing.assert_allclose(res.angle1_deg, expect1, rtol=1e-7, atol=1e-12)
         np.testing.assert_allclose(res.angle2_deg, expect2, rtol=1e-7, atol=1e-12)
-        np.testing.assert_allclose(res.angle_deg, np.maximum(expect1, expect2), rtol=1e-7,
-                                   atol=1e-12)
+        np.testing.assert_allclose(res.angle_deg, expect, rtol=1e-7, atol=1e-12)
 
     def test_perpendicular_rays_by_hand(self):
         """Ray 2 along +z from (0, 0, -4), ray 1 along +x from (-1, 0.2, 0): they miss by 0.2
-        at the meeting point (0, 0.1, 0), seen at atan(0.1 / 1) and atan(0.1 / 4)."""
+        between the feet (0, 0.2, 0) and (0, 0, 0), at depths 1 and 4: rho^2 = 17, the rays
+        miss the optimal point by 0.2 / 17 and 0.8 / 17, RMS 0.2 / sqrt(34)."""
         view1 = RaySet.from_origins([[-1.0, 0.2, 0.0]], [[3.0, 0.0, 0.0]])
         view2 = RaySet.from_origins([[0.0, 0.0, -4.0]], [[0.0, 0.0, 0.5]])
         res = rs.residuals(CorrespondenceSet(view1, view2), Pose(np.eye(3), np.zeros(3)))
         assert res.distance[0] == pytest.approx(0.2, rel=1e-14)
         assert abs(res.algebraic[0]) == pytest.approx(0.2, rel=1e-14)
-        assert res.angle1_deg[0] == pytest.approx(math.degrees(math.atan(0.1)), rel=1e-13)
-        assert res.angle2_deg[0] == pytest.approx(math.degrees(math.atan(0.1 / 4)), rel=1e-13)
+        assert res.angle1_deg[0] == pytest.approx(math.degrees(0.2 / 17), rel=1e-13)
+        assert res.angle2_deg[0] == pytest.approx(math.degrees(0.8 / 17), rel=1e-13)
+        assert res.angle_deg[0] == pytest.approx(math.degrees(0.2 / math.sqrt(34)), rel=1e-13)
 
 
 class TestInvariance:
@@ -188,7 +195,8 @@ class TestInvariance:
         base = rs.residuals(corr, Pose(wrong_R, c2 - wrong_R @ c1 + b))
         for lam in (1 / 0.7, 1e-3, 50.0):
             res = rs.residuals(corr, Pose(wrong_R, c2 - wrong_R @ c1 + lam * b))
-            np.testing.assert_allclose(res.angle_deg, base.angle_deg, rtol=1e-8)
+            # rtol: the feet's depths lose ~1e-8 relative to cancellation at lam = 1e-3.
+            np.testing.assert_allclose(res.angle_deg, base.angle_deg, rtol=1e-7)
             # rounding at the scene's scale (~10 units) is ~1e-15, whatever lambda
             np.testing.assert_allclose(res.distance, lam * base.distance, rtol=1e-8,
                                        atol=1e-13)
@@ -234,8 +242,10 @@ class TestSpecialConfigurations:
         assert res.distance[0] == pytest.approx(0.01, rel=1e-6)
 
     def test_flipped_ray_is_behind_not_worse(self):
-        """Lines are undirected: reversing ray 2 changes only the sign of the algebraic
-        residual and flags every meeting point as behind a ray."""
+        """Eq. 5 and the distance are undirected: reversing ray 2 changes only the sign of
+        the algebraic residual, and flags every meeting point as behind a ray; the angle
+        counts depths in front only (as refinement and robust scoring do), so without ray 2's
+        depth it is at least as large."""
         rng = np.random.default_rng(2)
         corr, _, pose = scene(rng)
         wrong = Pose(pose.R_2_1, pose.t_2_1 + 0.05 * rng.normal(size=3))
@@ -243,7 +253,8 @@ class TestSpecialConfigurations:
                                                                     -corr.view2.directions))
         a, b = rs.residuals(flipped, wrong), rs.residuals(corr, wrong)
         np.testing.assert_allclose(a.algebraic, -b.algebraic, rtol=1e-12, atol=1e-15)
-        np.testing.assert_allclose(a.angle_deg, b.angle_deg, rtol=1e-12)
+        np.testing.assert_allclose(a.distance, b.distance, rtol=1e-12)
+        assert np.all(a.angle_deg >= b.angle_deg)
         assert a.behind.all() and not b.behind.any()
 
     def test_chunks_agree_with_one_pass(self):
