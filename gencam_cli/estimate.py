@@ -130,6 +130,13 @@ def _origins(rays, fit: ClassFit, cond: essential.Conditioning, idx):
     return cond.points(rays.origins[idx])
 
 
+def _slack(rays, fit: ClassFit, cond: essential.Conditioning):
+    """Cheirality's slack of a view in the normalised frame (:class:`extract.Cheirality`):
+    None for observation points or a central view (its centre is known)."""
+    slack = None if fit.name == "central" else rays.front_slack()
+    return None if slack is None else slack / cond.scale
+
+
 def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
                     R_init=None, seed: int = 0, search: bool = True) -> LinearEstimate:
     """The linear estimate of the pose for given classes of the two views.
@@ -180,7 +187,9 @@ def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
     cheirality = extract.Cheirality(cond1.lines(corr.view1.plucker[idx]),
                                     _origins(corr.view1, fit1, cond1, idx),
                                     cond2.lines(corr.view2.plucker[idx]),
-                                    _origins(corr.view2, fit2, cond2, idx))
+                                    _origins(corr.view2, fit2, cond2, idx),
+                                    _slack(corr.view1, fit1, cond1),
+                                    _slack(corr.view2, fit2, cond2))
     R_init_n = None
     if R_init is not None:
         R_init_n = fit2.R_c_v @ np.asarray(R_init, float) @ fit1.R_c_v.T
@@ -533,6 +542,51 @@ SUBCLASSES = {
 _RMS_FLOOR = 1e-9
 
 
+#: Significance level of the nested-model test of :func:`nested_test`: a more specific model
+#: is rejected when its worse fit would be this unlikely under the noise alone.
+SELECTION_ALPHA = 1e-3
+
+
+def nested_test(rms_specific: float, p_specific: int, rms_general: float, p_general: int,
+                n: int, alpha: float = SELECTION_ALPHA) -> dict:
+    """F-test of a specific model against a more general one on the same n residuals.
+
+    Under Gaussian angular noise the sums of squared angular residuals of the two fits,
+    ``RSS = n rms^2``, are sigma^2 chi-square with ``n - p`` degrees of freedom, p the
+    unknowns of each model's linear system (the rank of its essential map: 18 for two
+    non-central views, 9 for two central ones). The specific model explains the data as well
+    as the general one when ::
+
+        F = ((RSS_s - RSS_g) / (p_g - p_s)) / (RSS_g / (n - p_g))
+
+    is within the ``1 - alpha`` quantile of F(p_g - p_s, n - p_g): the sampling scatter of the
+    RMS at this n (about ``1 / sqrt(2 n)``), not a fixed factor. RMS values below
+    :data:`_RMS_FLOOR` tie (noise-free data). Returns the JSON-ready evidence with ``"pass"``.
+    """
+    from scipy.special import fdtri
+
+    dfn = max(p_general - p_specific, 1)
+    dfd = max(n - p_general, 1)
+    rss_g = n * max(rms_general, _RMS_FLOOR) ** 2
+    rss_s = n * max(rms_specific, _RMS_FLOOR) ** 2
+    F = (rss_s - rss_g) / dfn / (rss_g / dfd)
+    critical = float(fdtri(dfn, dfd, 1.0 - alpha))
+    return {"F": float(F), "critical": critical, "dof": [dfn, dfd], "alpha": alpha,
+            "pass": bool(F <= critical or rms_specific <= _RMS_FLOOR)}
+
+
+def _select(cands, n: int, specificity) -> tuple:
+    """The most specific of ``cands`` (tuples whose ``[-2]`` is a LinearEstimate and ``[-1]``
+    its RMS angle on n residuals) that passes :func:`nested_test` against the best-fitting
+    one; ``specificity`` orders them (smallest first). Returns (candidate, tests), ``tests``
+    the evidence of each candidate in order."""
+    best = min(cands, key=lambda c: c[-1])
+    tests = [nested_test(c[-1], c[-2].unknowns, best[-1], best[-2].unknowns, n)
+             for c in cands]
+    chosen = min((c for c, t in zip(cands, tests) if t["pass"]), key=specificity)
+    return chosen, tests
+
+
 def _rms_angle_deg(corr, pose: Pose, residuals_mod) -> float:
     """RMS angular residual (degrees, scale-free) of a pose: how model selection compares
     candidate classes."""
@@ -547,10 +601,12 @@ def _forced_too_general(corr, lin0: LinearEstimate, tol, seed: int, residuals_mo
     Each view's rays are fitted with every sub-class of its class (:data:`SUBCLASSES`), the
     pose is estimated with each candidate pair, and the model-selection rule of
     :func:`_noise_ladder` decides: the most specific pair whose estimate fits (RMS angular
-    residual) within :data:`LADDER_FACTOR` of the best. With ``tol`` the views are instead
+    residual) as well as the best by :func:`nested_test`. With ``tol`` the views are instead
     classified at it and only that classification is a candidate. With ``inliers`` (bool,
     shape (N,): a robust stage's), the candidates, the forced classes included, are
-    estimated and compared on those correspondences only.
+    estimated and compared on those correspondences only. The forced classes are kept
+    unless a sub-class passes the nested test against the best fit: a model the data
+    determine is never swapped for another.
 
     Returns None when the forced classes are kept, else (LinearEstimate of the specific
     classes on all correspondences, selection dict for the JSON, warning).
@@ -562,6 +618,12 @@ def _forced_too_general(corr, lin0: LinearEstimate, tol, seed: int, residuals_mo
     if len(idx) > _LADDER_SAMPLE:
         idx = np.sort(rng.choice(idx, _LADDER_SAMPLE, replace=False))
     sub = corr if len(idx) == n else corr.subset(idx)
+    lin_forced = lin0
+    if sub is not corr:
+        try:
+            lin_forced = estimate_linear(sub, fit1, fit2, seed=seed)
+        except (InputError, DegenerateError):
+            return None  # too few inliers to compare classes on
     views = (corr.view1, corr.view2) if n <= _LADDER_CLASSIFY else \
         tuple(v.subset(rng.choice(n, _LADDER_CLASSIFY, replace=False))
               for v in (corr.view1, corr.view2))
@@ -576,12 +638,6 @@ def _forced_too_general(corr, lin0: LinearEstimate, tol, seed: int, residuals_mo
                                    for v, s, f in zip(views, subs, (fit1, fit2))))
             except (InputError, DegenerateError):
                 continue  # these rays cannot be fitted with this class at all
-    lin_forced = lin0
-    if sub is not corr:
-        try:
-            lin_forced = estimate_linear(sub, fit1, fit2, seed=seed)
-        except (InputError, DegenerateError):
-            return None  # too few inliers to compare classes on
     cands = [(lin_forced, _rms_angle_deg(sub, lin_forced.pose, residuals_mod))]
     for b1, b2 in pairs:
         if b1 is None or b2 is None or not (b1.dim <= fit1.dim and b2.dim <= fit2.dim
@@ -592,13 +648,14 @@ def _forced_too_general(corr, lin0: LinearEstimate, tol, seed: int, residuals_mo
         except (InputError, DegenerateError):
             continue
         cands.append((lin, _rms_angle_deg(sub, lin.pose, residuals_mod)))
-    best = max(min(c[1] for c in cands), _RMS_FLOOR)
     # Most specific: the smallest reduced coordinates, then the fewest sub-classes (an axis
     # before a linear complex, both of dimension 5), then the best fit.
-    lin, rms = min((c for c in cands if c[1] <= LADDER_FACTOR * best),
-                   key=lambda c: (c[0].fit1.dim + c[0].fit2.dim,
-                                  len(SUBCLASSES.get(c[0].fit1.name, ()))
-                                  + len(SUBCLASSES.get(c[0].fit2.name, ())), c[1]))
+    (lin, rms), tests = _select(cands, len(sub), lambda c: (
+        c[0].fit1.dim + c[0].fit2.dim, len(SUBCLASSES.get(c[0].fit1.name, ()))
+        + len(SUBCLASSES.get(c[0].fit2.name, ())), c[1]))
+    # A forced model is kept unless the data cannot determine it: a sub-class explains them
+    # as well (its extra parameters fit only the noise; section 3: its system is degenerate
+    # on rays of a sub-class, exactly without noise).
     if lin is lin_forced:
         return None
     if sub is not corr:
@@ -614,16 +671,36 @@ def _forced_too_general(corr, lin0: LinearEstimate, tol, seed: int, residuals_mo
                                                               lin0.null_dim),
         "candidates": [
             {"model": {"view1": _model_name(c[0].fit1), "view2": _model_name(c[0].fit2)},
-             "rms_angle_deg": c[1],
+             "rms_angle_deg": c[1], "unknowns": c[0].unknowns, "nested_test": test,
              "class_residuals": {"view1": c[0].fit1.residuals, "view2": c[0].fit2.residuals}}
-            for c in cands]}
+            for c, test in zip(cands, tests)]}
+    exact = selection["forced_null_dim_exact"]
+    if exact > 1:
+        system = (f"a multi-dimensional solution space on them, exact null space of "
+                  f"dimension {exact}")
+    elif _degenerate(lin_forced):
+        system = (f"a nearly degenerate system on them, its {lin_forced.null_dim} smallest "
+                  f"singular values within a factor {NEAR_GAP:g}")
+    else:
+        system = ("parameters the data do not support: a sub-class explains them as well, "
+                  "so its extra unknowns fit only the noise")
+    test = tests[cands.index((lin, rms))]
     msg = (f"model {label0} is more general than the data (section 3: its linear system has "
-           f"a multi-dimensional solution space on them, exact null space of dimension "
-           f"{selection['forced_null_dim_exact']}, smallest singular values "
-           f"{_fmt(s0[-3:])}): the rays are {label} within the noise (RMS angular residual "
-           f"{rms:.3g} deg, against {cands[0][1]:.3g} for {label0}); estimated with that "
-           f"model")
+           f"{system}, smallest singular values {_fmt(s0[-3:])}): the rays are {label} "
+           f"within the noise (RMS angular residual {rms:.3g} deg against {cands[0][1]:.3g} "
+           f"for {label0} on {len(sub)} correspondences, F = {test['F']:.3g} within "
+           f"{test['critical']:.3g} of F{tuple(test['dof'])} at {test['alpha']:g}); estimated "
+           f"with that model")
     return lin, selection, msg
+
+
+def _degenerate(lin: LinearEstimate) -> bool:
+    """The linear system does not fix the pose of these classes: a multi-dimensional (exact
+    or near) null space, or parts undetermined beyond what the classes leave free."""
+    return (lin.null_dim > 1 or lin.extraction.evidence.get("null_dim_exact", 1) > 1
+            or bool(lin.extraction.evidence.get("near_degenerate"))
+            or bool({k for k, v in lin.determined.items() if not v}
+                    - _expected_undetermined(lin)))
 
 
 def _fmt(values) -> str:
@@ -683,9 +760,6 @@ def _essential_of(pose: Pose, lin: LinearEstimate) -> np.ndarray:
 #: the noise-free default leaves one non-central (or the system nearly degenerate): measured
 #: rays are noisy, and a model more general than the rays is degenerate (section 3).
 LADDER = (1e-4, 1e-3, 1e-2)
-#: The most specific classes whose estimate's RMS angular residual is within this factor of
-#: the best candidate's are chosen.
-LADDER_FACTOR = 1.5
 # Correspondences on which the candidates' residuals are compared, and rays per view
 # classified again.
 _LADDER_SAMPLE = 2000
@@ -695,8 +769,8 @@ _LADDER_CLASSIFY = 20000
 def _noise_ladder(corr, lin0: LinearEstimate, seed: int, residuals_mod):
     """Model selection for rays that may be noisy: classify both views at the tolerances of
     :data:`LADDER`, estimate with each new pair of classes, and keep the most specific pair
-    whose estimate fits (RMS angular residual, scale-free) within :data:`LADDER_FACTOR` of the
-    best. Rays that are a degenerate class of Table 1 within 1e-2 of their extent raise
+    whose estimate fits (RMS angular residual, scale-free) as well as the best by
+    :func:`nested_test` (the sampling scatter at this N, not a fixed factor). Rays that are a degenerate class of Table 1 within 1e-2 of their extent raise
     :class:`DegenerateError`.
 
     Rays that form an elliptic linear congruence at some tolerance are reported
@@ -740,11 +814,11 @@ def _noise_ladder(corr, lin0: LinearEstimate, seed: int, residuals_mod):
         except (InputError, DegenerateError):
             continue
         cands.append((k, lin, score(lin)))
-    best = min(c[2] for c in cands)
-    k, lin, rms = max((c for c in cands if c[2] <= LADDER_FACTOR * best), key=lambda c: c[0])
+    (k, lin, rms), tests = _select(cands, len(sub), lambda c: -c[0])
     selection = {"tolerance_relative": k, "rms_angle_deg": rms, "candidates": [
         {"model": {"view1": _model_name(c[1].fit1), "view2": _model_name(c[1].fit2)},
-         "tolerance_relative": c[0], "rms_angle_deg": c[2]} for c in cands]}
+         "tolerance_relative": c[0], "rms_angle_deg": c[2], "unknowns": c[1].unknowns,
+         "nested_test": test} for c, test in zip(cands, tests)]}
     notes = []
     if lin is not lin0:
         notes.append(

@@ -445,3 +445,32 @@ def test_linear_estimate_on_an_elliptic_congruence_does_not_claim_the_rotation(s
     assert any("congruence" in w for w in result.warnings)
     with pytest.raises(DegenerateError):
         estimate(sim.corr, strict=True)
+
+
+# --- issue 10, case 5: model selection by a test on nested models ---------------------------
+
+def test_forced_model_the_data_determine_is_kept():
+    """A small rig (3 cameras, radius 0.05) at 0.057 deg, N = 300, forced non_central: its
+    system is well determined, so the forced model stands (the fixed factor 1.5 swapped in
+    central, 42 % worse in RMS angle, with scale undetermined and a warning calling the
+    system multi-dimensional)."""
+    sim = simulate.simulate("non_central", n=300, noise_deg=0.057, seed=2, model1="rig",
+                            options1={"n_cameras": 3, "radius": 0.05})
+    result = estimate(sim.corr, model="non_central")
+    assert result.model == {"view1": "non_central", "view2": "non_central"}
+    assert result.determined == {"rotation": True, "translation": True, "scale": True}
+    assert not any("multi-dimensional" in w for w in result.warnings)
+    assert rotation_error_deg(result.pose.R_2_1, sim.corr.truth.R_2_1) < 0.3
+    estimate(sim.corr, model="non_central", strict=True)  # no DegenerateError
+
+
+def test_nested_test_follows_the_sampling_scatter():
+    """At N = 300 the RMS of a fit scatters by ~4 %: a specific model 2 % worse passes, one
+    42 % worse fails; the margin shrinks with N; noise-free fits tie."""
+    from gencam_cli.estimate import nested_test
+
+    assert nested_test(1.02, 9, 1.0, 18, 300)["pass"]
+    assert not nested_test(1.42, 9, 1.0, 18, 300)["pass"]
+    assert nested_test(1.04, 9, 1.0, 18, 300)["pass"]
+    assert not nested_test(1.04, 9, 1.0, 18, 30000)["pass"]
+    assert nested_test(3e-13, 9, 1e-13, 18, 300)["pass"]
