@@ -658,6 +658,7 @@ def _forced_too_general(corr, lin0: LinearEstimate, tol, seed: int, residuals_mo
     # on rays of a sub-class, exactly without noise).
     if lin is lin_forced:
         return None
+    test = next(t for c, t in zip(cands, tests) if c[0] is lin)
     if sub is not corr:
         lin = estimate_linear(corr, lin.fit1, lin.fit2, seed=seed)
     label0, label = _class_label(fit1, fit2), _class_label(lin.fit1, lin.fit2)
@@ -684,7 +685,6 @@ def _forced_too_general(corr, lin0: LinearEstimate, tol, seed: int, residuals_mo
     else:
         system = ("parameters the data do not support: a sub-class explains them as well, "
                   "so its extra unknowns fit only the noise")
-    test = tests[cands.index((lin, rms))]
     msg = (f"model {label0} is more general than the data (section 3: its linear system has "
            f"{system}, smallest singular values {_fmt(s0[-3:])}): the rays are {label} "
            f"within the noise (RMS angular residual {rms:.3g} deg against {cands[0][1]:.3g} "
@@ -790,7 +790,7 @@ def _noise_ladder(corr, lin0: LinearEstimate, seed: int, residuals_mod):
     views = (corr.view1, corr.view2) if n <= _LADDER_CLASSIFY else \
         tuple(v.subset(rng.choice(n, _LADDER_CLASSIFY, replace=False))
               for v in (corr.view1, corr.view2))
-    extents = [classes.classify(v).extent for v in views]
+    extents = [classes.extent(v) for v in views]
     cands = [(0.0, lin0, score(lin0))]
     seen = {(lin0.fit1.name, lin0.fit2.name)}
     congruence = None
