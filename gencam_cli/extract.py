@@ -285,8 +285,8 @@ class Cheirality:
         pair of rays meet at its camera's centre. Derived points count as in front unless the
         point is behind them by more than their slack."""
         d1, d2 = self.depths(R, t)
-        s1 = 1e-6 if self.slack1 is None else -self.slack1
-        s2 = 1e-6 if self.slack2 is None else -self.slack2
+        s1 = 1e-6 - (self.slack1 or 0.0)
+        s2 = 1e-6 - (self.slack2 or 0.0)
         return float(np.mean((d1 > s1) & (d2 > s2)))
 
 

@@ -27,12 +27,14 @@ class RaySet:
         The paper's Plücker coordinates ``(a, b) = (d, d x o)`` (section 2, eq. 1).
     camera : ndarray of int, shape (N,), or None
         Which physical camera of a rig saw each ray.
-    viewpoint : ndarray, shape (3,), or None
+    viewpoint : ndarray, shape (N, 3), or None
         None when the origins are observation points (the file gave them). Rays given as
         Plücker lines carry no such point: their ``origins`` are then *derived*, the feet of
-        the perpendiculars from ``viewpoint``, the point nearest all the view's rays in the
-        least-squares sense (a central camera's centre; near a rig's cameras), which is
-        intrinsic to the rays and moves with them under a change of frame. Angles are then
+        the perpendiculars from each ray's ``viewpoint``, the point nearest all the rays of
+        its camera (``camera``; all the view's rays without it) in the least-squares sense (a
+        central camera's centre: a pinhole rig's centres when its cameras are numbered; near
+        the cameras otherwise), which is intrinsic to the rays and moves with them under a
+        change of frame. Angles are then
         measured from the viewpoint, and cheirality judges only points clearly behind, by
         more than :func:`front_slack` (:attr:`points_derived`).
 
@@ -63,11 +65,12 @@ class RaySet:
         frame: the centre)."""
         lines = np.ascontiguousarray(lines, dtype=float)
         origins, directions = plucker.to_origins(lines)
+        camera = _camera(camera, len(lines))
         viewpoint = None
         if derived:
-            viewpoint = nearest_point(origins, directions)
+            viewpoint = _viewpoints(origins, directions, camera)
             origins = _feet(origins, directions, viewpoint)
-        return cls(origins, directions, lines, _camera(camera, len(lines)), viewpoint)
+        return cls(origins, directions, lines, camera, viewpoint)
 
     @property
     def points_derived(self) -> bool:
@@ -75,8 +78,8 @@ class RaySet:
         return self.viewpoint is not None
 
     def viewpoint_distance2(self) -> np.ndarray | None:
-        """(N,): squared distance from ``viewpoint`` to each ray (to its derived origin), or
-        None when the origins are observation points."""
+        """(N,): squared distance from each ray's ``viewpoint`` to it (to its derived
+        origin), or None when the origins are observation points."""
         if self.viewpoint is None:
             return None
         w = self.origins - self.viewpoint
@@ -94,11 +97,15 @@ class RaySet:
     def subset(self, index) -> "RaySet":
         """The rays selected by ``index`` (boolean mask or integer array)."""
         cam = None if self.camera is None else self.camera[index]
+        viewpoint = None if self.viewpoint is None else self.viewpoint[index]
         return RaySet(self.origins[index], self.directions[index], self.plucker[index], cam,
-                      self.viewpoint)
+                      viewpoint)
 
     def with_camera(self, camera) -> "RaySet":
-        """The same rays with camera numbers ``camera`` (N,)."""
+        """The same rays with camera numbers ``camera`` (N,); derived points are derived
+        again, from each camera's own viewpoint."""
+        if self.viewpoint is not None:
+            return RaySet.from_plucker(self.plucker, camera)
         return RaySet(self.origins, self.directions, self.plucker,
                       _camera(camera, len(self)), self.viewpoint)
 
@@ -106,7 +113,7 @@ class RaySet:
         """The same rays expressed in frame b, given ``X_b = R_b_a @ X_a + t_b_a``."""
         R_b_a = np.asarray(R_b_a, dtype=float)
         t_b_a = np.asarray(t_b_a, dtype=float)
-        viewpoint = None if self.viewpoint is None else R_b_a @ self.viewpoint + t_b_a
+        viewpoint = None if self.viewpoint is None else self.viewpoint @ R_b_a.T + t_b_a
         return RaySet(self.origins @ R_b_a.T + t_b_a, self.directions @ R_b_a.T,
                       plucker.transform(self.plucker, R_b_a, t_b_a), self.camera, viewpoint)
 
@@ -142,10 +149,22 @@ def nearest_point(origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
     return centre + c
 
 
-def _feet(origins, directions, point):
-    """The foot of the perpendicular from ``point`` (3,) on each line, (N, 3)."""
+def _viewpoints(origins, directions, camera) -> np.ndarray:
+    """Each ray's viewpoint, (N, 3): :func:`nearest_point` of the rays of its camera (of all
+    rays without camera numbers)."""
+    if camera is None or len(camera) == 0:
+        return np.broadcast_to(nearest_point(origins, directions), origins.shape).copy()
+    out = np.empty_like(origins)
+    for cam in np.unique(camera):      # a loop over a rig's few cameras, not over rays
+        rows = camera == cam
+        out[rows] = nearest_point(origins[rows], directions[rows])
+    return out
+
+
+def _feet(origins, directions, points):
+    """The foot of the perpendicular from ``points`` (N, 3) on each line, (N, 3)."""
     u = directions / np.linalg.norm(directions, axis=1)[:, None]
-    along = np.einsum("ij,ij->i", point - origins, u)
+    along = np.einsum("ij,ij->i", points - origins, u)
     return origins + along[:, None] * u
 
 

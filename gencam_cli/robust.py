@@ -138,7 +138,7 @@ def _in_front(parts, rays) -> np.ndarray:
     eps = _FRONT_EPS * rays.size()
     # A view whose points are derived (Plücker input: RayArrays.q1, q2) votes only on points
     # clearly behind (rays.front_slack).
-    s1, s2 = (-eps if q is None else -front_slack(q) for q in (rays.q1, rays.q2))
+    s1, s2 = (eps if q is None else eps - front_slack(q) for q in (rays.q1, rays.q2))
     finite = (parts["lambda1"] > s1) & (parts["lambda2"] > s2)
     # A pair explained by the point at infinity is in front when the rays point alike.
     return finite | (parts["at_infinity"] & (parts["cosine"] > 0))
