@@ -837,13 +837,21 @@ def _noise_ladder(corr, lin0: LinearEstimate, seed: int, residuals_mod):
             f"{_fmt(congruence['form_eigenvalues'])} of one sign: no real line meets every "
             f"ray): non-central, but they span only 4 dimensions of line space, so the "
             f"17-point system is degenerate on them (no reduced system exists for this "
-            f"class): the linear estimate determines none of the pose, it is one member "
-            f"of that solution space (a robust/nonlinear estimate may fix it)")
+            f"class)" + ("" if lin.extraction.misfit <= _EXACT_MISFIT else
+                         ": the linear estimate determines none of the pose, it is one "
+                         "member of that solution space (a robust/nonlinear estimate may "
+                         "fix it)"))
         # Whatever the extraction's algebra said of its candidate space: a 4-dimensional
-        # span of line space leaves the 17-point system without a unique solution.
-        lin = replace(lin, determined={"rotation": False, "translation": False,
-                                       "scale": False})
+        # span of line space leaves the 17-point system without a unique solution, unless
+        # the pose fits the exact null space exactly (noise-free rays: misfit ~1e-14).
+        if lin.extraction.misfit > _EXACT_MISFIT:
+            lin = replace(lin, determined={"rotation": False, "translation": False,
+                                           "scale": False})
     return lin, selection, notes
+
+
+# Misfit of a pose to its candidate space at or below which the fit is exact (rounding).
+_EXACT_MISFIT = 1e-8
 
 
 def _refuse_degenerate(corr, seed: int):
