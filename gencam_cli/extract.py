@@ -299,10 +299,15 @@ class Cheirality:
         The rays of view 1 and view 2 (in the frames the poses relate, unit directions).
     o1, o2 : ndarray, shape (N, 3)
         Where each ray is observed from (its origin; a central camera's centre).
+    slack1, slack2 : float or None
+        For a view whose points are derived (Plücker input, ``RaySet.points_derived``, other
+        than a central view's centre): the depth behind them beyond which a point is behind
+        the camera (``RaySet.front_slack``, normalised units); None for observation points.
     """
 
-    def __init__(self, L1, o1, L2, o2):
+    def __init__(self, L1, o1, L2, o2, slack1=None, slack2=None):
         self.L1, self.o1, self.L2, self.o2 = L1, o1, L2, o2
+        self.slack1, self.slack2 = slack1, slack2
 
     def depths(self, R, t):
         """(N,), (N,): signed distances along ray 1 and ray 2 from their origins to their
@@ -315,14 +320,18 @@ class Cheirality:
 
     def subset(self, n: int) -> "Cheirality":
         """The first n correspondences (the caller's sample is already random)."""
-        return Cheirality(self.L1[:n], self.o1[:n], self.L2[:n], self.o2[:n])
+        return Cheirality(self.L1[:n], self.o1[:n], self.L2[:n], self.o2[:n], self.slack1,
+                          self.slack2)
 
     def front(self, R, t) -> float:
         """The share of correspondences meeting in front of both origins. Meeting at an origin
         (depth ~0) is not in front: the identity motion of a locally-central rig makes every
-        pair of rays meet at its camera's centre."""
+        pair of rays meet at its camera's centre. Derived points count as in front unless the
+        point is behind them by more than their slack."""
         d1, d2 = self.depths(R, t)
-        return float(np.mean((d1 > 1e-6) & (d2 > 1e-6)))
+        s1 = 1e-6 - (self.slack1 or 0.0)
+        s2 = 1e-6 - (self.slack2 or 0.0)
+        return float(np.mean((d1 > s1) & (d2 > s2)))
 
 
 def _front(cheirality, R, t) -> float:
@@ -341,6 +350,8 @@ def _translation(struct: _Structure, W: np.ndarray, R: np.ndarray, cheirality, u
     side cheirality prefers. Any other family leaves the translation undetermined along its
     directions (e.g. along the viewing direction of an orthographic view).
     """
+    if struct.q < 4:
+        return _central_translation(struct, W, R, cheirality, unit)
     H = np.concatenate([struct.H(R[None])[0], -W], axis=1)  # (r, 4 + m)
     _, s, Vt = np.linalg.svd(H)
     s_full = np.concatenate([s, np.zeros(H.shape[1] - len(s))])
@@ -375,6 +386,34 @@ def _translation(struct: _Structure, W: np.ndarray, R: np.ndarray, cheirality, u
     evidence["free_directions"] = dirs.T.tolist()
     # With a free direction, the length of t is not fixed either.
     return p, {"translation": False, "scale": False}, evidence
+
+
+def _central_translation(struct: _Structure, W: np.ndarray, R: np.ndarray, cheirality,
+                         unit: float):
+    """t for R when the structured matrix does not depend on lambda (two central views,
+    ``c(R) = 0``: E = -[t]x R is linear in t alone, so no length of t is fixed).
+
+    The null space of ``[J, -W]`` (unknowns tau, y) gives the direction of t; it is reported
+    at length ``unit`` on the side cheirality prefers, ``"scale": false`` always, and the
+    direction is determined only when that null space is one-dimensional.
+    """
+    H = np.concatenate([struct.H(R[None])[0][:, :3], -W], axis=1)  # (r, 3 + m)
+    _, s, Vt = np.linalg.svd(H)
+    s_full = np.concatenate([s, np.zeros(H.shape[1] - len(s))])
+    tol = max(_RANK_TOL * s_full[0], 10.0 * s_full[-1])
+    Z = Vt[s_full <= tol].T if np.any(s_full <= tol) else Vt[-1:].T  # (3 + m, d)
+    st = np.linalg.svd(Z[:3], compute_uv=False)
+    rank_t = int(np.count_nonzero(st > 1e-6 * max(st[0], 1e-300)))
+    evidence = {"singular_values": s_full.tolist(), "null_dim": int(Z.shape[1]),
+                "scale_free": True}
+    tau = Z[:3, np.argmax(np.linalg.norm(Z[:3], axis=0))]
+    norm = float(np.linalg.norm(tau))
+    if norm <= 1e-12:
+        return np.zeros(3), {"translation": False, "scale": False}, evidence
+    t = unit * tau / norm
+    if cheirality is not None:
+        t = max((t, -t), key=lambda x: cheirality.front(R, x))
+    return t, {"translation": rank_t == 1, "scale": False}, evidence
 
 
 def extract(emap: EssentialMap, W: np.ndarray, cheirality: Cheirality | None = None,

@@ -34,7 +34,8 @@ only the final inlier mask and score are computed on all rows (``scored_on`` in 
 how many rows the hypotheses were scored on).
 
 Everything is seeded: ``numpy.random.default_rng(seed)`` draws the samples, so the same
-input and seed give the same output bit for bit.
+input and seed give the same output bit for bit on one machine and configuration (the same
+library versions and BLAS thread count: those change the last bits; see the README).
 """
 
 from __future__ import annotations
@@ -46,8 +47,8 @@ import numpy as np
 
 from . import minimal
 from .plucker import skew
-from .errors import InputError
-from .rays import CorrespondenceSet, Pose, RaySet
+from .errors import DegenerateError, InputError
+from .rays import CorrespondenceSet, Pose, RaySet, front_slack
 from .refine import (RayArrays, fit_mixture, mixture_loss, ray_residuals, refine,
                      single_threaded_blas)
 from .serialize import mask_json
@@ -137,7 +138,10 @@ def _in_front(parts, rays) -> np.ndarray:
     ~0) is not in front: a motion that makes every pair of rays meet at a camera's centre
     (t = 0 with a rotation about a rig's axis) explains nothing."""
     eps = _FRONT_EPS * rays.size()
-    finite = (parts["lambda1"] > eps) & (parts["lambda2"] > eps)
+    # A view whose points are derived (Plücker input: RayArrays.q1, q2) votes only on points
+    # clearly behind (rays.front_slack).
+    s1, s2 = (eps if q is None else eps - front_slack(q) for q in (rays.q1, rays.q2))
+    finite = (parts["lambda1"] > s1) & (parts["lambda2"] > s2)
     # A pair explained by the point at infinity is in front when the rays point alike.
     return finite | (parts["at_infinity"] & (parts["cosine"] > 0))
 
@@ -395,7 +399,7 @@ def to_canonical(corr: CorrespondenceSet, fit1, fit2) -> CorrespondenceSet:
         if fit.name == "central":
             L = moved.plucker.copy()
             L[:, 3:] = 0.0
-            moved = RaySet.from_plucker(L, rays.camera)
+            moved = RaySet.from_plucker(L, rays.camera, derived=False)  # the centre
         views.append(moved)
     truth = None
     if corr.truth is not None:
@@ -764,6 +768,13 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
     determined = dict(start_determined) if start_determined else {
         "rotation": True, "translation": True, "scale": not rays.central()}
     mixture = None
+    if not np.any(inliers):
+        # A threshold below every residual: no consensus to refine on, an answer, not a crash.
+        where = f"{corr.name}: " if corr.name else ""
+        limit = (f"{threshold:g} file units" if threshold is not None else
+                 f"{threshold_deg:g} deg" if threshold_deg is not None else "the default")
+        raise DegenerateError(f"{where}no correspondence is within the inlier threshold "
+                              f"({limit}): no pose to refine", evidence={"inliers": 0, "n": n})
     if refine_pose:
         used = rays.subset(inliers)
         if robust and loss == "auto":

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -34,6 +35,13 @@ def run(*args: str):
         out = None
     err = proc.stderr.strip().splitlines()
     return proc.returncode, out, (err[-1] if err else "")
+
+
+def reason(line: str, name: str) -> str:
+    """An error line without the parts every row repeats ("gencam: error: FILE: ")."""
+    for prefix in ("gencam: error: ", f"{name}: "):
+        line = line.removeprefix(prefix)
+    return line
 
 
 def rotation_error_deg(R, R_true) -> float:
@@ -62,9 +70,11 @@ def main() -> int:
 
     table = Table(title="gencam on sample_data/ (errors against the truth stored in each file)",
                   title_justify="left")
-    for c in ["file", "classify", "estimate model", "determined", "rot err deg", "t err",
-              "check est", "check truth", "exit c/e/k"]:
-        table.add_column(c, justify="right" if "err" in c else "left")
+    columns = ["file", "classify", "estimate model", "determined", "rot err deg", "t err",
+               "check est", "check truth", "exit c/e/k"]
+    for c in columns:
+        # Reasons are shown whole: long cells wrap inside their column instead of being cut.
+        table.add_column(c, justify="right" if "err" in c else "left", overflow="fold")
     with tempfile.TemporaryDirectory() as tmp:
         for path in files:
             name = str(path.relative_to(ROOT))
@@ -72,18 +82,19 @@ def main() -> int:
             c_code, c_out, c_err = run("classify", name)
             e_code, _, e_err = run("estimate", name, "-o", pose)
             e_out = json.loads(Path(pose).read_text()) if os.path.exists(pose) else None
-            cls = c_out["class"] if c_out else f"[red]{c_err[:40]}[/red]"
+            cls = c_out["class"] if c_out else f"[red]{escape(reason(c_err, name))}[/red]"
             row = [name.removeprefix("sample_data/"), cls]
             truth = truth_of(path)
-            if e_out is None:
-                row += [f"[yellow]{e_err[:60]}[/yellow]", "", "", "", "", ""]
+            if e_out is None or "error" in e_out:
+                # One cell for the reason, blanks up to "check est", which did not run.
+                row += [f"[yellow]{escape(reason(e_err, name))}[/yellow]", "", "", "", "-"]
                 k_code = "-"
             else:
                 model = e_out["model"]
                 det = e_out["determined"]
                 row += [model["view1"] if model["view1"] == model["view2"]
                         else f'{model["view1"]} / {model["view2"]}',
-                        ",".join(k for k in ("rotation", "translation", "scale") if det[k])
+                        ", ".join(k for k in ("rotation", "translation", "scale") if det[k])
                         or "nothing"]
                 if truth is not None:
                     t, t_true = np.asarray(e_out["t"]), np.asarray(truth["t"])
@@ -98,6 +109,7 @@ def main() -> int:
             t_code, t_out, _ = run("check", name, "--pose", "truth")
             row.append("pass" if t_out and t_out.get("pass") else "-")
             row.append(f"{c_code}/{e_code}/{k_code}")
+            assert len(row) == len(columns), row
             table.add_row(*row)
     console.print(table)
     return 0

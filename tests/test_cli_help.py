@@ -31,3 +31,12 @@ def test_help_imports_no_numerics(command):
                          capture_output=True, text=True, check=True).stdout
     assert "Usage:" in out
     assert out.splitlines()[-1] == "imported:", f"gencam {' '.join(args)}: {out.splitlines()[-1]}"
+
+
+def test_option_range_is_io_max_abs():
+    """cli/_common.py writes io.MAX_ABS out (so that the option types need not import io)."""
+    from gencam_cli import io
+    from gencam_cli.cli import _common
+
+    assert _common._MAX_ABS == io.MAX_ABS
+    assert _common.DISTANCE.max == io.MAX_ABS
