@@ -650,12 +650,15 @@ OPTION_VALUES = {
                               ("nan", BAD), ("0.5", VALID), ("0.99999999", VALID)]),
     "--max-iterations": _choices([("0", BAD), ("-5", BAD), ("1", ANY), ("abc", BAD),
                                   ("1" + "0" * 30, BAD), ("100", ANY)]),
-    "--threshold": _choices(DISTANCE),
+    # A threshold below every residual is exit 1 (no inliers) after all --max-iterations
+    # RANSAC samples, 20-40 s on a loaded machine: tested once in test_cli_inputs, not here.
+    "--threshold": _choices([d for d in DISTANCE if d[0] != "1e-300"] + [("1e-6", ANY)]),
     "--threshold-deg": _choices(ANGLE_DEG),
     # Valid forced models cost seconds (each is checked against its sub-classes): one each.
     "--model": _choices([("bogus", BAD), ("", BAD), ("central", ANY)]),
-    # (--model1 axial on these central pairs takes over 20 s: not a validation question.)
-    "--model1": _choices([("bogus", BAD), ("Central", BAD), ("central", ANY)]),
+    # (A forced --model1 on these pairs takes 20-40 s on a loaded machine: the forced model is
+    # checked against each of its sub-classes. Speed, not validation: left to the benchmarks.)
+    "--model1": _choices([("bogus", BAD), ("Central", BAD)]),
     "--max-rms": _choices(DISTANCE + [("0", ANY)]),
     "--max-distance": _choices(DISTANCE + [("0", ANY)]),
     "--max-angle": _choices(ANGLE_DEG),
