@@ -992,6 +992,21 @@ def read_json(path: str) -> dict:
     return obj
 
 
+def check_json_range(obj, where: str, path: str = "") -> None:
+    """InputError naming the key path of the first number in a JSON value (nested dicts and
+    lists) beyond :data:`MAX_ABS` in magnitude: the values a classify result or pose gives
+    are coordinates, and would overflow the computations as a file's would."""
+    if isinstance(obj, dict):
+        for key, value in obj.items():
+            check_json_range(value, where, f"{path}.{key}" if path else str(key))
+    elif isinstance(obj, list):
+        for k, value in enumerate(obj):
+            check_json_range(value, where, f"{path}[{k}]")
+    elif isinstance(obj, (int, float)) and not isinstance(obj, bool) and abs(obj) > MAX_ABS:
+        shown = f"{obj:.3g}" if isinstance(obj, float) else f"an integer of {len(str(obj))} digits"
+        raise InputError(f"{where}: {path} is {shown}, out of range (|value| > {MAX_ABS:g})")
+
+
 def read_pose(path: str) -> Pose:
     """Read a POSE.json: any JSON object with ``"R"`` (3 x 3, row-major) and ``"t"`` (3).
 

@@ -370,3 +370,15 @@ def test_a_threshold_below_every_residual_is_an_answer_not_a_crash(tmp_path):
     assert result.stderr.strip().splitlines() == [
         f"gencam: error: {pair}: no correspondence is within the inlier threshold (1e-09 deg): "
         f"no pose to refine"]
+
+
+def test_a_classify_json_with_a_huge_coordinate_is_one_line(tmp_path, pair):
+    """Found by the fuzzer: a centre at 1e300 overflowed (numpy warnings) and gave exit 0."""
+    fit = tmp_path / "cam.json"
+    result = run("classify", pair, "--tol", "0.01", "-o", fit)
+    assert result.exit_code == 0, result.stderr
+    obj = json.loads(fit.read_text())
+    obj["center"][2] = 1e300
+    fit.write_text(json.dumps(obj))
+    one_line_error(run("estimate", pair, "--classify1", fit), "cam.json: center[2] is 1e+300",
+                   "out of range")

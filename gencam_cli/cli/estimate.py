@@ -155,6 +155,7 @@ def _fit(estimate_mod, io, path):
     """One view's ClassFit from a classify JSON; whatever its shape, an InputError naming it."""
     obj = io.read_json(path)
     where = "<stdin>" if path == "-" else path
+    io.check_json_range(obj, where)
     try:
         with np.errstate(over="raise", invalid="raise", divide="raise"):
             return estimate_mod.fit_from_json(obj, where)
