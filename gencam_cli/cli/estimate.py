@@ -161,6 +161,7 @@ def _fit(estimate_mod, io, path):
     import numpy as np
 
     where = "<stdin>" if path == "-" else path
+    io.check_json_range(obj, where)
     try:
         with np.errstate(over="raise", invalid="raise", divide="raise"):
             return estimate_mod.fit_from_json(obj, where)
