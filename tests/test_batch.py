@@ -655,8 +655,9 @@ class TestCheckMany:
         assert records[3] == {"input": names[3], "error": f"{est}: no pose for {names[3]}"}
         for record in records[:3]:
             value = record["limits"]["max_angle_deg"]["value"]
+            n, within = record["n_correspondences"], record["limits"]["max_angle_deg"]["within"]
             assert (f"gencam: check failed: {record['input']}: max_angle_deg {value:.4g} > 1e-09"
-                    in result.stderr.splitlines())
+                    f" ({n - within} of {n} over)" in result.stderr.splitlines())
 
     def test_truth_and_one_pose_for_all(self, scenes):
         tmp_path, names = scenes
