@@ -43,7 +43,7 @@ MODELS = {
     "central": ("pinhole",),
     "central_infinite": ("orthographic",),
     "axial": ("sphere_mirror", "stereo"),
-    "axial_infinite": ("curved_pushbroom",),
+    "axial_infinite": ("curved_pushbroom", "telecentric_scanner"),
     "x_slit": ("crossed_slits",),
     "x_slit_infinite": ("pushbroom",),
     "non_central": ("rig", "ellipsoid_mirror"),
@@ -628,6 +628,50 @@ class _CurvedPushbroom(_Model):
         return _points_of({"plane_normal": n}, lines=[_line_at_infinity(n)])
 
 
+class _TelecentricScanner(_Model):
+    """A telecentric line scanner on a turntable: a vertical 1-D sensor at distance ``radius``
+    from the vertical (Z) turning axis whose pixels all look along one horizontal direction,
+    ``offset_deg`` from the outward radial one; the table turns a full circle. Every ray is
+    horizontal (the axis at infinity of the horizontal planes) and, with an offset, tangent
+    to a cylinder about Z, so no finite line meets all rays: axial_infinite."""
+
+    name, model = "axial_infinite", "telecentric_scanner"
+    look = np.array([1.0, 0.0, 0.0])
+
+    def __init__(self, radius=1.0, offset_deg=30.0, height=1.5, depth=(2.0, 8.0)):
+        if not radius > 0 or not 0 < abs(offset_deg) < 90:
+            raise InputError("the scanner needs radius > 0 and 0 < |offset_deg| < 90 "
+                             "(0 is the x_slit_infinite scanner through the axis)")
+        self.r, self.alpha = float(radius), np.radians(offset_deg)
+        self.height, self.depth_range = float(height), depth
+
+    def through(self, points_b, cam):
+        # In the horizontal plane: X = Rz(phi) ((r, 0) + lam (cos a, sin a)), lam > 0.
+        rho2 = points_b[:, 0] ** 2 + points_b[:, 1] ** 2
+        ca, sa = np.cos(self.alpha), np.sin(self.alpha)
+        lam = -self.r * ca + np.sqrt(np.maximum(self.r ** 2 * (ca * ca - 1.0) + rho2, 0.0))
+        beta = np.arctan2(lam * sa, self.r + lam * ca)
+        phi = np.arctan2(points_b[:, 1], points_b[:, 0]) - beta
+        o = np.column_stack([self.r * np.cos(phi), self.r * np.sin(phi), points_b[:, 2]])
+        d = points_b - o
+        ok = (rho2 > (1.0 + 1e-6) * self.r ** 2) & (lam > 0) & (
+            np.abs(points_b[:, 2]) <= self.height)
+        return o, d, ok
+
+    def scene(self, n, rng):
+        psi = rng.uniform(-np.pi, np.pi, n)
+        rho = self.r + rng.uniform(*self.depth_range, n)
+        z = rng.uniform(-self.height, self.height, n)
+        return np.column_stack([rho * np.cos(psi), rho * np.sin(psi), z])
+
+    def viewpoint(self):
+        return np.zeros(3)
+
+    def primitives(self):
+        n = np.array([0.0, 0.0, 1.0])
+        return _points_of({"plane_normal": n}, lines=[_line_at_infinity(n)])
+
+
 class _ComplexCamera(_Model):
     """Rays in linear complexes, chosen per point as close as possible to a pinhole at the
     origin looking along +Z: one complex C (the null plane of X holds the ray: a helical ray
@@ -780,7 +824,8 @@ def _build(name, model=None, **options) -> _Model:
     builders = {
         "pinhole": _PinholeModel, "orthographic": _Orthographic,
         "sphere_mirror": _SphereMirror, "stereo": _stereo,
-        "curved_pushbroom": _CurvedPushbroom, "crossed_slits": _CrossedSlits,
+        "curved_pushbroom": _CurvedPushbroom, "telecentric_scanner": _TelecentricScanner,
+        "crossed_slits": _CrossedSlits,
         "pushbroom": _Pushbroom, "rig": _non_central_rig, "ellipsoid_mirror": _EllipsoidMirror,
         "single_ray": _SingleRay,
         "line_camera": lambda: _LineRig([[0, 0, 0]], "central_1d", "line_camera"),
