@@ -574,6 +574,22 @@ _DEPTH_PASS_CONFIDENCE = 0.95
 #: Rays of other classes count as nearly parallel to a plane within this angle (degrees).
 PLANE_PARALLEL_DEG = 2.0
 
+#: The scene depth that turns an angular threshold into a distance one for rays near one
+#: plane stays within these multiples of the rays' size (:meth:`refine.RayArrays.size`).
+DEPTH_BOUNDS = (0.1, 20.0)
+
+#: RANSAC found a good hypothesis when its inliers are at least this share of the
+#: correspondences (and three minimal samples' worth): only otherwise does a rank-deficient
+#: linear system send the pose to the 48-start nonlinear solve (:func:`solve_global`). Two
+#: central views keep it (their rank deficiency is a planar scene's two-fold ambiguity,
+#: which only the solve's alternatives show).
+GOOD_SHARE = 0.2
+
+
+def found_good_hypothesis(result: "RansacResult", n: int) -> bool:
+    """Whether ``result`` explains enough of ``n`` correspondences to stand (GOOD_SHARE)."""
+    return result.n_inliers >= max(3 * minimal.SAMPLE_SIZE, GOOD_SHARE * n)
+
 
 @dataclass(frozen=True, eq=False)
 class RobustEstimate:
@@ -736,7 +752,10 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
             first = ransac(corr_c, threshold=math.tan(math.radians(deg)) * rays.size(),
                            confidence=min(confidence, _DEPTH_PASS_CONFIDENCE),
                            max_iterations=max_iterations, seed=seed, R_starts=R_starts)
-            depth = _depth_scale(rays.subset(first.inliers), first.pose)
+            # The depth is bounded by the rays' own geometry: a wrong first pose (a huge
+            # translation in the plane) must not blow the threshold up.
+            depth = float(np.clip(_depth_scale(rays.subset(first.inliers), first.pose),
+                                  DEPTH_BOUNDS[0] * rays.size(), DEPTH_BOUNDS[1] * rays.size()))
             thr, thr_deg = math.tan(math.radians(deg)) * depth, None
             R_starts = first.pose.R_2_1[None]
             notes.append(f"rays nearly parallel to one plane ({'/'.join(sorted(names))}): "
@@ -747,7 +766,9 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
         inliers = result.inliers
         pose_c = result.pose
     global_solution = None
-    if rank_deficient and inliers.sum() >= minimal.SAMPLE_SIZE:
+    if rank_deficient and inliers.sum() >= minimal.SAMPLE_SIZE and not (
+            result is not None and found_good_hypothesis(result, n)
+            and names != {"central"}):
         extra = [p.R_2_1 for p in (pose_c, start_c) if p is not None]
         global_solution = solve_global(corr_c.subset(inliers), np.array(extra) if extra
                                        else None, residual=refine_kind)
@@ -766,9 +787,16 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
     if refine_pose:
         used = rays.subset(inliers)
         if robust and loss == "auto":
+            # The outliers' uniformity is judged over RANSAC's own window when it measured
+            # the same residual (its angular one is r / sqrt(2)).
+            test_width = None
+            if result is not None and result.residual == refine_kind:
+                test_width = (math.sqrt(2.0) * math.radians(result.threshold)
+                              if refine_kind == "angular" else result.threshold)
             refinement, inliers, mixture = _mixture_refinement(
                 rays, pose_c, inliers, refine_kind,
-                widen=threshold is None and threshold_deg is None, seed=seed)
+                widen=threshold is None and threshold_deg is None, seed=seed,
+                test_width=test_width)
         else:
             plain = "linear" if loss == "auto" else loss
             refinement = refine(used, pose_c, residual=refine_kind, loss=plain,
@@ -820,7 +848,8 @@ REFINE_ROWS = 50_000
 FINAL_NFEV = 4
 
 
-def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0):
+def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0,
+                        test_width: float | None = None):
     """Refine on the likelihood of inliers ~ N(0, sigma^2) plus outliers uniform over the
     residuals' window, fitted by EM (:func:`refine.fit_mixture`).
 
@@ -836,6 +865,11 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0):
     residual evaluations are on all rows, with the sample's (share, sigma), and so is the
     final mask. ``mixture["fitted_on"]`` says how many rows the rounds used;
     ``refinement.n_used`` counts the final refinement's.
+
+    When the residuals within ``test_width`` (RANSAC's threshold, default the window) show
+    no uniform outliers (:func:`_outliers_uniform`), the tail is the inliers' own: the
+    answer is least squares on RANSAC's inliers and the window, all of them inliers
+    (``mixture["outliers_uniform"]`` false).
     """
     all_rays, n = rays, len(rays)
     r, parts = ray_residuals(rays, pose.R_2_1, pose.t_2_1, kind, with_parts=True)
@@ -875,18 +909,50 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0):
     if sampled:
         r, parts = ray_residuals(all_rays, pose.R_2_1, pose.t_2_1, kind, with_parts=True)
     window = np.abs(r) <= half_width
+    width = max(half_width, test_width or 0.0)
+    uniform = _outliers_uniform(r[np.abs(r) <= width], sigma, width)
+    if not uniform:
+        # The "outliers" are the inliers' own heavy tail (measured data): least squares on
+        # RANSAC's inliers and the window is the maximum-likelihood answer, every row in
+        # them an inlier.
+        window = window | inliers
+        refinement = refine(all_rays.subset(window), pose, residual=kind)
     # Inlier where g N(r; sigma) > (1 - g) odds / (2 w): the likelier explanation.
     odds = _depth_odds(parts, window)
     e = (1.0 - share) * sigma * math.sqrt(2.0 * math.pi) / (2.0 * half_width) * odds
     with np.errstate(divide="ignore"):
         crossing = np.where(e > 0, sigma * np.sqrt(2.0 * np.log(np.maximum(share / e, 1.0))),
                             half_width)
-    final = window & (np.abs(r) <= np.minimum(crossing, half_width))
+    final = window & (np.abs(r) <= np.minimum(crossing, half_width)) if uniform else window
     mixture = {"inlier_share": share, "sigma": sigma, "half_width": half_width,
+               "outliers_uniform": uniform,
                "depth_evidence": bool(np.any(odds != 1.0)),
                "unit": "radians" if kind == "angular" else "file units",
                "fitted_on": len(rays)}
     return refinement, final, mixture
+
+
+def _outliers_uniform(r_window, sigma: float, half_width: float) -> bool:
+    """Whether the mixture's outlier component is what it claims, uniform over the window.
+
+    Beyond ``OUTLIER_SIGMAS`` fitted sigmas (where inliers are negligible) uniform outliers
+    fall into the window's outer half in proportion to its width; fewer there by more than
+    two binomial deviations reject it: the residuals have a heavy-tailed inlier distribution
+    (as measured corners do), and the mixture would throw good rows away.
+    """
+    inner = OUTLIER_SIGMAS * sigma
+    if not half_width > 2.0 * inner:
+        return True
+    r = np.abs(r_window)
+    tail = r > inner
+    n = int(tail.sum())
+    outer = np.count_nonzero(r > 0.5 * half_width)
+    p = 0.5 * half_width / (half_width - inner)
+    return not outer < n * p - 2.0 * math.sqrt(n * p * (1.0 - p))
+
+
+#: Residuals beyond this many fitted sigmas are the outliers' (for :func:`_outliers_uniform`).
+OUTLIER_SIGMAS = 3.0
 
 
 #: Correspondences clearly rejected (beyond the window) needed to estimate the outliers'
