@@ -1,0 +1,112 @@
+"""Every class and mixed pair under outliers, against the maximum-likelihood optimum (issue 10).
+
+For each camera pair of :data:`PAIRS` and outlier share of :data:`SHARES`, seeded scenes of
+``N`` correspondences at 0.5 px-equivalent noise (0.057 deg) run through what
+``gencam estimate`` does by default (classification, robust estimation, refinement), and the
+rotation error is compared with the maximum-likelihood optimum: the refinement
+(:func:`refine.refine`, angular error) started at the truth on the true inliers only.
+
+Columns: the median rotation errors (degrees) of gencam and of the optimum, the share of
+seeds within 1.2x the optimum (or within 0.002 deg of it, below which both are rounding and
+noise of the optimum), the worst ratio among seeds gencam calls rotation-determined, the
+seeds off by more than 3x while saying so (the "confident wrong answers", to be 0), and the
+seeds it calls undetermined.
+
+``python -m bench.bench_classes_outliers [--seeds 10] [--n 200]``; ``BENCH_QUICK=1`` runs 3
+seeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+import warnings
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from bench._util import print_table
+from gencam_cli import estimate as est
+from gencam_cli import refine as rf
+from gencam_cli.simulate import simulate
+
+#: (label, class1, class2, model1, model2, options1, options2).
+PAIRS = (
+    ("central", "central", None, None, None, None, None),
+    ("axial (sphere mirror)", "axial", None, None, None, None, None),
+    ("axial (stereo rig)", "axial", None, "stereo", None, None, None),
+    ("axial_infinite (curved push-broom)", "axial_infinite", None, None, None, None, None),
+    ("axial_infinite (telecentric scanner)", "axial_infinite", None, "telecentric_scanner",
+     None, None, None),
+    ("x_slit", "x_slit", None, None, None, None, None),
+    ("x_slit_infinite (push-broom)", "x_slit_infinite", None, None, None, None, None),
+    ("non_central (rig)", "non_central", None, None, None, None, None),
+    ("central / axial (sphere mirror)", "central", "axial", None, None, None, None),
+    ("central / non_central", "central", "non_central", None, None, None, None),
+    ("axial / non_central", "axial", "non_central", "stereo", None, None, None),
+    ("central / x_slit", "central", "x_slit", None, None, None, None),
+)
+SHARES = (0.3, 0.5)
+NOISE_DEG = 0.057
+#: Below this (degrees) an error counts as at the optimum whatever the ratio.
+FLOOR_DEG = 0.002
+
+
+def rotation_error_deg(R, R_true) -> float:
+    return float(np.degrees(Rotation.from_matrix(R @ R_true.T).magnitude()))
+
+
+def ml_optimum(sim) -> float:
+    """Rotation error of the refinement from the truth on the true inliers."""
+    corr = sim.corr.subset(np.flatnonzero(sim.inlier))
+    ref = rf.refine(corr, sim.truth, residual="angular")
+    return rotation_error_deg(ref.pose.R_2_1, sim.truth.R_2_1)
+
+
+def trial(pair, share, seed, n):
+    _, c1, c2, m1, m2, o1, o2 = pair
+    sim = simulate(c1, c2, n=n, noise_deg=NOISE_DEG, outliers=share, seed=seed, model1=m1,
+                   model2=m2, options1=o1, options2=o2)
+    start = time.perf_counter()
+    res = est.estimate(sim.corr, robust=None, refine=True, seed=0)
+    seconds = time.perf_counter() - start
+    err = rotation_error_deg(res.pose.R_2_1, sim.truth.R_2_1)
+    hyp = (res.robust or {}).get("robust", {}).get("hypotheses", "-")
+    return err, ml_optimum(sim), bool(res.determined["rotation"]), seconds, hyp
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=3 if os.environ.get("BENCH_QUICK") else 10)
+    parser.add_argument("--n", type=int, default=200)
+    parser.add_argument("--only", default="", help="run only pairs whose label has this")
+    args = parser.parse_args(argv)
+    warnings.simplefilter("ignore")
+    rows, bad_total, good_total, total = [], 0, 0, 0
+    for pair in PAIRS:
+        if args.only and args.only not in pair[0]:
+            continue
+        for share in SHARES:
+            out = [trial(pair, share, seed, args.n) for seed in range(args.seeds)]
+            err, ml, det, sec, hyp = (np.array([o[i] for o in out]) for i in range(5))
+            ratio = err / np.maximum(ml, 1e-12)
+            good = (ratio <= 1.2) | (err <= ml + FLOOR_DEG)
+            wrong = det & (ratio > 3.0) & (err > ml + FLOOR_DEG)
+            worst = float(ratio[det].max()) if det.any() else float("nan")
+            rows.append([pair[0], f"{share:.0%}", float(np.median(err)), float(np.median(ml)),
+                         f"{good.mean():.0%}", worst, str(int(wrong.sum())),
+                         str(int((~det).sum())), float(np.median(sec)),
+                         "/".join(sorted(set(map(str, hyp))))])
+            bad_total += int(wrong.sum())
+            good_total += int(good.sum())
+            total += len(out)
+    print_table(f"Rotation error (deg), N = {args.n}, {NOISE_DEG} deg noise, "
+                f"{args.seeds} seeds: gencam (robust + refine) against the ML optimum",
+                ["pair", "outliers", "gencam", "optimum", "<= 1.2x", "worst ratio (det.)",
+                 "> 3x det.", "undet.", "s", "hypotheses"], rows)
+    print(f"within 1.2x: {good_total}/{total}; off by > 3x while determined: {bad_total}")
+
+
+if __name__ == "__main__":
+    main()
