@@ -347,7 +347,8 @@ def estimate(corr: CorrespondenceSet, model: str | None = None, fits=None, stric
              seed: int = 0, robust: bool | None = False, refine: bool = False,
              confidence: float = 0.999, max_iterations: int = 10_000,
              threshold: float | None = None,
-             threshold_deg: float | None = None) -> EstimateResult:
+             threshold_deg: float | None = None, max_rotation_std_deg: float | None = None,
+             max_t_std: float | None = None) -> EstimateResult:
     """Estimate the pose ``X_2 = R X_1 + t`` of two views from ray correspondences.
 
     Parameters
@@ -380,6 +381,11 @@ def estimate(corr: CorrespondenceSet, model: str | None = None, fits=None, stric
     confidence, max_iterations, threshold, threshold_deg
         RANSAC's stopping confidence, its sample limit, and the inlier limit on the ray-ray
         distance (file units) or on the angular residual (degrees): :func:`robust.ransac`.
+    max_rotation_std_deg, max_t_std : float, optional
+        With ``refine``: a part of the pose is determined only when its refined standard
+        deviation is within these bounds (rotation in degrees, t as a share of |t|; defaults
+        :data:`robust.DETERMINED_BOUNDS`); with ``strict`` a part the classes can determine
+        but the data do not raises :class:`DegenerateError`.
 
     Returns
     -------
@@ -389,7 +395,9 @@ def estimate(corr: CorrespondenceSet, model: str | None = None, fits=None, stric
 
     robust_options = dict(robust=robust, refine=refine, seed=seed, confidence=confidence,
                           max_iterations=max_iterations, threshold=threshold,
-                          threshold_deg=threshold_deg)
+                          threshold_deg=threshold_deg,
+                          bounds={"rotation_std_deg": max_rotation_std_deg,
+                                  "t_std_relative": max_t_std})
 
     fit1, fit2, how = _fits_for(corr, model, model1, model2, fits, tol)
     warnings = []
@@ -476,7 +484,17 @@ def estimate(corr: CorrespondenceSet, model: str | None = None, fits=None, stric
                     raise DegenerateError(msg, evidence=_evidence(lin),
                                           result=result.to_json())
                 return result
-    return _result(corr, lin, warnings, residuals_mod, selection, robust_options, rob)
+    result = _result(corr, lin, warnings, residuals_mod, selection, robust_options, rob)
+    loose = {k for k, v in result.determined.items() if not v} - _expected_undetermined(lin)
+    if strict and loose and result.robust is not None:
+        where = f"{corr.name}: " if corr.name else ""
+        precision = result.robust.get("refine", {}).get("precision")
+        raise DegenerateError(f"{where}the data do not determine the {', '.join(sorted(loose))} "
+                              f"of the pose to the required precision (model "
+                              f"{_class_label(lin.fit1, lin.fit2)})",
+                              evidence={**_evidence(lin), "precision": precision},
+                              result=result.to_json())
+    return result
 
 
 def _expected_undetermined(lin: LinearEstimate) -> set:

@@ -628,6 +628,7 @@ class RobustEstimate:
     global_solution: GlobalSolution | None
     mixture: dict | None
     notes: list
+    precision: dict | None = None
 
     def to_json(self, with_mask: bool = True) -> dict:
         out = {"n_inliers": int(self.inliers.sum()), "n_correspondences": len(self.inliers)}
@@ -643,6 +644,8 @@ class RobustEstimate:
             ref["covariance"] = self.covariance.tolist()
             if self.mixture is not None:
                 ref["mixture"] = dict(self.mixture)
+            if self.precision is not None:
+                ref["precision"] = dict(self.precision)
             out["refine"] = ref
         if self.global_solution is not None:
             out["nonlinear_solve"] = self.global_solution.to_json()
@@ -679,13 +682,80 @@ def _depth_scale(rays: RayArrays, pose: Pose) -> float:
     return float(np.median(depth)) if len(depth) else rays.size()
 
 
+#: Default precision a part of the pose needs to count as determined (README, "determined"):
+#: the largest rotation standard deviation about any axis (degrees), and the standard
+#: deviation of t along t (the scale) and across it (the direction of the translation) as a
+#: share of |t|. ``gencam estimate --max-rotation-std-deg / --max-t-std`` change them.
+DETERMINED_BOUNDS = {"rotation_std_deg": 1.0, "t_std_relative": 0.2}
+
+
+def precision_verdict(determined: dict, covariance, pose: Pose, bounds: dict | None = None,
+                      c1=None, c2=None):
+    """What the data determine *to a usable precision*: the algebra's verdict (the refined
+    Jacobian's null space) and the refined covariance within ``bounds``.
+
+    The translation is judged by the camera's displacement ``d = R c1 + t - c2`` (``c1``,
+    ``c2``: the centroids of each view's ray origins, e.g. the centres of two pinholes; d is
+    then the baseline between them), which unlike t does not depend on where the files put
+    their frames: its standard deviation across d (the direction) and along d (the scale),
+    as a share of |d|.
+
+    Parameters
+    ----------
+    determined : dict
+        ``{"rotation", "translation", "scale"}`` from the algebra.
+    covariance : ndarray, shape (6, 6)
+        Of ``(w, t)`` with ``R_true = exp([w]x) R`` (radians, file units), view frames.
+    pose : Pose
+        The estimate, view frames.
+    bounds : dict, optional
+        Overrides of :data:`DETERMINED_BOUNDS` (None values keep the default).
+    c1, c2 : ndarray, shape (3,), optional
+        The centroids in view 1's and view 2's frames (default the frames' origins).
+
+    Returns
+    -------
+    (dict, dict)
+        The verdict, and the evidence for the JSON (standard deviations and bounds).
+    """
+    b = {**DETERMINED_BOUNDS, **{k: v for k, v in (bounds or {}).items() if v is not None}}
+    cov = np.asarray(covariance, dtype=float)
+    c1 = np.zeros(3) if c1 is None else np.asarray(c1, dtype=float)
+    c2 = np.zeros(3) if c2 is None else np.asarray(c2, dtype=float)
+    rot_std = float(np.degrees(np.sqrt(max(np.max(np.diag(cov)[:3]), 0.0))))
+    Rc1 = pose.R_2_1 @ c1
+    d = Rc1 + pose.t_2_1 - c2
+    J = np.hstack([-skew(Rc1), np.eye(3)])         # d(d) / d(w, t)
+    C_d = J @ cov @ J.T
+    d_norm = float(np.linalg.norm(d))
+    u = d / d_norm if d_norm > 0 else np.zeros(3)
+    along = float(np.sqrt(max(u @ C_d @ u, 0.0)))
+    across = float(np.sqrt(max(np.trace(C_d) - u @ C_d @ u, 0.0)))
+    limit = b["t_std_relative"] * d_norm
+    finite = bool(np.all(np.isfinite(cov)))
+    out = dict(determined)
+    out["rotation"] = bool(determined.get("rotation") and finite
+                           and rot_std <= b["rotation_std_deg"])
+    out["translation"] = bool(determined.get("translation") and finite and across <= limit)
+    out["scale"] = bool(determined.get("scale") and finite and along <= limit)
+    evidence = {"rotation_std_deg": rot_std, "displacement": d.tolist(),
+                "displacement_norm": d_norm, "t_std_along": along, "t_std_across": across,
+                "bounds": b, "algebra": dict(determined),
+                "note": "determined: fixed by the algebra and within the bounds: the largest "
+                        "rotation std about any axis; the std of the displacement "
+                        "d = R c1 + t - c2 of the ray origins' centroids across d "
+                        "(translation) and along d (scale), as a share of |d|"}
+    return out, evidence
+
+
 @single_threaded_blas
 def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = None,
                     start_determined: dict | None = None, robust: bool = True,
                     refine_pose: bool = True, seed: int = 0, confidence: float = 0.999,
                     max_iterations: int = 10_000, threshold: float | None = None,
                     threshold_deg: float | None = None, loss: str = "auto",
-                    rank_deficient: bool = False) -> RobustEstimate:
+                    rank_deficient: bool = False,
+                    bounds: dict | None = None) -> RobustEstimate:
     """Robust estimation and refinement of the pose for two fitted classes.
 
     Parameters
@@ -713,6 +783,9 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
         MAD), or "auto": after RANSAC, the Gaussian-inliers-plus-uniform-outliers likelihood
         fitted by EM (:func:`refine.mixture_loss`; plain least squares when it finds no
         outliers), without RANSAC plain least squares.
+    bounds : dict, optional
+        ``{"rotation_std_deg", "t_std_relative"}``: the precision a part needs to count as
+        determined (:data:`DETERMINED_BOUNDS` for what is not given; :func:`precision_verdict`).
     rank_deficient : bool
         The linear system did not fix the pose (a null space beyond the structural one): the
         pose comes from :func:`solve_global` on the inliers, seeded with ``start``.
@@ -824,8 +897,23 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
                          f"{refinement.singular_values[-1]:.3g} of "
                          f"{refinement.singular_values[0]:.3g})")
     pose = view_pose(pose_c.R_2_1, pose_c.t_2_1, fit1, fit2)
+    precision = None
+    if covariance is not None:
+        determined, precision = precision_verdict(
+            determined, covariance, pose, bounds, np.mean(corr.view1.origins[inliers], axis=0),
+            np.mean(corr.view2.origins[inliers], axis=0))
+        loose = [k for k in ("rotation", "translation", "scale")
+                 if refinement.determined.get(k) and not determined[k]]
+        if loose:
+            notes.append(f"the data fix the {', '.join(loose)} only loosely (rotation std "
+                         f"{precision['rotation_std_deg']:.3g} deg, t std "
+                         f"{precision['t_std_along']:.3g} along and "
+                         f"{precision['t_std_across']:.3g} across the displacement "
+                         f"of {precision['displacement_norm']:.3g}; bounds "
+                         f"{precision['bounds']['rotation_std_deg']:g} deg and "
+                         f"{precision['bounds']['t_std_relative']:.0%} of it): not determined")
     return RobustEstimate(pose, determined, inliers, result, refinement, covariance,
-                          global_solution, mixture, notes)
+                          global_solution, mixture, notes, precision)
 
 
 #: Without a threshold from the user, the final refinement's window is widened until it
@@ -1010,7 +1098,8 @@ AUTO_ROBUST_MIN = 3 * minimal.SAMPLE_SIZE
 def from_linear(corr: CorrespondenceSet, linear, robust: bool | None = None,
                 refine: bool = True, seed: int = 0, confidence: float = 0.999,
                 max_iterations: int = 10_000, threshold: float | None = None,
-                threshold_deg: float | None = None) -> RobustEstimate | None:
+                threshold_deg: float | None = None,
+                bounds: dict | None = None) -> RobustEstimate | None:
     """What ``estimate(..., robust=, refine=)`` adds to a linear estimate
     (:class:`estimate.LinearEstimate`): LO-RANSAC, the nonlinear solve when the linear system
     is rank-deficient, and the refinement, in the linear estimate's canonical frames.
@@ -1024,6 +1113,8 @@ def from_linear(corr: CorrespondenceSet, linear, robust: bool | None = None,
         Refine on the inliers.
     seed, confidence, max_iterations, threshold, threshold_deg
         As in :func:`ransac`.
+    bounds : dict, optional
+        Precision bounds of ``determined`` (:func:`precision_verdict`).
 
     Returns
     -------
@@ -1044,5 +1135,5 @@ def from_linear(corr: CorrespondenceSet, linear, robust: bool | None = None,
                            start_determined=linear.determined, robust=robust,
                            refine_pose=refine, seed=seed, confidence=confidence,
                            max_iterations=max_iterations, threshold=threshold,
-                           threshold_deg=threshold_deg,
+                           threshold_deg=threshold_deg, bounds=bounds,
                            rank_deficient=linear.null_dim > 1 and n >= minimal.SAMPLE_SIZE)

@@ -30,7 +30,9 @@ _CLASSES = ("non_central", "axial", "axial_infinite", "x_slit", "x_slit_infinite
                    "level for measured rays (see `gencam classify --help`).")
 @click.option("--strict", is_flag=True,
               help="Exit 1 (printing the result) when the data cannot determine what the model "
-                   "asks: a model more general than the data, a degenerate configuration.")
+                   "asks: a model more general than the data, a degenerate configuration, a "
+                   "part of the pose not fixed to the precision of --max-rotation-std-deg / "
+                   "--max-t-std.")
 @click.option("--robust/--no-robust", default=None,
               help="LO-RANSAC against wrong matches (default: on with at least twice the "
                    "linear minimum of correspondences). --no-robust --no-refine gives the "
@@ -50,6 +52,14 @@ _CLASSES = ("non_central", "axial", "axial_infinite", "x_slit", "x_slit_infinite
 @click.option("--threshold-deg", type=float, default=None, metavar="DEG",
               help="Inlier limit on the angular residual (degrees; default 0.35, about 3 px "
                    "at 500 px).")
+@click.option("--max-rotation-std-deg", type=click.FloatRange(min=0, min_open=True),
+              default=None, metavar="DEG",
+              help="The rotation counts as determined only when its refined standard deviation "
+                   "about every axis is within DEG (default 1).")
+@click.option("--max-t-std", type=click.FloatRange(min=0, min_open=True), default=None,
+              metavar="F",
+              help="The translation (scale) counts as determined only when the refined "
+                   "standard deviation of t across (along) t is within F |t| (default 0.2).")
 @click.option("--inliers-out", default=None, metavar="FILE.csv",
               help="Write the inlier mask (index,inlier) to FILE.csv instead of the JSON.")
 @click.option("-o", "--output", default="-", show_default=True, metavar="OUT",
@@ -59,7 +69,7 @@ _CLASSES = ("non_central", "axial", "axial_infinite", "x_slit", "x_slit_infinite
 @handle_errors
 def estimate_command(correspondences, model, model1, model2, classify1, classify2, tol, strict,
                      robust, refine, seed, confidence, max_iterations, threshold, threshold_deg,
-                     inliers_out, output, jobs, scheduler, resume, progress, jsonl, same_rig):
+                     max_rotation_std_deg, max_t_std, inliers_out, output, jobs, scheduler, resume, progress, jsonl, same_rig):
     """Estimate the pose X2 = R X1 + t of the two views in CORR (CSV, HDF5, - for stdin).
 
     Many inputs (several files, quoted globs, directories, HDF5 files of many groups) give
@@ -98,7 +108,8 @@ def estimate_command(correspondences, model, model1, model2, classify1, classify
     options = dict(model=model, model1=model1, model2=model2, fits=fits, strict=strict, tol=tol,
                    robust=robust, refine=refine, seed=seed, confidence=confidence,
                    max_iterations=max_iterations, threshold=threshold,
-                   threshold_deg=threshold_deg)
+                   threshold_deg=threshold_deg, max_rotation_std_deg=max_rotation_std_deg,
+                   max_t_std=max_t_std)
     if wants_batch(names, output, jsonl, resume):
         if inliers_out is not None:
             raise click.UsageError("--inliers-out takes a single input (the mask of one pair)")

@@ -1,0 +1,201 @@
+"""Every class right under outliers, and no confident wrong answer (issue 10, robust half):
+the cameras of the issue, the robust stage's thresholds and the nonlinear solve's gating, the
+mixture's outlier test, what ``determined`` means (precision bounds, ``--strict``), and the
+real stereo rig of ``../shared/data/real_stereo``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from scipy.spatial.transform import Rotation
+
+from gencam_cli import classes, io, robust
+from gencam_cli import estimate as est
+from gencam_cli import refine as rf
+from gencam_cli.cli import main
+from gencam_cli.rays import Pose
+from gencam_cli.simulate import simulate
+
+#: 0.5 px at the simulator's 500 px focal length, in degrees (the issue's noise).
+HALF_PIXEL_DEG = float(np.degrees(0.5 / 500.0))
+#: The spherical mirror of case 3: small and close to its pinhole, so nearly central.
+WEAK_MIRROR = {"radius": 0.02, "distance": 2.0}
+REAL = Path(__file__).resolve().parent.parent / ".." / "shared" / "data" / "real_stereo"
+
+
+def rotation_error_deg(R, R_true):
+    return float(np.degrees(Rotation.from_matrix(R @ R_true.T).magnitude()))
+
+
+def gencam(sim_or_corr, **options):
+    """What `gencam estimate` does by default (robust when enough rows, refined)."""
+    corr = getattr(sim_or_corr, "corr", sim_or_corr)
+    return est.estimate(corr, robust=None, refine=True, **options)
+
+
+def ml_rotation_error(corr, inliers=None) -> float:
+    """The maximum-likelihood optimum: refined from the truth on the (true) inliers."""
+    used = corr if inliers is None else corr.subset(np.flatnonzero(inliers))
+    ref = rf.refine(used, corr.truth, residual="angular")
+    return rotation_error_deg(ref.pose.R_2_1, corr.truth.R_2_1)
+
+
+class TestCameras:
+    def test_telecentric_scanner_is_axial_infinite(self):
+        """Every ray horizontal in the body frame, tangent to no common finite line."""
+        sim = simulate("axial_infinite", n=200, seed=3, model1="telecentric_scanner",
+                       canonical=True)
+        d = sim.corr.view1.directions
+        assert np.max(np.abs(d[:, 2]) / np.linalg.norm(d, axis=1)) < 1e-12
+        assert classes.classify(sim.corr.view1).name == "axial_infinite"
+        assert classes.classify(sim.corr.view2).name == "axial_infinite"
+
+    def test_telecentric_scanner_noise_free_pose(self):
+        sim = simulate("axial_infinite", n=60, seed=4, model1="telecentric_scanner")
+        res = est.estimate(sim.corr)
+        assert res.model == {"view1": "axial_infinite", "view2": "axial_infinite"}
+        assert rotation_error_deg(res.pose.R_2_1, sim.truth.R_2_1) < 1e-6
+        np.testing.assert_allclose(res.pose.t_2_1, sim.truth.t_2_1, atol=1e-6)
+
+
+class TestOutliers:
+    """Cases 1-3 of issue 10: 200 rows, 0.5 px noise, 30 % outliers."""
+
+    @pytest.mark.parametrize("class1,model1,seed", [
+        ("axial_infinite", "telecentric_scanner", 7),      # case 1
+        ("x_slit_infinite", None, 1),                      # case 2: was 70 deg off
+    ])
+    def test_rays_near_one_plane(self, class1, model1, seed):
+        sim = simulate(class1, n=200, seed=seed, noise_deg=HALF_PIXEL_DEG, outliers=0.3,
+                       model1=model1)
+        res = gencam(sim)
+        err = rotation_error_deg(res.pose.R_2_1, sim.truth.R_2_1)
+        ml = ml_rotation_error(sim.corr, sim.inlier)
+        assert err < max(3.0 * ml, 0.05), (err, ml)
+        mask = np.asarray(res.robust["inlier_mask"], bool)
+        assert np.mean(mask == sim.inlier) > 0.95
+        out = res.to_json()
+        threshold = out["robust"].get("threshold")
+        assert threshold is None or threshold < 0.1 * rf.RayArrays.from_correspondences(
+            sim.corr).size()
+
+    def test_central_with_catadioptric(self):
+        """Case 3 with outliers: a central camera and an axial spherical-mirror one."""
+        sim = simulate("central", "axial", n=200, seed=0, noise_deg=HALF_PIXEL_DEG,
+                       outliers=0.3, options2=WEAK_MIRROR)
+        res = gencam(sim)
+        err = rotation_error_deg(res.pose.R_2_1, sim.truth.R_2_1)
+        ml = ml_rotation_error(sim.corr, sim.inlier)
+        assert err < max(1.5 * ml, 0.05), (err, ml)
+
+    def test_no_global_solve_after_a_good_hypothesis(self):
+        """The 48-start nonlinear solve is for data RANSAC could not explain."""
+        sim = simulate("x_slit_infinite", n=200, seed=1, noise_deg=HALF_PIXEL_DEG,
+                       outliers=0.3)
+        res = gencam(sim)
+        assert "nonlinear_solve" not in res.to_json()
+        assert robust.found_good_hypothesis(
+            robust.RansacResult(Pose(np.eye(3), np.zeros(3)), np.ones(200, bool), 60, 1, 0.0,
+                                "angular", 0.35, False, 0), 200)
+
+    def test_mixture_outlier_test(self):
+        """Uniform outliers in the window are recognised; a heavy-tailed inlier distribution
+        (Student t, as measured corners) is not taken for outliers."""
+        rng = np.random.default_rng(0)
+        sigma, width = 1.0, 20.0
+        gauss = rng.normal(0, sigma, 300)
+        uniform = np.concatenate([gauss, rng.uniform(-width, width, 60)])
+        assert robust._outliers_uniform(uniform, sigma, width)
+        heavy = rng.standard_t(2, 360) * sigma
+        assert not robust._outliers_uniform(heavy[np.abs(heavy) <= width], sigma, width)
+
+
+@pytest.fixture(scope="module")
+def weak():
+    """Case 3 without outliers: a central camera and a nearly central mirror."""
+    return simulate("central", "axial", n=200, seed=0, noise_deg=HALF_PIXEL_DEG,
+                    options2=WEAK_MIRROR)
+
+
+class TestDetermined:
+    """`determined` means usable: the algebra and the refined covariance within bounds."""
+
+    def test_weak_scale_is_not_determined(self, weak):
+        """Case 3 without outliers: the nearly central mirror fixes the scale only to ~30 %."""
+        out = gencam(weak).to_json()
+        precision = out["refine"]["precision"]
+        assert out["model"] == {"view1": "central", "view2": "axial"}
+        assert precision["algebra"]["scale"] is True
+        assert precision["t_std_along"] > 0.2 * precision["displacement_norm"]
+        assert out["determined"] == {"rotation": True, "translation": True, "scale": False}
+        assert out["refine"]["std"]["t"]                 # the deviations stay in the JSON
+        assert any("only loosely" in w for w in out["warnings"])
+
+    def test_bounds_are_options(self, weak):
+        loose = gencam(weak, max_t_std=0.5)
+        assert loose.determined["scale"] is True
+        tight = gencam(weak, max_rotation_std_deg=1e-3)
+        assert tight.determined["rotation"] is False
+
+    def test_strict_exits_1(self, weak, tmp_path):
+        path = tmp_path / "weak.h5"
+        io.write_correspondences(str(path), weak.corr)
+        runner = CliRunner()
+        strict = runner.invoke(main, ["estimate", str(path), "--strict"])
+        assert strict.exit_code == 1, strict.output
+        loose = runner.invoke(main, ["estimate", str(path), "--strict", "--max-t-std", "0.5"])
+        assert loose.exit_code == 0, loose.output
+        assert json.loads(loose.stdout)["determined"]["scale"] is True
+
+    def test_well_determined_stays_determined(self):
+        sim = simulate("non_central", n=200, seed=5, noise_deg=HALF_PIXEL_DEG, outliers=0.3)
+        res = gencam(sim)
+        assert res.determined == {"rotation": True, "translation": True, "scale": True}
+
+    def test_verdict_units_and_frames(self):
+        """Metres -> millimetres scales t and its deviations alike: same verdict; a rigid
+        change of view 1's frame moves the pose and covariance but not the displacement."""
+        rng = np.random.default_rng(1)
+        A = rng.normal(size=(6, 6))
+        cov = 1e-4 * A @ A.T
+        R = Rotation.from_rotvec([0.1, -0.2, 0.3]).as_matrix()
+        pose, c1, c2 = Pose(R, np.array([0.5, 0.1, -0.2])), rng.normal(size=3), np.zeros(3)
+        alg = {"rotation": True, "translation": True, "scale": True}
+        v, e = robust.precision_verdict(alg, cov, pose, None, c1, c2)
+        S = np.diag([1, 1, 1, 1e3, 1e3, 1e3])
+        v_mm, e_mm = robust.precision_verdict(alg, S @ cov @ S, Pose(R, 1e3 * pose.t_2_1),
+                                              None, 1e3 * c1, c2)
+        assert v == v_mm
+        assert e_mm["t_std_along"] == pytest.approx(1e3 * e["t_std_along"], rel=1e-9)
+        assert e_mm["rotation_std_deg"] == pytest.approx(e["rotation_std_deg"], rel=1e-12)
+        # View 1's frame moved by (Q, s): X1' = Q X1 + s; then R' = R Q^T, t' = t - R' s.
+        Q = Rotation.from_rotvec([0.3, 0.2, -0.1]).as_matrix()
+        s = np.array([1.0, -2.0, 0.5])
+        R_new = R @ Q.T
+        moved = Pose(R_new, pose.t_2_1 - R_new @ s)
+        J = np.eye(6)                       # (w, t) -> (w, t'): dt' = dt + [R' s]x w
+        J[3:, :3] = robust.skew(R_new @ s)
+        _, e_moved = robust.precision_verdict(alg, J @ cov @ J.T, moved, None, Q @ c1 + s, c2)
+        assert e_moved["displacement_norm"] == pytest.approx(e["displacement_norm"], rel=1e-9)
+        assert e_moved["t_std_along"] == pytest.approx(e["t_std_along"], rel=1e-9)
+
+
+REAL_FILES = ("02_03_all", "02_03_same", "08_11_same", "09_13_all", "09_13_cross")
+
+
+@pytest.mark.skipif(not REAL.is_dir(), reason=f"no real stereo data at {REAL}")
+class TestRealStereo:
+    """Case 8: the files where gencam was up to 7x the optimum (refined from the truth over
+    all rows; the corners have no wrong matches). Every file: bench/bench_real_stereo.py."""
+
+    @pytest.mark.parametrize("name", REAL_FILES)
+    def test_within_the_optimum(self, name):
+        corr = io.read_correspondences(str(REAL / f"pair_{name}.csv"))
+        res = gencam(corr)
+        err = rotation_error_deg(res.pose.R_2_1, corr.truth.R_2_1)
+        ml = ml_rotation_error(corr)
+        assert err <= 1.2 * ml, (err, ml)
