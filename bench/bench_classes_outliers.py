@@ -81,6 +81,7 @@ def main(argv=None):
     parser.add_argument("--seeds", type=int, default=3 if os.environ.get("BENCH_QUICK") else 10)
     parser.add_argument("--n", type=int, default=200)
     parser.add_argument("--only", default="", help="run only pairs whose label has this")
+    parser.add_argument("--verbose", action="store_true", help="print every seed's errors")
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore")
     rows, bad_total, good_total, total = [], 0, 0, 0
@@ -89,6 +90,10 @@ def main(argv=None):
             continue
         for share in SHARES:
             out = [trial(pair, share, seed, args.n) for seed in range(args.seeds)]
+            if args.verbose:
+                for seed, o in enumerate(out):
+                    print(f"{pair[0]} {share:.0%} seed {seed}: gencam {o[0]:.4f} optimum "
+                          f"{o[1]:.4f} determined {o[2]}", flush=True)
             err, ml, det, sec, hyp = (np.array([o[i] for o in out]) for i in range(5))
             ratio = err / np.maximum(ml, 1e-12)
             good = (ratio <= 1.2) | (err <= ml + FLOOR_DEG)

@@ -629,11 +629,15 @@ class RobustEstimate:
     mixture: dict | None
     notes: list
     precision: dict | None = None
+    hypotheses: dict | None = None
 
     def to_json(self, with_mask: bool = True) -> dict:
         out = {"n_inliers": int(self.inliers.sum()), "n_correspondences": len(self.inliers)}
         if self.ransac is not None:
             out["robust"] = self.ransac.to_json(with_mask=False)
+            if self.hypotheses is not None:
+                out["robust"]["hypotheses"] = self.hypotheses["solver"]
+                out["robust"]["hypotheses_choice"] = dict(self.hypotheses)
         if self.refinement is not None:
             ref = self.refinement.to_json()
             ref.pop("covariance")
@@ -680,6 +684,29 @@ def _depth_scale(rays: RayArrays, pose: Pose) -> float:
     depth = np.abs(np.concatenate([parts["lambda1"], parts["lambda2"]]))
     depth = depth[np.isfinite(depth)]
     return float(np.median(depth)) if len(depth) else rays.size()
+
+
+def hypothesis_choice(fit1, fit2, inlier_share: float, confidence: float) -> dict:
+    """Which minimal solver the classes' hypotheses come from, and why: the one that needs
+    fewer samples for an all-inlier draw at ``inlier_share`` (:func:`required_iterations`).
+
+    The candidates are the generalized eigensolver on 8 rays (:mod:`minimal`, valid for every
+    class: it solves eq. 5 on the full E_n, with cheirality and the fixed thresholds keeping
+    it off the plane-parallel classes' degenerate valley) and the reduced linear estimate at
+    the class pair's own minimal count (Table 3: 17, 16, 14, 13, 11, 10, 8). Both draw 8 rays
+    at best, so the eigensolver is chosen for every pair, the central pair included (a tie:
+    the eigensolver's two-rotation search needs no decomposition of E).
+    """
+    from . import essential
+
+    n_min = essential.factor_map(fit1.basis, fit2.basis).n_min
+    share = min(max(inlier_share, 1e-9), 1.0)
+    eig = required_iterations(share, confidence, minimal.SAMPLE_SIZE)
+    lin = required_iterations(share, confidence, n_min)
+    solver = "generalized_eigensolver_8" if eig <= lin else f"reduced_linear_{n_min}"
+    return {"solver": solver, "inlier_share": share,
+            "samples_needed": {"generalized_eigensolver_8": eig,
+                               f"reduced_linear_{n_min}": lin}}
 
 
 #: Default precision a part of the pose needs to count as determined (README, "determined"):
@@ -798,6 +825,7 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
     rays = RayArrays.from_correspondences(corr_c)
     n = len(corr)
     notes = []
+    hypotheses = None
     start_c = None
     if start is not None:
         start_c = Pose(*canonical_pose(start.R_2_1, start.t_2_1, fit1, fit2))
@@ -838,6 +866,7 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
                         max_iterations=max_iterations, seed=seed, R_starts=R_starts)
         inliers = result.inliers
         pose_c = result.pose
+        hypotheses = hypothesis_choice(fit1, fit2, result.n_inliers / max(n, 1), confidence)
     global_solution = None
     if rank_deficient and inliers.sum() >= minimal.SAMPLE_SIZE and not (
             result is not None and found_good_hypothesis(result, n)
@@ -913,7 +942,7 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
                          f"{precision['bounds']['rotation_std_deg']:g} deg and "
                          f"{precision['bounds']['t_std_relative']:.0%} of it): not determined")
     return RobustEstimate(pose, determined, inliers, result, refinement, covariance,
-                          global_solution, mixture, notes, precision)
+                          global_solution, mixture, notes, precision, hypotheses)
 
 
 #: Without a threshold from the user, the final refinement's window is widened until it
