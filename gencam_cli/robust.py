@@ -983,8 +983,9 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0,
     final mask. ``mixture["fitted_on"]`` says how many rows the rounds used;
     ``refinement.n_used`` counts the final refinement's.
 
-    When the residuals within ``test_width`` (RANSAC's threshold, default the window) show
-    no uniform outliers (:func:`_outliers_uniform`), the tail is the inliers' own: the
+    When RANSAC rejected nothing, or the residuals within ``test_width`` (RANSAC's
+    threshold, default the window) show no uniform outliers (:func:`_outliers_uniform`),
+    the tail is the inliers' own: the
     answer is least squares on RANSAC's inliers and the window, all of them inliers
     (``mixture["outliers_uniform"]`` false).
     """
@@ -1027,7 +1028,10 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0,
         r, parts = ray_residuals(all_rays, pose.R_2_1, pose.t_2_1, kind, with_parts=True)
     window = np.abs(r) <= half_width
     width = max(half_width, test_width or 0.0)
-    uniform = _outliers_uniform(r[np.abs(r) <= width], sigma, width)
+    # No correspondence beyond RANSAC's window: no outlier was seen, so none is assumed
+    # within it either (outliers spread far wider than a threshold).
+    uniform = bool(not inliers.all() and _outliers_uniform(r[np.abs(r) <= width], sigma,
+                                                           width))
     if not uniform:
         # The "outliers" are the inliers' own heavy tail (measured data): least squares on
         # RANSAC's inliers and the window is the maximum-likelihood answer, every row in

@@ -184,7 +184,7 @@ class TestDetermined:
         assert e_moved["t_std_along"] == pytest.approx(e["t_std_along"], rel=1e-9)
 
 
-REAL_FILES = ("02_03_all", "02_03_same", "08_11_same", "09_13_all", "09_13_cross")
+REAL_FILES = ("02_03_all", "02_03_same", "06_09_all", "08_11_same", "09_13_cross", "11_12_cross")
 
 
 @pytest.mark.skipif(not REAL.is_dir(), reason=f"no real stereo data at {REAL}")
