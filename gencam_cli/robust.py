@@ -49,6 +49,7 @@ from .plucker import skew
 from .errors import InputError
 from .rays import CorrespondenceSet, Pose, RaySet
 from .refine import (RayArrays, fit_mixture, mixture_loss, ray_residuals, refine,
+                     residual_jacobian,
                      single_threaded_blas)
 
 #: Default angular threshold when none is given (degrees): about 3 sigma for 1 px of noise
@@ -1045,12 +1046,49 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0,
         crossing = np.where(e > 0, sigma * np.sqrt(2.0 * np.log(np.maximum(share / e, 1.0))),
                             half_width)
     final = window & (np.abs(r) <= np.minimum(crossing, half_width)) if uniform else window
+    hidden = np.zeros(0, dtype=np.int64)
+    if uniform and final.sum() > 12:
+        hidden = _hidden_outliers(all_rays, refinement.pose, final, kind, sigma)
+        if len(hidden):
+            final[hidden] = False
+            refinement = refine(all_rays.subset(final), refinement.pose, residual=kind)
     mixture = {"inlier_share": share, "sigma": sigma, "half_width": half_width,
-               "outliers_uniform": uniform,
+               "outliers_uniform": uniform, "hidden_outliers": int(len(hidden)),
                "depth_evidence": bool(np.any(odds != 1.0)),
                "unit": "radians" if kind == "angular" else "file units",
                "fitted_on": len(rays)}
     return refinement, final, mixture
+
+
+#: An inlier whose externally studentized residual exceeds this is an outlier that pulls
+#: the pose onto itself (:func:`_hidden_outliers`); genuine rows pass it with probability
+#: 1 - 6e-5 each.
+STUDENTIZED_LIMIT = 4.0
+#: With uniform outliers present, no inlier may carry more than this share of the
+#: information of a direction of the pose (its hat-matrix diagonal, :func:`_hidden_outliers`).
+LEVERAGE_LIMIT = 0.5
+
+
+def _hidden_outliers(rays, pose, mask, kind, sigma) -> np.ndarray:
+    """Indices of ``mask``'s rows whose residual, corrected for their leverage, is too large:
+    ``|r_i| / (sigma sqrt(1 - h_i)) > STUDENTIZED_LIMIT`` with ``h_i`` the diagonal of the hat
+    matrix ``J (J^T J)^+ J^T`` of the refined pose.
+
+    A wrong match whose rays pass close to each other near a camera fits inside any
+    threshold (every angle is small seen from close by) and has a leverage near 1: the
+    refinement moves the pose until its residual nearly vanishes. Its leverage-corrected
+    residual shows it; a genuine row of high leverage has the same N(0, 1) distribution as
+    any other. A wrong match can also be consistent (its rays nearly meet, near a camera):
+    then only its leverage shows it, and where outliers are known to be present no single
+    row is trusted to fix more than ``LEVERAGE_LIMIT`` of a direction of the pose (genuine
+    rows rarely do: the others' leverages are ~p / N).
+    """
+    idx = np.flatnonzero(mask)
+    r, J = residual_jacobian(rays.subset(idx), pose.R_2_1, pose.t_2_1, kind)
+    A_inv = np.linalg.pinv(J.T @ J, rcond=1e-10)
+    h = np.clip(np.einsum("ij,jk,ik->i", J, A_inv, J), 0.0, 1.0 - 1e-12)
+    studentized = np.abs(r) / (sigma * np.sqrt(1.0 - h))
+    return idx[(studentized > STUDENTIZED_LIMIT) | (h > LEVERAGE_LIMIT)]
 
 
 def _outliers_uniform(r_window, sigma: float, half_width: float) -> bool:
