@@ -1105,6 +1105,8 @@ def _outliers_uniform(r_window, sigma: float, half_width: float) -> bool:
     r = np.abs(r_window)
     tail = r > inner
     n = int(tail.sum())
+    if n < UNIFORM_TEST_MIN:
+        return True     # too few rows beyond the inliers to tell a tail from outliers
     outer = np.count_nonzero(r > 0.5 * half_width)
     p = 0.5 * half_width / (half_width - inner)
     return not outer < n * p - 2.0 * math.sqrt(n * p * (1.0 - p))
@@ -1112,6 +1114,8 @@ def _outliers_uniform(r_window, sigma: float, half_width: float) -> bool:
 
 #: Residuals beyond this many fitted sigmas are the outliers' (for :func:`_outliers_uniform`).
 OUTLIER_SIGMAS = 3.0
+#: Rows beyond OUTLIER_SIGMAS that :func:`_outliers_uniform` needs to reject uniformity.
+UNIFORM_TEST_MIN = 10
 
 
 #: Correspondences clearly rejected (beyond the window) needed to estimate the outliers'
