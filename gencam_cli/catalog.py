@@ -12,7 +12,7 @@ MODELS = {
     "central": ("pinhole",),
     "central_infinite": ("orthographic",),
     "axial": ("sphere_mirror", "stereo"),
-    "axial_infinite": ("curved_pushbroom",),
+    "axial_infinite": ("curved_pushbroom", "telecentric_scanner"),
     "x_slit": ("crossed_slits",),
     "x_slit_infinite": ("pushbroom",),
     "non_central": ("rig", "ellipsoid_mirror"),

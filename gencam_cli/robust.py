@@ -50,6 +50,7 @@ from .plucker import skew
 from .errors import DegenerateError, InputError
 from .rays import CorrespondenceSet, Pose, RaySet, front_slack
 from .refine import (RayArrays, fit_mixture, mixture_loss, ray_residuals, refine,
+                     residual_jacobian,
                      single_threaded_blas)
 from .serialize import mask_json
 
@@ -579,6 +580,22 @@ _DEPTH_PASS_CONFIDENCE = 0.95
 #: Rays of other classes count as nearly parallel to a plane within this angle (degrees).
 PLANE_PARALLEL_DEG = 2.0
 
+#: The scene depth that turns an angular threshold into a distance one for rays near one
+#: plane stays within these multiples of the rays' size (:meth:`refine.RayArrays.size`).
+DEPTH_BOUNDS = (0.1, 20.0)
+
+#: RANSAC found a good hypothesis when its inliers are at least this share of the
+#: correspondences (and three minimal samples' worth): only otherwise does a rank-deficient
+#: linear system send the pose to the 48-start nonlinear solve (:func:`solve_global`). Two
+#: central views keep it (their rank deficiency is a planar scene's two-fold ambiguity,
+#: which only the solve's alternatives show).
+GOOD_SHARE = 0.2
+
+
+def found_good_hypothesis(result: "RansacResult", n: int) -> bool:
+    """Whether ``result`` explains enough of ``n`` correspondences to stand (GOOD_SHARE)."""
+    return result.n_inliers >= max(3 * minimal.SAMPLE_SIZE, GOOD_SHARE * n)
+
 
 @dataclass(frozen=True, eq=False)
 class RobustEstimate:
@@ -617,11 +634,16 @@ class RobustEstimate:
     global_solution: GlobalSolution | None
     mixture: dict | None
     notes: list
+    precision: dict | None = None
+    hypotheses: dict | None = None
 
     def to_json(self, with_mask: bool = True) -> dict:
         out = {"n_inliers": int(self.inliers.sum()), "n_correspondences": len(self.inliers)}
         if self.ransac is not None:
             out["robust"] = self.ransac.to_json(with_mask=False)
+            if self.hypotheses is not None:
+                out["robust"]["hypotheses"] = self.hypotheses["solver"]
+                out["robust"]["hypotheses_choice"] = dict(self.hypotheses)
         if self.refinement is not None:
             ref = self.refinement.to_json()
             ref.pop("covariance")
@@ -632,6 +654,8 @@ class RobustEstimate:
             ref["covariance"] = self.covariance.tolist()
             if self.mixture is not None:
                 ref["mixture"] = dict(self.mixture)
+            if self.precision is not None:
+                ref["precision"] = dict(self.precision)
             out["refine"] = ref
         if self.global_solution is not None:
             out["nonlinear_solve"] = self.global_solution.to_json()
@@ -668,13 +692,103 @@ def _depth_scale(rays: RayArrays, pose: Pose) -> float:
     return float(np.median(depth)) if len(depth) else rays.size()
 
 
+def hypothesis_choice(fit1, fit2, inlier_share: float, confidence: float) -> dict:
+    """Which minimal solver the classes' hypotheses come from, and why: the one that needs
+    fewer samples for an all-inlier draw at ``inlier_share`` (:func:`required_iterations`).
+
+    The candidates are the generalized eigensolver on 8 rays (:mod:`minimal`, valid for every
+    class: it solves eq. 5 on the full E_n, with cheirality and the fixed thresholds keeping
+    it off the plane-parallel classes' degenerate valley) and the reduced linear estimate at
+    the class pair's own minimal count (Table 3: 17, 16, 14, 13, 11, 10, 8). Both draw 8 rays
+    at best, so the eigensolver is chosen for every pair, the central pair included (a tie:
+    the eigensolver's two-rotation search needs no decomposition of E).
+    """
+    from . import essential
+
+    n_min = essential.factor_map(fit1.basis, fit2.basis).n_min
+    share = min(max(inlier_share, 1e-9), 1.0)
+    eig = required_iterations(share, confidence, minimal.SAMPLE_SIZE)
+    lin = required_iterations(share, confidence, n_min)
+    solver = "generalized_eigensolver_8" if eig <= lin else f"reduced_linear_{n_min}"
+    return {"solver": solver, "inlier_share": share,
+            "samples_needed": {"generalized_eigensolver_8": eig,
+                               f"reduced_linear_{n_min}": lin}}
+
+
+#: Default precision a part of the pose needs to count as determined (README, "determined"):
+#: the largest rotation standard deviation about any axis (degrees), and the standard
+#: deviation of t along t (the scale) and across it (the direction of the translation) as a
+#: share of |t|. ``gencam estimate --max-rotation-std-deg / --max-t-std`` change them.
+DETERMINED_BOUNDS = {"rotation_std_deg": 1.0, "t_std_relative": 0.2}
+
+
+def precision_verdict(determined: dict, covariance, pose: Pose, bounds: dict | None = None,
+                      c1=None, c2=None):
+    """What the data determine *to a usable precision*: the algebra's verdict (the refined
+    Jacobian's null space) and the refined covariance within ``bounds``.
+
+    The translation is judged by the camera's displacement ``d = R c1 + t - c2`` (``c1``,
+    ``c2``: the centroids of each view's ray origins, e.g. the centres of two pinholes; d is
+    then the baseline between them), which unlike t does not depend on where the files put
+    their frames: its standard deviation across d (the direction) and along d (the scale),
+    as a share of |d|.
+
+    Parameters
+    ----------
+    determined : dict
+        ``{"rotation", "translation", "scale"}`` from the algebra.
+    covariance : ndarray, shape (6, 6)
+        Of ``(w, t)`` with ``R_true = exp([w]x) R`` (radians, file units), view frames.
+    pose : Pose
+        The estimate, view frames.
+    bounds : dict, optional
+        Overrides of :data:`DETERMINED_BOUNDS` (None values keep the default).
+    c1, c2 : ndarray, shape (3,), optional
+        The centroids in view 1's and view 2's frames (default the frames' origins).
+
+    Returns
+    -------
+    (dict, dict)
+        The verdict, and the evidence for the JSON (standard deviations and bounds).
+    """
+    b = {**DETERMINED_BOUNDS, **{k: v for k, v in (bounds or {}).items() if v is not None}}
+    cov = np.asarray(covariance, dtype=float)
+    c1 = np.zeros(3) if c1 is None else np.asarray(c1, dtype=float)
+    c2 = np.zeros(3) if c2 is None else np.asarray(c2, dtype=float)
+    rot_std = float(np.degrees(np.sqrt(max(np.max(np.diag(cov)[:3]), 0.0))))
+    Rc1 = pose.R_2_1 @ c1
+    d = Rc1 + pose.t_2_1 - c2
+    J = np.hstack([-skew(Rc1), np.eye(3)])         # d(d) / d(w, t)
+    C_d = J @ cov @ J.T
+    d_norm = float(np.linalg.norm(d))
+    u = d / d_norm if d_norm > 0 else np.zeros(3)
+    along = float(np.sqrt(max(u @ C_d @ u, 0.0)))
+    across = float(np.sqrt(max(np.trace(C_d) - u @ C_d @ u, 0.0)))
+    limit = b["t_std_relative"] * d_norm
+    finite = bool(np.all(np.isfinite(cov)))
+    out = dict(determined)
+    out["rotation"] = bool(determined.get("rotation") and finite
+                           and rot_std <= b["rotation_std_deg"])
+    out["translation"] = bool(determined.get("translation") and finite and across <= limit)
+    out["scale"] = bool(determined.get("scale") and finite and along <= limit)
+    evidence = {"rotation_std_deg": rot_std, "displacement": d.tolist(),
+                "displacement_norm": d_norm, "t_std_along": along, "t_std_across": across,
+                "bounds": b, "algebra": dict(determined),
+                "note": "determined: fixed by the algebra and within the bounds: the largest "
+                        "rotation std about any axis; the std of the displacement "
+                        "d = R c1 + t - c2 of the ray origins' centroids across d "
+                        "(translation) and along d (scale), as a share of |d|"}
+    return out, evidence
+
+
 @single_threaded_blas
 def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = None,
                     start_determined: dict | None = None, robust: bool = True,
                     refine_pose: bool = True, seed: int = 0, confidence: float = 0.999,
                     max_iterations: int = 10_000, threshold: float | None = None,
                     threshold_deg: float | None = None, loss: str = "auto",
-                    rank_deficient: bool = False) -> RobustEstimate:
+                    rank_deficient: bool = False,
+                    bounds: dict | None = None) -> RobustEstimate:
     """Robust estimation and refinement of the pose for two fitted classes.
 
     Parameters
@@ -702,6 +816,9 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
         MAD), or "auto": after RANSAC, the Gaussian-inliers-plus-uniform-outliers likelihood
         fitted by EM (:func:`refine.mixture_loss`; plain least squares when it finds no
         outliers), without RANSAC plain least squares.
+    bounds : dict, optional
+        ``{"rotation_std_deg", "t_std_relative"}``: the precision a part needs to count as
+        determined (:data:`DETERMINED_BOUNDS` for what is not given; :func:`precision_verdict`).
     rank_deficient : bool
         The linear system did not fix the pose (a null space beyond the structural one): the
         pose comes from :func:`solve_global` on the inliers, seeded with ``start``.
@@ -714,6 +831,7 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
     rays = RayArrays.from_correspondences(corr_c)
     n = len(corr)
     notes = []
+    hypotheses = None
     start_c = None
     if start is not None:
         start_c = Pose(*canonical_pose(start.R_2_1, start.t_2_1, fit1, fit2))
@@ -741,7 +859,10 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
             first = ransac(corr_c, threshold=math.tan(math.radians(deg)) * rays.size(),
                            confidence=min(confidence, _DEPTH_PASS_CONFIDENCE),
                            max_iterations=max_iterations, seed=seed, R_starts=R_starts)
-            depth = _depth_scale(rays.subset(first.inliers), first.pose)
+            # The depth is bounded by the rays' own geometry: a wrong first pose (a huge
+            # translation in the plane) must not blow the threshold up.
+            depth = float(np.clip(_depth_scale(rays.subset(first.inliers), first.pose),
+                                  DEPTH_BOUNDS[0] * rays.size(), DEPTH_BOUNDS[1] * rays.size()))
             thr, thr_deg = math.tan(math.radians(deg)) * depth, None
             R_starts = first.pose.R_2_1[None]
             notes.append(f"rays nearly parallel to one plane ({'/'.join(sorted(names))}): "
@@ -751,8 +872,11 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
                         max_iterations=max_iterations, seed=seed, R_starts=R_starts)
         inliers = result.inliers
         pose_c = result.pose
+        hypotheses = hypothesis_choice(fit1, fit2, result.n_inliers / max(n, 1), confidence)
     global_solution = None
-    if rank_deficient and inliers.sum() >= minimal.SAMPLE_SIZE:
+    if rank_deficient and inliers.sum() >= minimal.SAMPLE_SIZE and not (
+            result is not None and found_good_hypothesis(result, n)
+            and names != {"central"}):
         extra = [p.R_2_1 for p in (pose_c, start_c) if p is not None]
         global_solution = solve_global(corr_c.subset(inliers), np.array(extra) if extra
                                        else None, residual=refine_kind)
@@ -778,9 +902,16 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
     if refine_pose:
         used = rays.subset(inliers)
         if robust and loss == "auto":
+            # The outliers' uniformity is judged over RANSAC's own window when it measured
+            # the same residual (its angular one is r / sqrt(2)).
+            test_width = None
+            if result is not None and result.residual == refine_kind:
+                test_width = (math.sqrt(2.0) * math.radians(result.threshold)
+                              if refine_kind == "angular" else result.threshold)
             refinement, inliers, mixture = _mixture_refinement(
                 rays, pose_c, inliers, refine_kind,
-                widen=threshold is None and threshold_deg is None, seed=seed)
+                widen=threshold is None and threshold_deg is None, seed=seed,
+                test_width=test_width)
         else:
             plain = "linear" if loss == "auto" else loss
             refinement = refine(used, pose_c, residual=refine_kind, loss=plain,
@@ -808,8 +939,23 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
                          f"{refinement.singular_values[-1]:.3g} of "
                          f"{refinement.singular_values[0]:.3g})")
     pose = view_pose(pose_c.R_2_1, pose_c.t_2_1, fit1, fit2)
+    precision = None
+    if covariance is not None:
+        determined, precision = precision_verdict(
+            determined, covariance, pose, bounds, np.mean(corr.view1.origins[inliers], axis=0),
+            np.mean(corr.view2.origins[inliers], axis=0))
+        loose = [k for k in ("rotation", "translation", "scale")
+                 if refinement.determined.get(k) and not determined[k]]
+        if loose:
+            notes.append(f"the data fix the {', '.join(loose)} only loosely (rotation std "
+                         f"{precision['rotation_std_deg']:.3g} deg, t std "
+                         f"{precision['t_std_along']:.3g} along and "
+                         f"{precision['t_std_across']:.3g} across the displacement "
+                         f"of {precision['displacement_norm']:.3g}; bounds "
+                         f"{precision['bounds']['rotation_std_deg']:g} deg and "
+                         f"{precision['bounds']['t_std_relative']:.0%} of it): not determined")
     return RobustEstimate(pose, determined, inliers, result, refinement, covariance,
-                          global_solution, mixture, notes)
+                          global_solution, mixture, notes, precision, hypotheses)
 
 
 #: Without a threshold from the user, the final refinement's window is widened until it
@@ -832,7 +978,8 @@ REFINE_ROWS = 50_000
 FINAL_NFEV = 4
 
 
-def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0):
+def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0,
+                        test_width: float | None = None):
     """Refine on the likelihood of inliers ~ N(0, sigma^2) plus outliers uniform over the
     residuals' window, fitted by EM (:func:`refine.fit_mixture`).
 
@@ -848,6 +995,12 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0):
     residual evaluations are on all rows, with the sample's (share, sigma), and so is the
     final mask. ``mixture["fitted_on"]`` says how many rows the rounds used;
     ``refinement.n_used`` counts the final refinement's.
+
+    When RANSAC rejected nothing, or the residuals within ``test_width`` (RANSAC's
+    threshold, default the window) show no uniform outliers (:func:`_outliers_uniform`),
+    the tail is the inliers' own: the
+    answer is least squares on RANSAC's inliers and the window, all of them inliers
+    (``mixture["outliers_uniform"]`` false).
     """
     all_rays, n = rays, len(rays)
     r, parts = ray_residuals(rays, pose.R_2_1, pose.t_2_1, kind, with_parts=True)
@@ -887,18 +1040,94 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0):
     if sampled:
         r, parts = ray_residuals(all_rays, pose.R_2_1, pose.t_2_1, kind, with_parts=True)
     window = np.abs(r) <= half_width
+    width = max(half_width, test_width or 0.0)
+    # No correspondence beyond RANSAC's window: no outlier was seen, so none is assumed
+    # within it either (outliers spread far wider than a threshold).
+    uniform = bool(not inliers.all() and _outliers_uniform(r[np.abs(r) <= width], sigma,
+                                                           width))
+    if not uniform:
+        # The "outliers" are the inliers' own heavy tail (measured data): least squares on
+        # RANSAC's inliers and the window is the maximum-likelihood answer, every row in
+        # them an inlier.
+        window = window | inliers
+        refinement = refine(all_rays.subset(window), pose, residual=kind)
     # Inlier where g N(r; sigma) > (1 - g) odds / (2 w): the likelier explanation.
     odds = _depth_odds(parts, window)
     e = (1.0 - share) * sigma * math.sqrt(2.0 * math.pi) / (2.0 * half_width) * odds
     with np.errstate(divide="ignore"):
         crossing = np.where(e > 0, sigma * np.sqrt(2.0 * np.log(np.maximum(share / e, 1.0))),
                             half_width)
-    final = window & (np.abs(r) <= np.minimum(crossing, half_width))
+    final = window & (np.abs(r) <= np.minimum(crossing, half_width)) if uniform else window
+    hidden = np.zeros(0, dtype=np.int64)
+    if uniform and final.sum() > 12:
+        hidden = _hidden_outliers(all_rays, refinement.pose, final, kind, sigma)
+        if len(hidden):
+            final[hidden] = False
+            refinement = refine(all_rays.subset(final), refinement.pose, residual=kind)
     mixture = {"inlier_share": share, "sigma": sigma, "half_width": half_width,
+               "outliers_uniform": uniform, "hidden_outliers": int(len(hidden)),
                "depth_evidence": bool(np.any(odds != 1.0)),
                "unit": "radians" if kind == "angular" else "file units",
                "fitted_on": len(rays)}
     return refinement, final, mixture
+
+
+#: An inlier whose externally studentized residual exceeds this is an outlier that pulls
+#: the pose onto itself (:func:`_hidden_outliers`); genuine rows pass it with probability
+#: 1 - 6e-5 each.
+STUDENTIZED_LIMIT = 4.0
+#: With uniform outliers present, no inlier may carry more than this share of the
+#: information of a direction of the pose (its hat-matrix diagonal, :func:`_hidden_outliers`).
+LEVERAGE_LIMIT = 0.5
+
+
+def _hidden_outliers(rays, pose, mask, kind, sigma) -> np.ndarray:
+    """Indices of ``mask``'s rows whose residual, corrected for their leverage, is too large:
+    ``|r_i| / (sigma sqrt(1 - h_i)) > STUDENTIZED_LIMIT`` with ``h_i`` the diagonal of the hat
+    matrix ``J (J^T J)^+ J^T`` of the refined pose.
+
+    A wrong match whose rays pass close to each other near a camera fits inside any
+    threshold (every angle is small seen from close by) and has a leverage near 1: the
+    refinement moves the pose until its residual nearly vanishes. Its leverage-corrected
+    residual shows it; a genuine row of high leverage has the same N(0, 1) distribution as
+    any other. A wrong match can also be consistent (its rays nearly meet, near a camera):
+    then only its leverage shows it, and where outliers are known to be present no single
+    row is trusted to fix more than ``LEVERAGE_LIMIT`` of a direction of the pose (genuine
+    rows rarely do: the others' leverages are ~p / N).
+    """
+    idx = np.flatnonzero(mask)
+    r, J = residual_jacobian(rays.subset(idx), pose.R_2_1, pose.t_2_1, kind)
+    A_inv = np.linalg.pinv(J.T @ J, rcond=1e-10)
+    h = np.clip(np.einsum("ij,jk,ik->i", J, A_inv, J), 0.0, 1.0 - 1e-12)
+    studentized = np.abs(r) / (sigma * np.sqrt(1.0 - h))
+    return idx[(studentized > STUDENTIZED_LIMIT) | (h > LEVERAGE_LIMIT)]
+
+
+def _outliers_uniform(r_window, sigma: float, half_width: float) -> bool:
+    """Whether the mixture's outlier component is what it claims, uniform over the window.
+
+    Beyond ``OUTLIER_SIGMAS`` fitted sigmas (where inliers are negligible) uniform outliers
+    fall into the window's outer half in proportion to its width; fewer there by more than
+    two binomial deviations reject it: the residuals have a heavy-tailed inlier distribution
+    (as measured corners do), and the mixture would throw good rows away.
+    """
+    inner = OUTLIER_SIGMAS * sigma
+    if not half_width > 2.0 * inner:
+        return True
+    r = np.abs(r_window)
+    tail = r > inner
+    n = int(tail.sum())
+    if n < UNIFORM_TEST_MIN:
+        return True     # too few rows beyond the inliers to tell a tail from outliers
+    outer = np.count_nonzero(r > 0.5 * half_width)
+    p = 0.5 * half_width / (half_width - inner)
+    return not outer < n * p - 2.0 * math.sqrt(n * p * (1.0 - p))
+
+
+#: Residuals beyond this many fitted sigmas are the outliers' (for :func:`_outliers_uniform`).
+OUTLIER_SIGMAS = 3.0
+#: Rows beyond OUTLIER_SIGMAS that :func:`_outliers_uniform` needs to reject uniformity.
+UNIFORM_TEST_MIN = 10
 
 
 #: Correspondences clearly rejected (beyond the window) needed to estimate the outliers'
@@ -956,7 +1185,8 @@ AUTO_ROBUST_MIN = 3 * minimal.SAMPLE_SIZE
 def from_linear(corr: CorrespondenceSet, linear, robust: bool | None = None,
                 refine: bool = True, seed: int = 0, confidence: float = 0.999,
                 max_iterations: int = 10_000, threshold: float | None = None,
-                threshold_deg: float | None = None) -> RobustEstimate | None:
+                threshold_deg: float | None = None,
+                bounds: dict | None = None) -> RobustEstimate | None:
     """What ``estimate(..., robust=, refine=)`` adds to a linear estimate
     (:class:`estimate.LinearEstimate`): LO-RANSAC, the nonlinear solve when the linear system
     is rank-deficient, and the refinement, in the linear estimate's canonical frames.
@@ -970,6 +1200,8 @@ def from_linear(corr: CorrespondenceSet, linear, robust: bool | None = None,
         Refine on the inliers.
     seed, confidence, max_iterations, threshold, threshold_deg
         As in :func:`ransac`.
+    bounds : dict, optional
+        Precision bounds of ``determined`` (:func:`precision_verdict`).
 
     Returns
     -------
@@ -990,5 +1222,5 @@ def from_linear(corr: CorrespondenceSet, linear, robust: bool | None = None,
                            start_determined=linear.determined, robust=robust,
                            refine_pose=refine, seed=seed, confidence=confidence,
                            max_iterations=max_iterations, threshold=threshold,
-                           threshold_deg=threshold_deg,
+                           threshold_deg=threshold_deg, bounds=bounds,
                            rank_deficient=linear.null_dim > 1 and n >= minimal.SAMPLE_SIZE)
