@@ -399,12 +399,12 @@ def test_command_rays_and_stdout(tmp_path):
 
 
 @pytest.mark.parametrize("args,word", [
-    (["--class1", "fisheye"], "unknown camera class"),
-    (["--class1", "central", "--n", "0"], "n must be"),
+    (["--class1", "fisheye"], "'--class1': 'fisheye' is not one of"),
+    (["--class1", "central", "--n", "0"], "'--n': 0 is not in the range"),
     (["--class1", "central", "--outliers", "1"], "outliers"),
     (["--class1", "central", "--outliers", "-0.5"], "outliers"),
     (["--class1", "central", "--class2", "central_1d", "--scene", "planar"], "planar scene"),
-    (["--class1", "central", "--rig-pairs", "both"], "rig_pairs"),
+    (["--class1", "central", "--rig-pairs", "both"], "'--rig-pairs': 'both' is not one of"),
 ])
 def test_command_bad_options_exit_2_with_one_line(args, word):
     r = CliRunner().invoke(main, ["simulate", *args, "-o", "-"])
