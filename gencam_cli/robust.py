@@ -941,9 +941,12 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
     pose = view_pose(pose_c.R_2_1, pose_c.t_2_1, fit1, fit2)
     precision = None
     if covariance is not None:
+        # Centroids of the final inliers; of every row when the refined pose keeps none (a
+        # threshold below every residual), so that the verdict still has its displacement.
+        rows = inliers if np.any(inliers) else slice(None)
         determined, precision = precision_verdict(
-            determined, covariance, pose, bounds, np.mean(corr.view1.origins[inliers], axis=0),
-            np.mean(corr.view2.origins[inliers], axis=0))
+            determined, covariance, pose, bounds, np.mean(corr.view1.origins[rows], axis=0),
+            np.mean(corr.view2.origins[rows], axis=0))
         loose = [k for k in ("rotation", "translation", "scale")
                  if refinement.determined.get(k) and not determined[k]]
         if loose:

@@ -203,3 +203,22 @@ class TestRealStereo:
         err = rotation_error_deg(res.pose.R_2_1, corr.truth.R_2_1)
         ml = ml_rotation_error(corr)
         assert err <= 1.2 * ml, (err, ml)
+
+
+
+def test_threshold_below_every_residual_after_refinement_warns_nothing(tmp_path):
+    """Found by `make fuzz` (its Plücker base file, --threshold 1e-6): when the refined pose
+    keeps no inlier, the precision verdict took the mean of an empty set (numpy warnings)."""
+    import sys
+    import warnings
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    import _fuzz
+
+    path = _fuzz.write_bases(tmp_path)["corr_plucker_csv"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        result = CliRunner().invoke(main, ["estimate", str(path), "--threshold", "1e-6"])
+    assert result.exception is None or isinstance(result.exception, SystemExit), \
+        repr(result.exception)
+    assert result.exit_code == 0, result.output
