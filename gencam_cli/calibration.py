@@ -579,17 +579,10 @@ def gencam_rig(d: dict, file: str) -> Rig:
 
 
 def _read_text(path: str) -> str:
-    try:
-        with open(path, encoding="utf-8") as f:
-            return f.read()
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise InputError(f"{path}: is a directory, not a calibration file") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not a text calibration file (nor an HDF5 ray table)") from None
-    except OSError as e:
-        raise InputError(f"{path}: cannot read: {e.strerror or e}") from None
+    from . import io
+
+    return io.read_text(path, "calibration file",
+                        "not a text calibration file (nor an HDF5 ray table)", stdin=False)
 
 
 def read_calibration(path: str, rig_file: str | None = None) -> Rig:

@@ -961,23 +961,30 @@ def correspondence_groups(path: str) -> list[str]:
         return _correspondence_groups(f)
 
 
-def read_json(path: str) -> dict:
-    """A JSON object from a file or ``-``; InputError naming the file if it is not one."""
-    name = _display(path)
+def read_text(path: str, kind: str = "JSON file", not_text: str = "not a text (UTF-8) JSON file",
+              stdin: bool = True) -> str:
+    """The whole text of a UTF-8 file (or of ``-`` where ``stdin``); InputError naming the
+    file, as ``FILE: is a directory, not a KIND`` or ``FILE: NOT_TEXT``, if it cannot be read."""
+    name = _display(path) if stdin else path
     try:
-        if path == "-":
-            text = _read_stdin()
-        else:
-            with open(path, encoding="utf-8") as f:
-                text = f.read()
+        if path == "-" and stdin:
+            return _read_stdin()
+        with open(path, encoding="utf-8") as f:
+            return f.read()
     except FileNotFoundError:
         raise InputError(f"{name}: no such file") from None
     except IsADirectoryError:
-        raise InputError(f"{name}: is a directory, not a JSON file") from None
+        raise InputError(f"{name}: is a directory, not a {kind}") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{name}: {not_text}") from None
     except OSError as e:
         raise InputError(f"{name}: cannot read: {e.strerror or e}") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{name}: not a text (UTF-8) JSON file") from None
+
+
+def read_json(path: str) -> dict:
+    """A JSON object from a file or ``-``; InputError naming the file if it is not one."""
+    name = _display(path)
+    text = read_text(path)
     try:
         obj = json.loads(text)
     except json.JSONDecodeError as e:
