@@ -68,7 +68,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from . import lm, plucker
-from .blas import single_threaded_blas  # noqa: F401  (robust.py imports it from here)
+from .blas import single_threaded_blas
 from .errors import InputError
 from .rays import CorrespondenceSet, Pose
 

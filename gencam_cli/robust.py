@@ -47,11 +47,11 @@ import numpy as np
 
 from . import minimal
 from .plucker import skew
+from .blas import single_threaded_blas
 from .errors import DegenerateError, InputError
 from .rays import CorrespondenceSet, Pose, RaySet, front_slack
 from .refine import (RayArrays, fit_mixture, mixture_loss, ray_residuals, refine,
-                     residual_jacobian,
-                     single_threaded_blas)
+                     residual_jacobian)
 from .serialize import mask_json
 
 #: Default angular threshold when none is given (degrees): about 3 sigma for 1 px of noise
