@@ -61,9 +61,9 @@ import warnings
 import h5py
 import numpy as np
 
-from . import plucker
-from .errors import InputError
-from .rays import CorrespondenceSet, Pose, RaySet
+from .. import plucker
+from ..errors import InputError
+from ..rays import CorrespondenceSet, Pose, RaySet
 
 #: Suffixes that make :func:`write_rays` / :func:`write_correspondences` write HDF5.
 HDF5_SUFFIXES = (".h5", ".hdf5")
