@@ -33,7 +33,7 @@ class PixelFile:
     """The columns of a pixel CSV, with the file lines of its rows for messages."""
 
     def __init__(self, path: str):
-        self.csv = io._CsvFile(path)
+        self.csv = io.CsvFile(path)
         self.name = self.csv.name
 
     def has(self, *columns) -> bool:

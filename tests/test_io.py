@@ -17,6 +17,8 @@ from hypothesis.extra import numpy as hnp
 from scipy.spatial.transform import Rotation
 
 from gencam_cli import io as gio
+from gencam_cli.io import paths as io_paths
+from gencam_cli.io import writers as io_writers
 from gencam_cli import plucker
 from gencam_cli.errors import InputError
 from gencam_cli.rays import CorrespondenceSet, Pose, RaySet
@@ -368,7 +370,7 @@ def test_file_names_with_colons_are_not_split(tmp_path):
 def test_failed_write_leaves_the_old_file_and_no_temporary(tmp_path, monkeypatch):
     path = str(tmp_path / "r.csv")
     write_text(path, "old\n")
-    monkeypatch.setattr(gio, "CSV_FLOAT", "%q")          # formatting fails after the temp opens
+    monkeypatch.setattr(io_writers, "CSV_FLOAT", "%q")   # formatting fails after the temp opens
     with pytest.raises(ValueError):
         gio.write_rays(path, random_rays(np.random.default_rng(13), 3))
     assert open(path).read() == "old\n"
@@ -383,7 +385,7 @@ def test_failed_hdf5_group_write_keeps_the_file(tmp_path, monkeypatch):
     def boom(*args):
         raise RuntimeError("disk full")
 
-    monkeypatch.setattr(gio, "_h5_write_rays", boom)
+    monkeypatch.setattr(io_writers, "_h5_write_rays", boom)
     with pytest.raises(RuntimeError):
         gio.write_correspondences(path + ":/b", random_corr(np.random.default_rng(15)))
     assert open(path, "rb").read() == before
@@ -518,7 +520,7 @@ def test_unreadable_file(tmp_path, monkeypatch):
     if os.geteuid() == 0:                     # root reads any file: make open() refuse instead
         def refuse(file, *args, **kwargs):
             raise PermissionError(13, "Permission denied", file)
-        monkeypatch.setattr(gio, "open", refuse, raising=False)
+        monkeypatch.setattr(io_paths, "open", refuse, raising=False)
     with pytest.raises(InputError, match=r"r.csv: cannot read: Permission denied$"):
         gio.read_rays(path)
 
