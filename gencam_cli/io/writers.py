@@ -125,6 +125,42 @@ def _h5_write_groups(file: str, groups: list[str | None]):
             yield [f.create_group(group) for group in groups]
 
 
+@contextlib.contextmanager
+def _writing(path: str, group: str | None, form: str, write_h5, views: list):
+    """Write one set to ``path``, atomically, and yield where the CSV went.
+
+    Parameters
+    ----------
+    path, group : str, str or None
+        As :func:`write_rays` takes them: HDF5 by suffix, else CSV (a file or ``-``).
+    form : {"origins", "plucker"}
+    write_h5 : callable (h5py.Group) -> None
+        Writes the set into its (empty) HDF5 group.
+    views : list of (RaySet, str, str)
+        The CSV's views: (rays, column suffix, camera column) each (:func:`_csv_table`).
+
+    Yields
+    ------
+    file : str or None
+        The CSV file (``-`` for standard output), or None once the HDF5 group is committed.
+        The body runs before the CSV is renamed into place, so that a file written beside it
+        (the truth) is complete first.
+    """
+    _check_form(form)
+    file, group = split_path(path, group)
+    if is_hdf5_path(file):
+        with _h5_write_groups(file, [group]) as (g,):
+            write_h5(g)
+        yield None
+        return
+    if group is not None:
+        raise InputError(f"{_display(file)}: groups apply only to HDF5 output (.h5, .hdf5)")
+    columns, parts, integer = _csv_table(views, form)
+    with _csv_output(file) as out:
+        _write_csv_table(out, columns, parts, integer)
+        yield file
+
+
 def write_rays(path: str, rays: RaySet, form: str = "origins", group: str | None = None):
     """Write one ray set, atomically.
 
@@ -140,17 +176,9 @@ def write_rays(path: str, rays: RaySet, form: str = "origins", group: str | None
         HDF5 group to write (replaced if present; the file's other groups are kept). Without
         a group the whole file is replaced.
     """
-    _check_form(form)
-    file, group = split_path(path, group)
-    if is_hdf5_path(file):
-        with _h5_write_groups(file, [group]) as (g,):
-            _h5_write_rays(g, rays, form)
-        return
-    if group is not None:
-        raise InputError(f"{_display(file)}: groups apply only to HDF5 output (.h5, .hdf5)")
-    columns, parts, integer = _csv_table([(rays, "", "camera")], form)
-    with _csv_output(file) as out:
-        _write_csv_table(out, columns, parts, integer)
+    with _writing(path, group, form, lambda g: _h5_write_rays(g, rays, form),
+                  [(rays, "", "camera")]):
+        pass
 
 
 def write_correspondences(path: str, corr: CorrespondenceSet, form: str = "origins",
@@ -176,19 +204,9 @@ def write_correspondences(path: str, corr: CorrespondenceSet, form: str = "origi
     when ``corr.truth`` is None, so it can never be read as the truth of other data. Standard
     output carries no truth (there is nowhere beside it to put one).
     """
-    _check_form(form)
-    file, group = split_path(path, group)
-    if is_hdf5_path(file):
-        with _h5_write_groups(file, [group]) as (g,):
-            _h5_write_correspondences(g, corr, form)
-        return
-    if group is not None:
-        raise InputError(f"{_display(file)}: groups apply only to HDF5 output (.h5, .hdf5)")
-    columns, parts, integer = _csv_table([(corr.view1, "1", "cam1"),
-                                          (corr.view2, "2", "cam2")], form)
-    with _csv_output(file) as out:
-        _write_csv_table(out, columns, parts, integer)
-        if file == "-":
+    with _writing(path, group, form, lambda g: _h5_write_correspondences(g, corr, form),
+                  [(corr.view1, "1", "cam1"), (corr.view2, "2", "cam2")]) as file:
+        if file is None or file == "-":                  # HDF5 holds its truth; stdout none
             return
         # Both files are complete before either is renamed into place: the truth goes in
         # first, then the CSV (on leaving the outer block).
