@@ -97,6 +97,30 @@ def _rays_from_values(blocks: list[np.ndarray], form: str, camera, at) -> RaySet
         The location prefix of a message: ``column`` is 0..5 (ox..dz or ax..bz), 6 for the
         camera column, or None for the whole row.
     """
+    _check_entries(blocks, at)
+    direction = blocks[1] if form == "origins" else blocks[0][:, :3]
+    i = _first_short(direction)
+    if i is not None:
+        raise InputError(f"{at(i, None)}: direction too short to normalise (largest component "
+                         f"below {MIN_DIRECTION:g})")
+    if form == "origins":
+        rays = _rays_from_origins(*blocks, at)
+        derived, what = rays.plucker, "its Plücker coordinates d x o"
+    else:
+        rays = _rays_from_lines(*blocks, at)
+        derived, what = rays.origins, "its origin (b x a)/|a|^2"
+    with np.errstate(invalid="ignore"):
+        beyond = ~(np.abs(derived) <= MAX_ABS)
+    i = _first(beyond.any(axis=1))
+    if i is not None:
+        raise InputError(f"{at(i, None)}: values out of range: {what} exceeds {MAX_ABS:g} in "
+                         f"magnitude")
+    return rays if camera is None else rays.with_camera(_camera_numbers(camera, at))
+
+
+def _check_entries(blocks: list[np.ndarray], at) -> None:
+    """InputError at the first NaN or infinity, else at the first value beyond :data:`MAX_ABS`,
+    of ``blocks`` (arrays of shape (N, k), side by side)."""
     bad = _first_not_finite(blocks)
     if bad is not None:
         raise InputError(f"{at(*bad)}: NaN or infinite value")
@@ -105,50 +129,46 @@ def _rays_from_values(blocks: list[np.ndarray], form: str, camera, at) -> RaySet
         value = float(np.concatenate(blocks, axis=1)[bad])
         raise InputError(f"{at(*bad)}: value {value:.3g} out of range (|value| > {MAX_ABS:g} "
                          f"file units)")
-    direction = blocks[1] if form == "origins" else blocks[0][:, :3]
-    i = _first_short(direction)
+
+
+def _rays_from_origins(origins: np.ndarray, directions: np.ndarray, at) -> RaySet:
+    """Rays ``o + lambda d`` from origins and directions (N, 3) each, file units; the Plücker
+    lines ``(d, d x o)`` are derived (an overflow there is reported by the caller)."""
+    i = _first(_all_zero(directions))
     if i is not None:
-        raise InputError(f"{at(i, None)}: direction too short to normalise (largest component "
-                         f"below {MIN_DIRECTION:g})")
-    if form == "origins":
-        origins, directions = blocks
-        i = _first(_all_zero(directions))
-        if i is not None:
-            raise InputError(f"{at(i, None)}: zero-length direction (dx, dy, dz all 0)")
-        with np.errstate(over="ignore", invalid="ignore"):   # overflow is reported below
-            rays = RaySet.from_origins(origins, directions, None)
-        derived, what = rays.plucker, "its Plücker coordinates d x o"
-    else:
-        (lines,) = blocks
-        i = _first(_all_zero(lines[:, :3]))
-        if i is not None:
-            raise InputError(f"{at(i, None)}: zero direction a (ax, ay, az all 0): a line at "
-                             f"infinity is not a ray")
-        with np.errstate(over="ignore", invalid="ignore"):
-            cosine = np.abs(plucker.plucker_residual(lines))
-        i = _first(~(cosine <= PLUCKER_TOL))
-        if i is not None:
-            raise InputError(
-                f"{at(i, None)}: not a line: |a.b|/(|a||b|) = {cosine[i]:.3g} exceeds "
-                f"{PLUCKER_TOL:g} (Plücker columns must hold the paper's (a, b) = (d, d x o))")
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            rays = RaySet.from_plucker(lines, None)
-        derived, what = rays.origins, "its origin (b x a)/|a|^2"
-    with np.errstate(invalid="ignore"):
-        beyond = ~(np.abs(derived) <= MAX_ABS)
-    i = _first(beyond.any(axis=1))
+        raise InputError(f"{at(i, None)}: zero-length direction (dx, dy, dz all 0)")
+    with np.errstate(over="ignore", invalid="ignore"):   # overflow is reported by the caller
+        return RaySet.from_origins(origins, directions, None)
+
+
+def _rays_from_lines(lines: np.ndarray, at) -> RaySet:
+    """Rays from the paper's Plücker lines ``(a, b)`` (N, 6), checked to be lines (``a . b``
+    = 0 within :data:`PLUCKER_TOL` of ``|a||b|``); the origins ``(b x a)/|a|^2`` are derived."""
+    i = _first(_all_zero(lines[:, :3]))
     if i is not None:
-        raise InputError(f"{at(i, None)}: values out of range: {what} exceeds {MAX_ABS:g} in "
-                         f"magnitude")
-    if camera is None:
-        return rays
+        raise InputError(f"{at(i, None)}: zero direction a (ax, ay, az all 0): a line at "
+                         f"infinity is not a ray")
+    with np.errstate(over="ignore", invalid="ignore"):
+        cosine = np.abs(plucker.plucker_residual(lines))
+    i = _first(~(cosine <= PLUCKER_TOL))
+    if i is not None:
+        raise InputError(
+            f"{at(i, None)}: not a line: |a.b|/(|a||b|) = {cosine[i]:.3g} exceeds "
+            f"{PLUCKER_TOL:g} (Plücker columns must hold the paper's (a, b) = (d, d x o))")
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        return RaySet.from_plucker(lines, None)
+
+
+def _camera_numbers(camera, at) -> np.ndarray:
+    """Camera numbers (N,) as int64; floats must be integers below 2**53 (InputError at the
+    first that is not, in column 6 of ``at``)."""
     camera = np.asarray(camera)
     if camera.dtype.kind == "f":
         i = _first(~(np.isfinite(camera) & (camera == np.round(camera))
                      & (np.abs(camera) < 2.0**53)))
         if i is not None:
             raise InputError(f"{at(i, 6)}: camera number {float(camera[i])!r} is not an integer")
-    return rays.with_camera(camera.astype(np.int64))
+    return camera.astype(np.int64)
 
 
 def _checked_pose(R, t, where: str) -> Pose:
