@@ -164,30 +164,8 @@ def invert_distortion(distort, target: np.ndarray, start: np.ndarray | None = No
             break
         idx = np.flatnonzero(active)
         J = _jacobian_2d(distort, xy[idx], residual[idx] + target[idx])
-        det = _det(J)
-        det_last[idx] = det
-        ok = np.abs(det) > 1e-300
-        det = np.where(ok, det, 1.0)
-        r = residual[idx]
-        step = -np.stack([J[:, 1, 1] * r[:, 0] - J[:, 0, 1] * r[:, 1],
-                          J[:, 0, 0] * r[:, 1] - J[:, 1, 0] * r[:, 0]], axis=1) / det[:, None]
-        step[~ok] = 0.0
-        # Backtracking: halve the step of rows whose residual would grow (strong distortion
-        # far from the centre makes the full step overshoot).
-        trial = xy[idx] + step
-        new = distort(trial) - target[idx]
-        new_size = np.abs(new).max(axis=1)
-        worse = new_size > size[idx]
-        scale = 1.0
-        for _ in range(30):                              # only the rows that got worse
-            if not worse.any():
-                break
-            scale *= 0.5
-            w = np.flatnonzero(worse)
-            trial[w] = xy[idx[w]] + scale * step[w]
-            new[w] = distort(trial[w]) - target[idx[w]]
-            new_size[w] = np.abs(new[w]).max(axis=1)
-            worse[w] = new_size[w] > size[idx[w]]
+        step, ok, det_last[idx] = _newton_steps(J, residual[idx])
+        trial, new, new_size, worse = _backtrack(distort, xy[idx], step, target[idx], size[idx])
         better = ~worse                                  # rows still worse keep their estimate
         xy[idx[better]], residual[idx[better]] = trial[better], new[better]
         size[idx[better]] = new_size[better]
@@ -198,6 +176,42 @@ def invert_distortion(distort, target: np.ndarray, start: np.ndarray | None = No
     if len(fresh):
         det_last[fresh] = _det(_jacobian_2d(distort, xy[fresh]))
     return xy, (size <= UNDISTORT_TOL) & (det_last > 0)
+
+
+def _newton_steps(J: np.ndarray, r: np.ndarray):
+    """Newton steps ``-J^-1 r`` (M, 2) by Cramer's rule for Jacobians J (M, 2, 2) and residuals
+    r (M, 2) of normalised coordinates; also ``ok`` (M,), false where ``|det J| <= 1e-300``
+    (those rows get a zero step), and det J (M,)."""
+    det = _det(J)
+    ok = np.abs(det) > 1e-300
+    safe = np.where(ok, det, 1.0)
+    step = -np.stack([J[:, 1, 1] * r[:, 0] - J[:, 0, 1] * r[:, 1],
+                      J[:, 0, 0] * r[:, 1] - J[:, 1, 0] * r[:, 0]], axis=1) / safe[:, None]
+    step[~ok] = 0.0
+    return step, ok, det
+
+
+def _backtrack(distort, xy: np.ndarray, step: np.ndarray, target: np.ndarray,
+               size: np.ndarray):
+    """Take ``xy + step`` (M, 2), halving the step (up to 30 times) of rows whose residual's
+    largest component would exceed ``size`` (M,): strong distortion far from the centre makes
+    the full step overshoot. Returns the trial points, their residuals ``distort(trial) -
+    target`` and sizes, and the rows still worse (which the caller leaves where they were)."""
+    trial = xy + step
+    new = distort(trial) - target
+    new_size = np.abs(new).max(axis=1)
+    worse = new_size > size
+    scale = 1.0
+    for _ in range(30):                                  # only the rows that got worse
+        if not worse.any():
+            break
+        scale *= 0.5
+        w = np.flatnonzero(worse)
+        trial[w] = xy[w] + scale * step[w]
+        new[w] = distort(trial[w]) - target[w]
+        new_size[w] = np.abs(new[w]).max(axis=1)
+        worse[w] = new_size[w] > size[w]
+    return trial, new, new_size, worse
 
 
 def _first_fold(radius_map, r_end: float) -> float:
