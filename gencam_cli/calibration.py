@@ -271,7 +271,11 @@ _MONO_K = ("camera_matrix", "cameraMatrix", "K", "M", "intrinsic_matrix")
 _MONO_D = ("distortion_coefficients", "distCoeffs", "dist_coeffs", "dist", "D")
 
 
-def _opencv_camera(d, K_key, D_key, file, name, camera_id, fisheye):
+def _opencv_camera(d: dict, K_key: str, D_key: str, file: str, name: str, *, camera_id: int,
+                   fisheye: bool) -> RigCamera:
+    """The camera whose matrix is ``d[K_key]`` and distortion ``d[D_key]``: Mei's model when
+    an ``xi`` sits beside them (cv::omnidir), Kannala-Brandt when ``fisheye``, else OpenCV's
+    pinhole; its pose in the rig is set by the caller."""
     K = _matrix(d.get(K_key), (3, 3), file, name, K_key)
     xi_key = "xi" + K_key[-1] if K_key[-1] in "12" else "xi"
     if xi_key in d:                          # cv::omnidir: Mei's model, D = k1, k2, p1, p2
@@ -298,8 +302,8 @@ def opencv_rig(d: dict, file: str, fmt: str) -> Rig:
     for (K0, D0), (K1, D1), (R_key, T_key) in _STEREO_KEYS:
         if K0 in d and K1 in d:
             names = ("left", "right") if K0 == "K_left" else ("0", "1")
-            cam0 = _opencv_camera(d, K0, D0, file, names[0], 0, fisheye)
-            cam1 = _opencv_camera(d, K1, D1, file, names[1], 1, fisheye)
+            cam0 = _opencv_camera(d, K0, D0, file, names[0], camera_id=0, fisheye=fisheye)
+            cam1 = _opencv_camera(d, K1, D1, file, names[1], camera_id=1, fisheye=fisheye)
             R_1_0 = _rotation(d.get(R_key), file, None, R_key)
             T_1_0 = _matrix(d.get(T_key), (3,), file, None, T_key)
             cam0.R_rig_cam, cam0.t_rig_cam = np.eye(3), np.zeros(3)
@@ -307,7 +311,7 @@ def opencv_rig(d: dict, file: str, fmt: str) -> Rig:
             return Rig([cam0, cam1], file, fmt, f"camera 0 ({names[0]}) of {file}")
     K_key, _ = _get(d, _MONO_K, file, None, "camera_matrix")
     D_key = next((k for k in _MONO_D if k in d), _MONO_D[0])
-    cam = _opencv_camera(d, K_key, D_key, file, "0", 0, fisheye)
+    cam = _opencv_camera(d, K_key, D_key, file, "0", camera_id=0, fisheye=fisheye)
     cam.R_rig_cam, cam.t_rig_cam = np.eye(3), np.zeros(3)
     return Rig([cam], file, fmt, f"the camera of {file}")
 
