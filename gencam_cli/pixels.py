@@ -1,7 +1,7 @@
 """Pixels -> rays: matched pixels and a calibrated rig give ray sets and correspondence sets.
 
-Pixel files are CSV (read by :mod:`gencam_cli.io`'s CSV reader: a header names the columns, in
-any order, ``#`` comments), in one of two layouts:
+Pixel files are CSV (read by :class:`gencam_cli.io.CsvFile`, the reader of ray CSVs: a header
+names the columns, in any order, ``#`` comments), in one of two layouts:
 
 - **pairs**: ``u1,v1,u2,v2``, optional ``cam1,cam2`` (camera ids of the calibration; default
   the first camera): one correspondence per row. For ``--rays``: ``u,v``, optional ``camera``.
