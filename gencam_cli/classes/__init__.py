@@ -38,8 +38,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from . import plucker
-from .errors import DegenerateError, InputError
+from .. import plucker
+from ..errors import DegenerateError, InputError
 
 #: The classes of CONVENTIONS.md that have an essential matrix (Table 3), most general first.
 MODEL_CLASSES = ("non_central", "axial", "axial_infinite", "x_slit", "x_slit_infinite",
@@ -689,7 +689,7 @@ def _refine_line(r: _Rays, p0, u0):
     """Least squares on the distance of rays r to a line: Levenberg-Marquardt
     (:func:`lm.minimize`) with the exact Jacobian of :func:`_line_rows`, re-centred on the
     current line after each step. Returns (point, unit direction)."""
-    from . import lm
+    from .. import lm
 
     def evaluate(line):
         p, u = line
