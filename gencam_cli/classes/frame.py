@@ -1,0 +1,167 @@
+"""The rays of a ray set in the normalised frame, where every fit of the package works.
+
+Origin at the centroid c of the ray origins, lengths divided by the ray set's extent s (the
+RMS distance of the rays from c), directions of unit length: ``X_n = (X_v - c) / s``. There,
+Plücker lines are (a, b) with |a| = 1 and |b| ~ 1, so the moment matrix and its singular values
+do not depend on where the origin is or on the units. Primitives are mapped back to the input
+frame (p = s p_n + c) before the canonical constructors (:mod:`.canonical`) are called;
+residuals are mapped back to file units (x s).
+
+Speed: all rays are visited in a few vectorised passes over chunks of CHUNK rays (the
+moments; the residuals of the candidates that can decide; one Gauss-Newton step for the chosen
+class's lines), which keeps the temporaries in cache; the iterative fits use a seeded
+subsample of FIT_SAMPLE rays (:mod:`.candidates`), and first a coarse one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import plucker
+from ..errors import InputError
+from .canonical import _unit
+
+#: Rays per chunk of the vectorised passes over all rays.
+CHUNK = 1 << 15
+#: The rays in the normalised frame (48 bytes a ray) are kept between passes up to this
+#: size, and recomputed for each pass beyond.
+_CACHE_BYTES = 1 << 30
+#: Smallest N that :func:`classify` accepts: one ray cannot tell any class from another.
+MIN_RAYS = 2
+
+
+@dataclass(frozen=True, eq=False)
+class _Rays:
+    """Some rays in the normalised frame: ``a`` (K, 3) unit directions, ``b`` (K, 3)."""
+
+    a: np.ndarray
+    b: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return len(self.a)
+
+    @property
+    def feet(self) -> np.ndarray:
+        """Each ray's point closest to the normalised origin (the centroid): ``b x a``."""
+        if "_feet" not in self.__dict__:
+            object.__setattr__(self, "_feet", np.cross(self.b, self.a))
+        return self.__dict__["_feet"]
+
+    def moments(self) -> np.ndarray:
+        L = np.concatenate([self.a, self.b], axis=1)
+        return L.T @ L
+
+    def subset(self, index) -> "_Rays":
+        return _Rays(self.a[index], self.b[index])
+
+
+@dataclass(frozen=True, eq=False)
+class _Frame:
+    """All N rays: their validated Plücker lines (input frame), the normalised frame
+    ``X_n = (X_v - c) / s`` and the moments accumulated over every ray in it."""
+
+    lines: np.ndarray
+    c: np.ndarray
+    s: float
+    M: np.ndarray          # sum of L L^T, (6, 6)
+    a_sum: np.ndarray      # sum of a, (3,)
+    feet_sum: np.ndarray   # sum of the feet q = b x a, (3,)
+    feet_scatter: np.ndarray  # sum of q q^T, (3, 3)
+    cache: list | None = None  # the chunks in the normalised frame, when kept
+
+    @property
+    def n(self) -> int:
+        return len(self.lines)
+
+    def rays(self, index=slice(None)) -> _Rays:
+        return _to_frame(self.lines[index], self.c, self.s)
+
+    def chunks(self):
+        if self.cache is not None:
+            yield from self.cache
+            return
+        for start in range(0, self.n, CHUNK):
+            yield self.rays(slice(start, start + CHUNK))
+
+    # Normalised frame -> input frame.
+    def point(self, p_n):
+        return self.s * np.asarray(p_n, dtype=float) + self.c
+
+    def line(self, p_n, u):
+        return {"point": self.point(p_n), "direction": _unit(u)}
+
+    def plane(self, n, delta):
+        return {"point": self.point(delta * np.asarray(n)), "normal": _unit(n)}
+
+def _to_frame(lines, c, s) -> _Rays:
+    """Lines (K, 6) of the input frame in the normalised frame (unit a)."""
+    inv = 1.0 / plucker.norm(lines[:, :3])[:, None]
+    a = lines[:, :3] * inv
+    # Moving the origin to c: b' = a x (o - c) = b + c x a; then lengths over s.
+    b = lines[:, 3:] * inv + plucker.cross(c, a)
+    if s != 1.0:
+        b *= 1.0 / s
+    return _Rays(a, b)
+
+
+def _frame(rays) -> _Frame:
+    """Validate the rays and accumulate their moments in the normalised frame (one pass)."""
+    L = np.asarray(rays.plucker, dtype=float)
+    if L.ndim != 2 or L.shape[1] != 6:
+        raise InputError(f"expected rays as an (N, 6) Plücker array, got shape {L.shape}")
+    n = len(L)
+    if n < MIN_RAYS:
+        raise InputError(f"{n} ray{'s' if n != 1 else ''}: at least {MIN_RAYS} are needed to "
+                         f"tell any camera class from another")
+    origins = np.asarray(rays.origins, dtype=float)
+    c = origins.mean(axis=0)
+    if not np.isfinite(c).all():
+        bad = ~np.isfinite(origins).all(axis=1)
+        raise InputError(f"ray {int(np.argmax(bad))}: non-finite origin (NaN or inf); "
+                         f"{int(bad.sum())} such rays")
+    M0, a_sum, f_sum, f_sc, spread2 = np.zeros((6, 6)), np.zeros(3), np.zeros(3), \
+        np.zeros((3, 3)), 0.0
+    # A NaN, an infinity or a zero direction makes the sums non-finite: checked once at the
+    # end, and only then is the first bad ray looked for.
+    keep = n * 48 <= _CACHE_BYTES
+    cache = []
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for start in range(0, n, CHUNK):
+            ch = _to_frame(L[start:start + CHUNK], c, 1.0)
+            if keep:
+                cache.append(ch)
+            M0 += ch.moments()
+            a_sum += ch.a.sum(axis=0)
+            f_sum += ch.feet.sum(axis=0)
+            f_sc += ch.feet.T @ ch.feet
+            d = origins[start:start + CHUNK] - c
+            spread2 += float(np.einsum("ij,ij->", d, d))
+    if not (np.isfinite(M0).all() and np.isfinite(f_sc).all()):
+        bad = ~np.isfinite(L).all(axis=1)
+        if bad.any():
+            raise InputError(f"ray {int(np.argmax(bad))}: non-finite coordinate (NaN or "
+                             f"inf); {int(bad.sum())} such rays")
+        zero = ~(plucker.norm(L[:, :3]) > 0)
+        if zero.any():
+            raise InputError(f"ray {int(np.argmax(zero))}: zero direction; {int(zero.sum())} "
+                             f"such rays")
+        raise InputError("the rays' moments overflow: coordinates too large")
+    s = max(float(np.sqrt(np.trace(M0[3:, 3:]) / n)), float(np.sqrt(spread2 / n)))
+    if not s > 1e-10 * np.linalg.norm(c):
+        # Every ray passes through one point and every origin is that point (s is rounding):
+        # no spatial extent; measure lengths against the point's distance from the origin.
+        s = float(np.linalg.norm(c)) or 1.0
+    for ch in cache:
+        np.multiply(ch.b, 1.0 / s, out=ch.b)
+        ch.__dict__.pop("_feet", None)   # recomputed, in the scaled frame, when needed
+    D = np.concatenate([np.ones(3), np.full(3, 1.0 / s)])
+    return _Frame(L, c, s, M0 * np.outer(D, D), a_sum, f_sum / s, f_sc / s**2,
+                  cache if keep else None)
+
+
+def _eigh(S):
+    """Eigenvalues (ascending) and eigenvectors (columns) of a symmetric matrix."""
+    return np.linalg.eigh((S + S.T) / 2)

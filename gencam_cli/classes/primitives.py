@@ -1,0 +1,276 @@
+"""The primitives that touch every ray, fitted in the normalised frame (:mod:`.frame`).
+
+Distances of rays to points, lines, planes and directions; closed-form fits of points, planes
+and directions from the moments; lines from 6-vectors of the null space of
+``L_i^T OMEGA X = 0``, refined by least squares on the rays' distances to them; the pencil of
+the two smallest singular vectors (two slits, Table 1).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import plucker
+from .canonical import _unit
+from .frame import _eigh, _Frame, _Rays
+
+# -- distances in the normalised frame (|a| = 1) ------------------------------------------------
+
+def _point_distance(r: _Rays, p):
+    """Distance of each ray from the point p: ``|p x a + b|``."""
+    return plucker.norm(plucker.cross(p, r.a) + r.b)
+
+
+def _line_signed(r: _Rays, p, u):
+    """Signed distance of each ray from the line (point p, unit direction u): the reciprocal
+    product over the sine (eq. 2); rays within 1e-10 of parallel go to ``plucker.distance``."""
+    m = plucker.cross(u, p)
+    rec = r.a @ m + r.b @ u
+    # sine^2 = 1 - cos^2 (|a| = |u| = 1) is one matrix-vector product; it loses digits near
+    # parallel, where the cross product is used instead.
+    cos = r.a @ u
+    sine = np.sqrt(np.maximum(1.0 - cos * cos, 0.0))
+    near = sine < 1e-4
+    if near.any():
+        sine[near] = plucker.norm(plucker.cross(u, r.a[near]))
+    par = sine <= plucker._PARALLEL_SINE
+    out = rec / np.where(par, 1.0, sine)
+    if par.any():
+        line = np.concatenate([u, m])[None]
+        out[par] = plucker.distance(np.concatenate([r.a[par], r.b[par]], axis=1), line)
+    return out
+
+
+def _angle_to_direction(r: _Rays, u):
+    """Angle (radians) between each ray and the direction ±u."""
+    return np.arctan2(plucker.norm(plucker.cross(u, r.a)), np.abs(r.a @ u))
+
+
+def _angle_to_plane(r: _Rays, n):
+    """Angle (radians) between each ray and planes of unit normal n."""
+    return np.arcsin(np.clip(np.abs(r.a @ n), 0.0, 1.0))
+
+
+def _plane_distance(r: _Rays, n, delta, lever):
+    """RMS distance from the plane ``n . x = delta`` of the two points ``q +- lever a`` of
+    each ray (q its foot): zero iff the ray lies in the plane."""
+    return np.hypot(r.feet @ n - delta, lever * (r.a @ n))
+
+
+def _line_distance_both_ends(r: _Rays, p, u, lever):
+    """RMS distance from the line (p, u) of the two points ``q +- lever a`` of each ray (q its
+    foot): zero iff the ray is that line."""
+    d = plucker.cross(r.feet, u) + plucker.cross(u, p)
+    e = plucker.cross(u, r.a)
+    return np.sqrt(np.einsum("ij,ij->i", d, d) + lever**2 * np.einsum("ij,ij->i", e, e))
+
+
+# -- closed-form fits --------------------------------------------------------------------------
+
+def _central_point(M, n):
+    """The point minimising the sum of squared distances to the rays, from their moments:
+    ``sum(I - a a^T) p = sum(b x a)`` (the feet b x a are orthogonal to a). None if the rays
+    are (nearly) all parallel."""
+    M_aa, M_ab = M[:3, :3], M[:3, 3:]
+    A = n * np.eye(3) - M_aa
+    rhs = np.array([M_ab[2, 1] - M_ab[1, 2], M_ab[0, 2] - M_ab[2, 0], M_ab[1, 0] - M_ab[0, 1]])
+    w, V = _eigh(A)
+    if not w[0] > 1e-12 * n:
+        return None
+    return V @ ((V.T @ rhs) / w)
+
+
+def _direction_axes(M):
+    """Eigenvectors of ``sum a a^T``: the most common ray direction and the normal of the
+    plane the directions are closest to."""
+    _, V = _eigh(M[:3, :3])
+    return V[:, 2], V[:, 0]
+
+
+def _plane_through(r: _Rays, P):
+    """Unit normal of the plane through P minimising :func:`_plane_distance` over rays r."""
+    q = r.feet - P
+    _, V = _eigh(q.T @ q + r.a.T @ r.a)
+    return V[:, 0]
+
+
+def _sign_fixed(v):
+    """v with its largest component positive (a deterministic sign for an eigenvector)."""
+    return v if v[np.argmax(np.abs(v))] >= 0 else -v
+
+
+def _along(u, a_sum):
+    """±u, pointing the way most rays do."""
+    return u if u @ a_sum >= 0 else -u
+
+
+# -- lines: from 6-vectors, and least-squares refinement ---------------------------------------
+
+def _as_line(X):
+    """A 6-vector (a, b) in the paper's convention, projected onto the Plücker quadric, as
+    (point closest to the origin, unit direction); None when it is (nearly) at infinity."""
+    xa, xb = X[:3], X[3:]
+    na = np.linalg.norm(xa)
+    if not na > 1e-8 * np.linalg.norm(X):
+        return None
+    xb = xb - (xa @ xb) / (na * na) * xa
+    u = xa / na
+    return plucker.cross(xb / na, u), u   # b = u x p with p . u = 0  =>  p = b x u
+
+
+def _line_chart(u):
+    """The chart of :func:`_refine_line` at a line of unit direction u: ``e1, e2``,
+    orthonormal and orthogonal to u (any such pair: the fits do not depend on it)."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(u[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = _unit(plucker.cross(u, helper))
+    return e1, plucker.cross(u, e1)
+
+
+def _line_rows(a, b, p, u, e1, e2):
+    """Signed distances of the rays (a, b) (|a| = 1) from the line (p, u) and their exact
+    Jacobian (N, 4) in the chart ``(x, y, alpha, beta)``: the line through
+    ``p + x e1 + y e2`` with direction ``unit(u + alpha e1 + beta e2)``. Rays within
+    1e3 x ``plucker._PARALLEL_SINE`` of parallel to the line are left out (their distance
+    is not the reciprocal product over the sine); returns (mask of the rows kept, r, J)."""
+    # Every term is a product of a or b with a fixed vector: two matrix products.
+    A = a @ np.column_stack([u, e1, e2, plucker.cross(u, p), plucker.cross(u, e1), plucker.cross(u, e2),
+                             plucker.cross(e1, p), plucker.cross(e2, p)])
+    B = b @ np.column_stack([u, e1, e2])
+    cos = A[:, 0]
+    sine = np.sqrt(np.maximum(1.0 - cos * cos, 0.0))
+    near = sine < 1e-4      # where 1 - cos^2 has lost its digits: the cross product
+    if near.any():
+        sine[near] = plucker.norm(plucker.cross(a[near], u))
+    ok = sine > 1e3 * plucker._PARALLEL_SINE
+    A, B, sine, cos = A[ok], B[ok], sine[ok], cos[ok]
+    rec = A[:, 3] + B[:, 0]
+    # d sine / d alpha = (a x u) . (a x e1) / sine = -(a . e1)(a . u) / sine (e1 _|_ u).
+    ds1 = -A[:, 1] * cos / sine
+    ds2 = -A[:, 2] * cos / sine
+    J = np.column_stack([A[:, 4], A[:, 5], A[:, 6] + B[:, 1] - rec * ds1 / sine,
+                         A[:, 7] + B[:, 2] - rec * ds2 / sine]) / sine[:, None]
+    return ok, rec / sine, J
+
+
+def _refine_line(r: _Rays, p0, u0):
+    """Least squares on the distance of rays r to a line: Levenberg-Marquardt
+    (:func:`lm.minimize`) with the exact Jacobian of :func:`_line_rows`, re-centred on the
+    current line after each step. Returns (point, unit direction)."""
+    from .. import lm
+
+    def evaluate(line):
+        p, u = line
+        ok, r_ok, J = _line_rows(r.a, r.b, p, u, *_line_chart(u))
+        r_all = np.empty(r.n)
+        r_all[ok] = r_ok
+        if not ok.all():   # nearly parallel to the line: plucker.distance (_line_signed)
+            r_all[~ok] = _line_signed(r.subset(~ok), p, u)
+        factor = lm.fold(lm.empty_factor(4), J, r_ok)
+        return lm.Factor(line, factor, 0.5 * float(r_all @ r_all),
+                         finite=bool(np.all(np.isfinite(r_all))))
+
+    def retract(line, dx):
+        p, u = line
+        e1, e2 = _line_chart(u)
+        u_new = _unit(u + dx[2] * e1 + dx[3] * e2)
+        p_new = p + dx[0] * e1 + dx[1] * e2
+        return p_new - (p_new @ u_new) * u_new, u_new
+
+    start = evaluate((p0, u0))
+    # Nothing to refine at rounding level (noise-free rays and an exact null vector), nor
+    # with fewer residuals than parameters.
+    if r.n < 4 or not np.sqrt(2.0 * start.cost / r.n) > 1e-14:
+        return p0 - (p0 @ u0) * u0, u0
+    end, _, _ = lm.minimize(start, evaluate, retract, max_passes=400, dof=r.n - 4,
+                            ftol=1e-12)
+    p, u = end.state if end.cost < start.cost else (p0, u0)
+    return p - (p @ u) * u, u
+
+
+#: Rays of the first, coarse stage of a line fit; the fit continues on the whole subsample
+#: only if this stage's RMS is within _SAMPLE_MARGIN x tol (a class that fits all rays within
+#: tol fits any sample of them about as well).
+_COARSE_SAMPLE = 2000
+#: A candidate whose RMS on a subsample exceeds this many tolerances is rejected without a
+#: pass over all rays: the RMS of a random subsample of thousands of rays estimates the whole
+#: set's to a few per cent (and a single wild ray in the subsample inflates it by at most
+#: sqrt(N / n_subsample)).
+_SAMPLE_MARGIN = 10.0
+
+
+def _fit_line(sample: "_Rays", ctx, p0, u0):
+    """A line touching the rays: least squares on a coarse sample, then on the whole sample
+    unless the coarse fit is already far outside the tolerance."""
+    # Several classes start from the same line of the same null space (axial, x_slit and
+    # x_slit_infinite): each distinct fit runs once per classification.
+    key = (id(sample), np.asarray(p0, float).tobytes(), np.asarray(u0, float).tobytes())
+    fits = ctx.setdefault("line_fits", {})
+    if key not in fits:   # the sample is kept with its fit, so that its id stays its own
+        fits[key] = (sample, _fit_line_once(sample, ctx, p0, u0))
+    return fits[key][1]
+
+
+def _fit_line_once(sample: "_Rays", ctx, p0, u0):
+    coarse = ctx["coarse"]
+    if coarse is not None:
+        p0, u0 = _refine_line(coarse, p0, u0)
+        rc = _line_signed(coarse, p0, u0)
+        if np.sqrt(np.mean(rc * rc)) > _SAMPLE_MARGIN * ctx["tol_n"]:
+            return p0, u0
+    return _refine_line(sample, p0, u0)
+
+
+def _pencil(V):
+    """The pencil spanned by the two smallest singular vectors: lines ``X = [X1 X2] w``
+    touching every ray, and the binary quadratic form ``w^T Q w`` (``Q_ij = X_i^T OMEGA X_j``)
+    whose roots are the pencil's lines. Returns (X (6, 2), eigenvalues of Q, eigenvectors)."""
+    X = plucker.OMEGA @ V[:, :2]
+    q, E = _eigh(X.T @ plucker.OMEGA @ X)
+    return X, q, E
+
+
+def _pencil_type(q, thresh):
+    """What the quadric's restriction to the pencil is, from Q's eigenvalues."""
+    small = np.abs(q) <= thresh
+    if small.all():
+        return "pencil_of_lines"
+    if small.any():
+        return "parabolic"
+    return "hyperbolic" if q[0] * q[1] < 0 else "elliptic"
+
+
+def _pencil_roots(X, q, E):
+    """The two real lines (6-vectors) of a hyperbolic pencil, or None."""
+    if not q[0] < 0 < q[1]:
+        return None
+    w1 = np.sqrt(q[1]) * E[:, 0] + np.sqrt(-q[0]) * E[:, 1]
+    w2 = np.sqrt(q[1]) * E[:, 0] - np.sqrt(-q[0]) * E[:, 1]
+    return X @ w1, X @ w2
+
+
+def _plucker_line(p, u):
+    return np.concatenate([u, plucker.cross(u, p)])[None]
+
+def _polish_lines(fr: _Frame, lines):
+    """One Gauss-Newton step on all rays for each line (p, u) (normalised frame), from a fit
+    on the subsample: the normal equations of the signed distances, with the analytic
+    Jacobian in the chart of :func:`_refine_line`, accumulated over chunks in one pass."""
+    frames = [(p, u, *_line_chart(u)) for p, u in lines]
+    JTJ = np.zeros((len(lines), 4, 4))
+    JTr = np.zeros((len(lines), 4))
+    for r in fr.chunks():
+        for k, (p, u, e1, e2) in enumerate(frames):
+            _, res, J = _line_rows(r.a, r.b, p, u, e1, e2)
+            JTJ[k] += J.T @ J
+            JTr[k] += J.T @ res
+    out = []
+    for k, (p, u, e1, e2) in enumerate(frames):
+        try:
+            x, y, al, be = -np.linalg.solve(JTJ[k], JTr[k])
+        except np.linalg.LinAlgError:
+            out.append((p, u))
+            continue
+        u_new = _unit(u + al * e1 + be * e2)
+        p_new = p + x * e1 + y * e2
+        out.append((p_new - (p_new @ u_new) * u_new, u_new))
+    return out
