@@ -236,8 +236,8 @@ def classify(rays, tol: float | None = None, seed: int = 0, full_residuals: bool
     """The most constrained camera class (section 3, Table 1) that fits a ray set.
 
     Every candidate of :data:`CANDIDATES` is fitted by least squares on the distance of the
-    rays to its primitive (closed forms for points, planes and directions; lines refined with
-    ``scipy.optimize.least_squares`` from the null space of the moment matrix of the system
+    rays to its primitive (closed forms for points, planes and directions; lines refined by
+    Levenberg-Marquardt, :func:`.lm.minimize`, from the null space of the moment matrix of the system
     ``L_i^T OMEGA X = 0``); the class chosen is the most constrained one (smallest span in
     line space) that N rays can test and whose RMS residual over all rays is at most ``tol``
     for each of its primitives (two slits must moreover be skew by more than 10 tol); ties go
@@ -279,6 +279,30 @@ def classify(rays, tol: float | None = None, seed: int = 0, full_residuals: bool
     InputError
         Fewer than 2 rays, a NaN or infinite coordinate, a zero direction, a bad tolerance.
     """
+    fr, tols = _tolerances(rays, tol, tol_angle)
+    search = _Search.start(fr, tols, seed, full_residuals)
+    for names in _levels():
+        search.fit_level(names)
+    search.polish_chosen()
+    return search.result()
+
+
+@dataclass(frozen=True)
+class _Tolerances:
+    """The tolerances one classification decides with (file units).
+
+    ``tol`` bounds the RMS distance of the rays to each primitive; angles count as
+    angle x ``lever``, so the angle tolerance is ``tol / lever`` radians; ``default`` says
+    whether ``tol`` is :func:`default_tol`'s."""
+
+    tol: float
+    default: bool
+    lever: float
+
+
+def _tolerances(rays, tol, tol_angle):
+    """Check the tolerances, build the rays' normalised frame (:func:`.frame._frame`) and
+    choose the defaults that depend on it. Returns (``_Frame``, :class:`_Tolerances`)."""
     if tol is not None:
         tol = float(tol)
         if not (np.isfinite(tol) and tol >= 0):
@@ -302,91 +326,160 @@ def classify(rays, tol: float | None = None, seed: int = 0, full_residuals: bool
     lever = tol / tol_angle if tol_angle is not None else max(fr.s, _LEVER_MIN * tol)
     if not lever > 0:
         lever = fr.s
-    ctx, sample = _context(fr, seed, tol / fr.s, lever / fr.s)
-    q = ctx["pencil"][1]
-    ctx["pencil_type"] = _pencil_type(q, max(tol / fr.s, 1e-12))
-    counts = {**CANDIDATES, LINEAR_COMPLEX: (7, *_COMPLEX_COUNTS[1:])}
-    tested = {name: not params or fr.n * per_ray > params
-              for name, (_, per_ray, params) in counts.items()}
-    level_of = {name: lv for name, (lv, _, _) in counts.items()}
-    lever_n = lever / fr.s
-    # Once a level has decided, the less constrained candidates are only reported: fitted on
-    # the coarse subsample, their residuals on the subsample (marked with its size).
-    quick_ctx, quick_fit = {**ctx, "coarse": None}, ctx["coarse"] or sample
+    return fr, _Tolerances(tol, tol_default, lever)
 
-    # Level by level, most constrained first: fit, take the residuals on the subsample, then
-    # on all rays for the candidates that could decide (within _SAMPLE_MARGIN x tol on the
-    # subsample; the others are far outside tol), until a level accepts on all rays.
-    cands, summaries, n_of = {}, {}, {}
-    sv, chosen = None, None
 
-    def accepted(name):
-        c = cands[name]
-        return (c.reason is None and tested[name] and n_of[name] == fr.n
-                and summaries[name]["rms_equiv"] <= tol
+def _levels():
+    """The names of the candidates level by level, most constrained (smallest span in line
+    space, :data:`CANDIDATES`) first; the linear complex is a last level of its own, after
+    non_central, of which it is a property."""
+    level_of = {name: lv for name, (lv, _, _) in _CANDIDATE_COUNTS.items()}
+    return [[n for n in _CANDIDATE_COUNTS if level_of[n] == level]
+            for level in sorted(set(level_of.values()))]
+
+
+#: :data:`CANDIDATES` and the linear complex, at level 7 (its own, after non_central).
+_CANDIDATE_COUNTS = {**CANDIDATES, LINEAR_COMPLEX: (7, *_COMPLEX_COUNTS[1:])}
+
+
+@dataclass(eq=False)
+class _Search:
+    """The state of :func:`classify`'s level-by-level search.
+
+    ``fr`` all rays (normalised frame), ``sample`` the subsample of the iterative fits,
+    ``ctx`` what the fitters share (:func:`.candidates._context`); per candidate name:
+    ``cands`` the fitted :class:`_Candidate`, ``summaries`` its residual summary
+    (:func:`_summary`) and ``n_of`` the number of rays it was taken on (the subsample's, or
+    N); ``sv`` the singular values, measured in the first pass over all rays; ``chosen`` the
+    class accepted by the first level that accepts one."""
+
+    fr: _Frame
+    tols: _Tolerances
+    ctx: dict
+    sample: object
+    full_residuals: bool
+    tested: dict
+    cands: dict = field(default_factory=dict)
+    summaries: dict = field(default_factory=dict)
+    n_of: dict = field(default_factory=dict)
+    sv: np.ndarray | None = None
+    chosen: str | None = None
+
+    @classmethod
+    def start(cls, fr: _Frame, tols: _Tolerances, seed: int, full_residuals: bool):
+        """The context and subsamples (in normalised units: tol / extent, lever / extent),
+        the pencil's type at the tolerance, and which candidates N rays can test: a class
+        only when ``N * per_ray > params`` (:data:`CANDIDATES`)."""
+        ctx, sample = _context(fr, seed, tols.tol / fr.s, tols.lever / fr.s)
+        ctx["pencil_type"] = _pencil_type(ctx["pencil"][1], max(tols.tol / fr.s, 1e-12))
+        tested = {name: not params or fr.n * per_ray > params
+                  for name, (_, per_ray, params) in _CANDIDATE_COUNTS.items()}
+        return cls(fr, tols, ctx, sample, full_residuals, tested)
+
+    @property
+    def lever_n(self) -> float:
+        return self.tols.lever / self.fr.s
+
+    def accepted(self, name: str) -> bool:
+        """Fitted, testable by N rays, within tol on all rays, and (two slits) distinguishable
+        at the tolerance."""
+        c, tol = self.cands[name], self.tols.tol
+        return (c.reason is None and self.tested[name] and self.n_of[name] == self.fr.n
+                and self.summaries[name]["rms_equiv"] <= tol
                 and (c.separation is None or c.separation > _SEPARATION_MARGIN * tol))
 
-    for level in sorted(set(level_of.values())):
-        names = [n for n in counts if level_of[n] == level]
-        quick = chosen is not None and not full_residuals and not (
-            chosen == "non_central" and LINEAR_COMPLEX in names)
-        for n in names:
-            cands[n] = (_FITTERS[n](fr, quick_fit, quick_ctx) if quick
-                        else _FITTERS[n](fr, sample, ctx))
-            if cands[n].reason is None:
-                summaries[n] = _summary(_accumulate(cands[n], [sample]), sample.n, fr.s,
-                                        lever_n)
-                n_of[n] = sample.n
-        if quick:
-            continue
-        todo = [n for n in names if cands[n].reason is None and n_of[n] < fr.n and (
-            full_residuals or summaries[n]["rms_equiv"] <= _SAMPLE_MARGIN * tol)]
-        if todo or sv is None:
-            acc = {n: {} for n in todo}
-            ss = np.zeros(6)
-            for r in fr.chunks():
-                for n in todo:
-                    _accumulate(cands[n], [r], acc[n])
-                if sv is None:
-                    ss += _sv_squares(r, ctx["V"])
-            if sv is None:
-                sv = np.sort(np.sqrt(ss / fr.n))[::-1]
-            for n in todo:
-                summaries[n], n_of[n] = _summary(acc[n], fr.n, fr.s, lever_n), fr.n
-        ok = [n for n in names if n in CANDIDATES and accepted(n)]
-        if ok and chosen is None:
-            chosen = min(ok, key=lambda n: summaries[n]["rms_equiv"])
-    if (sample.n < fr.n and cands[chosen].lines is not None
-            and summaries[chosen]["rms_equiv"] > 1e-13 * fr.s):
-        # The chosen class's lines were fitted on the subsample: one more step on all rays
-        # (unless they already touch every ray to rounding).
-        cands[chosen], summaries[chosen] = _polished(fr, cands[chosen], summaries[chosen],
-                                                     lever_n)
-    null_dim = int(np.sum(sv <= tol / fr.s))
-    lc = chosen == "non_central" and accepted(LINEAR_COMPLEX)
-    for name, c in cands.items():
-        if c.reason is not None:
-            summaries[name] = {"fitted": False, "reason": c.reason}
-        elif n_of[name] < fr.n:
-            summaries[name] = {**summaries[name], "n_rays": n_of[name]}
+    def fit_level(self, names: list):
+        """Fit the candidates of one level and take their residuals on the subsample; until
+        a level has decided, also on all rays for those that could decide, and choose.
 
-    fits, residuals = {}, {}
-    for name, c in cands.items():
-        sm = {k: v for k, v in summaries[name].items() if k != "rms_equiv"}
-        if c.separation is not None:
-            sm["separation"] = c.separation
-        sm["tested"] = tested[name]
-        residuals[name] = sm
-        fits[name] = _fit_or_dict(c, sm)
-    key = LINEAR_COMPLEX if lc else chosen
-    fit = fits[key] if isinstance(fits[key], ClassFit) else None
-    return Classification(
-        name=chosen, fit=fit, fits=fits, primitives=cands[key].primitives,
-        singular_values=sv, null_dim=null_dim, linear_complex=bool(lc), tol=tol,
-        tol_default=tol_default, extent=fr.s, n_rays=fr.n,
-        pencil=ctx["pencil_type"] if null_dim == 2 else None,
-        pencil_form=q if null_dim == 2 else None,
-        untested=[n for n, t in tested.items() if not t], residuals=residuals, lever=lever)
+        Once a level has decided, the less constrained candidates are only reported (unless
+        ``full_residuals``, or for the linear complex of non-central rays): fitted on the
+        coarse subsample, their residuals on the subsample (marked with its size)."""
+        quick = self.chosen is not None and not self.full_residuals and not (
+            self.chosen == "non_central" and LINEAR_COMPLEX in names)
+        if quick:
+            ctx, fit_on = {**self.ctx, "coarse": None}, self.ctx["coarse"] or self.sample
+        else:
+            ctx, fit_on = self.ctx, self.sample
+        for n in names:
+            self.cands[n] = _FITTERS[n](self.fr, fit_on, ctx)
+            if self.cands[n].reason is None:
+                self.summaries[n] = _summary(_accumulate(self.cands[n], [self.sample]),
+                                             self.sample.n, self.fr.s, self.lever_n)
+                self.n_of[n] = self.sample.n
+        if quick:
+            return
+        self._on_all_rays(names)
+        ok = [n for n in names if n in CANDIDATES and self.accepted(n)]
+        if ok and self.chosen is None:
+            self.chosen = min(ok, key=lambda n: self.summaries[n]["rms_equiv"])
+
+    def _on_all_rays(self, names: list):
+        """One pass over all rays: the residuals of the level's candidates that could decide
+        (within _SAMPLE_MARGIN x tol on the subsample; the others are far outside tol), and
+        in the first pass the singular values (:func:`.candidates._singular_values`)."""
+        todo = [n for n in names if self.cands[n].reason is None and self.n_of[n] < self.fr.n
+                and (self.full_residuals
+                     or self.summaries[n]["rms_equiv"] <= _SAMPLE_MARGIN * self.tols.tol)]
+        if not todo and self.sv is not None:
+            return
+        acc = {n: {} for n in todo}
+        ss = np.zeros(6)
+        for r in self.fr.chunks():
+            for n in todo:
+                _accumulate(self.cands[n], [r], acc[n])
+            if self.sv is None:
+                ss += _sv_squares(r, self.ctx["V"])
+        if self.sv is None:
+            self.sv = np.sort(np.sqrt(ss / self.fr.n))[::-1]
+        for n in todo:
+            self.summaries[n] = _summary(acc[n], self.fr.n, self.fr.s, self.lever_n)
+            self.n_of[n] = self.fr.n
+
+    def polish_chosen(self):
+        """The chosen class's lines were fitted on the subsample: one more step on all rays
+        (:func:`_polished`), unless they already touch every ray to rounding."""
+        c = self.chosen
+        if (self.sample.n < self.fr.n and self.cands[c].lines is not None
+                and self.summaries[c]["rms_equiv"] > 1e-13 * self.fr.s):
+            self.cands[c], self.summaries[c] = _polished(self.fr, self.cands[c],
+                                                         self.summaries[c], self.lever_n)
+
+    def result(self) -> Classification:
+        """The :class:`Classification`: the chosen class, the linear complex, the null space
+        at the tolerance, and every candidate's fit and residuals."""
+        fr, tol, chosen = self.fr, self.tols.tol, self.chosen
+        null_dim = int(np.sum(self.sv <= tol / fr.s))
+        lc = chosen == "non_central" and self.accepted(LINEAR_COMPLEX)
+        fits, residuals = self._reports()
+        key = LINEAR_COMPLEX if lc else chosen
+        fit = fits[key] if isinstance(fits[key], ClassFit) else None
+        return Classification(
+            name=chosen, fit=fit, fits=fits, primitives=self.cands[key].primitives,
+            singular_values=self.sv, null_dim=null_dim, linear_complex=bool(lc), tol=tol,
+            tol_default=self.tols.default, extent=fr.s, n_rays=fr.n,
+            pencil=self.ctx["pencil_type"] if null_dim == 2 else None,
+            pencil_form=self.ctx["pencil"][1] if null_dim == 2 else None,
+            untested=[n for n, t in self.tested.items() if not t], residuals=residuals,
+            lever=self.tols.lever)
+
+    def _reports(self):
+        """Every candidate's ClassFit (or dict) and residuals as :class:`Classification`
+        reports them: why it could not be fitted, or on how many rays when not all."""
+        for name, c in self.cands.items():
+            if c.reason is not None:
+                self.summaries[name] = {"fitted": False, "reason": c.reason}
+            elif self.n_of[name] < self.fr.n:
+                self.summaries[name] = {**self.summaries[name], "n_rays": self.n_of[name]}
+        fits, residuals = {}, {}
+        for name, c in self.cands.items():
+            sm = {k: v for k, v in self.summaries[name].items() if k != "rms_equiv"}
+            if c.separation is not None:
+                sm["separation"] = c.separation
+            sm["tested"] = self.tested[name]
+            residuals[name] = sm
+            fits[name] = _fit_or_dict(c, sm)
+        return fits, residuals
 
 
 def _polished(fr: _Frame, cand: _Candidate, summary: dict, lever_n: float):
