@@ -21,8 +21,8 @@ from .canonical import LINEAR_COMPLEX, ClassFit, from_primitive, _unit
 from .frame import _eigh, _Frame, _Rays
 from .primitives import (_COARSE_SAMPLE, _along, _angle_to_direction, _angle_to_plane,
                          _as_line, _central_point, _direction_axes, _fit_line,
-                         _line_distance_both_ends, _line_signed, _pencil, _pencil_roots,
-                         _plane_distance, _plane_through, _plucker_line, _point_distance,
+                         _line_distance_both_ends, _line_signed, _normal_plane_basis, _pencil,
+                         _pencil_roots, _plane_distance, _plane_through, _point_distance,
                          _sign_fixed)
 
 #: Candidate classes of :func:`classify`, with (dimension of the linear span of their rays
@@ -154,7 +154,8 @@ def _x_slit_candidate(fr, lines):
     (p1, u1), (p2, u2) = lines
     # Skew slits: apart (intersecting slits are central_plus_1d) and not parallel (parallel
     # ones meet at infinity); the lesser of their distance and their sine x extent.
-    sep = min(plucker.distance(_plucker_line(p1, u1), _plucker_line(p2, u2))[0],
+    sep = min(plucker.distance(plucker.from_origins(p1[None], u1[None]),
+                               plucker.from_origins(p2[None], u2[None]))[0],
               np.linalg.norm(plucker.cross(u1, u2)))
     return _Candidate("x_slit", {"slits": [fr.line(p1, u1), fr.line(p2, u2)]},
                       lambda r: [("slit1", _line_signed(r, p1, u1), "length"),
@@ -202,7 +203,7 @@ def _fit_central_1d(fr, sample, ctx):
     # Centre at infinity (parallel rays in one plane): the direction u, and the plane along
     # u that the feet of the rays scatter least from.
     mean = fr.feet_sum / fr.n
-    B = _eigh(np.eye(3) - np.outer(u, u))[1][:, 1:]     # orthonormal basis of u's normal plane
+    B = _normal_plane_basis(u)
     scatter = B.T @ (fr.feet_scatter - fr.n * np.outer(mean, mean)) @ B
     n_inf = _sign_fixed(B @ _eigh(scatter)[1][:, 0])
     delta = float(n_inf @ mean)
@@ -243,7 +244,8 @@ def _fit_central_plus_1d(fr, sample, ctx):
     if any(line is None for line in lines):
         return _fail("central_plus_1d", "a line of the pencil is at infinity")
     (p1, u1), (p2, u2) = lines
-    c1, c2 = plucker.closest_points(_plucker_line(p1, u1), _plucker_line(p2, u2))
+    c1, c2 = plucker.closest_points(plucker.from_origins(p1[None], u1[None]),
+                                     plucker.from_origins(p2[None], u2[None]))
     P, n = (c1[0] + c2[0]) / 2, _unit(plucker.cross(u1, u2))
     # Alternate: the rays nearer the point refit it, the others the plane through it.
     for _ in range(5):
@@ -282,7 +284,7 @@ def _central_plus_1d_at_infinity(fr, sample, X_finite, X_infinite, lever):
             u = _along(_direction_axes(sub.moments())[0], sub.a.sum(axis=0))
         if (~parallel).sum() >= 2:
             sub = sample.subset(~parallel)
-            B = _eigh(np.eye(3) - np.outer(u, u))[1][:, 1:]   # basis of u's normal plane
+            B = _normal_plane_basis(u)
             q = sub.feet - sub.feet.mean(axis=0)
             S = B.T @ (q.T @ q + lever**2 * sub.a.T @ sub.a) @ B
             n = B @ _eigh(S)[1][:, 0]

@@ -187,6 +187,12 @@ def _unit(v) -> np.ndarray:
     return v / n
 
 
+def _closest_to_origin(p, u) -> np.ndarray:
+    """The point of the line through p (3,) with unit direction u (3,) closest to the origin
+    of p's frame."""
+    return p - (p @ u) * u
+
+
 def _rotation_to_z(u: np.ndarray) -> np.ndarray:
     """The smallest rotation taking the unit vector u onto +Z."""
     rot, _ = Rotation.align_vectors([[0.0, 0.0, 1.0]], [u])
@@ -222,8 +228,7 @@ def _axis_frame(point, direction):
     R = _rotation_to_z(u)
     # Use the axis point closest to the view origin, so the frame does not depend on which
     # point of the axis was given.
-    p = np.asarray(point, dtype=float)
-    p = p - (p @ u) * u
+    p = _closest_to_origin(np.asarray(point, dtype=float), u)
     return u, p, R, -R @ p
 
 
@@ -318,7 +323,8 @@ def x_slit_infinite(slit, plane_normal) -> ClassFit:
         W = float(-sin_t / cos_t)
         return _fit("x_slit_infinite", prims, R, t, {"theta": theta, "W": W, "form": "a2=W*a3"},
                     [_E[0], W * _E[1] + _E[2], _E[3], _E[4]], (0, 2, 3, 4))
-    V = float(-cos_t / sin_t)  # the same subspace written a3 = V a2, well conditioned near T = 90 deg
+    # The same subspace written a3 = V a2, well conditioned near T = 90 deg.
+    V = float(-cos_t / sin_t)
     return _fit("x_slit_infinite", prims, R, t, {"theta": theta, "V": V, "form": "a3=V*a2"},
                 [_E[0], _E[1] + V * _E[2], _E[3], _E[4]], (0, 1, 3, 4))
 

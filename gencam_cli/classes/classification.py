@@ -237,11 +237,11 @@ def classify(rays, tol: float | None = None, seed: int = 0, full_residuals: bool
 
     Every candidate of :data:`CANDIDATES` is fitted by least squares on the distance of the
     rays to its primitive (closed forms for points, planes and directions; lines refined by
-    Levenberg-Marquardt, :func:`.lm.minimize`, from the null space of the moment matrix of the system
-    ``L_i^T OMEGA X = 0``); the class chosen is the most constrained one (smallest span in
-    line space) that N rays can test and whose RMS residual over all rays is at most ``tol``
-    for each of its primitives (two slits must moreover be skew by more than 10 tol); ties go
-    to the smaller residual. Non-central rays are checked for a linear complex.
+    Levenberg-Marquardt, :func:`.lm.minimize`, from the null space of the moment matrix of
+    the system ``L_i^T OMEGA X = 0``); the class chosen is the most constrained one (smallest
+    span in line space) that N rays can test and whose RMS residual over all rays is at most
+    ``tol`` for each of its primitives (two slits must moreover be skew by more than 10 tol);
+    ties go to the smaller residual. Non-central rays are checked for a linear complex.
 
     For N > :data:`FIT_SAMPLE`, lines are fitted on a seeded subsample and the chosen class's
     lines get one Gauss-Newton step on all rays; candidates more general than the chosen

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import plucker
-from .canonical import _unit
+from .canonical import _closest_to_origin, _unit
 from .frame import _eigh, _Frame, _Rays
 
 # -- distances in the normalised frame (|a| = 1) ------------------------------------------------
@@ -26,19 +26,24 @@ def _line_signed(r: _Rays, p, u):
     product over the sine (eq. 2); rays within 1e-10 of parallel go to ``plucker.distance``."""
     m = plucker.cross(u, p)
     rec = r.a @ m + r.b @ u
-    # sine^2 = 1 - cos^2 (|a| = |u| = 1) is one matrix-vector product; it loses digits near
-    # parallel, where the cross product is used instead.
-    cos = r.a @ u
-    sine = np.sqrt(np.maximum(1.0 - cos * cos, 0.0))
-    near = sine < 1e-4
-    if near.any():
-        sine[near] = plucker.norm(plucker.cross(u, r.a[near]))
+    sine = _sine(r.a, u, r.a @ u)
     par = sine <= plucker._PARALLEL_SINE
     out = rec / np.where(par, 1.0, sine)
     if par.any():
         line = np.concatenate([u, m])[None]
         out[par] = plucker.distance(np.concatenate([r.a[par], r.b[par]], axis=1), line)
     return out
+
+
+def _sine(a, u, cos):
+    """Sine of the angle between unit ray directions a (K, 3) and the unit direction u (3,),
+    from their cosines ``cos = a @ u`` (K,): ``sqrt(1 - cos^2)``, one matrix-vector product,
+    except below 1e-4, where that has lost its digits and ``|u x a|`` is used."""
+    sine = np.sqrt(np.maximum(1.0 - cos * cos, 0.0))
+    near = sine < 1e-4
+    if near.any():
+        sine[near] = plucker.norm(plucker.cross(u, a[near]))
+    return sine
 
 
 def _angle_to_direction(r: _Rays, u):
@@ -94,6 +99,11 @@ def _plane_through(r: _Rays, P):
     return V[:, 0]
 
 
+def _normal_plane_basis(u):
+    """An orthonormal basis (3, 2) of the plane orthogonal to the unit vector u."""
+    return _eigh(np.eye(3) - np.outer(u, u))[1][:, 1:]
+
+
 def _sign_fixed(v):
     """v with its largest component positive (a deterministic sign for an eigenvector)."""
     return v if v[np.argmax(np.abs(v))] >= 0 else -v
@@ -133,14 +143,12 @@ def _line_rows(a, b, p, u, e1, e2):
     1e3 x ``plucker._PARALLEL_SINE`` of parallel to the line are left out (their distance
     is not the reciprocal product over the sine); returns (mask of the rows kept, r, J)."""
     # Every term is a product of a or b with a fixed vector: two matrix products.
-    A = a @ np.column_stack([u, e1, e2, plucker.cross(u, p), plucker.cross(u, e1), plucker.cross(u, e2),
-                             plucker.cross(e1, p), plucker.cross(e2, p)])
+    cross = plucker.cross
+    A = a @ np.column_stack([u, e1, e2, cross(u, p), cross(u, e1), cross(u, e2), cross(e1, p),
+                             cross(e2, p)])
     B = b @ np.column_stack([u, e1, e2])
     cos = A[:, 0]
-    sine = np.sqrt(np.maximum(1.0 - cos * cos, 0.0))
-    near = sine < 1e-4      # where 1 - cos^2 has lost its digits: the cross product
-    if near.any():
-        sine[near] = plucker.norm(plucker.cross(a[near], u))
+    sine = _sine(a, u, cos)
     ok = sine > 1e3 * plucker._PARALLEL_SINE
     A, B, sine, cos = A[ok], B[ok], sine[ok], cos[ok]
     rec = A[:, 3] + B[:, 0]
@@ -171,20 +179,25 @@ def _refine_line(r: _Rays, p0, u0):
 
     def retract(line, dx):
         p, u = line
-        e1, e2 = _line_chart(u)
-        u_new = _unit(u + dx[2] * e1 + dx[3] * e2)
-        p_new = p + dx[0] * e1 + dx[1] * e2
-        return p_new - (p_new @ u_new) * u_new, u_new
+        return _chart_step(p, u, *_line_chart(u), dx)
 
     start = evaluate((p0, u0))
     # Nothing to refine at rounding level (noise-free rays and an exact null vector), nor
     # with fewer residuals than parameters.
     if r.n < 4 or not np.sqrt(2.0 * start.cost / r.n) > 1e-14:
-        return p0 - (p0 @ u0) * u0, u0
+        return _closest_to_origin(p0, u0), u0
     end, _, _ = lm.minimize(start, evaluate, retract, max_passes=400, dof=r.n - 4,
                             ftol=1e-12)
     p, u = end.state if end.cost < start.cost else (p0, u0)
-    return p - (p @ u) * u, u
+    return _closest_to_origin(p, u), u
+
+
+def _chart_step(p, u, e1, e2, dx):
+    """The line at ``dx = (x, y, alpha, beta)`` in the chart of :func:`_line_rows` at the line
+    (p, u) (normalised frame): through ``p + x e1 + y e2`` along ``unit(u + alpha e1 +
+    beta e2)``, as (its point closest to the origin, its unit direction)."""
+    u_new = _unit(u + dx[2] * e1 + dx[3] * e2)
+    return _closest_to_origin(p + dx[0] * e1 + dx[1] * e2, u_new), u_new
 
 
 #: Rays of the first, coarse stage of a line fit; the fit continues on the whole subsample
@@ -247,10 +260,6 @@ def _pencil_roots(X, q, E):
     w2 = np.sqrt(q[1]) * E[:, 0] - np.sqrt(-q[0]) * E[:, 1]
     return X @ w1, X @ w2
 
-
-def _plucker_line(p, u):
-    return np.concatenate([u, plucker.cross(u, p)])[None]
-
 def _polish_lines(fr: _Frame, lines):
     """One Gauss-Newton step on all rays for each line (p, u) (normalised frame), from a fit
     on the subsample: the normal equations of the signed distances, with the analytic
@@ -266,11 +275,9 @@ def _polish_lines(fr: _Frame, lines):
     out = []
     for k, (p, u, e1, e2) in enumerate(frames):
         try:
-            x, y, al, be = -np.linalg.solve(JTJ[k], JTr[k])
+            dx = -np.linalg.solve(JTJ[k], JTr[k])
         except np.linalg.LinAlgError:
             out.append((p, u))
             continue
-        u_new = _unit(u + al * e1 + be * e2)
-        p_new = p + x * e1 + y * e2
-        out.append((p_new - (p_new @ u_new) * u_new, u_new))
+        out.append(_chart_step(p, u, e1, e2, dx))
     return out
