@@ -22,7 +22,7 @@ from .frame import _eigh, _Frame, _Rays
 from .primitives import (_COARSE_SAMPLE, _along, _angle_to_direction, _angle_to_plane,
                          _as_line, _central_point, _direction_axes, _fit_line,
                          _line_distance_both_ends, _line_signed, _normal_plane_basis, _pencil,
-                         _pencil_roots, _plane_distance, _plane_through, _point_distance,
+                         _pencil_roots, _pencil_type, _Context, _plane_distance, _plane_through, _point_distance,
                          _sign_fixed)
 
 #: Candidate classes of :func:`classify`, with (dimension of the linear span of their rays
@@ -120,14 +120,14 @@ def _fit_axial(fr, sample, ctx):
     # Starting lines: the smallest singular vector (a 1-D null space), and the lines of the
     # pencil of the two smallest (a 2-D null space: two slits, or the double line of a
     # parabolic congruence, which the smallest vector alone need not be).
-    X, q, E = ctx["pencil"]
-    starts = [plucker.OMEGA @ ctx["V"][:, 0], X @ E[:, np.argmin(np.abs(q))]]
+    X, q, E = ctx.pencil
+    starts = [plucker.OMEGA @ ctx.V[:, 0], X @ E[:, np.argmin(np.abs(q))]]
     starts += list(_pencil_roots(X, q, E) or ())
     lines = [line for line in map(_as_line, starts) if line is not None]
     if not lines:
         return _fail("axial", "the line touching the rays best is at infinity "
                               "(see axial_infinite)")
-    probe = ctx["coarse"] or sample
+    probe = ctx.coarse or sample
     line = min(lines, key=lambda pu: float(np.mean(_line_signed(probe, *pu) ** 2)))
     return _axial_candidate(fr, [_fit_line(sample, ctx, *line)])
 
@@ -140,10 +140,10 @@ def _axial_candidate(fr, lines):
 
 
 def _fit_x_slit(fr, sample, ctx):
-    roots = _pencil_roots(*ctx["pencil"])
+    roots = _pencil_roots(*ctx.pencil)
     if roots is None:
         return _fail("x_slit", f"the pencil of the two smallest singular vectors has no two "
-                               f"real lines ({ctx['pencil_type']})")
+                               f"real lines ({ctx.pencil_type})")
     lines = [_as_line(X) for X in roots]
     if any(line is None for line in lines):
         return _fail("x_slit", "one slit is at infinity (see x_slit_infinite)")
@@ -166,10 +166,10 @@ def _x_slit_candidate(fr, lines):
 
 def _fit_x_slit_infinite(fr, sample, ctx):
     n = _sign_fixed(_direction_axes(fr.M)[1])
-    roots = _pencil_roots(*ctx["pencil"])
+    roots = _pencil_roots(*ctx.pencil)
     if roots is None:
         return _fail("x_slit_infinite", f"the pencil of the two smallest singular vectors has "
-                                        f"no two real lines ({ctx['pencil_type']})")
+                                        f"no two real lines ({ctx.pencil_type})")
     finite = max(roots, key=lambda X: np.linalg.norm(X[:3]) / np.linalg.norm(X))
     line = _as_line(finite)
     if line is None:
@@ -186,13 +186,13 @@ def _x_slit_infinite_candidate(fr, lines, n):
                       rebuild=lambda new: _x_slit_infinite_candidate(fr, new, n))
 
 def _fit_single_ray(fr, sample, ctx):
-    line = _as_line(ctx["V"][:, -1])
+    line = _as_line(ctx.V[:, -1])
     if line is None:
         return _fail("single_ray", "the dominant line is at infinity")
     p, u = line
     u = _along(u, fr.a_sum)
     return _Candidate("single_ray", {"ray": fr.line(p, u)},
-                      lambda r: [("ray", _line_distance_both_ends(r, p, u, ctx["lever_n"]),
+                      lambda r: [("ray", _line_distance_both_ends(r, p, u, ctx.lever_n),
                                   "length")])
 
 
@@ -216,7 +216,7 @@ def _fit_central_1d(fr, sample, ctx):
                         lambda r: [("center", _point_distance(r, p), "length"),
                                    ("plane", _angle_to_plane(r, n), "angle")])
     return min((finite, at_inf), key=lambda cand: _summary(
-        _accumulate(cand, [sample]), sample.n, fr.s, ctx["lever_n"])["rms_equiv"])
+        _accumulate(cand, [sample]), sample.n, fr.s, ctx.lever_n)["rms_equiv"])
 
 
 def _fit_non_central_1d(fr, sample, ctx):
@@ -225,7 +225,7 @@ def _fit_non_central_1d(fr, sample, ctx):
     n = _sign_fixed(_eigh(S)[1][:, 0])
     delta = float(n @ mean)
     return _Candidate("non_central_1d", {"plane": fr.plane(n, delta)},
-                      lambda r: [("plane", _plane_distance(r, n, delta, ctx["lever_n"]),
+                      lambda r: [("plane", _plane_distance(r, n, delta, ctx.lever_n),
                                   "length")])
 
 
@@ -233,8 +233,8 @@ def _fit_central_plus_1d(fr, sample, ctx):
     """Rays through a point P or in a plane through it: the pencil of lines through P in the
     plane touches them all (section 3, Table 1's two coplanar lines). P may be at infinity
     (rays parallel to u, or in a plane along u)."""
-    X, _, _ = ctx["pencil"]
-    lever = ctx["lever_n"]
+    X, _, _ = ctx.pencil
+    lever = ctx.lever_n
     _, sa, Vt = np.linalg.svd(X[:3, :])
     if not sa[0] > 0:
         return _fail("central_plus_1d", "the pencil is at infinity")
@@ -302,7 +302,7 @@ def _fit_non_central(fr, sample, ctx):
 
 
 def _fit_linear_complex(fr, sample, ctx):
-    C_n = plucker.OMEGA @ ctx["V"][:, 0]
+    C_n = plucker.OMEGA @ ctx.V[:, 0]
     na = np.linalg.norm(C_n[:3])
     if not na > 1e-8:
         return _fail(LINEAR_COMPLEX, "the complex has c_a = 0 (see axial_infinite)")
@@ -366,11 +366,13 @@ def _summary(acc: dict, n: int, s: float, lever_n: float) -> dict:
     out["rms_equiv"] = rms_equiv
     return out
 
-def _context(fr: _Frame, seed: int, tol_n: float = np.inf, lever_n: float = 1.0):
-    """What several fitters share (the moment matrix's eigenvectors, its pencil, the
-    tolerance and the lever in normalised units) and the seeded subsamples for the iterative
-    fits."""
-    w, V = _eigh(fr.M)
+def _context(fr: _Frame, seed: int, tol_n: float = np.inf, lever_n: float = 1.0,
+             pencil_thresh: float = 1e-12):
+    """What several fitters share (:class:`.primitives._Context`: the moment matrix's
+    eigenvectors, its pencil and the pencil's type at ``pencil_thresh``, the tolerance and
+    the lever in normalised units, the coarse subsample) and the seeded subsample of
+    :data:`FIT_SAMPLE` rays for the iterative fits. Returns (context, sample)."""
+    _, V = _eigh(fr.M)
     rng = np.random.default_rng(seed)
     n_sample = _fit_sample()
     if fr.n > n_sample:
@@ -380,8 +382,9 @@ def _context(fr: _Frame, seed: int, tol_n: float = np.inf, lever_n: float = 1.0)
     coarse = None
     if sample.n > 2 * _COARSE_SAMPLE and np.isfinite(tol_n):
         coarse = sample.subset(np.sort(rng.choice(sample.n, _COARSE_SAMPLE, replace=False)))
-    return {"w": w, "V": V, "pencil": _pencil(V), "tol_n": tol_n, "lever_n": lever_n,
-            "coarse": coarse}, sample
+    pencil = _pencil(V)
+    return _Context(V, pencil, _pencil_type(pencil[1], pencil_thresh), tol_n, lever_n,
+                    coarse), sample
 
 
 def _singular_values(V, chunks, n):

@@ -8,6 +8,7 @@ count as angle x lever.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,8 +18,8 @@ from .canonical import (DEGENERATE_CLASSES, LINEAR_COMPLEX, MODEL_CLASSES, Class
                         _jsonable)
 from .candidates import (_COMPLEX_COUNTS, _FITTERS, CANDIDATES, _accumulate, _Candidate,
                          _context, _singular_values, _summary, _sv_squares)
-from .frame import _frame, _Frame
-from .primitives import _SAMPLE_MARGIN, _pencil_type, _polish_lines
+from .frame import _frame, _Frame, _Rays
+from .primitives import _SAMPLE_MARGIN, _Context, _polish_lines
 
 #: Default tolerance, relative to the ray set's extent (see :func:`classify`).
 DEFAULT_REL_TOL = 1e-9
@@ -61,12 +62,11 @@ def fit_class(rays, name: str, seed: int = 0) -> ClassFit:
                          f"{', '.join(MODEL_CLASSES + (LINEAR_COMPLEX,))}")
     fr = _frame(rays)
     ctx, sample = _context(fr, seed)
-    ctx["pencil_type"] = _pencil_type(ctx["pencil"][1], 1e-12)
     cand = _FITTERS[name](fr, sample, ctx)
 
     def evidence():
         return {"n_rays": fr.n, "extent": fr.s,
-                "singular_values": _singular_values(ctx["V"], fr.chunks(), fr.n).tolist()}
+                "singular_values": _singular_values(ctx.V, fr.chunks(), fr.n).tolist()}
 
     if cand.reason is not None:
         raise DegenerateError(f"cannot fit {name}: {cand.reason}", evidence=evidence())
@@ -347,7 +347,8 @@ class _Search:
     """The state of :func:`classify`'s level-by-level search.
 
     ``fr`` all rays (normalised frame), ``sample`` the subsample of the iterative fits,
-    ``ctx`` what the fitters share (:func:`.candidates._context`); per candidate name:
+    ``ctx`` what the fitters share (:func:`.candidates._context`), ``quick_ctx`` the same for
+    the candidates only reported (no coarse stage, a cache of its own); per candidate name:
     ``cands`` the fitted :class:`_Candidate`, ``summaries`` its residual summary
     (:func:`_summary`) and ``n_of`` the number of rays it was taken on (the subsample's, or
     N); ``sv`` the singular values, measured in the first pass over all rays; ``chosen`` the
@@ -355,10 +356,11 @@ class _Search:
 
     fr: _Frame
     tols: _Tolerances
-    ctx: dict
-    sample: object
+    ctx: _Context
+    sample: _Rays
     full_residuals: bool
     tested: dict
+    quick_ctx: _Context
     cands: dict = field(default_factory=dict)
     summaries: dict = field(default_factory=dict)
     n_of: dict = field(default_factory=dict)
@@ -370,11 +372,13 @@ class _Search:
         """The context and subsamples (in normalised units: tol / extent, lever / extent),
         the pencil's type at the tolerance, and which candidates N rays can test: a class
         only when ``N * per_ray > params`` (:data:`CANDIDATES`)."""
-        ctx, sample = _context(fr, seed, tols.tol / fr.s, tols.lever / fr.s)
-        ctx["pencil_type"] = _pencil_type(ctx["pencil"][1], max(tols.tol / fr.s, 1e-12))
+        ctx, sample = _context(fr, seed, tols.tol / fr.s, tols.lever / fr.s,
+                               max(tols.tol / fr.s, 1e-12))
         tested = {name: not params or fr.n * per_ray > params
                   for name, (_, per_ray, params) in _CANDIDATE_COUNTS.items()}
-        return cls(fr, tols, ctx, sample, full_residuals, tested)
+        # The fits that are only reported have no coarse stage and their own line fits.
+        quick_ctx = dataclasses.replace(ctx, coarse=None, line_fits={})
+        return cls(fr, tols, ctx, sample, full_residuals, tested, quick_ctx)
 
     @property
     def lever_n(self) -> float:
@@ -398,7 +402,7 @@ class _Search:
         quick = self.chosen is not None and not self.full_residuals and not (
             self.chosen == "non_central" and LINEAR_COMPLEX in names)
         if quick:
-            ctx, fit_on = {**self.ctx, "coarse": None}, self.ctx["coarse"] or self.sample
+            ctx, fit_on = self.quick_ctx, self.ctx.coarse or self.sample
         else:
             ctx, fit_on = self.ctx, self.sample
         for n in names:
@@ -429,7 +433,7 @@ class _Search:
             for n in todo:
                 _accumulate(self.cands[n], [r], acc[n])
             if self.sv is None:
-                ss += _sv_squares(r, self.ctx["V"])
+                ss += _sv_squares(r, self.ctx.V)
         if self.sv is None:
             self.sv = np.sort(np.sqrt(ss / self.fr.n))[::-1]
         for n in todo:
@@ -458,8 +462,8 @@ class _Search:
             name=chosen, fit=fit, fits=fits, primitives=self.cands[key].primitives,
             singular_values=self.sv, null_dim=null_dim, linear_complex=bool(lc), tol=tol,
             tol_default=self.tols.default, extent=fr.s, n_rays=fr.n,
-            pencil=self.ctx["pencil_type"] if null_dim == 2 else None,
-            pencil_form=self.ctx["pencil"][1] if null_dim == 2 else None,
+            pencil=self.ctx.pencil_type if null_dim == 2 else None,
+            pencil_form=self.ctx.pencil[1] if null_dim == 2 else None,
             untested=[n for n, t in self.tested.items() if not t], residuals=residuals,
             lever=self.tols.lever)
 

@@ -8,6 +8,8 @@ the two smallest singular vectors (two slits, Table 1).
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 
 from .. import plucker
@@ -211,24 +213,55 @@ _COARSE_SAMPLE = 2000
 _SAMPLE_MARGIN = 10.0
 
 
-def _fit_line(sample: "_Rays", ctx, p0, u0):
+@dataclass(frozen=True, eq=False)
+class _Context:
+    """What the fitters of one classification (or one :func:`fit_class`) share, in the
+    normalised frame.
+
+    Attributes
+    ----------
+    V : ndarray, shape (6, 6)
+        Eigenvectors (columns, ascending eigenvalues) of the moment matrix ``sum L L^T``.
+    pencil : tuple
+        :func:`_pencil` of V: (X (6, 2), eigenvalues (2,), eigenvectors (2, 2)).
+    pencil_type : str
+        :func:`_pencil_type` of the pencil at the tolerance.
+    tol_n, lever_n : float
+        The tolerance and the lever over the extent (``tol_n`` inf: no tolerance).
+    coarse : _Rays or None
+        The coarse subsample of the line fits (:data:`_COARSE_SAMPLE` rays), or None.
+    line_fits : dict
+        :func:`_fit_line`'s fits, so that each distinct one runs once.
+    """
+
+    V: np.ndarray
+    pencil: tuple
+    pencil_type: str
+    tol_n: float
+    lever_n: float
+    coarse: _Rays | None
+    line_fits: dict = field(default_factory=dict)
+
+
+def _fit_line(sample: _Rays, ctx: _Context, p0, u0):
     """A line touching the rays: least squares on a coarse sample, then on the whole sample
-    unless the coarse fit is already far outside the tolerance."""
+    unless the coarse fit is already far outside the tolerance. Returns (point closest to
+    the origin, unit direction), normalised frame."""
     # Several classes start from the same line of the same null space (axial, x_slit and
     # x_slit_infinite): each distinct fit runs once per classification.
     key = (id(sample), np.asarray(p0, float).tobytes(), np.asarray(u0, float).tobytes())
-    fits = ctx.setdefault("line_fits", {})
+    fits = ctx.line_fits
     if key not in fits:   # the sample is kept with its fit, so that its id stays its own
         fits[key] = (sample, _fit_line_once(sample, ctx, p0, u0))
     return fits[key][1]
 
 
-def _fit_line_once(sample: "_Rays", ctx, p0, u0):
-    coarse = ctx["coarse"]
+def _fit_line_once(sample: _Rays, ctx: _Context, p0, u0):
+    coarse = ctx.coarse
     if coarse is not None:
         p0, u0 = _refine_line(coarse, p0, u0)
         rc = _line_signed(coarse, p0, u0)
-        if np.sqrt(np.mean(rc * rc)) > _SAMPLE_MARGIN * ctx["tol_n"]:
+        if np.sqrt(np.mean(rc * rc)) > _SAMPLE_MARGIN * ctx.tol_n:
             return p0, u0
     return _refine_line(sample, p0, u0)
 
