@@ -87,3 +87,45 @@ def test_units_scale_the_parameters_that_are_lengths():
 def test_coplanar_slits_are_refused():
     with pytest.raises(InputError, match="meet or are parallel"):
         classes.x_slit(([0, 0, 0], [0, 0, 1]), ([0, 0, 5], [1, 0, 0]))
+
+
+def _every_model_class(rng):
+    """One ClassFit of each class of MODEL_CLASSES and the linear complex, random primitives."""
+    p, u, n = rng.normal(size=3) * 5, rng.normal(size=3), rng.normal(size=3)
+    slit2 = (rng.normal(size=3) * 5, rng.normal(size=3))
+    return [classes.central(p), classes.central_infinite(u), classes.axial(p, u),
+            classes.axial_infinite(n), classes.x_slit((p, u), slit2),
+            classes.x_slit_infinite((p, u), n), classes.linear_complex(rng.normal(size=6)),
+            classes.non_central()]
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_from_json_and_from_primitive_rebuild_the_same_frame(seed):
+    """ClassFit.from_json and from_primitive (what classify uses) are one dispatch: the same
+    canonical frame and basis from the same primitive."""
+    from functools import reduce
+    from operator import getitem
+    for fit in _every_model_class(np.random.default_rng(seed)):
+        obj = fit.to_json()
+        if fit.name == classes.LINEAR_COMPLEX:
+            obj["linear_complex"] = True
+        rebuilt = [classes.ClassFit.from_json(obj),
+                   classes.from_primitive(fit.name, lambda *keys: reduce(getitem, keys,
+                                                                         fit.primitives))]
+        for other in rebuilt:
+            assert other.name == fit.name and other.coords == fit.coords
+            np.testing.assert_allclose(other.R_c_v, fit.R_c_v, atol=1e-12)
+            np.testing.assert_allclose(other.t_c_v, fit.t_c_v, atol=1e-10)
+            np.testing.assert_allclose(other.basis, fit.basis, atol=1e-10)
+
+
+def test_from_primitive_refuses_a_degenerate_row():
+    with pytest.raises(ValueError, match="single_ray has no canonical frame"):
+        classes.from_primitive("single_ray", lambda *keys: np.zeros(3))
+
+
+def test_from_json_names_the_missing_key():
+    with pytest.raises(InputError, match=r"^rays.json: class x_slit: missing slits\.1\.point$"):
+        classes.ClassFit.from_json({"class": "x_slit", "slits": [
+            {"point": [0, 0, 0], "direction": [0, 0, 1]}, {"direction": [1, 0, 0]}]},
+            "rays.json")

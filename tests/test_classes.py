@@ -569,3 +569,37 @@ def test_noisy_rays_of_a_degenerate_row_make_estimate_refuse(name, noise, seed):
     with pytest.raises(DegenerateError, match=f"degenerate class {name} ") as info:
         estimate(sim.corr)
     assert info.value.evidence["class"] == name
+
+
+# -- the package's layout ----------------------------------------------------------------------
+
+def test_every_public_name_is_importable_from_the_package():
+    """classes is a package (canonical, frame, primitives, candidates, classification): the
+    names other modules, tests, bench/ and scripts/ use stay ``gencam_cli.classes.X``."""
+    import gencam_cli.classes as pkg
+    from gencam_cli.classes import (ALL_CLASSES, CANDIDATES, DEGENERATE_CLASSES,  # noqa: F401
+                                    LINEAR_COMPLEX, MODEL_CLASSES, ClassFit, Classification,
+                                    axial, axial_infinite, central, central_infinite,
+                                    classify, default_tol, degenerate_error, extent,
+                                    fit_class, linear_complex, non_central, x_slit,
+                                    x_slit_infinite)
+    assert all(hasattr(pkg, name) for name in pkg.__all__)
+    assert callable(pkg.classify) and pkg.classify.__module__ == "gencam_cli.classes.classification"
+
+
+def test_sine_is_exact_near_parallel():
+    """The sine of rays against a line direction keeps its digits down to 1e-12 (the cross
+    product below 1e-4, where sqrt(1 - cos^2) has lost them)."""
+    from gencam_cli.classes.primitives import _sine
+    u = np.array([0.0, 0.0, 1.0])
+    angles = np.array([1e-12, 1e-8, 1e-5, 1e-3, 0.5, 1.5])
+    a = np.column_stack([np.sin(angles), np.zeros(6), np.cos(angles)])
+    np.testing.assert_allclose(_sine(a, u, a @ u), np.sin(angles), rtol=1e-9)
+
+
+def test_a_zero_chart_step_gives_the_line_back():
+    from gencam_cli.classes.primitives import _chart_step, _line_chart
+    p, u = np.array([1.0, 2.0, 3.0]), np.array([0.0, 0.6, 0.8])
+    q, v = _chart_step(p, u, *_line_chart(u), np.zeros(4))
+    np.testing.assert_allclose(v, u, atol=1e-15)
+    assert abs(q @ u) < 1e-15 and np.linalg.norm(np.cross(q - p, u)) < 1e-14

@@ -20,10 +20,10 @@ from .. import plucker
 from .canonical import LINEAR_COMPLEX, ClassFit, from_primitive, _unit
 from .frame import _eigh, _Frame, _Rays
 from .primitives import (_COARSE_SAMPLE, _along, _angle_to_direction, _angle_to_plane,
-                         _as_line, _central_point, _direction_axes, _fit_line,
+                         _as_line, _central_point, _Context, _direction_axes, _fit_line,
                          _line_distance_both_ends, _line_signed, _normal_plane_basis, _pencil,
-                         _pencil_roots, _pencil_type, _Context, _plane_distance, _plane_through, _point_distance,
-                         _sign_fixed)
+                         _pencil_roots, _pencil_type, _plane_distance, _plane_through,
+                         _point_distance, _sign_fixed)
 
 #: Candidate classes of :func:`classify`, with (dimension of the linear span of their rays
 #: in line space, constraints one ray puts on the primitive, parameters of the primitive).
@@ -97,6 +97,8 @@ def _fail(name, reason):
 
 
 def _fit_central(fr, sample, ctx):
+    """The point nearest all rays, in closed form from the moments (:func:`_central_point`);
+    residual: each ray's distance from it (length)."""
     p = _central_point(fr.M, fr.n)
     if p is None:
         return _fail("central", "the rays are parallel: the centre is at infinity")
@@ -105,18 +107,25 @@ def _fit_central(fr, sample, ctx):
 
 
 def _fit_central_infinite(fr, sample, ctx):
+    """The mean ray direction (largest eigenvector of ``sum a a^T``), pointing the way most
+    rays do; residual: each ray's angle to it (radians)."""
     u = _along(_direction_axes(fr.M)[0], fr.a_sum)
     return _Candidate("central_infinite", {"direction": u},
                       lambda r: [("direction", _angle_to_direction(r, u), "angle")])
 
 
 def _fit_axial_infinite(fr, sample, ctx):
+    """The normal of the plane the ray directions are closest to (smallest eigenvector of
+    ``sum a a^T``); residual: each ray's angle to that plane (radians)."""
     n = _sign_fixed(_direction_axes(fr.M)[1])
     return _Candidate("axial_infinite", {"plane_normal": n},
                       lambda r: [("plane_normal", _angle_to_plane(r, n), "angle")])
 
 
 def _fit_axial(fr, sample, ctx):
+    """The axis: a line touching every ray, started from the null space of the moment
+    matrix and refined on the subsample (:func:`_fit_line`); residual: signed distance
+    (length)."""
     # Starting lines: the smallest singular vector (a 1-D null space), and the lines of the
     # pencil of the two smallest (a 2-D null space: two slits, or the double line of a
     # parabolic congruence, which the smallest vector alone need not be).
@@ -133,6 +142,7 @@ def _fit_axial(fr, sample, ctx):
 
 
 def _axial_candidate(fr, lines):
+    """The axial candidate of the axis ``lines = [(p, u)]`` (normalised frame)."""
     (p, u), = lines
     return _Candidate("axial", {"axis": fr.line(p, u)},
                       lambda r: [("axis", _line_signed(r, p, u), "length")],
@@ -140,6 +150,9 @@ def _axial_candidate(fr, lines):
 
 
 def _fit_x_slit(fr, sample, ctx):
+    """The two slits: the two real lines of the pencil of the two smallest singular vectors
+    (:func:`_pencil_roots`), each refined (:func:`_fit_line`); residuals: signed distance to
+    each (length)."""
     roots = _pencil_roots(*ctx.pencil)
     if roots is None:
         return _fail("x_slit", f"the pencil of the two smallest singular vectors has no two "
@@ -151,6 +164,8 @@ def _fit_x_slit(fr, sample, ctx):
 
 
 def _x_slit_candidate(fr, lines):
+    """The x_slit candidate of the slits ``lines = [(p1, u1), (p2, u2)]`` (normalised frame),
+    with their separation (file units)."""
     (p1, u1), (p2, u2) = lines
     # Skew slits: apart (intersecting slits are central_plus_1d) and not parallel (parallel
     # ones meet at infinity); the lesser of their distance and their sine x extent.
@@ -165,6 +180,9 @@ def _x_slit_candidate(fr, lines):
 
 
 def _fit_x_slit_infinite(fr, sample, ctx):
+    """The finite slit (the pencil's root with the larger direction part, refined) and the
+    slit at infinity (the plane normal of :func:`_fit_axial_infinite`); residuals: distance
+    to the slit (length), angle to the plane (radians)."""
     n = _sign_fixed(_direction_axes(fr.M)[1])
     roots = _pencil_roots(*ctx.pencil)
     if roots is None:
@@ -178,6 +196,7 @@ def _fit_x_slit_infinite(fr, sample, ctx):
 
 
 def _x_slit_infinite_candidate(fr, lines, n):
+    """The x_slit_infinite candidate of the slit ``lines = [(p, u)]`` and the unit normal n."""
     (p, u), = lines
     return _Candidate("x_slit_infinite", {"slits": [fr.line(p, u), {"plane_normal": n}]},
                       lambda r: [("slit", _line_signed(r, p, u), "length"),
@@ -186,6 +205,8 @@ def _x_slit_infinite_candidate(fr, lines, n):
                       rebuild=lambda new: _x_slit_infinite_candidate(fr, new, n))
 
 def _fit_single_ray(fr, sample, ctx):
+    """The dominant line (largest eigenvector of the moments); residual: distance of both
+    ends ``q +- lever a`` of each ray from it (length)."""
     line = _as_line(ctx.V[:, -1])
     if line is None:
         return _fail("single_ray", "the dominant line is at infinity")
@@ -197,6 +218,9 @@ def _fit_single_ray(fr, sample, ctx):
 
 
 def _fit_central_1d(fr, sample, ctx):
+    """Rays through a point and in a plane (Table 1): the centre of :func:`_fit_central` and
+    the plane of the directions, or, when the centre is at infinity, the direction and the
+    plane along it the feet scatter least from; the better of the two on the subsample."""
     u, n = _direction_axes(fr.M)
     n, u = _sign_fixed(n), _along(u, fr.a_sum)
     p = _central_point(fr.M, fr.n)
@@ -220,6 +244,8 @@ def _fit_central_1d(fr, sample, ctx):
 
 
 def _fit_non_central_1d(fr, sample, ctx):
+    """Rays in one plane (Table 1): the plane the feet and both ends of the rays scatter least
+    from; residual: distance of both ends ``q +- lever a`` from it (length)."""
     mean = fr.feet_sum / fr.n
     S = fr.feet_scatter - fr.n * np.outer(mean, mean) + fr.M[:3, :3]
     n = _sign_fixed(_eigh(S)[1][:, 0])
@@ -298,10 +324,13 @@ def _central_plus_1d_at_infinity(fr, sample, X_finite, X_infinite, lever):
 
 
 def _fit_non_central(fr, sample, ctx):
+    """Every ray set is non-central: no primitive, no residual."""
     return _Candidate("non_central", {}, lambda r: [])
 
 
 def _fit_linear_complex(fr, sample, ctx):
+    """The linear complex ``C``: the smallest singular vector, ``OMEGA V[:, 0]``, mapped back
+    to the input frame; residual: ``(a . c_b + b . c_a) / |c_a|`` (length)."""
     C_n = plucker.OMEGA @ ctx.V[:, 0]
     na = np.linalg.norm(C_n[:3])
     if not na > 1e-8:
