@@ -1,5 +1,5 @@
-"""Canonical frames and bases of classes.py (section 4): rays of each class, in random view
-frames, land in the class's subspace once moved to its canonical frame."""
+"""Canonical frames and bases of classes/canonical.py (section 4): rays of each class, in
+random view frames, land in the class's subspace once moved to its canonical frame."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,5 @@
-"""Camera classes as subspaces of line space, each with its canonical frame (paper, sections 3-4).
+"""The camera classes of Table 3 as subspaces of line space, each with its canonical frame
+and basis (paper, section 4).
 
 A camera class is the set of lines that touch some primitive (a centre, an axis, two slits, a
 linear complex). In the class's *canonical frame* those lines span a linear subspace of the
