@@ -71,8 +71,7 @@ def fit_class(rays, name: str, seed: int = 0) -> ClassFit:
     if cand.reason is not None:
         raise DegenerateError(f"cannot fit {name}: {cand.reason}", evidence=evidence())
     summary = _summary(_accumulate(cand, fr.chunks()), fr.n, fr.s, 1.0)
-    if sample.n < fr.n and cand.lines is not None and summary["rms_equiv"] > 1e-13 * fr.s:
-        cand, summary = _polished(fr, cand, summary, 1.0)
+    cand, summary = _polished(fr, sample, cand, summary, 1.0)
     try:
         fit = cand.class_fit()
     except InputError as e:
@@ -441,13 +440,10 @@ class _Search:
             self.n_of[n] = self.fr.n
 
     def polish_chosen(self):
-        """The chosen class's lines were fitted on the subsample: one more step on all rays
-        (:func:`_polished`), unless they already touch every ray to rounding."""
+        """The chosen class's lines on all rays (:func:`_polished`)."""
         c = self.chosen
-        if (self.sample.n < self.fr.n and self.cands[c].lines is not None
-                and self.summaries[c]["rms_equiv"] > 1e-13 * self.fr.s):
-            self.cands[c], self.summaries[c] = _polished(self.fr, self.cands[c],
-                                                         self.summaries[c], self.lever_n)
+        self.cands[c], self.summaries[c] = _polished(self.fr, self.sample, self.cands[c],
+                                                     self.summaries[c], self.lever_n)
 
     def result(self) -> Classification:
         """The :class:`Classification`: the chosen class, the linear complex, the null space
@@ -486,9 +482,15 @@ class _Search:
         return fits, residuals
 
 
-def _polished(fr: _Frame, cand: _Candidate, summary: dict, lever_n: float):
+def _polished(fr: _Frame, sample: _Rays, cand: _Candidate, summary: dict, lever_n: float):
     """The candidate with its lines polished on all rays (:func:`_polish_lines`) and its
-    summary over all rays, or the given ones if polishing does not lower the residual."""
+    summary over all rays, or the given ones if polishing does not lower the residual.
+
+    Only lines fitted on a subsample smaller than the N rays are polished, and only when
+    they do not already touch every ray to rounding (rms over 1e-13 x extent)."""
+    if not (sample.n < fr.n and cand.lines is not None
+            and summary["rms_equiv"] > 1e-13 * fr.s):
+        return cand, summary
     new = cand.rebuild(_polish_lines(fr, cand.lines))
     new_summary = _summary(_accumulate(new, fr.chunks()), fr.n, fr.s, lever_n)
     if new_summary["rms_equiv"] <= summary["rms_equiv"]:
