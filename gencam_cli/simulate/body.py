@@ -177,3 +177,37 @@ def _batch_size(missing, drawn, kept):
     sampling: draw a little more than the expected need, at least 64)."""
     share = max(kept / drawn, 0.02) if drawn else 0.5
     return max(int(1.2 * missing / share) + 16, 64)
+
+
+def _rejection_sample(n, draw, max_rounds):
+    """Draw candidates in rounds until ``n`` are kept (rejection sampling).
+
+    Parameters
+    ----------
+    n : int
+        Candidates to keep.
+    draw : callable
+        ``draw(round_, m) -> (arrays, ok)``: ``m`` candidates as a tuple of arrays of length
+        ``m`` (points, origins, directions, sub-cameras, ...; any frame) and the bool mask
+        ``ok`` (m,) of those kept. Called with the round's index and a batch size from
+        :func:`_batch_size`; every random draw happens inside it, in its order.
+    max_rounds : int
+        Rounds before giving up.
+
+    Returns
+    -------
+    count : int
+        Candidates kept (``< n`` when the rounds ran out: the caller's error).
+    arrays : tuple of ndarray
+        The kept rows of each array, in the order drawn, cut to ``n``.
+    """
+    got, count, drawn = [], 0, 0
+    for round_ in range(max_rounds):
+        if count >= n:
+            break
+        m = _batch_size(n - count, drawn, count)
+        drawn += m
+        arrays, ok = draw(round_, m)
+        got.append(tuple(a[ok] for a in arrays))
+        count += int(ok.sum())
+    return count, tuple(np.concatenate(parts)[:n] for parts in zip(*got))

@@ -12,7 +12,7 @@ from .. import plucker
 from ..catalog import CLASSES, MODELS
 from ..errors import InputError
 from ..rays import RaySet
-from .body import _Model, _batch_size, _through
+from .body import _Model, _rejection_sample, _through
 from .central import _Orthographic, _PinholeModel, _non_central_rig, _stereo
 from .complexes import _elliptic, _helical
 from .degenerate import _LineRig, _SingleRay
@@ -172,20 +172,17 @@ class SimCamera:
 
 def _visible_rays(body, n, rng, max_rounds=200):
     """Scene points the body sees and their rays: (X_b, o_b, d_b, cam), each of length n."""
-    got, count, drawn = [], 0, 0
-    for _ in range(max_rounds):
-        if count >= n:
-            break
-        m = _batch_size(n - count, drawn, count)
-        drawn += m
+
+    def draw(_round, m):
         X = body.scene(m, rng)
         cam = body.choose(X, rng)
         o, d, ok = _through(body, X, cam)
-        got.append((X[ok], o[ok], d[ok], cam[ok]))
-        count += int(ok.sum())
+        return (X, o, d, cam), ok
+
+    count, rays = _rejection_sample(n, draw, max_rounds)
     if count < n:
         raise InputError(f"the {body.model} camera sees too little of its scene")
-    return tuple(np.concatenate(parts)[:n] for parts in zip(*got))
+    return rays
 
 
 def _random_frame(rng, scale):

@@ -3,7 +3,7 @@ noise, and the seeded :func:`simulate` and :func:`simulate_rays` that put them t
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 from ..catalog import CLASSES, DEGENERATE, MODELS, MOTIONS, RIG_PAIRS, SCENES
 from ..errors import InputError
 from ..rays import CorrespondenceSet, Pose, RaySet
-from .body import _batch_size, _through
+from .body import _rejection_sample, _through
 from .camera import SimCamera, _build, _place, _random_frame, make_camera
 from .degenerate import _LineRig
 from .geometry import _random_directions, _rotate, _unit
@@ -145,45 +145,48 @@ def simulate(class1, class2=None, n=100, noise=0.0, noise_deg=0.0, outliers=0.0,
     same = class1 == class2 and model1 == model2 and options1 == options2
     body1 = _build(class1, model1, **(options1 or {}))
     body2 = body1 if same else _build(class2, model2, **(options2 or {}))
-
-    # View frames: a rig is one rigid body, so the same camera keeps the same body->view frame.
-    if canonical:
-        frame1, frame2 = (body1.R_c_b, body1.t_c_b), (body2.R_c_b, body2.t_c_b)
-    else:
-        frame1 = _random_frame(rng, body1.depth)
-        frame2 = frame1 if same else _random_frame(rng, body2.depth)
+    frame1, frame2 = _view_frames(body1, body2, same, canonical, rng)
     if scene == "planar" and min(body1.support_dim, body2.support_dim) < 3:
         raise InputError(f"a planar scene needs cameras that see a 3-D region, not "
                          f"{class1 if body1.support_dim < 3 else class2}")
-    kind = None   # two degenerate views: a motion that keeps their support
-    if class1 in DEGENERATE and class2 in DEGENERATE:
-        kind = "screw" if class1 == class2 == "single_ray" else "planar"
-    R_b1_b2, t_b1_b2 = _random_motion(rng, motion, body1, body2, kind)
+    R_b1_b2, t_b1_b2 = _random_motion(rng, motion, body1, body2,
+                                      _degenerate_motion(class1, class2))
     if motion == "translation" and not same:
         # R_2_1 = R_v2_b2 R_b1_b2^T R_v1_b1^T must be I.
         frame2 = (frame1[0] @ R_b1_b2, frame2[1])
     cam1, cam2 = _place(body1, *frame1), _place(body2, *frame2)
 
-    X_b1, (o1, d1, c1), (o2, d2, c2) = _common_points(body1, body2, R_b1_b2, t_b1_b2, n, scene,
-                                                     rig_pairs, same, rng)
-    n_out = int(round(outliers * n))
-    inlier = np.ones(n, bool)
-    if n_out:
-        where = rng.choice(n, n_out, replace=False)
-        _, _, (o_w, d_w, c_w) = _common_points(body1, body2, R_b1_b2, t_b1_b2, n_out, scene,
-                                               rig_pairs, same, rng)
-        o2[where], d2[where], c2[where] = o_w, d_w, c_w
-        inlier[where] = False
-
-    view1 = cam1._rays(o1, d1, c1)
-    view2 = cam2._rays(o2, d2, c2)
-    if noise or noise_deg:
-        view1 = _apply_noise(view1, noise, noise_deg, rng)
-        view2 = _apply_noise(view2, noise, noise_deg, rng)
+    bodies = _TwoBodies(body1, body2, R_b1_b2, t_b1_b2, same, scene, rig_pairs)
+    X_b1, rays1, rays2, inlier = _correspondences(bodies, n, outliers, rng)
+    view1 = _noisy(cam1._rays(*rays1), noise, noise_deg, rng)
+    view2 = _noisy(cam2._rays(*rays2), noise, noise_deg, rng)
     truth = _pose(frame1, frame2, (R_b1_b2, t_b1_b2))
     points1 = _rotate(X_b1, frame1[0]) + frame1[1]
     corr = CorrespondenceSet(view1, view2, truth, name or f"simulated:{class1}/{class2}:{seed}")
     return Simulation(corr, cam1, cam2, points1, inlier, (R_b1_b2, t_b1_b2))
+
+
+def _view_frames(body1, body2, same, canonical, rng):
+    """The body -> view frames ``(R_v_b (3, 3), t_v_b (3,))`` of views 1 and 2: the classes'
+    canonical frames, or random ones (a rotation, a shift of about the scene depth). A rig is
+    one rigid body, so the same camera keeps the same body -> view frame in both views."""
+    if canonical:
+        return (body1.R_c_b, body1.t_c_b), (body2.R_c_b, body2.t_c_b)
+    frame1 = _random_frame(rng, body1.depth)
+    return frame1, (frame1 if same else _random_frame(rng, body2.depth))
+
+
+def _degenerate_motion(class1, class2):
+    """Two degenerate views (:data:`DEGENERATE`) need a motion that keeps their support:
+    ``"screw"`` for two single rays, ``"planar"`` otherwise; None for any other pair."""
+    if class1 in DEGENERATE and class2 in DEGENERATE:
+        return "screw" if class1 == class2 == "single_ray" else "planar"
+    return None
+
+
+def _noisy(rays: RaySet, noise, noise_deg, rng) -> RaySet:
+    """:func:`_apply_noise` when there is noise to apply, else the rays themselves."""
+    return _apply_noise(rays, noise, noise_deg, rng) if noise or noise_deg else rays
 
 
 def _pose(frame1, frame2, motion) -> Pose:
@@ -194,53 +197,110 @@ def _pose(frame1, frame2, motion) -> Pose:
     return Pose(R_2_1, t_2_1)
 
 
-def _common_points(body1, body2, R_b1_b2, t_b1_b2, n, scene, rig_pairs, same, rng,
-                   max_rounds=400):
-    """n scene points (body-1 frame) seen by both cameras, with both rays (body frames)."""
+@dataclass(frozen=True, eq=False)
+class _TwoBodies:
+    """The two cameras in their body frames, as the scene points are drawn.
+
+    Attributes
+    ----------
+    body1, body2 : _Model
+        The cameras of views 1 and 2 (the same object when ``same``).
+    R_b1_b2, t_b1_b2 : ndarray, shapes (3, 3), (3,)
+        Camera 2's body frame in camera 1's: ``X_b1 = R_b1_b2 @ X_b2 + t_b1_b2``.
+    same : bool
+        One physical camera, moved.
+    scene, rig_pairs : str
+        As in :func:`simulate`.
+    """
+
+    body1: object
+    body2: object
+    R_b1_b2: np.ndarray
+    t_b1_b2: np.ndarray
+    same: bool
+    scene: str
+    rig_pairs: str
+
+
+def _correspondences(bodies: _TwoBodies, n, outliers, rng):
+    """The n correspondences in body frames, with ``round(outliers * n)`` wrong matches.
+
+    Returns ``X_b1`` (n, 3), the scene points in body-1 coordinates; each view's rays
+    ``(origins (n, 3), directions (n, 3), sub-cameras (n,))`` in its body frame; and
+    ``inlier`` (n,) bool, False where view 2's ray was replaced by the ray through another
+    scene point (drawn at random places, after the inliers).
+    """
+    X_b1, rays1, (o2, d2, c2) = _common_points(bodies, n, rng)
+    n_out = int(round(outliers * n))
+    inlier = np.ones(n, bool)
+    if n_out:
+        where = rng.choice(n, n_out, replace=False)
+        _, _, (o_w, d_w, c_w) = _common_points(bodies, n_out, rng)
+        o2[where], d2[where], c2[where] = o_w, d_w, c_w
+        inlier[where] = False
+    return X_b1, rays1, (o2, d2, c2), inlier
+
+
+def _common_points(bodies: _TwoBodies, n, rng, max_rounds=400):
+    """n scene points (body-1 frame) seen by both cameras, with both rays (body frames):
+    ``X (n, 3), (o1, d1, k1), (o2, d2, k2)``."""
+    body1, body2 = bodies.body1, bodies.body2
     # Draw candidates where the more constrained camera looks (its support), else half from
     # each camera's scene.
     sources = [1] if body1.support_dim < body2.support_dim else \
         [2] if body2.support_dim < body1.support_dim else [1, 2]
-    if scene == "planar":
-        # A board (calibration target) through a point both cameras see, facing camera 1
-        # within ~25 deg, half a scene distance wide.
-        center = _common_points(body1, body2, R_b1_b2, t_b1_b2, 1, "random", rig_pairs, same,
-                                rng)[0][0]
-        normal = _unit(_unit(center - body1.viewpoint()) + 0.4 * _random_directions(rng, 1)[0])
-        e1 = _unit(np.cross(normal, _random_directions(rng, 1)[0]))
-        board = center, e1, np.cross(normal, e1), 0.5 * np.linalg.norm(center - body1.viewpoint())
-    got, count, drawn = [], 0, 0
-    for round_ in range(max_rounds):
-        if count >= n:
-            break
-        m = _batch_size(n - count, drawn, count)
-        drawn += m
-        src = sources[round_ % len(sources)]
-        if scene == "planar":
-            center, e1, e2, half = board
-            uv = rng.uniform(-half, half, (m, 2))
-            X = center + uv[:, :1] * e1 + uv[:, 1:] * e2
-        elif src == 1:
-            X = body1.scene(m, rng)
-        else:
-            X = _rotate(body2.scene(m, rng), R_b1_b2) + t_b1_b2
-        X2 = (X - t_b1_b2) @ R_b1_b2
+    board = _board(bodies, rng) if bodies.scene == "planar" else None
+
+    def draw(round_, m):
+        X = _candidates(bodies, board, sources[round_ % len(sources)], m, rng)
+        X2 = (X - bodies.t_b1_b2) @ bodies.R_b1_b2
         k1 = body1.choose(X, rng)
-        if same and body1.n_cameras > 1 and rig_pairs != "any" and not isinstance(
-                body1, _LineRig):
-            k2 = k1.copy() if rig_pairs == "same" else \
-                (k1 + rng.integers(1, body1.n_cameras, len(k1))) % body1.n_cameras
-        else:
-            k2 = body2.choose(X2, rng)
+        k2 = _sub_cameras_2(bodies, k1, X2, rng)
         r1, r2 = _through(body1, X, k1), _through(body2, X2, k2)
-        ok = r1[2] & r2[2]
-        got.append((X[ok], r1[0][ok], r1[1][ok], k1[ok], r2[0][ok], r2[1][ok], k2[ok]))
-        count += int(ok.sum())
+        return (X, r1[0], r1[1], k1, r2[0], r2[1], k2), r1[2] & r2[2]
+
+    count, points = _rejection_sample(n, draw, max_rounds)
     if count < n:
         raise InputError(f"could not find {n} scene points seen by both the {body1.model} and the "
                          f"{body2.model} camera (found {count})")
-    X, o1, d1, k1, o2, d2, k2 = (np.concatenate(p)[:n] for p in zip(*got))
+    X, o1, d1, k1, o2, d2, k2 = points
     return X, (o1, d1, k1), (o2, d2, k2)
+
+
+def _board(bodies: _TwoBodies, rng):
+    """A board (calibration target) through a point both cameras see, facing camera 1 within
+    ~25 deg, half a scene distance wide: ``(center (3,), e1 (3,), e2 (3,), half)`` in body-1
+    coordinates, ``e1, e2`` its unit in-plane axes and ``half`` its half width."""
+    center = _common_points(replace(bodies, scene="random"), 1, rng)[0][0]
+    viewpoint = bodies.body1.viewpoint()
+    normal = _unit(_unit(center - viewpoint) + 0.4 * _random_directions(rng, 1)[0])
+    e1 = _unit(np.cross(normal, _random_directions(rng, 1)[0]))
+    return center, e1, np.cross(normal, e1), 0.5 * np.linalg.norm(center - viewpoint)
+
+
+def _candidates(bodies: _TwoBodies, board, source, m, rng):
+    """m candidate scene points (m, 3, body-1 frame): uniform on the ``board`` if there is one,
+    else in the scene of camera ``source`` (1 or 2)."""
+    if board is not None:
+        center, e1, e2, half = board
+        uv = rng.uniform(-half, half, (m, 2))
+        return center + uv[:, :1] * e1 + uv[:, 1:] * e2
+    if source == 1:
+        return bodies.body1.scene(m, rng)
+    return _rotate(bodies.body2.scene(m, rng), bodies.R_b1_b2) + bodies.t_b1_b2
+
+
+def _sub_cameras_2(bodies: _TwoBodies, k1, X2, rng):
+    """The sub-camera (m,) of view 2 for each candidate: for a rig seen in both views with
+    ``rig_pairs`` "same" or "cross", the one of view 1 (``k1``) or another one; else any
+    sub-camera of camera 2 that sees ``X2`` (body-2 frame)."""
+    body1 = bodies.body1
+    if bodies.same and body1.n_cameras > 1 and bodies.rig_pairs != "any" and not isinstance(
+            body1, _LineRig):
+        if bodies.rig_pairs == "same":
+            return k1.copy()
+        return (k1 + rng.integers(1, body1.n_cameras, len(k1))) % body1.n_cameras
+    return bodies.body2.choose(X2, rng)
 
 
 def _check_options(class1, class2, n, noise, noise_deg, outliers, scene, motion, rig_pairs):
@@ -268,7 +328,4 @@ def simulate_rays(name, n, seed=0, noise=0.0, noise_deg=0.0, canonical=False, mo
     _check_options(name, name, n, noise, noise_deg, 0.0, "random", "general", "any")
     rng = np.random.default_rng(seed)
     camera = make_camera(name, rng, model=model, canonical=canonical, **options)
-    rays = camera.sample_rays(n, rng)
-    if noise or noise_deg:
-        rays = _apply_noise(rays, noise, noise_deg, rng)
-    return rays, camera
+    return _noisy(camera.sample_rays(n, rng), noise, noise_deg, rng), camera
