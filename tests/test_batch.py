@@ -415,19 +415,17 @@ def test_per_pair_options_and_a_pair_without_them(jobs):
 def _stand_in_command():
     import click
 
-    from gencam_cli.cli import _batch
+    from gencam_cli.cli import _batch, _progress
     from gencam_cli.cli._common import handle_errors
 
     @click.command()
     @click.argument("inputs", nargs=-1, required=True)
-    @click.option("-o", "--output", default="-")
     @_batch.batch_options
     @handle_errors
-    def command(inputs, output, jobs, scheduler, resume, progress, jsonl):
+    def command(inputs, output, many):
         names = batch.expand_inputs(inputs)
-        if _batch.wants_batch(names, output, jsonl, resume):
-            _batch.run_many(ray_count, names, {}, output, jobs=jobs, scheduler=scheduler,
-                            resume=resume, progress=progress)
+        if many.wanted(names, output):
+            _progress.run_many(ray_count, names, {}, output, many)
         else:
             click.echo(json.dumps({"single": names[0]}))
 

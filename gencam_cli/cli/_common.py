@@ -16,8 +16,8 @@ import sys
 
 import click
 
-from ..errors import DegenerateError, GencamError
-from ..serialize import dumps, to_jsonable  # noqa: F401  (re-exported for the commands)
+from ..errors import DegenerateError, GencamError, InputError
+from ..serialize import dumps
 
 # io (numpy, h5py) is imported inside the functions that read or write, so that `gencam
 # COMMAND --help` loads no numpy (tests/test_cli_help.py).
@@ -56,6 +56,22 @@ SHARE = FiniteFloat(0.0, 1.0, min_open=True)
 PROBABILITY = FiniteFloat(0.0, 1.0, min_open=True, max_open=True)
 #: A random seed: any non-negative integer (numpy's SeedSequence takes any size).
 SEED = click.IntRange(min=0)
+
+#: ``-o/--output`` of the commands that print one JSON object (classify, estimate, check).
+json_output_option = click.option("-o", "--output", default="-", show_default=True,
+                                  metavar="OUT", help="Where the JSON goes (- for stdout).")
+
+
+def side_csv_option(flag: str, metavar: str, help: str):
+    """``flag FILE.csv``: a CSV that a command writes beside (or instead of) its JSON, for a
+    single input; ``-`` is stdout, which the JSON must then leave (:func:`check_side_csv`)."""
+    return click.option(flag, default=None, metavar=metavar, help=help)
+
+
+def check_side_csv(flag: str, path: str | None, output: str) -> None:
+    """A side CSV on stdout needs the JSON elsewhere: else a usage error (exit 2)."""
+    if path == "-" and output == "-":
+        raise InputError(f"{flag} - needs -o FILE: standard output carries the JSON")
 
 class OneLineUsageError(click.UsageError):
     """Click's usage error (exit 2) shown as the contract's one line, with where to read more,

@@ -8,9 +8,9 @@ import sys
 import click
 
 from ..errors import InputError
-from ._batch import batch_options, check_many, wants_batch
-from ._common import (ANGLE_DEG, DISTANCE, SHARE, Command, handle_errors, write_json,
-                      write_text_atomic)
+from ._batch import batch_options, check_many
+from ._common import (ANGLE_DEG, DISTANCE, SHARE, Command, check_side_csv, handle_errors,
+                      side_csv_option, write_json, write_text_atomic)
 
 # Rows of the --per-ray CSV formatted per string operation.
 _CSV_CHUNK_ROWS = 20_000
@@ -32,14 +32,12 @@ _CSV_CHUNK_ROWS = 20_000
 @click.option("--min-inliers", type=SHARE, default=None, metavar="SHARE",
               help="With --max-distance/--max-angle: pass when this share (0 to 1] of the "
                    "correspondences is within them (data with wrong matches); default all.")
-@click.option("--per-ray", default=None, metavar="OUT.csv",
-              help="Also write every correspondence's residuals and inlier flag as CSV.")
-@click.option("-o", "--output", default="-", show_default=True, metavar="OUT",
-              help="Where the JSON goes (- for stdout).")
+@side_csv_option("--per-ray", "OUT.csv",
+                 "Also write every correspondence's residuals and inlier flag as CSV.")
 @batch_options
 @handle_errors
 def check_command(correspondences, pose_path, max_rms, max_distance, max_angle, max_rms_angle,
-                  min_inliers, per_ray, output, jobs, scheduler, resume, progress, jsonl):
+                  min_inliers, per_ray, output, many):
     """Residuals of a pose on the correspondences in CORR, and whether they are within limits.
 
     Prints the statistics (rms, median, p90, p99, max) of the ray-ray distance (file units),
@@ -66,15 +64,13 @@ def check_command(correspondences, pose_path, max_rms, max_distance, max_angle, 
 
     if "-" in correspondences and pose_path == "-":
         raise InputError("CORR and --pose cannot both read standard input")
-    if per_ray == "-" and output == "-":
-        raise InputError("--per-ray - needs -o FILE: standard output carries the JSON")
+    check_side_csv("--per-ray", per_ray, output)
     names = batch.expand_inputs(correspondences)
-    if wants_batch(names, output, jsonl, resume):
+    if many.wanted(names, output):
         if per_ray is not None:
             raise InputError("--per-ray takes a single input (one CSV of residuals per pair)")
-        return check_many(names, pose_path, output,
-                          dict(jobs=jobs, scheduler=scheduler, resume=resume, progress=progress),
-                          max_rms=max_rms, max_distance=max_distance, max_angle_deg=max_angle,
+        return check_many(names, pose_path, output, many, max_rms=max_rms,
+                          max_distance=max_distance, max_angle_deg=max_angle,
                           max_rms_angle_deg=max_rms_angle, min_inliers=min_inliers)
     corr = io.read_correspondences(names[0])
     pose, determined = ("truth", None) if pose_path == "truth" else _read_pose(pose_path)

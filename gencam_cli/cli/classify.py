@@ -8,7 +8,8 @@ import sys
 import click
 
 from ..errors import InputError
-from ._common import ANGLE_RAD, DISTANCE, Command, handle_errors, write_json
+from ._common import (ANGLE_RAD, DISTANCE, Command, handle_errors, json_output_option,
+                      write_json)
 
 
 @click.command("classify", cls=Command)
@@ -30,8 +31,7 @@ from ._common import ANGLE_RAD, DISTANCE, Command, handle_errors, write_json
               help="Compute every candidate's residuals on all rays (by default, for more "
                    "than 20000 rays, candidates far outside --tol keep those of the "
                    "subsample, marked n_rays).")
-@click.option("-o", "--output", default="-", show_default=True, metavar="OUT",
-              help="Where the JSON goes (- for stdout).")
+@json_output_option
 @handle_errors
 def classify_command(rays, tol, tol_angle, group, view, full_residuals, output):
     """The most constrained camera class that fits the rays in RAYS, with its primitive.

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import click
 
-from ._batch import batch_options, estimate_many, same_rig_option, wants_batch
 from ..errors import DegenerateError, InputError
-from ._common import (ANGLE_DEG, DISTANCE, PROBABILITY, SEED, Command, fail, handle_errors,
-                      warn, write_json)
+from ._batch import batch_options, estimate_many, same_rig_option
+from ._common import (ANGLE_DEG, DISTANCE, PROBABILITY, SEED, Command, check_side_csv, fail,
+                      handle_errors, side_csv_option, warn, write_json)
 
 #: Fewest correspondences any pose can come from: Table 3's smallest minimum (two
 #: central_infinite views, 4). Fewer is bad input (exit 2), whatever the rays' class: the rays
@@ -71,16 +71,14 @@ _CLASSES = ("non_central", "axial", "axial_infinite", "x_slit", "x_slit_infinite
               metavar="F",
               help="The translation (scale) counts as determined only when the refined "
                    "standard deviation of t across (along) t is within F |t| (default 0.2).")
-@click.option("--inliers-out", default=None, metavar="FILE.csv",
-              help="Write the inlier mask (index,inlier) to FILE.csv instead of the JSON.")
-@click.option("-o", "--output", default="-", show_default=True, metavar="OUT",
-              help="Where the JSON goes (- for stdout).")
+@side_csv_option("--inliers-out", "FILE.csv",
+                 "Write the inlier mask (index,inlier) to FILE.csv instead of the JSON.")
 @batch_options
 @same_rig_option
 @handle_errors
 def estimate_command(correspondences, model, model1, model2, classify1, classify2, tol, strict,
                      robust, refine, seed, confidence, max_iterations, threshold, threshold_deg,
-                     max_rotation_std_deg, max_t_std, inliers_out, output, jobs, scheduler, resume, progress, jsonl, same_rig):
+                     max_rotation_std_deg, max_t_std, inliers_out, output, many, same_rig):
     """Estimate the pose X2 = R X1 + t of the two views in CORR (CSV, HDF5, - for stdin).
 
     Many inputs (several files, quoted globs, directories, HDF5 files of many groups) give
@@ -112,8 +110,7 @@ def estimate_command(correspondences, model, model1, model2, classify1, classify
 
     if (classify1 or classify2) and (model or model1 or model2):
         raise click.UsageError("give either --model/--model1/--model2 or --classify1/--classify2")
-    if inliers_out == "-" and output == "-":
-        raise InputError("--inliers-out - needs -o FILE: standard output carries the JSON")
+    check_side_csv("--inliers-out", inliers_out, output)
     names = batch.expand_inputs(correspondences)
     fits = None
     if classify1 or classify2:
@@ -123,11 +120,10 @@ def estimate_command(correspondences, model, model1, model2, classify1, classify
                    max_iterations=max_iterations, threshold=threshold,
                    threshold_deg=threshold_deg, max_rotation_std_deg=max_rotation_std_deg,
                    max_t_std=max_t_std)
-    if wants_batch(names, output, jsonl, resume):
+    if many.wanted(names, output):
         if inliers_out is not None:
             raise click.UsageError("--inliers-out takes a single input (the mask of one pair)")
-        return estimate_many(names, output, dict(jobs=jobs, scheduler=scheduler, resume=resume,
-                                                 progress=progress), same_rig, **options)
+        return estimate_many(names, output, many, same_rig, **options)
     corr = io.read_correspondences(names[0])
     if len(corr) < MIN_CORRESPONDENCES:
         raise InputError(f"{corr.name}: {len(corr)} correspondence{'s' * (len(corr) != 1)}: "
