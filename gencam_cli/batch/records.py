@@ -127,7 +127,7 @@ def _median_residual(record: dict, kind: str):
 
 
 def run_batch(task: Callable[..., dict], names: Sequence[str], options=None,
-              output: str = "-", jobs: int | None = None, scheduler: str | None = None,
+              output: str = "-", *, jobs: int | None = None, scheduler: str | None = None,
               resume: bool = False, window: int | None = None, read: Callable | None = None,
               on_start: Callable[["Summary"], None] | None = None,
               on_record: Callable[[dict], None] | None = None, stream=None) -> Summary:
@@ -172,7 +172,8 @@ def run_batch(task: Callable[..., dict], names: Sequence[str], options=None,
     else:
         out, close = open(output, "a" if resume else "w", encoding="utf-8"), True
     try:
-        for record in iter_records(task, names, options, jobs, scheduler, window, read):
+        for record in iter_records(task, names, options, jobs=jobs, scheduler=scheduler,
+                                   window=window, read=read):
             out.write(dumps_record(record) + "\n")
             out.flush()
             summary.add(record)

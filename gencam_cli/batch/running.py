@@ -82,7 +82,7 @@ def _calls(task, names, options, root, read) -> Iterator[tuple]:
         yield (process_pair, task, name, opts, root, read)
 
 
-def iter_records(task: Callable[..., dict], names: Iterable[str], options=None,
+def iter_records(task: Callable[..., dict], names: Iterable[str], options=None, *,
                  jobs: int | None = 1, scheduler: str | None = None, window: int | None = None,
                  read: Callable | None = None) -> Iterator[dict]:
     """Run :func:`process_pair` over ``names``; yield the records in input order.

@@ -95,7 +95,7 @@ def _apply_noise(rays: RaySet, noise, noise_deg, rng) -> RaySet:
     return RaySet.from_origins(o, d, rays.camera)
 
 
-def simulate(class1, class2=None, n=100, noise=0.0, noise_deg=0.0, outliers=0.0, seed=0,
+def simulate(class1, class2=None, *, n=100, noise=0.0, noise_deg=0.0, outliers=0.0, seed=0,
              scene="random", motion="general", rig_pairs="any", canonical=False, model1=None,
              model2=None, options1=None, options2=None, name="") -> Simulation:
     """Two views of a scene: N ray correspondences with their true pose.
@@ -319,7 +319,7 @@ def _check_options(class1, class2, n, noise, noise_deg, outliers, scene, motion,
             raise InputError(f"unknown {what} {value!r}; expected one of {', '.join(allowed)}")
 
 
-def simulate_rays(name, n, seed=0, noise=0.0, noise_deg=0.0, canonical=False, model=None,
+def simulate_rays(name, n, *, seed=0, noise=0.0, noise_deg=0.0, canonical=False, model=None,
                   **options):
     """One camera's ray set: (RaySet in the view frame, SimCamera).
 
