@@ -1,4 +1,4 @@
-"""JSON output shared by the command line (cli/) and batches (batch.py): numpy to JSON types,
+"""JSON output shared by the command line (cli/) and batches (batch/): numpy to JSON types,
 the indented form of one result, the one-line form of a JSON Lines record, and the compact
 form of a large inlier mask.
 

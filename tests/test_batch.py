@@ -409,7 +409,7 @@ def test_per_pair_options_and_a_pair_without_them(jobs):
 
 
 # ---------------------------------------------------------------------------------------------
-# The command-line glue shared by estimate and check (cli/_batch.py), on a stand-in command
+# The command-line glue shared by estimate and check (cli/_batch.py, cli/_progress.py), on a stand-in command
 
 
 def _stand_in_command():

@@ -1,4 +1,4 @@
-"""JSON output shared by cli/ and batch.py (gencam_cli/serialize.py)."""
+"""JSON output shared by cli/ and batch/ (gencam_cli/serialize.py)."""
 
 from __future__ import annotations
 
