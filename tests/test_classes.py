@@ -170,7 +170,7 @@ def test_fit_matches_its_canonical_subspace():
 
 
 def test_large_n_uses_a_subsample_but_decides_on_all_rays(monkeypatch):
-    monkeypatch.setattr(classes, "FIT_SAMPLE", 500)
+    monkeypatch.setattr(classes.candidates, "FIT_SAMPLE", 500)
     rays, cam = simulate.simulate_rays("x_slit", 3000, seed=5)
     result = _check(rays, cam, "x_slit")
     assert "n_rays" not in result.residuals["x_slit"]     # decided on all rays
@@ -234,7 +234,7 @@ def test_primitive_error_falls_with_n(name):
 
 def test_primitive_error_falls_with_n_past_the_subsample(monkeypatch):
     """Lines fitted on a subsample are polished on all rays."""
-    monkeypatch.setattr(classes, "FIT_SAMPLE", 300)
+    monkeypatch.setattr(classes.candidates, "FIT_SAMPLE", 300)
     sigma = 1e-3
 
     def error(n, seed):

@@ -125,7 +125,7 @@ def test_human_table_lists_every_candidate(capsys, axial_rays):
 
 
 def test_full_residuals_flag(tmp_path, monkeypatch):
-    monkeypatch.setattr(classes, "FIT_SAMPLE", 300)
+    monkeypatch.setattr(classes.candidates, "FIT_SAMPLE", 300)
     rays, _ = simulate_rays("central", 2000, seed=3)
     path = tmp_path / "big.csv"
     io.write_rays(str(path), rays)

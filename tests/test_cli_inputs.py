@@ -103,7 +103,7 @@ def test_rows_of_the_wrong_length_beside_unknown_columns(tmp_path, pair):
 @pytest.mark.parametrize("block", [7, 64, 1 << 23])
 def test_field_counts_are_checked_across_blocks(tmp_path, monkeypatch, block):
     """The byte-block count of fields carries partial lines over block boundaries."""
-    monkeypatch.setattr(io, "_COUNT_BLOCK", block)
+    monkeypatch.setattr(io.csv_reader, "_COUNT_BLOCK", block)
     rows = ["0,0,0,0,0,1,a", "1,0,0,0,1,1,b", "# note, with, commas", "", "2,0,0,1,0,1,c"] * 4
     path = tmp_path / "ok.csv"
     path.write_text("ox,oy,oz,dx,dy,dz,id\n" + "\n".join(rows))        # no final newline

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import functools
 import operator
-import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -50,12 +49,6 @@ _COMPLEX_COUNTS = (5, 1, 5)
 #: reported residuals always use every ray.
 FIT_SAMPLE = 20000
 
-
-def _fit_sample() -> int:
-    """:data:`FIT_SAMPLE` as the package names it, read at each fit: ``gencam_cli.classes``
-    re-exports it, and that is the name callers and tests set (``monkeypatch.setattr(classes,
-    "FIT_SAMPLE", 500)``), which would not rebind this module's."""
-    return getattr(sys.modules[__package__], "FIT_SAMPLE", FIT_SAMPLE)
 
 _UNITS_LENGTH = "file units"
 _UNITS_ANGLE = "radians"
@@ -403,7 +396,7 @@ def _context(fr: _Frame, seed: int, tol_n: float = np.inf, lever_n: float = 1.0,
     :data:`FIT_SAMPLE` rays for the iterative fits. Returns (context, sample)."""
     _, V = _eigh(fr.M)
     rng = np.random.default_rng(seed)
-    n_sample = _fit_sample()
+    n_sample = FIT_SAMPLE
     if fr.n > n_sample:
         sample = fr.rays(np.sort(rng.choice(fr.n, n_sample, replace=False)))
     else:

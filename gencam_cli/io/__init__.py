@@ -60,7 +60,6 @@ from __future__ import annotations
 from ..errors import InputError
 from .atomic import atomic_path, check_output
 from .csv_reader import CsvFile
-from .csv_reader import _COUNT_BLOCK  # noqa: F401  (tests set it here: see csv_reader)
 from .json_reader import check_json_range, pose_from_json, read_json, read_pose, read_text
 from .paths import HDF5_SUFFIXES, is_hdf5, is_hdf5_path, split_path, truth_path
 from .readers import correspondence_groups, read_correspondences, read_rays

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import io
 import os
-import sys
 import types
 import warnings
 
@@ -22,12 +21,6 @@ from .values import _FORM_COLUMNS, _rays_from_values
 
 # Bytes per block when counting the fields of every line (CsvFile._check_field_counts).
 _COUNT_BLOCK = 1 << 23
-
-
-def _count_block() -> int:
-    """:data:`_COUNT_BLOCK` as the package holds it: tests shrink ``gencam_cli.io._COUNT_BLOCK``
-    (the name io.py had) to check that partial lines carry over block boundaries."""
-    return getattr(sys.modules[__package__], "_COUNT_BLOCK", _COUNT_BLOCK)
 
 
 class CsvFile:
@@ -147,7 +140,7 @@ class CsvFile:
         with binary:
             number, carry = 0, b""
             while True:
-                block = binary.read(_count_block())
+                block = binary.read(_COUNT_BLOCK)
                 data = carry + block
                 end = data.rfind(b"\n") + 1 if block else len(data)
                 if not end:                              # no line ends yet: read on / done
