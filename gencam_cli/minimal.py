@@ -48,7 +48,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .plucker import skew
+from .plucker import skew, tangent_basis
 
 #: Rays per RANSAC sample.
 SAMPLE_SIZE = 8
@@ -120,14 +120,6 @@ def _system(Q: np.ndarray, R: np.ndarray) -> np.ndarray:
     return np.einsum("sjknm,sKn,sKm->sKjk", Q, r, r)
 
 
-def _tangent_basis(y: np.ndarray) -> np.ndarray:
-    """Two unit vectors orthogonal to each unit 3-vector y, shape (..., 3) -> (..., 3, 2)."""
-    helper = np.where((np.abs(y[..., :1]) < 0.9), [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
-    b1 = np.cross(y, helper)
-    b1 /= np.linalg.norm(b1, axis=-1, keepdims=True)
-    return np.stack([b1, np.cross(y, b1)], axis=-1)
-
-
 def minimise_eigenvalue(Q_or_C: np.ndarray, R0: np.ndarray, iterations: int = _LM_ITERATIONS,
                         dim: int = 4):
     """Minimise the algebraic cost ``y^T M(R) y`` over R and y, all problems at once.
@@ -187,7 +179,7 @@ def minimise_eigenvalue(Q_or_C: np.ndarray, R0: np.ndarray, iterations: int = _L
         Ra, ya, ca, da = R[active], y[active], cost[active], damping[active]
         # Free directions of y: t itself (d = 4), the tangent plane of the sphere (d = 3).
         P = np.broadcast_to(np.eye(4)[:, :3], (len(active), 4, 3)) if d == 4 \
-            else _tangent_basis(ya)
+            else tangent_basis(ya)
         dr = (_GENERATORS[None] @ Ra[:, None]).reshape(-1, 3, 9)
         H, grad = sub.normal_equations(Ra, ya, dr, P)
         diag = np.einsum("...ll->...l", H)

@@ -48,6 +48,16 @@ def cross(u: np.ndarray, v: np.ndarray, out: np.ndarray | None = None) -> np.nda
     return out
 
 
+def tangent_basis(u: np.ndarray) -> np.ndarray:
+    """Two orthonormal vectors orthogonal to each unit 3-vector u, as the columns of a
+    (..., 3, 2) array from u (..., 3): the tangent plane of the unit sphere at u (t on the
+    sphere |t| = const in refinement; the central eigensolver's unit t)."""
+    helper = np.where((np.abs(u[..., :1]) < 0.9), [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+    e1 = np.cross(u, helper)
+    e1 /= np.linalg.norm(e1, axis=-1, keepdims=True)
+    return np.stack([e1, np.cross(u, e1)], axis=-1)
+
+
 def norm(v: np.ndarray) -> np.ndarray:
     """Euclidean norm over the last axis, (..., k) -> (...): ``np.linalg.norm(v, axis=-1)``
     computed as ``sqrt(v . v)``, about 3x faster on (N, 3) arrays."""

@@ -33,7 +33,7 @@ sqrt(2)`` is its ``angle_deg``, in radians; ``--threshold-deg`` bounds the same)
 the file's (``RaySet.origins``). Rays given as Plücker lines have no observation points: for
 such a view ``lambda`` is the distance from its viewpoint (``RaySet.viewpoint``, the point
 nearest all its rays) to the foot, ``lambda^2 = depth^2 + q`` with ``q`` the squared distance
-from the viewpoint to the ray (``RayArrays.q1, q2``), on either side of it.
+from the viewpoint to the ray (``raypairs.RayPairs.q1, q2``), on either side of it.
 
 Parametrisation: ``R = exp([w]x) R0`` (a rotation vector, scipy's ``Rotation``) and
 ``t = t0 + tau``. When the scale of t is undetermined (both views central in frames with the
@@ -67,213 +67,22 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from . import lm, plucker
+from . import lm
 from .blas import single_threaded_blas
 from .errors import InputError
+from .plucker import cross, tangent_basis
 from .rays import CorrespondenceSet, Pose
+# The ray layer (RayArrays, ray_residuals) lives in raypairs.py; its names stay importable here.
+from .raypairs import (_MIN_RHO, _MIN_SINE, CENTRAL_TOL, RayArrays, RayPairs,  # noqa: F401
+                       ray_residuals)
 
 #: A singular value of the column-normalised Jacobian below this share of the largest marks an
 #: undetermined direction. Exact invariances give ~1e-15; a genuinely determined but weak
 #: direction (a near-planar scene) stays well above 1e-8.
 NULL_TOL = 1e-7
 
-#: Rays whose moments are all below this share of the scene size pass through their frame's
-#: origin: a central view in its canonical frame.
-CENTRAL_TOL = 1e-12
 
-# Depth scale (share of the rays' size) below which a meeting point is at the origins.
-_MIN_RHO = 1e-12
-
-# Sines below this are treated as parallel rays (their distance is ill-conditioned).
-_MIN_SINE = 1e-12
-
-
-@dataclass(frozen=True, eq=False)
-class RayArrays:
-    """Corresponding rays prepared once for repeated residual evaluation.
-
-    Attributes
-    ----------
-    a1, b1, o1 : ndarray, shape (N, 3)
-        View 1: unit directions, moments (paper convention, ``b = a x o``), origins.
-    a2, b2, o2 : ndarray, shape (N, 3)
-        The same for view 2.
-    q1, q2 : ndarray, shape (N,), or None
-        For a view whose points are derived (Plücker input, ``RaySet.points_derived``): the
-        squared distance from its viewpoint to each ray, whose foot ``o`` is then. Depths are
-        measured from the viewpoint, ``lambda^2 = depth^2 + q``, on either side, and no
-        cheirality is judged for that view. None: ``o`` are observation points.
-    """
-
-    a1: np.ndarray
-    b1: np.ndarray
-    o1: np.ndarray
-    a2: np.ndarray
-    b2: np.ndarray
-    o2: np.ndarray
-    q1: np.ndarray | None = None
-    q2: np.ndarray | None = None
-
-    @classmethod
-    def from_correspondences(cls, corr: CorrespondenceSet) -> "RayArrays":
-        L1 = plucker.normalize(corr.view1.plucker)
-        L2 = plucker.normalize(corr.view2.plucker)
-        return cls(L1[:, :3], L1[:, 3:], corr.view1.origins, L2[:, :3], L2[:, 3:],
-                   corr.view2.origins, corr.view1.viewpoint_distance2(),
-                   corr.view2.viewpoint_distance2())
-
-    def __len__(self) -> int:
-        return len(self.a1)
-
-    def subset(self, index) -> "RayArrays":
-        return RayArrays(*(None if x is None else x[index]
-                           for x in (self.a1, self.b1, self.o1, self.a2, self.b2, self.o2,
-                                     self.q1, self.q2)))
-
-    def size(self) -> float:
-        """A length scale of the rays' geometry: the RMS distance of origins from the frames'
-        origins (1 when every origin is at its frame's origin)."""
-        cached = self.__dict__.get("_size")
-        if cached is None:
-            s = float(np.sqrt(np.mean(np.concatenate([self.o1, self.o2]) ** 2) * 3.0))
-            cached = self.__dict__["_size"] = s if s > 0 else 1.0
-        return cached
-
-    def tables(self) -> dict:
-        """Per-ray coefficients that make residuals bilinear in ``(vec(R), t)`` (row-major
-        vec): ``g`` (N, 3, 9) with ``a2 x R a1 = g @ vec(R)``; ``h`` (N, 9) with
-        ``a2 . R b1 + b2 . R a1 = h @ vec(R)``; ``cos``: ``a2 . R a1``; ``po2``:
-        ``o2 . R a1``; ``o1a2``: ``a2 . R o1``; and the invariants ``a1o1 = a1 . o1``,
-        ``o2a2 = o2 . a2`` (N,). Computed once and cached."""
-        cached = self.__dict__.get("_tables")
-        if cached is None:
-            def outer(u, v):  # vec(u v^T): coefficient of R[j, k] is u[j] v[k]
-                return (u[:, :, None] * v[:, None, :]).reshape(len(u), 9)
-            g = (plucker.skew(self.a2)[:, :, :, None] * self.a1[:, None, None, :]).reshape(
-                len(self), 3, 9)
-            cached = {"g": g, "h": outer(self.a2, self.b1) + outer(self.b2, self.a1),
-                      "cos": outer(self.a2, self.a1), "po2": outer(self.o2, self.a1),
-                      "o1a2": outer(self.a2, self.o1),
-                      "a1o1": np.einsum("ij,ij->i", self.a1, self.o1),
-                      "o2a2": np.einsum("ij,ij->i", self.o2, self.a2)}
-            self.__dict__["_tables"] = cached
-        return cached
-
-    def central(self) -> bool:
-        """True when every ray of both views passes through its frame's origin."""
-        tol = CENTRAL_TOL * max(self.size(), 1.0)
-        return bool(np.all(np.abs(self.b1) <= tol) and np.all(np.abs(self.b2) <= tol))
-
-
-def ray_residuals(rays: RayArrays, R: np.ndarray, t: np.ndarray, kind: str = "angular",
-                  with_parts: bool = False):
-    """Residuals of poses, broadcast over leading axes of R and t.
-
-    Every quantity is bilinear in ``(vec(R), [t; 1])`` with per-ray coefficient tables
-    (:meth:`RayArrays.tables`), so many hypotheses are scored with a few matrix products.
-
-    Parameters
-    ----------
-    rays : RayArrays
-        N correspondences.
-    R : ndarray, shape (..., 3, 3)
-        ``R_2_1``.
-    t : ndarray, shape (..., 3)
-        ``t_2_1``, file units.
-    kind : {"angular", "distance"}
-        ``r_i`` of the module docstring (radians) or the signed ray-ray distance (file units).
-    with_parts : bool
-        Also return the weights and depths.
-
-    Returns
-    -------
-    r : ndarray, shape (..., N)
-    parts : dict, only with ``with_parts``
-        ``weight = 1 / (sine rho)`` (or ``1 / sine``), the depths ``lambda1, lambda2`` of the
-        feet of the common perpendicular along each ray from its origin (negative = behind).
-    """
-    R = np.asarray(R, dtype=float)
-    t = np.asarray(t, dtype=float)
-    lead = np.broadcast_shapes(R.shape[:-2], t.shape[:-1])
-    Rf = np.broadcast_to(R, lead + (3, 3)).reshape(-1, 9)            # (H, 9)
-    tf = np.broadcast_to(t, lead + (3,)).reshape(-1, 3)              # (H, 3)
-    n = len(rays)
-    if len(Rf) == 1 and "_tables" not in rays.__dict__:
-        # One pose: the same terms directly, without building the tables (N x 63 floats).
-        numerator, cosine, e1, e2 = _one_pose_terms(rays, Rf[0].reshape(3, 3), tf[0])
-    else:
-        T = rays.tables()
-        # numerator = a2 . (R b1 - t x R a1) + b2 . R a1 = h + t . g   (eq. 5, minimal.py)
-        g = (T["g"].reshape(n * 3, 9) @ Rf.T).reshape(n, 3, -1)           # (N, 3, H)
-        numerator = (T["h"] @ Rf.T + np.einsum("nmh,hm->nh", g, tf)).T    # (H, N)
-        cosine = Rf @ T["cos"].T                                          # a2 . R a1
-        # w = R o1 + t - o2; e1 = (R a1) . w, e2 = a2 . w
-        Rt_t = np.einsum("hji,hj->hi", Rf.reshape(-1, 3, 3), tf)          # R^T t
-        e1 = T["a1o1"] + Rt_t @ rays.a1.T - Rf @ T["po2"].T
-        e2 = Rf @ T["o1a2"].T + tf @ rays.a2.T - T["o2a2"]
-    sine = np.sqrt(np.maximum(1.0 - cosine * cosine, 0.0))
-    sine = np.maximum(sine, _MIN_SINE)
-    den = sine * sine
-    lam1 = (cosine * e2 - e1) / den
-    lam2 = (e2 - cosine * e1) / den
-    at_infinity = np.zeros(numerator.shape, dtype=bool)
-    if kind == "angular":
-        # Only depths in front count (a point behind a ray's origin is moved to it); from a
-        # derived point, the distance from the view's viewpoint (RayArrays.q1, q2).
-        rho = np.sqrt(_reach2(lam1, rays.q1) + _reach2(lam2, rays.q2))
-        rho = np.maximum(rho, _MIN_RHO * rays.size())
-        weight = 1.0 / (sine * rho)
-        r = numerator * weight
-        # The point at infinity on the bisector: each ray misses it by half their angle.
-        r_inf = np.arctan2(sine, np.abs(cosine)) / math.sqrt(2.0)
-        at_infinity = np.abs(r) > r_inf
-        r = np.where(at_infinity, r_inf, r)
-    elif kind == "distance":
-        weight = 1.0 / sine
-        r = numerator * weight
-    else:
-        raise ValueError(f"Expected `kind` 'angular' or 'distance', got {kind!r}")
-    shape = lead + (n,)
-    r = r.reshape(shape)
-    if with_parts:
-        parts = {"weight": weight, "lambda1": lam1, "lambda2": lam2, "numerator": numerator,
-                 "cosine": cosine, "sine": sine, "e1": e1, "e2": e2,
-                 "at_infinity": at_infinity}
-        if kind == "angular":
-            parts["rho"] = rho
-        return r, {k: v.reshape(shape) for k, v in parts.items()}
-    return r
-
-
-def _one_pose_terms(rays: RayArrays, R: np.ndarray, t: np.ndarray):
-    """:func:`ray_residuals`' bilinear terms for one pose, each (1, N): the numerator
-    ``a2 . (R b1 - t x R a1) + b2 . R a1``, the cosine ``a2 . R a1`` and, with
-    ``w = R o1 + t - o2``, ``e1 = (R a1) . w``, ``e2 = a2 . w``."""
-    p, q, w = rays.a1 @ R.T, rays.b1 @ R.T, rays.o1 @ R.T + (t - rays.o2)
-
-    def dot(u, v):
-        return np.einsum("ij,ij->i", u, v)[None, :]
-
-    numerator = dot(rays.a2, q) + dot(rays.b2, p) + dot(_cross(rays.a2, p), np.broadcast_to(
-        t, p.shape))
-    return numerator, dot(rays.a2, p), dot(p, w), dot(rays.a2, w)
-
-
-def _reach2(lam, q):
-    """Squared distance from where a ray is observed to its foot at depth ``lam``: the depth
-    in front (``max(lam, 0)^2``), or from the viewpoint (``lam^2 + q``) for derived points."""
-    return np.maximum(lam, 0.0) ** 2 if q is None else lam * lam + q
-
-
-def _cross(a, b):
-    """Row-wise cross products of (N, 3) arrays (or one (3,) with (N, 3)), without
-    np.cross's per-call axis juggling, which dominates at these sizes."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
-
-
-def residual_jacobian(rays: RayArrays, R: np.ndarray, t: np.ndarray, kind: str = "angular",
+def residual_jacobian(rays: RayPairs, R: np.ndarray, t: np.ndarray, kind: str = "angular",
                       evaluated=None):
     """Residuals and their exact Jacobian with respect to ``(w, t)``, ``R = exp([w]x) R``
     at w = 0.
@@ -302,19 +111,19 @@ def residual_jacobian(rays: RayArrays, R: np.ndarray, t: np.ndarray, kind: str =
 
     # With dp = w x p (and likewise q, m): d(u . p)/dw = p x u for a fixed u.
     # numerator = a2 . (q - t x p) + b2 . p
-    d_num = both(_cross(q, a2) + _cross(p, b2) - _cross(p, _cross(a2, t)),
-                 _cross(a2, p))
+    d_num = both(cross(q, a2) + cross(p, b2) - cross(p, cross(a2, t)),
+                 cross(a2, p))
     weight = P["weight"]
     c, s = P["cosine"], P["sine"]
-    d_c = both(_cross(p, a2), zeros)                           # c = a2 . p
+    d_c = both(cross(p, a2), zeros)                           # c = a2 . p
     free = s > _MIN_SINE                                         # not clamped
     d_s = np.where(free[:, None], -c[:, None] * d_c / s[:, None], 0.0)
     d_logw = d_s / s[:, None]                                    # d(log sine)
     if kind == "angular":
         e1, e2 = P["e1"], P["e2"]
         lam1, lam2, rho = P["lambda1"], P["lambda2"], P["rho"]
-        d_e1 = both(_cross(p, W) + _cross(m, p), p)          # e1 = p . W
-        d_e2 = both(_cross(m, a2), np.broadcast_to(a2, (n, 3)))  # e2 = a2 . W
+        d_e1 = both(cross(p, W) + cross(m, p), p)          # e1 = p . W
+        d_e2 = both(cross(m, a2), np.broadcast_to(a2, (n, 3)))  # e2 = a2 . W
         den = s * s
         d_den = 2.0 * s[:, None] * d_s
         d_lam1 = (d_c * e2[:, None] + c[:, None] * d_e2 - d_e1 - lam1[:, None] * d_den) \
@@ -337,14 +146,6 @@ def residual_jacobian(rays: RayArrays, R: np.ndarray, t: np.ndarray, kind: str =
         J_inf = -np.sign(c)[:, None] * d_c / (s[:, None] * math.sqrt(2.0))
         J = np.where(inf[:, None], J_inf, J)
     return r, J
-
-
-def tangent_basis(u: np.ndarray) -> np.ndarray:
-    """Two orthonormal vectors orthogonal to the unit vector u, as the columns of (3, 2)."""
-    helper = np.array([1.0, 0.0, 0.0]) if abs(u[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = np.cross(u, helper)
-    e1 /= np.linalg.norm(e1)
-    return np.column_stack([e1, np.cross(u, e1)])
 
 
 @dataclass(frozen=True, eq=False)
@@ -440,7 +241,7 @@ CHUNK_ROWS = 16384
 _MAX_PASSES = 100
 
 
-def _accumulate(rays: RayArrays, R, t, kind, rho, f_scale, t_basis) -> lm.Factor:
+def _accumulate(rays: RayPairs, R, t, kind, rho, f_scale, t_basis) -> lm.Factor:
     """Residuals and Jacobians block by block (:data:`CHUNK_ROWS`), folded into the
     triangular factor of ``[J_w | r_w]``, the robustified Jacobian beside the robustified
     residuals (:mod:`lm`). ``t_basis`` (3, 2): t moves on the sphere, columns
@@ -477,7 +278,7 @@ def _moved(pose, dx, norm_t0):
 
 
 @single_threaded_blas
-def refine(corr: CorrespondenceSet | RayArrays, pose: Pose, residual: str = "angular",
+def refine(corr: CorrespondenceSet | RayPairs, pose: Pose, residual: str = "angular",
            loss: str = "linear", f_scale: float = 1.0, fix_scale: bool | None = None,
            max_nfev: int | None = None) -> Refinement:
     """Refine ``pose`` by nonlinear least squares on the geometric error of the module
@@ -492,7 +293,7 @@ def refine(corr: CorrespondenceSet | RayArrays, pose: Pose, residual: str = "ang
 
     Parameters
     ----------
-    corr : CorrespondenceSet or RayArrays
+    corr : CorrespondenceSet or raypairs.RayPairs
         The correspondences to fit (the inliers; N >= 1).
     pose : Pose
         Starting pose ``X_2 = R_2_1 X_1 + t_2_1``.
@@ -501,7 +302,7 @@ def refine(corr: CorrespondenceSet | RayArrays, pose: Pose, residual: str = "ang
     loss : {"linear", "soft_l1", "cauchy", "huber"} or (callable, callable)
         Robust loss, as ``scipy.optimize.least_squares`` defines them, or ``(rho, rho')``
         as functions of ``z = (r / f_scale)^2`` with ``rho(0) = 0``, ``rho'(0) = 1``
-        (e.g. :func:`mixture_loss`).
+        (e.g. :func:`robust.mixture_loss`).
     f_scale : float
         Inlier scale of a robust loss, in the residual's unit (r_i: radians for angular).
     fix_scale : bool, optional
@@ -514,7 +315,7 @@ def refine(corr: CorrespondenceSet | RayArrays, pose: Pose, residual: str = "ang
     -------
     Refinement
     """
-    rays = corr if isinstance(corr, RayArrays) else RayArrays.from_correspondences(corr)
+    rays = corr if isinstance(corr, RayPairs) else RayPairs.from_correspondences(corr)
     if len(rays) == 0:
         raise InputError("no correspondences to refine on")
     R0 = np.asarray(pose.R_2_1, dtype=float)
@@ -584,42 +385,6 @@ _LOSSES = {
 }
 
 
-def mixture_loss(inlier_share: float, sigma: float, half_width: float, outlier_odds=1.0):
-    """The negative log-likelihood of residuals drawn from a mixture of inliers,
-    Gaussian N(0, sigma^2), and outliers, uniform on [-half_width, half_width], as a robust
-    loss of ``z = (r / sigma)^2``::
-
-        rho(z) = -2 log((g exp(-z / 2) + e) / (g + e)),   e = (1 - g) sigma sqrt(2 pi) / (2 w)
-
-    ``rho'(z)`` is the posterior probability that the residual is an inlier (up to the
-    normalisation at 0), so Gauss-Newton on it is EM's reweighting. With no outliers
-    (g = 1) it is the plain least squares of the Gaussian model. ``outlier_odds`` (scalar or
-    one per residual) multiplies e: other evidence on each correspondence, such as how much
-    likelier its triangulated depth is for an outlier than for an inlier.
-
-    Returns
-    -------
-    (rho, rho') : callables of z, for :func:`refine` with ``f_scale=sigma``.
-    """
-    g = float(np.clip(inlier_share, 1e-6, 1.0))
-    e = (1.0 - g) * sigma * math.sqrt(2.0 * math.pi) / (2.0 * half_width) * np.asarray(
-        outlier_odds, dtype=float)
-    if np.all(e == 0.0):
-        return _LOSSES["linear"]
-
-    def rho(z, rows=slice(None)):   # rows: the block of residuals z is (per-row odds)
-        e_r = e[rows] if e.ndim else e
-        return -2.0 * np.log((g * np.exp(-0.5 * z) + e_r) / (g + e_r))
-
-    def drho(z, rows=slice(None)):
-        e_r = e[rows] if e.ndim else e
-        q = g * np.exp(-0.5 * z)
-        return q / (q + e_r) * (g + e_r) / g
-
-    rho.per_row = drho.per_row = bool(e.ndim)
-    return rho, drho
-
-
 def _rows_of(loss, rows: slice):
     """The loss of the residuals in ``rows`` (a block of :func:`_accumulate`): the loss
     itself unless its parameters are one per correspondence (``per_row``)."""
@@ -627,37 +392,6 @@ def _rows_of(loss, rows: slice):
     if not getattr(f, "per_row", False):
         return loss
     return (lambda z: f(z, rows)), (lambda z: df(z, rows))
-
-
-def fit_mixture(r: np.ndarray, half_width: float, iterations: int = 30, outlier_odds=1.0):
-    """EM estimate of (inlier share, sigma) of residuals ``r`` under :func:`mixture_loss`'s
-    model, starting from sigma = 1.4826 median |r| (the MAD) and an inlier share of 0.9.
-
-    The residuals are those within ``[-half_width, half_width]``, so the Gaussian is taken
-    as truncated there: its density is renormalised in the E-step and the M-step's variance
-    corrected by the truncated normal's ``1 - 2 c phi(c) / (2 Phi(c) - 1)``, c = w / sigma
-    (otherwise a window of 1.5 sigma would report sigma 26 % too small). ``outlier_odds``
-    as in :func:`mixture_loss`.
-    """
-    from scipy.special import erf
-
-    r = np.asarray(r, dtype=float)
-    sigma = max(1.4826 * float(np.median(np.abs(r))), 1e-300)
-    g = 0.9
-    r2 = r * r
-    for _ in range(iterations):
-        c = half_width / sigma
-        mass = float(erf(c / math.sqrt(2.0)))                   # 2 Phi(c) - 1
-        dens_in = g * np.exp(-0.5 * r2 / sigma ** 2) / (sigma * math.sqrt(2 * math.pi)
-                                                        * max(mass, 1e-300))
-        dens_out = (1.0 - g) / (2.0 * half_width) * np.asarray(outlier_odds, dtype=float)
-        p = dens_in / np.maximum(dens_in + dens_out, 1e-300)
-        g = float(np.clip(p.mean(), 1e-6, 1.0))
-        var = float(p @ r2) / max(float(p.sum()), 1e-300)
-        ratio = 1.0 - 2.0 * c * math.exp(-0.5 * c * c) / (math.sqrt(2 * math.pi)
-                                                           * max(mass, 1e-300))
-        sigma = max(math.sqrt(var / max(ratio, 0.05)), 1e-300)
-    return g, sigma
 
 
 def _robustified(r, J, rho, s):

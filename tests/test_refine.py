@@ -252,7 +252,7 @@ class TestChunkedOptimizer:
         rays = rf.RayArrays.from_correspondences(sim.corr)
         start = perturbed(sim.truth, np.random.default_rng(6), 0.01, 0.02)
         f_scale = np.radians(0.2)
-        rho = (rf.mixture_loss(0.9, np.radians(0.1), np.radians(2.0)) if loss == "mixture"
+        rho = (robust.mixture_loss(0.9, np.radians(0.1), np.radians(2.0)) if loss == "mixture"
                else rf._LOSSES[loss])
         ours = rf.refine(rays, start, loss=rho, f_scale=f_scale, fix_scale=False)
         pose, cost = self.reference(rays, start, "angular", rho, f_scale)
@@ -273,7 +273,7 @@ class TestChunkedOptimizer:
             start = Pose(start.R_2_1, start.t_2_1 / np.linalg.norm(start.t_2_1))
         # A loss with one parameter per row (the mixture's outlier odds) follows the blocks.
         odds = np.random.default_rng(8).uniform(0.5, 2.0, len(corr))
-        loss = rf.mixture_loss(0.9, np.radians(0.1), np.radians(1.0), odds)
+        loss = robust.mixture_loss(0.9, np.radians(0.1), np.radians(1.0), odds)
         one = rf.refine(corr, start, loss=loss, f_scale=np.radians(0.1))
         monkeypatch.setattr(rf, "CHUNK_ROWS", 7)
         many = rf.refine(corr, start, loss=loss, f_scale=np.radians(0.1))

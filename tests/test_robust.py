@@ -362,8 +362,8 @@ class TestLargeN:
                       classes.fit_class(sim.corr.view2, name))
         full = robust.estimate_robust(sim.corr, fit1, fit2, seed=3)
         assert full.ransac.scored_on == 12_000 and full.mixture["fitted_on"] < 12_000 + 1
-        monkeypatch.setattr(robust, "SCORE_ROWS", 3_000)
-        monkeypatch.setattr(robust, "REFINE_ROWS", 6_000)
+        monkeypatch.setattr(robust.loop, "SCORE_ROWS", 3_000)
+        monkeypatch.setattr(robust.mixture, "REFINE_ROWS", 6_000)
         sub = robust.estimate_robust(sim.corr, fit1, fit2, seed=3)
         out = sub.to_json()
         assert out["robust"]["scored_on"] == 3_000

@@ -13,7 +13,7 @@ import pytest
 from click.testing import CliRunner
 from scipy.spatial.transform import Rotation
 
-from gencam_cli import classes, io, robust
+from gencam_cli import classes, io, plucker, robust
 from gencam_cli import estimate as est
 from gencam_cli import refine as rf
 from gencam_cli.cli import main
@@ -182,7 +182,7 @@ class TestDetermined:
         R_new = R @ Q.T
         moved = Pose(R_new, pose.t_2_1 - R_new @ s)
         J = np.eye(6)                       # (w, t) -> (w, t'): dt' = dt + [R' s]x w
-        J[3:, :3] = robust.skew(R_new @ s)
+        J[3:, :3] = plucker.skew(R_new @ s)
         _, e_moved = robust.precision_verdict(alg, J @ cov @ J.T, moved, None, Q @ c1 + s, c2)
         assert e_moved["displacement_norm"] == pytest.approx(e["displacement_norm"], rel=1e-9)
         assert e_moved["t_std_along"] == pytest.approx(e["t_std_along"], rel=1e-9)

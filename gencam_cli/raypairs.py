@@ -1,0 +1,259 @@
+"""The ray layer of two views: paired unit lines, where they are observed, and the one angular
+residual and the one cheirality test on top of them.
+
+A :class:`RayPairs` holds N correspondences ``(L1_i, L2_i)`` prepared once: view 1's unit
+lines ``(a1, b1)`` and observation points ``o1`` in view 1's frame, view 2's in view 2's
+(paper convention, ``b = a x o``, :mod:`plucker`), and for a view whose points are derived
+(Plücker input, ``RaySet.points_derived``) the squared distances ``q`` from its viewpoint to
+its rays. Every residual of a pose ``X_2 = R_2_1 X_1 + t_2_1`` is bilinear in
+``(vec(R), [t; 1])`` with per-ray coefficient tables (:meth:`RayPairs.tables`), so many
+hypotheses are scored with a few matrix products (:func:`ray_residuals`).
+
+The angular residual (radians, one per correspondence) is ``r_i = delta_i / sqrt(lambda1^2 +
+lambda2^2)``, or ``phi / sqrt(2)`` (the point at infinity on the bisector) when smaller:
+:mod:`refine`'s module docstring derives it; ``r_i / sqrt(2)`` is ``check``'s ``angle_deg``
+(:mod:`residuals`, in degrees) and what ``--threshold-deg`` bounds.
+
+Cheirality (:func:`in_front`): a correspondence is in front when the feet of the common
+perpendicular lie beyond ``FRONT_EPS`` times the rays' size (:meth:`RayPairs.size`) in front
+of both observation points (a point at an origin explains nothing: a motion that makes every
+pair of rays meet at a camera's centre), or, explained by the point at infinity, when the two
+rays point alike. For a view whose points are derived the test is relaxed by
+``RaySet.front_slack`` (only points clearly behind the camera vote).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import plucker
+from .rays import CorrespondenceSet, front_slack
+
+#: Rays whose moments are all below this share of the scene size pass through their frame's
+#: origin: a central view in its canonical frame.
+CENTRAL_TOL = 1e-12
+
+# Depth scale (share of the rays' size) below which a meeting point is at the origins.
+_MIN_RHO = 1e-12
+
+# Sines below this are treated as parallel rays (their distance is ill-conditioned).
+_MIN_SINE = 1e-12
+
+
+@dataclass(frozen=True, eq=False)
+class RayPairs:
+    """Corresponding rays prepared once for repeated residual evaluation.
+
+    Attributes
+    ----------
+    a1, b1, o1 : ndarray, shape (N, 3)
+        View 1: unit directions, moments (paper convention, ``b = a x o``), origins.
+    a2, b2, o2 : ndarray, shape (N, 3)
+        The same for view 2.
+    q1, q2 : ndarray, shape (N,), or None
+        For a view whose points are derived (Plücker input, ``RaySet.points_derived``): the
+        squared distance from its viewpoint to each ray, whose foot ``o`` is then. Depths are
+        measured from the viewpoint, ``lambda^2 = depth^2 + q``, on either side, and no
+        cheirality is judged for that view. None: ``o`` are observation points.
+    """
+
+    a1: np.ndarray
+    b1: np.ndarray
+    o1: np.ndarray
+    a2: np.ndarray
+    b2: np.ndarray
+    o2: np.ndarray
+    q1: np.ndarray | None = None
+    q2: np.ndarray | None = None
+
+    @classmethod
+    def from_correspondences(cls, corr: CorrespondenceSet) -> "RayPairs":
+        L1 = plucker.normalize(corr.view1.plucker)
+        L2 = plucker.normalize(corr.view2.plucker)
+        return cls(L1[:, :3], L1[:, 3:], corr.view1.origins, L2[:, :3], L2[:, 3:],
+                   corr.view2.origins, corr.view1.viewpoint_distance2(),
+                   corr.view2.viewpoint_distance2())
+
+    def __len__(self) -> int:
+        return len(self.a1)
+
+    def subset(self, index) -> "RayPairs":
+        return RayPairs(*(None if x is None else x[index]
+                           for x in (self.a1, self.b1, self.o1, self.a2, self.b2, self.o2,
+                                     self.q1, self.q2)))
+
+    def size(self) -> float:
+        """A length scale of the rays' geometry: the RMS distance of origins from the frames'
+        origins (1 when every origin is at its frame's origin)."""
+        cached = self.__dict__.get("_size")
+        if cached is None:
+            s = float(np.sqrt(np.mean(np.concatenate([self.o1, self.o2]) ** 2) * 3.0))
+            cached = self.__dict__["_size"] = s if s > 0 else 1.0
+        return cached
+
+    def tables(self) -> dict:
+        """Per-ray coefficients that make residuals bilinear in ``(vec(R), t)`` (row-major
+        vec): ``g`` (N, 3, 9) with ``a2 x R a1 = g @ vec(R)``; ``h`` (N, 9) with
+        ``a2 . R b1 + b2 . R a1 = h @ vec(R)``; ``cos``: ``a2 . R a1``; ``po2``:
+        ``o2 . R a1``; ``o1a2``: ``a2 . R o1``; and the invariants ``a1o1 = a1 . o1``,
+        ``o2a2 = o2 . a2`` (N,). Computed once and cached."""
+        cached = self.__dict__.get("_tables")
+        if cached is None:
+            def outer(u, v):  # vec(u v^T): coefficient of R[j, k] is u[j] v[k]
+                return (u[:, :, None] * v[:, None, :]).reshape(len(u), 9)
+            g = (plucker.skew(self.a2)[:, :, :, None] * self.a1[:, None, None, :]).reshape(
+                len(self), 3, 9)
+            cached = {"g": g, "h": outer(self.a2, self.b1) + outer(self.b2, self.a1),
+                      "cos": outer(self.a2, self.a1), "po2": outer(self.o2, self.a1),
+                      "o1a2": outer(self.a2, self.o1),
+                      "a1o1": np.einsum("ij,ij->i", self.a1, self.o1),
+                      "o2a2": np.einsum("ij,ij->i", self.o2, self.a2)}
+            self.__dict__["_tables"] = cached
+        return cached
+
+    def central(self) -> bool:
+        """True when every ray of both views passes through its frame's origin."""
+        tol = CENTRAL_TOL * max(self.size(), 1.0)
+        return bool(np.all(np.abs(self.b1) <= tol) and np.all(np.abs(self.b2) <= tol))
+
+
+def ray_residuals(rays: RayPairs, R: np.ndarray, t: np.ndarray, kind: str = "angular",
+                  with_parts: bool = False):
+    """Residuals of poses, broadcast over leading axes of R and t.
+
+    Every quantity is bilinear in ``(vec(R), [t; 1])`` with per-ray coefficient tables
+    (:meth:`RayPairs.tables`), so many hypotheses are scored with a few matrix products.
+
+    Parameters
+    ----------
+    rays : RayArrays
+        N correspondences.
+    R : ndarray, shape (..., 3, 3)
+        ``R_2_1``.
+    t : ndarray, shape (..., 3)
+        ``t_2_1``, file units.
+    kind : {"angular", "distance"}
+        ``r_i`` of the module docstring (radians) or the signed ray-ray distance (file units).
+    with_parts : bool
+        Also return the weights and depths.
+
+    Returns
+    -------
+    r : ndarray, shape (..., N)
+    parts : dict, only with ``with_parts``
+        ``weight = 1 / (sine rho)`` (or ``1 / sine``), the depths ``lambda1, lambda2`` of the
+        feet of the common perpendicular along each ray from its origin (negative = behind).
+    """
+    R = np.asarray(R, dtype=float)
+    t = np.asarray(t, dtype=float)
+    lead = np.broadcast_shapes(R.shape[:-2], t.shape[:-1])
+    Rf = np.broadcast_to(R, lead + (3, 3)).reshape(-1, 9)            # (H, 9)
+    tf = np.broadcast_to(t, lead + (3,)).reshape(-1, 3)              # (H, 3)
+    n = len(rays)
+    if len(Rf) == 1 and "_tables" not in rays.__dict__:
+        # One pose: the same terms directly, without building the tables (N x 63 floats).
+        numerator, cosine, e1, e2 = _one_pose_terms(rays, Rf[0].reshape(3, 3), tf[0])
+    else:
+        T = rays.tables()
+        # numerator = a2 . (R b1 - t x R a1) + b2 . R a1 = h + t . g   (eq. 5, minimal.py)
+        g = (T["g"].reshape(n * 3, 9) @ Rf.T).reshape(n, 3, -1)           # (N, 3, H)
+        numerator = (T["h"] @ Rf.T + np.einsum("nmh,hm->nh", g, tf)).T    # (H, N)
+        cosine = Rf @ T["cos"].T                                          # a2 . R a1
+        # w = R o1 + t - o2; e1 = (R a1) . w, e2 = a2 . w
+        Rt_t = np.einsum("hji,hj->hi", Rf.reshape(-1, 3, 3), tf)          # R^T t
+        e1 = T["a1o1"] + Rt_t @ rays.a1.T - Rf @ T["po2"].T
+        e2 = Rf @ T["o1a2"].T + tf @ rays.a2.T - T["o2a2"]
+    sine = np.sqrt(np.maximum(1.0 - cosine * cosine, 0.0))
+    sine = np.maximum(sine, _MIN_SINE)
+    den = sine * sine
+    lam1 = (cosine * e2 - e1) / den
+    lam2 = (e2 - cosine * e1) / den
+    at_infinity = np.zeros(numerator.shape, dtype=bool)
+    if kind == "angular":
+        # Only depths in front count (a point behind a ray's origin is moved to it); from a
+        # derived point, the distance from the view's viewpoint (RayPairs.q1, q2).
+        rho = np.sqrt(_reach2(lam1, rays.q1) + _reach2(lam2, rays.q2))
+        rho = np.maximum(rho, _MIN_RHO * rays.size())
+        weight = 1.0 / (sine * rho)
+        r = numerator * weight
+        # The point at infinity on the bisector: each ray misses it by half their angle.
+        r_inf = np.arctan2(sine, np.abs(cosine)) / math.sqrt(2.0)
+        at_infinity = np.abs(r) > r_inf
+        r = np.where(at_infinity, r_inf, r)
+    elif kind == "distance":
+        weight = 1.0 / sine
+        r = numerator * weight
+    else:
+        raise ValueError(f"Expected `kind` 'angular' or 'distance', got {kind!r}")
+    shape = lead + (n,)
+    r = r.reshape(shape)
+    if with_parts:
+        parts = {"weight": weight, "lambda1": lam1, "lambda2": lam2, "numerator": numerator,
+                 "cosine": cosine, "sine": sine, "e1": e1, "e2": e2,
+                 "at_infinity": at_infinity}
+        if kind == "angular":
+            parts["rho"] = rho
+        return r, {k: v.reshape(shape) for k, v in parts.items()}
+    return r
+
+
+def _one_pose_terms(rays: RayPairs, R: np.ndarray, t: np.ndarray):
+    """:func:`ray_residuals`' bilinear terms for one pose, each (1, N): the numerator
+    ``a2 . (R b1 - t x R a1) + b2 . R a1``, the cosine ``a2 . R a1`` and, with
+    ``w = R o1 + t - o2``, ``e1 = (R a1) . w``, ``e2 = a2 . w``."""
+    p, q, w = rays.a1 @ R.T, rays.b1 @ R.T, rays.o1 @ R.T + (t - rays.o2)
+
+    def dot(u, v):
+        return np.einsum("ij,ij->i", u, v)[None, :]
+
+    numerator = dot(rays.a2, q) + dot(rays.b2, p) + dot(plucker.cross(rays.a2, p), np.broadcast_to(
+        t, p.shape))
+    return numerator, dot(rays.a2, p), dot(p, w), dot(rays.a2, w)
+
+
+def _reach2(lam, q):
+    """Squared distance from where a ray is observed to its foot at depth ``lam``: the depth
+    in front (``max(lam, 0)^2``), or from the viewpoint (``lam^2 + q``) for derived points."""
+    return np.maximum(lam, 0.0) ** 2 if q is None else lam * lam + q
+
+
+#: Alias of :class:`RayPairs` (its name before the ray layer had its own module).
+RayArrays = RayPairs
+
+#: Depths below this share of the rays' size count as at the origin, not in front.
+FRONT_EPS = 1e-6
+
+
+def in_front(parts: dict, rays: RayPairs) -> np.ndarray:
+    """The one cheirality test: meeting point strictly in front of both rays' observation
+    points (module docstring), broadcast like ``parts``.
+
+    Parameters
+    ----------
+    parts : dict
+        :func:`ray_residuals`' parts (``lambda1``, ``lambda2``, ``at_infinity``, ``cosine``).
+    rays : RayPairs
+        The correspondences the parts are of (their size and derived-point slack).
+
+    Returns
+    -------
+    ndarray of bool, the shape of ``parts["lambda1"]``
+    """
+    eps = FRONT_EPS * rays.size()
+    # A view whose points are derived (Plücker input: RayPairs.q1, q2) votes only on points
+    # clearly behind (rays.front_slack).
+    s1, s2 = (eps if q is None else eps - front_slack(q) for q in (rays.q1, rays.q2))
+    finite = (parts["lambda1"] > s1) & (parts["lambda2"] > s2)
+    # A pair explained by the point at infinity is in front when the rays point alike.
+    return finite | (parts["at_infinity"] & (parts["cosine"] > 0))
+
+
+def front_share(rays: RayPairs, R, t) -> np.ndarray:
+    """Share of correspondences in front of both rays (:func:`in_front`) for each pose:
+    R (H, 3, 3), t (H, 3) -> (H,)."""
+    _, parts = ray_residuals(rays, R, t, "distance", with_parts=True)
+    return np.mean(in_front(parts, rays), axis=-1)
+

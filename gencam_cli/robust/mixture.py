@@ -1,0 +1,289 @@
+"""The mixture model of the final refinement: inliers ~ N(0, sigma^2) plus outliers uniform
+over the residuals' window, fitted by EM and refined on its likelihood; hidden outliers
+(leverage), the uniformity test of the outliers, and the depth odds.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..raypairs import ray_residuals
+from ..refine import _LOSSES, refine, residual_jacobian
+
+#: Without a threshold from the user, the final refinement's window is widened until it
+#: holds at least this many fitted sigmas: the default threshold cuts into the inliers'
+#: distribution when the noise is larger than it assumes (2 px at 500 px). Widening further
+#: only lets in outliers whose residuals are not uniform near 0, which biases the fit.
+WINDOW_SIGMAS = 3.0
+
+# EM-and-refine rounds of the final refinement (at most), and the residual evaluations of
+# each (the model moves between rounds, so each needs only to follow it; LM on the
+# reweighted residuals creeps at the end, where a round would spend most of its work).
+_MIXTURE_ROUNDS = 4
+_MIXTURE_NFEV = 8
+
+#: Above this many correspondences, the EM-and-refine rounds run on a seeded uniform sample of
+#: this many (all rows, so the window's inlier share is that of the whole), and one final
+#: refinement on every row in the window starts from their pose (at most
+#: ``FINAL_NFEV`` residual evaluations: it starts within the sample's noise of the optimum).
+REFINE_ROWS = 50_000
+FINAL_NFEV = 4
+
+
+def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0,
+                        test_width: float | None = None):
+    """Refine on the likelihood of inliers ~ N(0, sigma^2) plus outliers uniform over the
+    residuals' window, fitted by EM (:func:`fit_mixture`).
+
+    Outliers that happen to fall within a threshold are indistinguishable one by one, but
+    not as a population. The window starts at RANSAC's inliers (their largest residual)
+    and, with ``widen``, grows to ``WINDOW_SIGMAS`` fitted sigmas when that is wider. Returns
+    the refinement, the final inlier mask (residual within the window where an inlier is the
+    likelier explanation) and the mixture's parameters.
+
+    Large N (more than :data:`REFINE_ROWS` rows): the rounds (EM fits, depth evidence and
+    refinements) run on a seeded uniform sample of ``REFINE_ROWS`` of all rows (``seed``);
+    then the window, the depth evidence and one refinement of at most :data:`FINAL_NFEV`
+    residual evaluations are on all rows, with the sample's (share, sigma), and so is the
+    final mask. ``mixture["fitted_on"]`` says how many rows the rounds used;
+    ``refinement.n_used`` counts the final refinement's.
+
+    When RANSAC rejected nothing, or the residuals within ``test_width`` (RANSAC's
+    threshold, default the window) show no uniform outliers (:func:`_outliers_uniform`),
+    the tail is the inliers' own: the
+    answer is least squares on RANSAC's inliers and the window, all of them inliers
+    (``mixture["outliers_uniform"]`` false).
+    """
+    all_rays, n = rays, len(rays)
+    r, parts = ray_residuals(rays, pose.R_2_1, pose.t_2_1, kind, with_parts=True)
+    half_width = float(np.max(np.abs(r[inliers])))
+    sampled = n > REFINE_ROWS
+    if sampled:
+        sample = np.sort(np.random.default_rng(seed).choice(n, REFINE_ROWS, replace=False))
+        rays = all_rays.subset(sample)
+        r, parts = ray_residuals(rays, pose.R_2_1, pose.t_2_1, kind, with_parts=True)
+    refinement, share, sigma = None, None, None
+    for _ in range(_MIXTURE_ROUNDS):
+        window = np.abs(r) <= half_width
+        odds = _depth_odds(parts, window)
+        fitted = fit_mixture(r[window], half_width, outlier_odds=odds[window])
+        if refinement is not None and np.allclose(fitted, (share, sigma), rtol=0.02):
+            break   # the model no longer moves: another round would not either
+        share, sigma = fitted
+        if not (sigma > 0) or window.sum() <= 6:
+            break
+        refinement = refine(rays.subset(window), pose, residual=kind,
+                            loss=mixture_loss(share, sigma, half_width, odds[window]),
+                            f_scale=sigma, max_nfev=_MIXTURE_NFEV)
+        pose = refinement.pose
+        r, parts = ray_residuals(rays, pose.R_2_1, pose.t_2_1, kind, with_parts=True)
+        if widen:
+            half_width = max(half_width, WINDOW_SIGMAS * sigma)
+    if refinement is None:
+        refinement = refine(all_rays.subset(inliers), pose, residual=kind)
+    elif sampled:   # every row, from the sample's pose and mixture (docstring)
+        r, parts = ray_residuals(all_rays, pose.R_2_1, pose.t_2_1, kind, with_parts=True)
+        window = np.abs(r) <= half_width
+        odds = _depth_odds(parts, window)
+        refinement = refine(all_rays.subset(window), pose, residual=kind,
+                            loss=mixture_loss(share, sigma, half_width, odds[window]),
+                            f_scale=sigma, max_nfev=FINAL_NFEV)
+        pose = refinement.pose
+    if sampled:
+        r, parts = ray_residuals(all_rays, pose.R_2_1, pose.t_2_1, kind, with_parts=True)
+    window = np.abs(r) <= half_width
+    width = max(half_width, test_width or 0.0)
+    # No correspondence beyond RANSAC's window: no outlier was seen, so none is assumed
+    # within it either (outliers spread far wider than a threshold).
+    uniform = bool(not inliers.all() and _outliers_uniform(r[np.abs(r) <= width], sigma,
+                                                           width))
+    if not uniform:
+        # The "outliers" are the inliers' own heavy tail (measured data): least squares on
+        # RANSAC's inliers and the window is the maximum-likelihood answer, every row in
+        # them an inlier.
+        window = window | inliers
+        refinement = refine(all_rays.subset(window), pose, residual=kind)
+    # Inlier where g N(r; sigma) > (1 - g) odds / (2 w): the likelier explanation.
+    odds = _depth_odds(parts, window)
+    e = (1.0 - share) * sigma * math.sqrt(2.0 * math.pi) / (2.0 * half_width) * odds
+    with np.errstate(divide="ignore"):
+        crossing = np.where(e > 0, sigma * np.sqrt(2.0 * np.log(np.maximum(share / e, 1.0))),
+                            half_width)
+    final = window & (np.abs(r) <= np.minimum(crossing, half_width)) if uniform else window
+    hidden = np.zeros(0, dtype=np.int64)
+    if uniform and final.sum() > 12:
+        hidden = _hidden_outliers(all_rays, refinement.pose, final, kind, sigma)
+        if len(hidden):
+            final[hidden] = False
+            refinement = refine(all_rays.subset(final), refinement.pose, residual=kind)
+    mixture = {"inlier_share": share, "sigma": sigma, "half_width": half_width,
+               "outliers_uniform": uniform, "hidden_outliers": int(len(hidden)),
+               "depth_evidence": bool(np.any(odds != 1.0)),
+               "unit": "radians" if kind == "angular" else "file units",
+               "fitted_on": len(rays)}
+    return refinement, final, mixture
+
+
+#: An inlier whose externally studentized residual exceeds this is an outlier that pulls
+#: the pose onto itself (:func:`_hidden_outliers`); genuine rows pass it with probability
+#: 1 - 6e-5 each.
+STUDENTIZED_LIMIT = 4.0
+#: With uniform outliers present, no inlier may carry more than this share of the
+#: information of a direction of the pose (its hat-matrix diagonal, :func:`_hidden_outliers`).
+LEVERAGE_LIMIT = 0.5
+
+
+def _hidden_outliers(rays, pose, mask, kind, sigma) -> np.ndarray:
+    """Indices of ``mask``'s rows whose residual, corrected for their leverage, is too large:
+    ``|r_i| / (sigma sqrt(1 - h_i)) > STUDENTIZED_LIMIT`` with ``h_i`` the diagonal of the hat
+    matrix ``J (J^T J)^+ J^T`` of the refined pose.
+
+    A wrong match whose rays pass close to each other near a camera fits inside any
+    threshold (every angle is small seen from close by) and has a leverage near 1: the
+    refinement moves the pose until its residual nearly vanishes. Its leverage-corrected
+    residual shows it; a genuine row of high leverage has the same N(0, 1) distribution as
+    any other. A wrong match can also be consistent (its rays nearly meet, near a camera):
+    then only its leverage shows it, and where outliers are known to be present no single
+    row is trusted to fix more than ``LEVERAGE_LIMIT`` of a direction of the pose (genuine
+    rows rarely do: the others' leverages are ~p / N).
+    """
+    idx = np.flatnonzero(mask)
+    r, J = residual_jacobian(rays.subset(idx), pose.R_2_1, pose.t_2_1, kind)
+    A_inv = np.linalg.pinv(J.T @ J, rcond=1e-10)
+    h = np.clip(np.einsum("ij,jk,ik->i", J, A_inv, J), 0.0, 1.0 - 1e-12)
+    studentized = np.abs(r) / (sigma * np.sqrt(1.0 - h))
+    return idx[(studentized > STUDENTIZED_LIMIT) | (h > LEVERAGE_LIMIT)]
+
+
+def _outliers_uniform(r_window, sigma: float, half_width: float) -> bool:
+    """Whether the mixture's outlier component is what it claims, uniform over the window.
+
+    Beyond ``OUTLIER_SIGMAS`` fitted sigmas (where inliers are negligible) uniform outliers
+    fall into the window's outer half in proportion to its width; fewer there by more than
+    two binomial deviations reject it: the residuals have a heavy-tailed inlier distribution
+    (as measured corners do), and the mixture would throw good rows away.
+    """
+    inner = OUTLIER_SIGMAS * sigma
+    if not half_width > 2.0 * inner:
+        return True
+    r = np.abs(r_window)
+    tail = r > inner
+    n = int(tail.sum())
+    if n < UNIFORM_TEST_MIN:
+        return True     # too few rows beyond the inliers to tell a tail from outliers
+    outer = np.count_nonzero(r > 0.5 * half_width)
+    p = 0.5 * half_width / (half_width - inner)
+    return not outer < n * p - 2.0 * math.sqrt(n * p * (1.0 - p))
+
+
+#: Residuals beyond this many fitted sigmas are the outliers' (for :func:`_outliers_uniform`).
+OUTLIER_SIGMAS = 3.0
+#: Rows beyond OUTLIER_SIGMAS that :func:`_outliers_uniform` needs to reject uniformity.
+UNIFORM_TEST_MIN = 10
+
+
+#: Correspondences clearly rejected (beyond the window) needed to estimate the outliers'
+#: depth distribution; below, depth is no evidence.
+DEPTH_MIN_OUTLIERS = 50
+_DEPTH_BINS = 24
+
+
+def _depth_odds(parts, window) -> np.ndarray:
+    """How much likelier each correspondence's triangulated depth is for an outlier than
+    for an inlier, (N,).
+
+    A wrong match whose rays pass close to each other near the cameras has a small residual
+    (any angle is small seen from close by) and a large leverage on the pose; true scene
+    points are rarely there. The two depth distributions are histograms of log depth
+    (``rho``, the distances from the origins to the meeting point combined) of the
+    correspondences inside the window (mostly inliers) and of those clearly outside it
+    (outliers), each smoothed by one count per bin.
+    """
+    n = len(window)
+    rho = parts.get("rho")
+    out = ~window
+    if rho is None or out.sum() < DEPTH_MIN_OUTLIERS or window.sum() < DEPTH_MIN_OUTLIERS:
+        return np.ones(n)
+    logd = np.log(np.maximum(rho, 1e-300))
+    lo, hi = np.percentile(logd, [0.5, 99.5])
+    if not hi > lo:
+        return np.ones(n)
+    # Bins: about half the square root of the smaller count (4 to 24).
+    bins = int(np.clip(np.sqrt(min(out.sum(), window.sum())) / 2, 4, _DEPTH_BINS))
+    edges = np.linspace(lo, hi, bins + 1)
+    idx = np.clip(np.searchsorted(edges, logd) - 1, 0, bins - 1)
+    h_in = np.bincount(idx[window], minlength=bins) + 1.0
+    h_out = np.bincount(idx[out], minlength=bins) + 1.0
+    # Only as suspicion: depths typical of inliers do not vouch for a correspondence (the
+    # window's own outliers mostly have such depths), those typical of outliers count against.
+    ratio = np.maximum((h_out / h_out.sum()) / (h_in / h_in.sum()), 1.0)
+    return ratio[idx]
+
+
+def mixture_loss(inlier_share: float, sigma: float, half_width: float, outlier_odds=1.0):
+    """The negative log-likelihood of residuals drawn from a mixture of inliers,
+    Gaussian N(0, sigma^2), and outliers, uniform on [-half_width, half_width], as a robust
+    loss of ``z = (r / sigma)^2``::
+
+        rho(z) = -2 log((g exp(-z / 2) + e) / (g + e)),   e = (1 - g) sigma sqrt(2 pi) / (2 w)
+
+    ``rho'(z)`` is the posterior probability that the residual is an inlier (up to the
+    normalisation at 0), so Gauss-Newton on it is EM's reweighting. With no outliers
+    (g = 1) it is the plain least squares of the Gaussian model. ``outlier_odds`` (scalar or
+    one per residual) multiplies e: other evidence on each correspondence, such as how much
+    likelier its triangulated depth is for an outlier than for an inlier.
+
+    Returns
+    -------
+    (rho, rho') : callables of z, for :func:`refine` with ``f_scale=sigma``.
+    """
+    g = float(np.clip(inlier_share, 1e-6, 1.0))
+    e = (1.0 - g) * sigma * math.sqrt(2.0 * math.pi) / (2.0 * half_width) * np.asarray(
+        outlier_odds, dtype=float)
+    if np.all(e == 0.0):
+        return _LOSSES["linear"]
+
+    def rho(z, rows=slice(None)):   # rows: the block of residuals z is (per-row odds)
+        e_r = e[rows] if e.ndim else e
+        return -2.0 * np.log((g * np.exp(-0.5 * z) + e_r) / (g + e_r))
+
+    def drho(z, rows=slice(None)):
+        e_r = e[rows] if e.ndim else e
+        q = g * np.exp(-0.5 * z)
+        return q / (q + e_r) * (g + e_r) / g
+
+    rho.per_row = drho.per_row = bool(e.ndim)
+    return rho, drho
+
+
+def fit_mixture(r: np.ndarray, half_width: float, iterations: int = 30, outlier_odds=1.0):
+    """EM estimate of (inlier share, sigma) of residuals ``r`` under :func:`mixture_loss`'s
+    model, starting from sigma = 1.4826 median |r| (the MAD) and an inlier share of 0.9.
+
+    The residuals are those within ``[-half_width, half_width]``, so the Gaussian is taken
+    as truncated there: its density is renormalised in the E-step and the M-step's variance
+    corrected by the truncated normal's ``1 - 2 c phi(c) / (2 Phi(c) - 1)``, c = w / sigma
+    (otherwise a window of 1.5 sigma would report sigma 26 % too small). ``outlier_odds``
+    as in :func:`mixture_loss`.
+    """
+    from scipy.special import erf
+
+    r = np.asarray(r, dtype=float)
+    sigma = max(1.4826 * float(np.median(np.abs(r))), 1e-300)
+    g = 0.9
+    r2 = r * r
+    for _ in range(iterations):
+        c = half_width / sigma
+        mass = float(erf(c / math.sqrt(2.0)))                   # 2 Phi(c) - 1
+        dens_in = g * np.exp(-0.5 * r2 / sigma ** 2) / (sigma * math.sqrt(2 * math.pi)
+                                                        * max(mass, 1e-300))
+        dens_out = (1.0 - g) / (2.0 * half_width) * np.asarray(outlier_odds, dtype=float)
+        p = dens_in / np.maximum(dens_in + dens_out, 1e-300)
+        g = float(np.clip(p.mean(), 1e-6, 1.0))
+        var = float(p @ r2) / max(float(p.sum()), 1e-300)
+        ratio = 1.0 - 2.0 * c * math.exp(-0.5 * c * c) / (math.sqrt(2 * math.pi)
+                                                           * max(mass, 1e-300))
+        sigma = max(math.sqrt(var / max(ratio, 0.05)), 1e-300)
+    return g, sigma

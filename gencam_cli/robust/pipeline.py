@@ -1,0 +1,521 @@
+"""The robust pipeline behind ``estimate(robust=..., refine=...)``: canonical frames, RANSAC
+(:mod:`.loop`), the global solve when the linear system is rank-deficient (:mod:`.global_solve`),
+the mixture refinement (:mod:`.mixture`), and what the result determines to a usable precision.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .. import minimal
+from ..blas import single_threaded_blas
+from ..errors import DegenerateError, InputError
+from ..essential import canonical_pose
+from ..plucker import skew
+from ..raypairs import RayPairs, ray_residuals
+from ..rays import CorrespondenceSet, Pose, RaySet
+from ..refine import refine
+from ..serialize import mask_json
+from .global_solve import GlobalSolution, solve_global
+from .loop import DEFAULT_THRESHOLD_DEG, RansacResult, _Scorer, ransac, required_iterations
+from .mixture import _mixture_refinement
+
+if TYPE_CHECKING:
+    from ..estimate import LinearEstimate
+
+def to_canonical(corr: CorrespondenceSet, fit1, fit2) -> CorrespondenceSet:
+    """The correspondences in the canonical frames of two fitted classes.
+
+    Rays of a central view are projected onto its class (through the centre: ``b = 0``), so
+    that both views central means every moment is exactly 0 and the scale is fixed on the
+    sphere; other views keep their rays and origins, moved rigidly.
+
+    Parameters
+    ----------
+    corr : CorrespondenceSet
+        View frames.
+    fit1, fit2 : classes.ClassFit
+        The classes of view 1 and view 2 (``R_c_v, t_c_v``: ``X_c = R_c_v X_v + t_c_v``).
+    """
+    views = []
+    for rays, fit in ((corr.view1, fit1), (corr.view2, fit2)):
+        moved = rays.transformed(fit.R_c_v, fit.t_c_v)
+        if fit.name == "central":
+            L = moved.plucker.copy()
+            L[:, 3:] = 0.0
+            moved = RaySet.from_plucker(L, rays.camera, derived=False)  # the centre
+        views.append(moved)
+    truth = None
+    if corr.truth is not None:
+        truth = Pose(*canonical_pose(corr.truth.R_2_1, corr.truth.t_2_1, fit1, fit2))
+    return CorrespondenceSet(views[0], views[1], truth, corr.name)
+
+
+
+def view_pose(R_c, t_c, fit1, fit2) -> Pose:
+    """The view-frame pose ``X_2 = R X_1 + t`` from the canonical one (inverse of
+    :func:`canonical_pose`): ``R = R2^T R_c R1``, ``t = R2^T (t_c + R_c t1 - t2)``."""
+    R = fit2.R_c_v.T @ R_c @ fit1.R_c_v
+    return Pose(R, fit2.R_c_v.T @ (t_c + R_c @ fit1.t_c_v - fit2.t_c_v))
+
+
+
+#: Classes whose rays are all nearly parallel to one plane or to one direction: the angular
+#: error has a degenerate valley there (a huge translation makes every pair meet far away at
+#: a tiny angle), so RANSAC scores them by the ray-ray distance.
+PLANE_PARALLEL_CLASSES = ("central_infinite", "axial_infinite", "x_slit_infinite")
+# Confidence of the first, depth-scale pass of RANSAC for rays near one plane.
+_DEPTH_PASS_CONFIDENCE = 0.95
+
+#: Rays of other classes count as nearly parallel to a plane within this angle (degrees).
+PLANE_PARALLEL_DEG = 2.0
+
+#: The scene depth that turns an angular threshold into a distance one for rays near one
+#: plane stays within these multiples of the rays' size (:meth:`raypairs.RayPairs.size`).
+DEPTH_BOUNDS = (0.1, 20.0)
+
+#: RANSAC found a good hypothesis when its inliers are at least this share of the
+#: correspondences (and three minimal samples' worth): only otherwise does a rank-deficient
+#: linear system send the pose to the 48-start nonlinear solve (:func:`solve_global`). Two
+#: central views keep it (their rank deficiency is a planar scene's two-fold ambiguity,
+#: which only the solve's alternatives show).
+GOOD_SHARE = 0.2
+
+
+def found_good_hypothesis(result: "RansacResult", n: int) -> bool:
+    """Whether ``result`` explains enough of ``n`` correspondences to stand (GOOD_SHARE)."""
+    return result.n_inliers >= max(3 * minimal.SAMPLE_SIZE, GOOD_SHARE * n)
+
+
+@dataclass(frozen=True, eq=False)
+class RobustEstimate:
+    """The result of :func:`estimate_robust`, in the view frames.
+
+    Attributes
+    ----------
+    pose : Pose
+    determined : dict
+        ``{"rotation", "translation", "scale"}`` from the refined Jacobian's null space (or
+        the caller's linear verdict when nothing was refined).
+    inliers : ndarray of bool, shape (N,)
+        The correspondences used (all of them without ``robust``).
+    ransac : RansacResult or None
+    refinement : refine.Refinement or None
+        Its covariance is in the canonical frames; ``std``/``covariance`` below are in the
+        view frames.
+    covariance : ndarray, shape (6, 6) or None
+        Of ``(w, t)`` with ``R_true = exp([w]x) R`` in view 2's frame (radians) and t in file
+        units, view frames.
+    global_solution : GlobalSolution or None
+        When the linear system was rank-deficient and the pose came from
+        :func:`solve_global`.
+    mixture : dict or None
+        ``{"inlier_share", "sigma", "half_width"}`` of the final refinement's likelihood
+        (``loss="auto"`` after RANSAC).
+    notes : list of str
+    """
+
+    pose: Pose
+    determined: dict
+    inliers: np.ndarray
+    ransac: RansacResult | None
+    refinement: object
+    covariance: np.ndarray | None
+    global_solution: GlobalSolution | None
+    mixture: dict | None
+    notes: list
+    precision: dict | None = None
+    hypotheses: dict | None = None
+
+    def to_json(self, with_mask: bool = True) -> dict:
+        out = {"n_inliers": int(self.inliers.sum()), "n_correspondences": len(self.inliers)}
+        if self.ransac is not None:
+            out["robust"] = self.ransac.to_json(with_mask=False)
+            if self.hypotheses is not None:
+                out["robust"]["hypotheses"] = self.hypotheses["solver"]
+                out["robust"]["hypotheses_choice"] = dict(self.hypotheses)
+        if self.refinement is not None:
+            ref = self.refinement.to_json()
+            ref.pop("covariance")
+            ref.pop("std")
+            std = np.sqrt(np.maximum(np.diag(self.covariance), 0.0))
+            ref["std"] = {"rotation_deg": np.degrees(std[:3]).tolist(), "t": std[3:].tolist(),
+                          "frame": "view 2 (rotation vector of R_true R^T), file units"}
+            ref["covariance"] = self.covariance.tolist()
+            if self.mixture is not None:
+                ref["mixture"] = dict(self.mixture)
+            if self.precision is not None:
+                ref["precision"] = dict(self.precision)
+            out["refine"] = ref
+        if self.global_solution is not None:
+            out["nonlinear_solve"] = self.global_solution.to_json()
+        if with_mask:   # a list of 0/1 up to 10,000 rows, the outliers' indices above
+            out.update(mask_json(self.inliers))
+        out["notes"] = list(self.notes)
+        return out
+
+
+def _view_covariance(cov_c, R_c, fit1, fit2):
+    """Covariance of (w, t) moved from the canonical frames to the view frames."""
+    R2t = fit2.R_c_v.T
+    A = np.zeros((6, 6))
+    A[:3, :3] = R2t
+    A[3:, 3:] = R2t
+    A[3:, :3] = -R2t @ skew(R_c @ fit1.t_c_v)
+    return A @ cov_c @ A.T
+
+
+def directions_near_plane(rays: RayPairs, angle_deg: float = PLANE_PARALLEL_DEG) -> bool:
+    """True when the ray directions of each view lie within about ``angle_deg`` of one plane
+    (the RMS sine to the best plane), whatever class the views were given."""
+    def rms_sine(a):
+        return math.sqrt(max(np.linalg.eigvalsh(a.T @ a / len(a))[0], 0.0))
+    limit = math.sin(math.radians(angle_deg))
+    return rms_sine(rays.a1) < limit and rms_sine(rays.a2) < limit
+
+
+def _depth_scale(rays: RayPairs, pose: Pose) -> float:
+    """Median distance from the ray origins to the meeting points under ``pose``."""
+    _, parts = ray_residuals(rays, pose.R_2_1, pose.t_2_1, "distance", with_parts=True)
+    depth = np.abs(np.concatenate([parts["lambda1"], parts["lambda2"]]))
+    depth = depth[np.isfinite(depth)]
+    return float(np.median(depth)) if len(depth) else rays.size()
+
+
+def hypothesis_choice(fit1, fit2, inlier_share: float, confidence: float) -> dict:
+    """Which minimal solver the classes' hypotheses come from, and why: the one that needs
+    fewer samples for an all-inlier draw at ``inlier_share`` (:func:`required_iterations`).
+
+    The candidates are the generalized eigensolver on 8 rays (:mod:`minimal`, valid for every
+    class: it solves eq. 5 on the full E_n, with cheirality and the fixed thresholds keeping
+    it off the plane-parallel classes' degenerate valley) and the reduced linear estimate at
+    the class pair's own minimal count (Table 3: 17, 16, 14, 13, 11, 10, 8). Both draw 8 rays
+    at best, so the eigensolver is chosen for every pair, the central pair included (a tie:
+    the eigensolver's two-rotation search needs no decomposition of E).
+    """
+    from .. import essential
+
+    n_min = essential.factor_map(fit1.basis, fit2.basis).n_min
+    share = min(max(inlier_share, 1e-9), 1.0)
+    eig = required_iterations(share, confidence, minimal.SAMPLE_SIZE)
+    lin = required_iterations(share, confidence, n_min)
+    solver = "generalized_eigensolver_8" if eig <= lin else f"reduced_linear_{n_min}"
+    return {"solver": solver, "inlier_share": share,
+            "samples_needed": {"generalized_eigensolver_8": eig,
+                               f"reduced_linear_{n_min}": lin}}
+
+
+#: Default precision a part of the pose needs to count as determined (README, "determined"):
+#: the largest rotation standard deviation about any axis (degrees), and the standard
+#: deviation of t along t (the scale) and across it (the direction of the translation) as a
+#: share of |t|. ``gencam estimate --max-rotation-std-deg / --max-t-std`` change them.
+DETERMINED_BOUNDS = {"rotation_std_deg": 1.0, "t_std_relative": 0.2}
+
+
+def precision_verdict(determined: dict, covariance, pose: Pose, bounds: dict | None = None,
+                      c1=None, c2=None):
+    """What the data determine *to a usable precision*: the algebra's verdict (the refined
+    Jacobian's null space) and the refined covariance within ``bounds``.
+
+    The translation is judged by the camera's displacement ``d = R c1 + t - c2`` (``c1``,
+    ``c2``: the centroids of each view's ray origins, e.g. the centres of two pinholes; d is
+    then the baseline between them), which unlike t does not depend on where the files put
+    their frames: its standard deviation across d (the direction) and along d (the scale),
+    as a share of |d|.
+
+    Parameters
+    ----------
+    determined : dict
+        ``{"rotation", "translation", "scale"}`` from the algebra.
+    covariance : ndarray, shape (6, 6)
+        Of ``(w, t)`` with ``R_true = exp([w]x) R`` (radians, file units), view frames.
+    pose : Pose
+        The estimate, view frames.
+    bounds : dict, optional
+        Overrides of :data:`DETERMINED_BOUNDS` (None values keep the default).
+    c1, c2 : ndarray, shape (3,), optional
+        The centroids in view 1's and view 2's frames (default the frames' origins).
+
+    Returns
+    -------
+    (dict, dict)
+        The verdict, and the evidence for the JSON (standard deviations and bounds).
+    """
+    b = {**DETERMINED_BOUNDS, **{k: v for k, v in (bounds or {}).items() if v is not None}}
+    cov = np.asarray(covariance, dtype=float)
+    c1 = np.zeros(3) if c1 is None else np.asarray(c1, dtype=float)
+    c2 = np.zeros(3) if c2 is None else np.asarray(c2, dtype=float)
+    rot_std = float(np.degrees(np.sqrt(max(np.max(np.diag(cov)[:3]), 0.0))))
+    Rc1 = pose.R_2_1 @ c1
+    d = Rc1 + pose.t_2_1 - c2
+    J = np.hstack([-skew(Rc1), np.eye(3)])         # d(d) / d(w, t)
+    C_d = J @ cov @ J.T
+    d_norm = float(np.linalg.norm(d))
+    u = d / d_norm if d_norm > 0 else np.zeros(3)
+    along = float(np.sqrt(max(u @ C_d @ u, 0.0)))
+    across = float(np.sqrt(max(np.trace(C_d) - u @ C_d @ u, 0.0)))
+    limit = b["t_std_relative"] * d_norm
+    finite = bool(np.all(np.isfinite(cov)))
+    out = dict(determined)
+    out["rotation"] = bool(determined.get("rotation") and finite
+                           and rot_std <= b["rotation_std_deg"])
+    out["translation"] = bool(determined.get("translation") and finite and across <= limit)
+    out["scale"] = bool(determined.get("scale") and finite and along <= limit)
+    evidence = {"rotation_std_deg": rot_std, "displacement": d.tolist(),
+                "displacement_norm": d_norm, "t_std_along": along, "t_std_across": across,
+                "bounds": b, "algebra": dict(determined),
+                "note": "determined: fixed by the algebra and within the bounds: the largest "
+                        "rotation std about any axis; the std of the displacement "
+                        "d = R c1 + t - c2 of the ray origins' centroids across d "
+                        "(translation) and along d (scale), as a share of |d|"}
+    return out, evidence
+
+
+@single_threaded_blas
+def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = None,
+                    start_determined: dict | None = None, robust: bool = True,
+                    refine_pose: bool = True, seed: int = 0, confidence: float = 0.999,
+                    max_iterations: int = 10_000, threshold: float | None = None,
+                    threshold_deg: float | None = None, loss: str = "auto",
+                    rank_deficient: bool = False,
+                    bounds: dict | None = None) -> RobustEstimate:
+    """Robust estimation and refinement of the pose for two fitted classes.
+
+    Parameters
+    ----------
+    corr : CorrespondenceSet
+        View frames, file units.
+    fit1, fit2 : classes.ClassFit
+        The views' classes (their canonical frames are where the work is done).
+    start : Pose, optional
+        A starting pose in the view frames (the linear estimate): it seeds the sampler and is
+        refined directly without ``robust``.
+    start_determined : dict, optional
+        What the linear estimate determined (reported when nothing is refined).
+    robust : bool
+        Run LO-RANSAC (:func:`ransac`) to find the inliers.
+    refine_pose : bool
+        Refine on the inliers (:func:`refine.refine`, angular error; ray-ray distance when
+        both views have every ray parallel to one direction).
+    seed, confidence, max_iterations, threshold, threshold_deg
+        As in :func:`ransac`. For classes of :data:`PLANE_PARALLEL_CLASSES` an angular
+        threshold is turned into a distance one with the median depth of the meeting points
+        under ``start``.
+    loss : str
+        Loss of the refinement: a name of :func:`refine.refine` (scaled by the residuals'
+        MAD), or "auto": after RANSAC, the Gaussian-inliers-plus-uniform-outliers likelihood
+        fitted by EM (:func:`.mixture.mixture_loss`; plain least squares when it finds no
+        outliers), without RANSAC plain least squares.
+    bounds : dict, optional
+        ``{"rotation_std_deg", "t_std_relative"}``: the precision a part needs to count as
+        determined (:data:`DETERMINED_BOUNDS` for what is not given; :func:`precision_verdict`).
+    rank_deficient : bool
+        The linear system did not fix the pose (a null space beyond the structural one): the
+        pose comes from :func:`solve_global` on the inliers, seeded with ``start``.
+
+    Returns
+    -------
+    RobustEstimate
+    """
+    corr_c = to_canonical(corr, fit1, fit2)
+    rays = RayPairs.from_correspondences(corr_c)
+    n = len(corr)
+    notes = []
+    hypotheses = None
+    start_c = None
+    if start is not None:
+        start_c = Pose(*canonical_pose(start.R_2_1, start.t_2_1, fit1, fit2))
+    names = {fit1.name, fit2.name}
+    parallel = bool(names & set(PLANE_PARALLEL_CLASSES)) or directions_near_plane(rays)
+    refine_kind = "distance" if names == {"central_infinite"} else "angular"
+
+    inliers = np.ones(n, dtype=bool)
+    result = None
+    pose_c = start_c
+    if robust and names == {"central_infinite"}:
+        robust = False
+        notes.append("no robust estimation for two central_infinite views (orthographic: no "
+                     "minimal solver, the rotation is not fixed by two views): all "
+                     "correspondences used")
+    if robust:
+        thr, thr_deg = threshold, threshold_deg
+        R_starts = None if start_c is None else start_c.R_2_1[None]
+        if parallel and thr is None:
+            # Judge by distance, at the angular threshold seen from the scene's depth: a
+            # first pass with the rays' size as the depth finds a pose, whose inliers' median
+            # depth sets the threshold of the second pass.
+            deg = thr_deg if thr_deg is not None else DEFAULT_THRESHOLD_DEG
+            # The first pass only sets the depth scale: a lower confidence does.
+            first = ransac(corr_c, threshold=math.tan(math.radians(deg)) * rays.size(),
+                           confidence=min(confidence, _DEPTH_PASS_CONFIDENCE),
+                           max_iterations=max_iterations, seed=seed, R_starts=R_starts)
+            # The depth is bounded by the rays' own geometry: a wrong first pose (a huge
+            # translation in the plane) must not blow the threshold up.
+            depth = float(np.clip(_depth_scale(rays.subset(first.inliers), first.pose),
+                                  DEPTH_BOUNDS[0] * rays.size(), DEPTH_BOUNDS[1] * rays.size()))
+            thr, thr_deg = math.tan(math.radians(deg)) * depth, None
+            R_starts = first.pose.R_2_1[None]
+            notes.append(f"rays nearly parallel to one plane ({'/'.join(sorted(names))}): "
+                         f"inliers judged by the ray-ray distance, {thr:.3g} file units "
+                         f"({deg:g} deg at the inliers' median depth {depth:.3g})")
+        result = ransac(corr_c, threshold=thr, threshold_deg=thr_deg, confidence=confidence,
+                        max_iterations=max_iterations, seed=seed, R_starts=R_starts)
+        inliers = result.inliers
+        pose_c = result.pose
+        hypotheses = hypothesis_choice(fit1, fit2, result.n_inliers / max(n, 1), confidence)
+    global_solution = None
+    if rank_deficient and inliers.sum() >= minimal.SAMPLE_SIZE and not (
+            result is not None and found_good_hypothesis(result, n)
+            and names != {"central"}):
+        extra = [p.R_2_1 for p in (pose_c, start_c) if p is not None]
+        global_solution = solve_global(corr_c.subset(inliers), np.array(extra) if extra
+                                       else None, residual=refine_kind)
+        pose_c = global_solution.refinement.pose
+        notes.append("the linear system is rank-deficient: the pose comes from the nonlinear "
+                     "solve on all inliers from 48 starting rotations")
+        if global_solution.alternatives:
+            notes.append(f"{len(global_solution.alternatives)} other pose(s) fit as well: "
+                         "the data do not choose between them (see nonlinear_solve)")
+    if pose_c is None:
+        raise InputError("no starting pose: give a linear estimate or use robust")
+    refinement, covariance = None, None
+    determined = dict(start_determined) if start_determined else {
+        "rotation": True, "translation": True, "scale": not rays.central()}
+    mixture = None
+    if not np.any(inliers):
+        # A threshold below every residual: no consensus to refine on, an answer, not a crash.
+        where = f"{corr.name}: " if corr.name else ""
+        limit = (f"{threshold:g} file units" if threshold is not None else
+                 f"{threshold_deg:g} deg" if threshold_deg is not None else "the default")
+        raise DegenerateError(f"{where}no correspondence is within the inlier threshold "
+                              f"({limit}): no pose to refine", evidence={"inliers": 0, "n": n})
+    if refine_pose:
+        used = rays.subset(inliers)
+        if robust and loss == "auto":
+            # The outliers' uniformity is judged over RANSAC's own window when it measured
+            # the same residual (its angular one is r / sqrt(2)).
+            test_width = None
+            if result is not None and result.residual == refine_kind:
+                test_width = (math.sqrt(2.0) * math.radians(result.threshold)
+                              if refine_kind == "angular" else result.threshold)
+            refinement, inliers, mixture = _mixture_refinement(
+                rays, pose_c, inliers, refine_kind,
+                widen=threshold is None and threshold_deg is None, seed=seed,
+                test_width=test_width)
+        else:
+            plain = "linear" if loss == "auto" else loss
+            refinement = refine(used, pose_c, residual=refine_kind, loss=plain,
+                                f_scale=_loss_scale(used, pose_c, refine_kind))
+        pose_c = refinement.pose
+        covariance = _view_covariance(refinement.covariance, pose_c.R_2_1, fit1, fit2)
+        determined = dict(refinement.determined)
+        if refinement.null_space_dim:
+            notes.append(f"the refined Jacobian has a null space of dimension "
+                         f"{refinement.null_space_dim}: the data do not fix the pose there")
+        if robust and mixture is None:  # the final inliers are those of the refined pose
+            scorer = _Scorer(rays, result.residual, math.radians(result.threshold)
+                             if result.residual == "angular" else result.threshold,
+                             True)
+            inliers, _ = scorer.inliers(pose_c)
+    if global_solution is not None and global_solution.alternatives:
+        determined = {"rotation": False, "translation": False,
+                      "scale": determined.get("scale", False)}
+    if start_determined and refinement is not None:
+        fixed = [k for k, v in determined.items() if v and not start_determined.get(k, True)]
+        if fixed:
+            notes.append(f"the refined estimate determines the {', '.join(fixed)} that the "
+                         f"linear estimate did not (refined Jacobian: null space of dimension "
+                         f"{refinement.null_space_dim}, smallest singular value "
+                         f"{refinement.singular_values[-1]:.3g} of "
+                         f"{refinement.singular_values[0]:.3g})")
+    pose = view_pose(pose_c.R_2_1, pose_c.t_2_1, fit1, fit2)
+    precision = None
+    if covariance is not None:
+        # Centroids of the final inliers; of every row when the refined pose keeps none (a
+        # threshold below every residual), so that the verdict still has its displacement.
+        rows = inliers if np.any(inliers) else slice(None)
+        determined, precision = precision_verdict(
+            determined, covariance, pose, bounds, np.mean(corr.view1.origins[rows], axis=0),
+            np.mean(corr.view2.origins[rows], axis=0))
+        loose = [k for k in ("rotation", "translation", "scale")
+                 if refinement.determined.get(k) and not determined[k]]
+        if loose:
+            notes.append(f"the data fix the {', '.join(loose)} only loosely (rotation std "
+                         f"{precision['rotation_std_deg']:.3g} deg, t std "
+                         f"{precision['t_std_along']:.3g} along and "
+                         f"{precision['t_std_across']:.3g} across the displacement "
+                         f"of {precision['displacement_norm']:.3g}; bounds "
+                         f"{precision['bounds']['rotation_std_deg']:g} deg and "
+                         f"{precision['bounds']['t_std_relative']:.0%} of it): not determined")
+    return RobustEstimate(pose, determined, inliers, result, refinement, covariance,
+                          global_solution, mixture, notes, precision, hypotheses)
+
+
+
+def _loss_scale(rays, pose, kind) -> float:
+    """A robust loss's inlier scale: 1.4826 times the median absolute residual (the MAD)."""
+    r = ray_residuals(rays, pose.R_2_1, pose.t_2_1, kind)
+    s = 1.4826 * float(np.median(np.abs(r)))
+    return s if s > 0 else 1.0
+
+
+#: ``robust=None`` runs RANSAC when there are at least this many times the linear minimum of
+#: correspondences (and at least ``AUTO_ROBUST_MIN`` in all): enough redundancy for outliers
+#: to be outvoted.
+AUTO_ROBUST_FACTOR = 2
+AUTO_ROBUST_MIN = 3 * minimal.SAMPLE_SIZE
+
+
+def from_linear(corr: CorrespondenceSet, linear: LinearEstimate, robust: bool | None = None,
+                refine: bool = True, seed: int = 0, confidence: float = 0.999,
+                max_iterations: int = 10_000, threshold: float | None = None,
+                threshold_deg: float | None = None,
+                bounds: dict | None = None) -> RobustEstimate | None:
+    """What ``estimate(..., robust=, refine=)`` adds to a linear estimate
+    (:class:`estimate.LinearEstimate`): LO-RANSAC, the nonlinear solve when the linear system
+    is rank-deficient, and the refinement, in the linear estimate's canonical frames.
+
+    Parameters
+    ----------
+    corr : CorrespondenceSet
+        View frames, file units.
+    linear : estimate.LinearEstimate
+        Read (duck typing, any object with these attributes does): ``fit1``, ``fit2`` (the
+        views' classes.ClassFit), ``pose`` (the starting Pose, view frames), ``determined``
+        (dict), ``n_min`` (the linear minimum of correspondences, int) and ``null_dim`` (the
+        linear system's null-space dimension, int).
+    robust : bool, optional
+        Default: when ``len(corr)`` is at least ``AUTO_ROBUST_FACTOR`` times the linear
+        minimum and at least ``AUTO_ROBUST_MIN``.
+    refine : bool
+        Refine on the inliers.
+    seed, confidence, max_iterations, threshold, threshold_deg
+        As in :func:`ransac`.
+    bounds : dict, optional
+        Precision bounds of ``determined`` (:func:`precision_verdict`).
+
+    Returns
+    -------
+    RobustEstimate or None
+        None for ``robust=False, refine=False`` (the plain linear estimate stands).
+    """
+    n = len(corr)
+    if robust is None:
+        robust = n >= max(AUTO_ROBUST_FACTOR * linear.n_min, AUTO_ROBUST_MIN)
+    if not robust and not refine:
+        if threshold is not None or threshold_deg is not None:
+            raise InputError("a threshold needs robust estimation (--robust)")
+        return None
+    if robust and n < minimal.SAMPLE_SIZE:
+        raise InputError(f"{corr.name + ': ' if corr.name else ''}robust estimation needs "
+                         f"at least {minimal.SAMPLE_SIZE} correspondences, got {n}")
+    return estimate_robust(corr, linear.fit1, linear.fit2, start=linear.pose,
+                           start_determined=linear.determined, robust=robust,
+                           refine_pose=refine, seed=seed, confidence=confidence,
+                           max_iterations=max_iterations, threshold=threshold,
+                           threshold_deg=threshold_deg, bounds=bounds,
+                           rank_deficient=linear.null_dim > 1 and n >= minimal.SAMPLE_SIZE)
