@@ -45,10 +45,13 @@ best pose so far, a linear estimate, a grid of rotations).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .plucker import skew, tangent_basis
+from .rays import Pose
 
 #: Rays per RANSAC sample.
 SAMPLE_SIZE = 8
@@ -164,12 +167,7 @@ def minimise_eigenvalue(Q_or_C: np.ndarray, R0: np.ndarray, iterations: int = _L
         model = _DirectModel(np.ascontiguousarray(C[owner].reshape(S * K, -1, 9)), C.shape[-2])
     d = model.d
     R = R0.reshape(S * K, 3, 3).copy()
-    _, y = np.linalg.eigh(model.system(R))
-    y = y[..., :, 0]
-    if d == 4:
-        with np.errstate(divide="ignore", invalid="ignore"):
-            y = y / y[..., 3:]
-        y = np.where(np.isfinite(y), y, [0.0, 0.0, 0.0, 1.0])
+    y = _initial_y(model, R)
     cost = model.cost(R, y)
     damping = np.full(S * K, _LM_DAMPING0)
     active = np.arange(S * K)
@@ -177,20 +175,7 @@ def minimise_eigenvalue(Q_or_C: np.ndarray, R0: np.ndarray, iterations: int = _L
     for _ in range(iterations):
         sub = model.take(active)
         Ra, ya, ca, da = R[active], y[active], cost[active], damping[active]
-        # Free directions of y: t itself (d = 4), the tangent plane of the sphere (d = 3).
-        P = np.broadcast_to(np.eye(4)[:, :3], (len(active), 4, 3)) if d == 4 \
-            else tangent_basis(ya)
-        dr = (_GENERATORS[None] @ Ra[:, None]).reshape(-1, 3, 9)
-        H, grad = sub.normal_equations(Ra, ya, dr, P)
-        diag = np.einsum("...ll->...l", H)
-        A = H + da[:, None, None] * (diag[..., None] * eye + 1e-300 * eye)
-        with np.errstate(invalid="ignore"):
-            step = -np.linalg.solve(A, grad[..., None])[..., 0]
-        step = np.where(np.isfinite(step), step, 0.0)
-        R_new = Rotation.from_rotvec(step[:, :3]).as_matrix() @ Ra
-        y_new = ya + (P @ step[:, 3:, None])[..., 0]
-        if d == 3:
-            y_new /= np.linalg.norm(y_new, axis=-1, keepdims=True)
+        R_new, y_new = _damped_step(sub, Ra, ya, da, eye)
         cost_new = sub.cost(R_new, y_new)
         better = cost_new < ca
         small = better & (ca - cost_new <= _LM_RTOL * ca)
@@ -207,6 +192,40 @@ def minimise_eigenvalue(Q_or_C: np.ndarray, R0: np.ndarray, iterations: int = _L
             break
     w, V = np.linalg.eigh(model.system(R))
     return R.reshape(S, K, 3, 3), w[:, 0].reshape(S, K), V[:, :, 0].reshape(S, K, d)
+
+
+def _initial_y(model, R: np.ndarray) -> np.ndarray:
+    """The starting y of each problem (P, d): the smallest eigenvector of ``M(R)``, scaled
+    to ``[t; 1]`` for d = 4 (``[0, 0, 0, 1]`` where its last entry vanishes)."""
+    _, y = np.linalg.eigh(model.system(R))
+    y = y[..., :, 0]
+    if model.d == 4:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            y = y / y[..., 3:]
+        y = np.where(np.isfinite(y), y, [0.0, 0.0, 0.0, 1.0])
+    return y
+
+
+def _damped_step(sub, R: np.ndarray, y: np.ndarray, damping: np.ndarray, eye: np.ndarray):
+    """One Levenberg-Marquardt step of every active problem jointly in the rotation
+    increment and y (R (P, 3, 3), y (P, d), damping (P,)): the Gauss-Newton normal equations
+    of ``sub`` damped by their diagonal; returns the moved ``(R, y)`` (y back on the unit
+    sphere for d = 3), not yet judged."""
+    d = sub.d
+    # Free directions of y: t itself (d = 4), the tangent plane of the sphere (d = 3).
+    P = np.broadcast_to(np.eye(4)[:, :3], (len(R), 4, 3)) if d == 4 else tangent_basis(y)
+    dr = (_GENERATORS[None] @ R[:, None]).reshape(-1, 3, 9)
+    H, grad = sub.normal_equations(R, y, dr, P)
+    diag = np.einsum("...ll->...l", H)
+    A = H + damping[:, None, None] * (diag[..., None] * eye + 1e-300 * eye)
+    with np.errstate(invalid="ignore"):
+        step = -np.linalg.solve(A, grad[..., None])[..., 0]
+    step = np.where(np.isfinite(step), step, 0.0)
+    R_new = Rotation.from_rotvec(step[:, :3]).as_matrix() @ R
+    y_new = y + (P @ step[:, 3:, None])[..., 0]
+    if d == 3:
+        y_new /= np.linalg.norm(y_new, axis=-1, keepdims=True)
+    return R_new, y_new
 
 
 class _DirectModel:
@@ -371,3 +390,97 @@ def solve(L1: np.ndarray, L2: np.ndarray, R_starts: np.ndarray | None = None,
     with np.errstate(divide="ignore", invalid="ignore"):
         t = v[..., :3] / v[..., 3:4]
     return R, t, lam
+
+
+@dataclass(frozen=True, eq=False)
+class Candidate:
+    """One candidate pose of a solver with its evidence.
+
+    Attributes
+    ----------
+    pose : Pose
+        ``X_2 = R_2_1 X_1 + t_2_1`` in the frames of the rays the solver was given (t in
+        their file units; ``inf``/``nan`` where the system has no finite t).
+    eigenvalue : float
+        The minimised smallest eigenvalue of ``M(R)`` (the candidate's algebraic cost).
+    """
+
+    pose: Pose
+    eigenvalue: float
+
+
+@dataclass(frozen=True, eq=False)
+class Candidates:
+    """The candidates of S ray sets, K each, as arrays (what a batched solver returns).
+
+    Attributes
+    ----------
+    R_2_1 : ndarray, shape (S, K, 3, 3)
+    t_2_1 : ndarray, shape (S, K, 3)
+        File units of the rays given (the solver undoes its conditioning scale).
+    eigenvalue : ndarray, shape (S, K)
+    """
+
+    R_2_1: np.ndarray
+    t_2_1: np.ndarray
+    eigenvalue: np.ndarray
+
+    def flat(self):
+        """``(R (S K, 3, 3), t (S K, 3), eigenvalue (S K,))``: every set's candidates in one
+        list, set by set."""
+        return (self.R_2_1.reshape(-1, 3, 3), self.t_2_1.reshape(-1, 3),
+                self.eigenvalue.reshape(-1))
+
+    def as_list(self) -> list[Candidate]:
+        """The candidates of every set as :class:`Candidate` objects (finite t only)."""
+        R, t, lam = self.flat()
+        return [Candidate(Pose(R[k], t[k]), float(lam[k])) for k in range(len(R))
+                if np.all(np.isfinite(t[k]))]
+
+
+class GeneralizedEigensolver:
+    """The generalized eigensolver as a solver object: ``solve(sample) -> Candidates``.
+
+    It holds the paired rays of both views (unit lines, in their view frames) with the
+    moments divided by a length scale for conditioning (1 for central views, else the rays'
+    size), and returns poses in the rays' own units. Cheirality and determinacy are not
+    judged here: the caller scores every candidate (the central case's four per start
+    included).
+
+    Parameters
+    ----------
+    pairs : raypairs.RayPairs
+        N correspondences; a sample indexes them.
+    R_starts : ndarray, shape (K, 3, 3), optional
+        Starting rotations added for every sample (a prior, a linear estimate's, a grid).
+    """
+
+    sample_size = SAMPLE_SIZE
+
+    def __init__(self, pairs, R_starts=None):
+        self.central = pairs.central()
+        self.scale = 1.0 if self.central else pairs.size()
+        self.L1 = np.concatenate([pairs.a1, pairs.b1 / self.scale], axis=1)
+        self.L2 = np.concatenate([pairs.a2, pairs.b2 / self.scale], axis=1)
+        self.R_starts = None if R_starts is None else np.asarray(
+            R_starts, dtype=float).reshape(-1, 3, 3)
+
+    def solve(self, sample: np.ndarray, R_hint=None, essential_starts: bool = True
+              ) -> Candidates:
+        """Every start's candidate for each sample.
+
+        Parameters
+        ----------
+        sample : ndarray of int, shape (S, n)
+            S sets of n >= 8 row indices (minimal samples, or all rows as one set).
+        R_hint : ndarray, shape (3, 3), optional
+            One more start after :attr:`R_starts` (the best pose so far).
+        essential_starts : bool
+            As in :func:`solve`.
+        """
+        starts = self.R_starts
+        if R_hint is not None:
+            starts = R_hint[None] if starts is None else np.concatenate([starts, R_hint[None]])
+        R, t, lam = solve(self.L1[sample], self.L2[sample], starts, central=self.central,
+                          best_only=False, essential_starts=essential_starts)
+        return Candidates(R, t * self.scale, lam)

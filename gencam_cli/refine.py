@@ -322,15 +322,8 @@ def refine(corr: CorrespondenceSet | RayPairs, pose: Pose, residual: str = "angu
     t0 = np.asarray(pose.t_2_1, dtype=float)
     if fix_scale is None:
         fix_scale = rays.central()
+    rho = _checked_problem(rays, t0, loss, f_scale, fix_scale)
     norm_t0 = float(np.linalg.norm(t0))
-    if fix_scale and norm_t0 <= 1e-9 * rays.size():
-        raise InputError("cannot refine t on the sphere |t| = |t0|: the starting t is zero "
-                         f"(|t0| = {norm_t0:.3g}), so its direction is undetermined")
-    rho = loss if isinstance(loss, tuple) else _LOSSES.get(loss)
-    if rho is None:
-        raise InputError(f"unknown loss {loss!r}; expected one of {', '.join(_LOSSES)}")
-    if not (np.isfinite(f_scale) and f_scale > 0):
-        raise InputError(f"the loss scale must be a finite number > 0, got {f_scale}")
 
     def evaluate(pose_rt):
         R, t = pose_rt
@@ -349,12 +342,36 @@ def refine(corr: CorrespondenceSet | RayPairs, pose: Pose, residual: str = "angu
             _MAX_PASSES if max_nfev is None else max(int(max_nfev), 1), dof=len(rays) - p)
     else:  # fewer equations than unknowns: nothing to refine, only the evidence below
         end, nfev, status = start, 1, 0
+    return _refinement(start, end, len(rays), residual, bool(fix_scale), nfev, status)
+
+
+def _checked_problem(rays: RayPairs, t0: np.ndarray, loss, f_scale: float, fix_scale: bool):
+    """Check :func:`refine`'s problem (a t to keep on the sphere, the loss and its scale) and
+    return the loss as ``(rho, rho')``."""
+    norm_t0 = float(np.linalg.norm(t0))
+    if fix_scale and norm_t0 <= 1e-9 * rays.size():
+        raise InputError("cannot refine t on the sphere |t| = |t0|: the starting t is zero "
+                         f"(|t0| = {norm_t0:.3g}), so its direction is undetermined")
+    rho = loss if isinstance(loss, tuple) else _LOSSES.get(loss)
+    if rho is None:
+        raise InputError(f"unknown loss {loss!r}; expected one of {', '.join(_LOSSES)}")
+    if not (np.isfinite(f_scale) and f_scale > 0):
+        raise InputError(f"the loss scale must be a finite number > 0, got {f_scale}")
+    return rho
+
+
+def _refinement(start: lm.Factor, end: lm.Factor, m: int, residual: str, fix_scale: bool,
+                nfev: int, status: int) -> Refinement:
+    """The :class:`Refinement` at the solution ``end`` (from ``start``) over m rows: the
+    re-orthonormalised pose, the covariance ``sigma^2 (J^T J)^+`` of ``(w, t)`` (6 x 6; on
+    the sphere lifted from its tangent basis) and the determinacy evidence. With a robust
+    loss the covariance is that of the reweighted problem (first order, outliers
+    down-weighted as the loss does)."""
+    p = 5 if fix_scale else 6
     R_end, t_end = end.state
     R = Rotation.from_matrix(R_end).as_matrix()  # re-orthonormalise
-    # With a robust loss the covariance is that of the reweighted problem (first order,
-    # outliers down-weighted as the loss does).
-    evidence = _determinacy(end.factor[:p, :p], len(rays), fix_scale)
-    sigma2 = _sigma2(2.0 * end.cost, len(rays), p - evidence["null_space_dim"])
+    evidence = _determinacy(end.factor[:p, :p], m, fix_scale)
+    sigma2 = _sigma2(2.0 * end.cost, m, p - evidence["null_space_dim"])
     cov_local = evidence.pop("covariance_unit") * sigma2
     if fix_scale:
         T = np.zeros((6, 5))
@@ -367,9 +384,9 @@ def refine(corr: CorrespondenceSet | RayPairs, pose: Pose, residual: str = "angu
     return Refinement(
         pose=Pose(R, t_end), residual=residual,
         cost_before=start.cost, cost_after=end.cost,
-        rms_before=_rms(start.extra["sum_r2"], len(rays), residual),
-        rms_after=_rms(end.extra["sum_r2"], len(rays), residual), n_used=len(rays),
-        scale_fixed=bool(fix_scale), covariance=cov,
+        rms_before=_rms(start.extra["sum_r2"], m, residual),
+        rms_after=_rms(end.extra["sum_r2"], m, residual), n_used=m,
+        scale_fixed=fix_scale, covariance=cov,
         std_rotation_deg=np.degrees(std[:3]), std_t=std[3:], sigma=float(np.sqrt(sigma2)),
         singular_values=evidence["singular_values"], null_space_dim=evidence["null_space_dim"],
         determined=evidence["determined"], nfev=nfev, status=status)

@@ -79,24 +79,35 @@ def solve_global(corr: CorrespondenceSet, R_extra=None, residual: str = "angular
         raise InputError(f"{where}the nonlinear solve needs at least {minimal.SAMPLE_SIZE} "
                          f"correspondences, got {len(corr)}")
     all_rays = RayPairs.from_correspondences(corr)
+    rays = all_rays
     if len(corr) > GLOBAL_SEARCH_ROWS:
         rays = all_rays.subset(np.sort(np.random.default_rng(0).choice(
             len(corr), GLOBAL_SEARCH_ROWS, replace=False)))
-    else:
-        rays = all_rays
-    central = rays.central()
-    size = 1.0 if central else rays.size()
-    L1 = np.concatenate([rays.a1, rays.b1 / size], axis=1)[None]
-    L2 = np.concatenate([rays.a2, rays.b2 / size], axis=1)[None]
-    R, t, lam = minimal.solve(L1, L2, global_starts(R_extra), central=central,
-                              best_only=False)
-    R, t, lam = R[0], t[0] * size, lam[0]
+    judge = cheirality or rays.central()
+    chosen = _distinct_candidates(rays, global_starts(R_extra), judge)
+    if not chosen:
+        raise InputError(f"{where}no finite pose from the nonlinear solve")
+    solved = _refined(rays, chosen, residual, judge)
+    if not solved:
+        raise InputError(f"{where}no finite pose from the nonlinear solve")
+    best, alternatives = _as_good(solved, len(rays))
+    if rays is not all_rays:
+        best, *alternatives = [refine(all_rays, r.pose, residual=residual)
+                               for r in [best] + alternatives]
+    return GlobalSolution(best, alternatives)
+
+
+def _distinct_candidates(rays: RayPairs, starts: np.ndarray, judge: bool) -> list[Pose]:
+    """Step 1: the eigensolver on every row at once from ``starts`` (K, 3, 3); up to
+    :data:`GLOBAL_CANDIDATES` finite candidates with distinct rotations, in order of the share
+    of rows in front of both rays (rounded to 0.01; with ``judge``), then of algebraic cost
+    (the eigenvalue). Spurious exact solutions make every pair meet at a ray origin, e.g.
+    t = 0 and a rotation about a stereo rig's axis: cheirality ranks them last."""
+    solver = minimal.GeneralizedEigensolver(rays, starts)
+    R, t, lam = solver.solve(np.arange(len(rays))[None]).flat()
     finite = np.all(np.isfinite(t), axis=1)
     R, t, lam = R[finite], t[finite], lam[finite]
-    # Candidates in order of the share of correspondences in front of both rays (spurious
-    # exact solutions make every pair meet at a ray origin, e.g. t = 0 and a rotation about
-    # a stereo rig's axis), then of algebraic cost.
-    front = front_share(rays, R, t) if (cheirality or central) else np.ones(len(R))
+    front = front_share(rays, R, t) if judge else np.ones(len(R))
     chosen = []
     for k in np.lexsort((lam, -np.round(front, 2))):
         if any((np.trace(R[j].T @ R[k]) - 1) / 2 > _SAME_ROTATION_COS for j in chosen):
@@ -104,34 +115,37 @@ def solve_global(corr: CorrespondenceSet, R_extra=None, residual: str = "angular
         chosen.append(k)
         if len(chosen) == GLOBAL_CANDIDATES:
             break
-    if not chosen:
-        raise InputError(f"{where}no finite pose from the nonlinear solve")
+    return [Pose(R[k], t[k]) for k in chosen]
+
+
+def _refined(rays: RayPairs, chosen: list[Pose], residual: str, judge: bool) -> list:
+    """Step 2: each candidate refined on the geometric error, keyed ``(-share in front
+    (rounded to 0.01; 0 without ``judge``), cost)``, best first."""
     solved = []
-    for k in chosen:
+    for pose in chosen:
         try:
-            ref = refine(rays, Pose(R[k], t[k]), residual=residual)
+            ref = refine(rays, pose, residual=residual)
         except InputError:
             continue
         share = float(front_share(rays, ref.pose.R_2_1[None], ref.pose.t_2_1[None])[0])
-        key = (-round(share, 2) if (cheirality or central) else 0.0, ref.cost_after)
-        solved.append((key, ref))
-    if not solved:
-        raise InputError(f"{where}no finite pose from the nonlinear solve")
+        solved.append(((-round(share, 2) if judge else 0.0, ref.cost_after), ref))
     solved.sort(key=lambda e: e[0])
+    return solved
+
+
+def _as_good(solved: list, n: int):
+    """Step 3: the best refinement and the distinct ones that fit as well (within
+    :data:`AMBIGUITY_RATIO` of its cost, as many rays in front, a distinct rotation): the
+    data do not choose between them, e.g. the two-fold ambiguity of central views of a
+    plane."""
     (front_key, cost), best = solved[0]
-    # Other local minima that fit as well (within AMBIGUITY_RATIO of the cost, as many rays
-    # in front, a distinct rotation): the data do not choose between them, e.g. the
-    # two-fold ambiguity of central views of a plane.
     alternatives = []
     for (fk, c), ref in solved[1:]:
-        if fk <= front_key + 0.01 and c <= AMBIGUITY_RATIO * cost + _COST_FLOOR * len(rays):
+        if fk <= front_key + 0.01 and c <= AMBIGUITY_RATIO * cost + _COST_FLOOR * n:
             if all((np.trace(a.pose.R_2_1.T @ ref.pose.R_2_1) - 1) / 2 <= _SAME_ROTATION_COS
                    for a in [best] + alternatives):
                 alternatives.append(ref)
-    if rays is not all_rays:
-        best, *alternatives = [refine(all_rays, r.pose, residual=residual)
-                               for r in [best] + alternatives]
-    return GlobalSolution(best, alternatives)
+    return best, alternatives
 
 
 @dataclass(frozen=True, eq=False)

@@ -157,7 +157,12 @@ class _Scorer:
 
     def __init__(self, rays: RayPairs, kind: str, threshold: float, cheirality: bool):
         self.rays, self.kind, self.cheirality = rays, kind, cheirality
+        self.threshold = threshold
         self.thr2 = threshold * threshold
+
+    def on(self, rays: RayPairs) -> "_Scorer":
+        """The same scoring on other rows."""
+        return _Scorer(rays, self.kind, self.threshold, self.cheirality)
 
     def residuals(self, R, t):
         """Absolute residuals (H, N) in the threshold's unit; behind a ray's origin = inf."""
@@ -186,6 +191,28 @@ class _Scorer:
         return r * r < self.thr2, float(np.minimum(r * r, self.thr2).sum())
 
 
+@dataclass(frozen=True)
+class LoopOptions:
+    """How long :func:`lo_ransac` samples and what it does with a new best.
+
+    Attributes
+    ----------
+    confidence : float in (0, 1)
+        Adaptive stopping confidence (module docstring).
+    max_iterations : int
+        Upper bound on samples drawn.
+    batch_size : int
+        Samples solved and scored per batch.
+    local_optimization : bool
+        Run LO on each new best and on the pool's runners-up at the end.
+    """
+
+    confidence: float = 0.999
+    max_iterations: int = 10_000
+    batch_size: int = 128
+    local_optimization: bool = True
+
+
 @single_threaded_blas
 def ransac(corr: CorrespondenceSet, threshold: float | None = None,
            threshold_deg: float | None = None, confidence: float = 0.999,
@@ -203,16 +230,10 @@ def ransac(corr: CorrespondenceSet, threshold: float | None = None,
     threshold_deg : float, optional
         Inlier limit on the angular residual, degrees. Default :data:`DEFAULT_THRESHOLD_DEG`
         when neither is given. Give at most one.
-    confidence : float in (0, 1)
-        Adaptive stopping confidence.
-    max_iterations : int
-        Upper bound on minimal samples.
+    confidence, max_iterations, batch_size, local_optimization
+        As in :class:`LoopOptions`.
     seed : int
         Seeds the sampler.
-    batch_size : int
-        Samples solved and scored per batch.
-    local_optimization : bool
-        Run LO on each new best.
     cheirality : bool
         Count correspondences that meet behind a ray's origin as outliers (module docstring).
     R_starts : ndarray, shape (K, 3, 3), optional
@@ -228,64 +249,92 @@ def ransac(corr: CorrespondenceSet, threshold: float | None = None,
         Fewer than 8 correspondences, both thresholds given, or bad parameters.
     """
     where = f"{corr.name}: " if corr.name else ""
-    n = len(corr)
+    options = LoopOptions(confidence, max_iterations, batch_size, local_optimization)
+    kind, thr, value = _threshold(where, len(corr), threshold, threshold_deg, options)
+    rays = RayPairs.from_correspondences(corr)
+    central = rays.central()
+    full_scorer = _Scorer(rays, kind, thr, cheirality or central)
+    solver = minimal.GeneralizedEigensolver(rays, R_starts)
+    rng = np.random.default_rng(seed)
+    scorer, probe = _scoring_rows(rays, full_scorer, rng)
+    pool, drawn, lo_runs = lo_ransac(solver, scorer, probe, options, rng)
+    if not pool:
+        raise InputError(f"{where}no finite pose from any of {drawn} samples")
+    best_pose = pool[0][2]
+    inliers, score = full_scorer.inliers(best_pose)
+    return RansacResult(best_pose, inliers, int(inliers.sum()), drawn, score, kind,
+                        float(value), central, lo_runs, len(scorer.rays))
+
+
+def _threshold(where: str, n: int, threshold, threshold_deg, options: LoopOptions):
+    """Check :func:`ransac`'s parameters; ``(kind, threshold in the residual's unit (radians
+    for angular), the threshold as given (degrees or file units))``."""
     m = minimal.SAMPLE_SIZE
     if n < m:
         raise InputError(f"{where}robust estimation needs at least {m} correspondences, got {n}")
     if threshold is not None and threshold_deg is not None:
         raise InputError(f"{where}give either a distance threshold or an angular one, not both")
-    if not 0 < confidence < 1:
-        raise InputError(f"{where}confidence must be in (0, 1), got {confidence}")
-    if max_iterations < 1 or batch_size < 1:
+    if not 0 < options.confidence < 1:
+        raise InputError(f"{where}confidence must be in (0, 1), got {options.confidence}")
+    if options.max_iterations < 1 or options.batch_size < 1:
         raise InputError(f"{where}max_iterations and batch_size must be >= 1")
     if threshold is None and threshold_deg is None:
         threshold_deg = DEFAULT_THRESHOLD_DEG
     value = threshold if threshold is not None else threshold_deg
     if not (math.isfinite(value) and value > 0):
         raise InputError(f"{where}the threshold must be a finite number > 0, got {value}")
+    if threshold is not None:
+        return "distance", threshold, value
+    return "angular", math.radians(threshold_deg), value
 
-    rays = RayPairs.from_correspondences(corr)
-    central = rays.central()
-    kind = "distance" if threshold is not None else "angular"
-    thr = threshold if threshold is not None else math.radians(threshold_deg)
-    full_scorer = _Scorer(rays, kind, thr, cheirality or central)
-    # The solver sees moments in units of the scene size, for conditioning; t scales back.
-    size = 1.0 if central else rays.size()
-    L1 = np.concatenate([rays.a1, rays.b1 / size], axis=1)
-    L2 = np.concatenate([rays.a2, rays.b2 / size], axis=1)
-    extra = None if R_starts is None else np.asarray(R_starts, dtype=float).reshape(-1, 3, 3)
 
-    rng = np.random.default_rng(seed)
-    # Large N: hypotheses are scored on a seeded sample of the rows (module docstring).
-    scored = rays
+def _scoring_rows(rays: RayPairs, full_scorer: "_Scorer", rng):
+    """The scorer of the hypotheses (all rows, or a seeded sample of :data:`SCORE_ROWS` of
+    them: module docstring) and its preemptive probe (a fixed random :data:`PROBE_SIZE` of
+    those rows, or the scorer itself), drawn from ``rng`` in that order."""
+    n = len(rays)
+    scorer = full_scorer
     if n > SCORE_ROWS:
-        scored = rays.subset(np.sort(rng.choice(n, SCORE_ROWS, replace=False)))
-        scorer = _Scorer(scored, kind, thr, cheirality or central)
-    else:
-        scorer = full_scorer
-    n_scored = len(scored)
-    # Preemptive scoring: every candidate is scored on a fixed random subset first, and only
-    # the most promising few of each batch on all correspondences.
-    probe = scorer if n_scored <= PROBE_SIZE else _Scorer(
-        scored.subset(np.sort(rng.choice(n_scored, PROBE_SIZE, replace=False))), kind, thr,
-        cheirality or central)
-    pool = []                     # the best distinct hypotheses: (score, count, pose)
-    best_count = 0
-    drawn, lo_runs = 0, 0
-    needed = math.inf
-    while drawn < min(needed, max_iterations):
-        count = int(min(batch_size, max_iterations - drawn))
-        idx = _draw_samples(rng, n, count, m)
-        starts = extra
-        if pool:
-            starts = pool[0][2].R_2_1[None] if starts is None else np.concatenate(
-                [starts, pool[0][2].R_2_1[None]])
+        scorer = full_scorer.on(rays.subset(np.sort(rng.choice(n, SCORE_ROWS, replace=False))))
+    n_scored = len(scorer.rays)
+    if n_scored <= PROBE_SIZE:
+        return scorer, scorer
+    probe_rows = np.sort(rng.choice(n_scored, PROBE_SIZE, replace=False))
+    return scorer, scorer.on(scorer.rays.subset(probe_rows))
+
+
+def lo_ransac(solver, scorer: "_Scorer", probe: "_Scorer", options: LoopOptions, rng):
+    """The generic LO-RANSAC loop (module docstring): draw ``solver.sample_size`` rows per
+    sample, ``solver.solve`` a batch, keep the finite candidates, score the probe's best
+    :data:`FULL_SCORES` of them (all when ``probe is scorer``) with ``scorer``, and pool the
+    best distinct ones, locally optimising each new best; stop at the adaptive count.
+
+    Parameters
+    ----------
+    solver
+        ``sample_size`` (int), ``L1`` (N rows to sample from) and ``solve(sample (S, m),
+        R_hint, essential_starts) -> minimal.Candidates`` (:class:`minimal.GeneralizedEigensolver`).
+    scorer, probe : _Scorer
+        MSAC scores of hypotheses on the scored rows, and on the probe rows.
+    options : LoopOptions
+    rng : numpy.random.Generator
+        Draws the samples (and LO's subsets), in the loop's order.
+
+    Returns
+    -------
+    (pool, drawn, lo_runs)
+        ``pool``: up to :data:`POOL_SIZE` entries ``(score, count, pose)``, best first.
+    """
+    m, n = solver.sample_size, len(solver.L1)
+    n_scored = len(scorer.rays)
+    pool, best_count, drawn, lo_runs, needed = [], 0, 0, 0, math.inf
+    while drawn < min(needed, options.max_iterations):
+        count = int(min(options.batch_size, options.max_iterations - drawn))
         # Once a hypothesis explains a good share (ESSENTIAL_STARTS_UNTIL), it is a better
         # start for non-central samples than the direction-only essential matrix's guesses.
-        R, t, _ = minimal.solve(L1[idx], L2[idx], starts, central=central, best_only=False,
-                                essential_starts=(best_count
-                                                  < ESSENTIAL_STARTS_UNTIL * n_scored))
-        R, t = R.reshape(-1, 3, 3), t.reshape(-1, 3) * size
+        R, t, _ = solver.solve(_draw_samples(rng, n, count, m),
+                               pool[0][2].R_2_1 if pool else None,
+                               best_count < ESSENTIAL_STARTS_UNTIL * n_scored).flat()
         ok = np.all(np.isfinite(t), axis=1)
         drawn += count
         if not ok.any():
@@ -294,32 +343,35 @@ def ransac(corr: CorrespondenceSet, threshold: float | None = None,
         if probe is not scorer:
             top = np.argsort(probe.scores(R, t)[0], kind="stable")[:FULL_SCORES]
             R, t = R[top], t[top]
-        scores, counts = scorer.scores(R, t)
-        for k in np.argsort(scores, kind="stable")[:POOL_SIZE]:
-            if pool and len(pool) >= POOL_SIZE and scores[k] >= pool[-1][0]:
-                break
-            improves = not pool or scores[k] < pool[0][0]
-            pose = Pose(R[k], t[k])
-            entry = (float(scores[k]), int(counts[k]), pose)
-            if improves and local_optimization and counts[k] >= m:
-                entry = _local_optimization(scored, scorer, *entry, kind, rng)
-                lo_runs += 1
-            pool = _add_to_pool(pool, entry)
+        pool, runs = _pool_batch(pool, scorer, R, t, options.local_optimization, m, rng)
+        lo_runs += runs
         best_count = pool[0][1] if pool else 0
-        needed = required_iterations(best_count / n_scored, confidence)
-    if not pool:
-        raise InputError(f"{where}no finite pose from any of {drawn} samples")
+        needed = required_iterations(best_count / n_scored, options.confidence)
     # The runners-up get their local optimisation too: on degenerate data (a locally central
     # rig above a plane) a spurious solution can score close to the true one until refined.
-    if local_optimization:
-        pool = [_local_optimization(scored, scorer, *e, kind, rng) if i else e
-                for i, e in enumerate(pool)]
+    if pool and options.local_optimization:
+        pool = [_local_optimization(scorer, *e, rng) if i else e for i, e in enumerate(pool)]
         lo_runs += len(pool) - 1
         pool.sort(key=lambda e: e[0])
-    best_pose = pool[0][2]
-    inliers, score = full_scorer.inliers(best_pose)
-    return RansacResult(best_pose, inliers, int(inliers.sum()), drawn, score, kind,
-                        float(value), central, lo_runs, n_scored)
+    return pool, drawn, lo_runs
+
+
+def _pool_batch(pool, scorer, R, t, local_optimization: bool, m: int, rng):
+    """Score a batch's candidates R (H, 3, 3), t (H, 3) and pool the best distinct ones,
+    locally optimising each that improves on the best (with at least m inliers);
+    ``(pool, LO runs)``."""
+    runs = 0
+    scores, counts = scorer.scores(R, t)
+    for k in np.argsort(scores, kind="stable")[:POOL_SIZE]:
+        if pool and len(pool) >= POOL_SIZE and scores[k] >= pool[-1][0]:
+            break
+        improves = not pool or scores[k] < pool[0][0]
+        entry = (float(scores[k]), int(counts[k]), Pose(R[k], t[k]))
+        if improves and local_optimization and counts[k] >= m:
+            entry = _local_optimization(scorer, *entry, rng)
+            runs += 1
+        pool = _add_to_pool(pool, entry)
+    return pool, runs
 
 
 def _add_to_pool(pool, entry):
@@ -336,9 +388,10 @@ def _add_to_pool(pool, entry):
     return pool[:POOL_SIZE]
 
 
-def _local_optimization(rays, scorer, score, count, pose, kind, rng, rounds: int = 2):
-    """Refine the hypothesis on its inliers (Gauss-Newton, few steps) and re-score;
-    ``(score, count, pose)`` in and out."""
+def _local_optimization(scorer, score, count, pose, rng, rounds: int = 2):
+    """Refine the hypothesis on its inliers among ``scorer``'s rows (Gauss-Newton, few steps,
+    ``scorer``'s residual) and re-score; ``(score, count, pose)`` in and out."""
+    rays, kind = scorer.rays, scorer.kind
     for _ in range(rounds):
         inl, _ = scorer.inliers(pose)
         idx = np.flatnonzero(inl)

@@ -64,6 +64,55 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0,
         sample = np.sort(np.random.default_rng(seed).choice(n, REFINE_ROWS, replace=False))
         rays = all_rays.subset(sample)
         r, parts = ray_residuals(rays, pose.R_2_1, pose.t_2_1, kind, with_parts=True)
+    refinement, (share, sigma, half_width), (pose, r, parts) = _em_rounds(
+        rays, pose, kind, half_width, widen, r, parts)
+    if refinement is None:
+        refinement = refine(all_rays.subset(inliers), pose, residual=kind)
+    elif sampled:   # every row, from the sample's pose and mixture (docstring)
+        refinement = _refined_window(all_rays, pose, kind, share, sigma, half_width,
+                                     FINAL_NFEV)
+        pose = refinement.pose
+    if sampled:
+        r, parts = ray_residuals(all_rays, pose.R_2_1, pose.t_2_1, kind, with_parts=True)
+    window = np.abs(r) <= half_width
+    width = max(half_width, test_width or 0.0)
+    # No correspondence beyond RANSAC's window: no outlier was seen, so none is assumed
+    # within it either (outliers spread far wider than a threshold).
+    uniform = bool(not inliers.all() and _outliers_uniform(r[np.abs(r) <= width], sigma,
+                                                           width))
+    if not uniform:
+        # The "outliers" are the inliers' own heavy tail (measured data): least squares on
+        # RANSAC's inliers and the window is the maximum-likelihood answer, every row in
+        # them an inlier.
+        window = window | inliers
+        refinement = refine(all_rays.subset(window), pose, residual=kind)
+    odds = _depth_odds(parts, window)
+    final = window
+    hidden = np.zeros(0, dtype=np.int64)
+    if uniform:
+        final = window & (np.abs(r) <= _likelier_inlier(share, sigma, half_width, odds))
+        if final.sum() > 12:
+            hidden = _hidden_outliers(all_rays, refinement.pose, final, kind, sigma)
+        if len(hidden):
+            final[hidden] = False
+            refinement = refine(all_rays.subset(final), refinement.pose, residual=kind)
+    mixture = {"inlier_share": share, "sigma": sigma, "half_width": half_width,
+               "outliers_uniform": uniform, "hidden_outliers": int(len(hidden)),
+               "depth_evidence": bool(np.any(odds != 1.0)),
+               "unit": "radians" if kind == "angular" else "file units",
+               "fitted_on": len(rays)}
+    return refinement, final, mixture
+
+
+def _em_rounds(rays, pose, kind: str, half_width: float, widen: bool, r, parts):
+    """The EM-and-refine rounds (at most :data:`_MIXTURE_ROUNDS`): fit (share, sigma) by EM on
+    the residuals within the window (with their depth odds), refine on the mixture's
+    likelihood for a few evaluations (:data:`_MIXTURE_NFEV`), widen the window to
+    :data:`WINDOW_SIGMAS` sigmas with ``widen``; stop when the model no longer moves.
+
+    ``r, parts``: :func:`ray_residuals` of ``pose`` on ``rays`` (``kind``'s unit: radians or
+    file units). Returns ``(refinement or None, (share, sigma, half_width), (pose, r,
+    parts))``, the last the final pose and its residuals on ``rays``."""
     refinement, share, sigma = None, None, None
     for _ in range(_MIXTURE_ROUNDS):
         window = np.abs(r) <= half_width
@@ -81,49 +130,29 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0,
         r, parts = ray_residuals(rays, pose.R_2_1, pose.t_2_1, kind, with_parts=True)
         if widen:
             half_width = max(half_width, WINDOW_SIGMAS * sigma)
-    if refinement is None:
-        refinement = refine(all_rays.subset(inliers), pose, residual=kind)
-    elif sampled:   # every row, from the sample's pose and mixture (docstring)
-        r, parts = ray_residuals(all_rays, pose.R_2_1, pose.t_2_1, kind, with_parts=True)
-        window = np.abs(r) <= half_width
-        odds = _depth_odds(parts, window)
-        refinement = refine(all_rays.subset(window), pose, residual=kind,
-                            loss=mixture_loss(share, sigma, half_width, odds[window]),
-                            f_scale=sigma, max_nfev=FINAL_NFEV)
-        pose = refinement.pose
-    if sampled:
-        r, parts = ray_residuals(all_rays, pose.R_2_1, pose.t_2_1, kind, with_parts=True)
+    return refinement, (share, sigma, half_width), (pose, r, parts)
+
+
+def _refined_window(rays, pose, kind: str, share: float, sigma: float, half_width: float,
+                    max_nfev: int):
+    """One refinement on the mixture's likelihood over the rows of ``rays`` within the
+    window ``|r| <= half_width`` of ``pose`` (with their depth odds)."""
+    r, parts = ray_residuals(rays, pose.R_2_1, pose.t_2_1, kind, with_parts=True)
     window = np.abs(r) <= half_width
-    width = max(half_width, test_width or 0.0)
-    # No correspondence beyond RANSAC's window: no outlier was seen, so none is assumed
-    # within it either (outliers spread far wider than a threshold).
-    uniform = bool(not inliers.all() and _outliers_uniform(r[np.abs(r) <= width], sigma,
-                                                           width))
-    if not uniform:
-        # The "outliers" are the inliers' own heavy tail (measured data): least squares on
-        # RANSAC's inliers and the window is the maximum-likelihood answer, every row in
-        # them an inlier.
-        window = window | inliers
-        refinement = refine(all_rays.subset(window), pose, residual=kind)
-    # Inlier where g N(r; sigma) > (1 - g) odds / (2 w): the likelier explanation.
     odds = _depth_odds(parts, window)
+    return refine(rays.subset(window), pose, residual=kind,
+                  loss=mixture_loss(share, sigma, half_width, odds[window]), f_scale=sigma,
+                  max_nfev=max_nfev)
+
+
+def _likelier_inlier(share: float, sigma: float, half_width: float, odds) -> np.ndarray:
+    """The residual bound (N,) within which an inlier is the likelier explanation,
+    ``g N(r; sigma) > (1 - g) odds / (2 w)``, at most the window's half width."""
     e = (1.0 - share) * sigma * math.sqrt(2.0 * math.pi) / (2.0 * half_width) * odds
     with np.errstate(divide="ignore"):
         crossing = np.where(e > 0, sigma * np.sqrt(2.0 * np.log(np.maximum(share / e, 1.0))),
                             half_width)
-    final = window & (np.abs(r) <= np.minimum(crossing, half_width)) if uniform else window
-    hidden = np.zeros(0, dtype=np.int64)
-    if uniform and final.sum() > 12:
-        hidden = _hidden_outliers(all_rays, refinement.pose, final, kind, sigma)
-        if len(hidden):
-            final[hidden] = False
-            refinement = refine(all_rays.subset(final), refinement.pose, residual=kind)
-    mixture = {"inlier_share": share, "sigma": sigma, "half_width": half_width,
-               "outliers_uniform": uniform, "hidden_outliers": int(len(hidden)),
-               "depth_evidence": bool(np.any(odds != 1.0)),
-               "unit": "radians" if kind == "angular" else "file units",
-               "fitted_on": len(rays)}
-    return refinement, final, mixture
+    return np.minimum(crossing, half_width)
 
 
 #: An inlier whose externally studentized residual exceeds this is an outlier that pulls

@@ -301,18 +301,8 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
     refine_pose : bool
         Refine on the inliers (:func:`refine.refine`, angular error; ray-ray distance when
         both views have every ray parallel to one direction).
-    seed, confidence, max_iterations, threshold, threshold_deg
-        As in :func:`ransac`. For classes of :data:`PLANE_PARALLEL_CLASSES` an angular
-        threshold is turned into a distance one with the median depth of the meeting points
-        under ``start``.
-    loss : str
-        Loss of the refinement: a name of :func:`refine.refine` (scaled by the residuals'
-        MAD), or "auto": after RANSAC, the Gaussian-inliers-plus-uniform-outliers likelihood
-        fitted by EM (:func:`.mixture.mixture_loss`; plain least squares when it finds no
-        outliers), without RANSAC plain least squares.
-    bounds : dict, optional
-        ``{"rotation_std_deg", "t_std_relative"}``: the precision a part needs to count as
-        determined (:data:`DETERMINED_BOUNDS` for what is not given; :func:`precision_verdict`).
+    seed, confidence, max_iterations, threshold, threshold_deg, loss, bounds
+        As in :class:`RobustOptions`.
     rank_deficient : bool
         The linear system did not fix the pose (a null space beyond the structural one): the
         pose comes from :func:`solve_global` on the inliers, seeded with ``start``.
@@ -321,139 +311,220 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
     -------
     RobustEstimate
     """
+    options = RobustOptions(seed, confidence, max_iterations, threshold, threshold_deg, loss,
+                            bounds)
     corr_c = to_canonical(corr, fit1, fit2)
     rays = RayPairs.from_correspondences(corr_c)
-    n = len(corr)
-    notes = []
-    hypotheses = None
-    start_c = None
-    if start is not None:
-        start_c = Pose(*canonical_pose(start.R_2_1, start.t_2_1, fit1, fit2))
+    n, notes = len(corr), []
+    start_c = None if start is None else Pose(*canonical_pose(start.R_2_1, start.t_2_1, fit1,
+                                                              fit2))
     names = {fit1.name, fit2.name}
-    parallel = bool(names & set(PLANE_PARALLEL_CLASSES)) or directions_near_plane(rays)
     refine_kind = "distance" if names == {"central_infinite"} else "angular"
-
-    inliers = np.ones(n, dtype=bool)
-    result = None
-    pose_c = start_c
-    if robust and names == {"central_infinite"}:
-        robust = False
-        notes.append("no robust estimation for two central_infinite views (orthographic: no "
-                     "minimal solver, the rotation is not fixed by two views): all "
-                     "correspondences used")
-    if robust:
-        thr, thr_deg = threshold, threshold_deg
-        R_starts = None if start_c is None else start_c.R_2_1[None]
-        if parallel and thr is None:
-            # Judge by distance, at the angular threshold seen from the scene's depth: a
-            # first pass with the rays' size as the depth finds a pose, whose inliers' median
-            # depth sets the threshold of the second pass.
-            deg = thr_deg if thr_deg is not None else DEFAULT_THRESHOLD_DEG
-            # The first pass only sets the depth scale: a lower confidence does.
-            first = ransac(corr_c, threshold=math.tan(math.radians(deg)) * rays.size(),
-                           confidence=min(confidence, _DEPTH_PASS_CONFIDENCE),
-                           max_iterations=max_iterations, seed=seed, R_starts=R_starts)
-            # The depth is bounded by the rays' own geometry: a wrong first pose (a huge
-            # translation in the plane) must not blow the threshold up.
-            depth = float(np.clip(_depth_scale(rays.subset(first.inliers), first.pose),
-                                  DEPTH_BOUNDS[0] * rays.size(), DEPTH_BOUNDS[1] * rays.size()))
-            thr, thr_deg = math.tan(math.radians(deg)) * depth, None
-            R_starts = first.pose.R_2_1[None]
-            notes.append(f"rays nearly parallel to one plane ({'/'.join(sorted(names))}): "
-                         f"inliers judged by the ray-ray distance, {thr:.3g} file units "
-                         f"({deg:g} deg at the inliers' median depth {depth:.3g})")
-        result = ransac(corr_c, threshold=thr, threshold_deg=thr_deg, confidence=confidence,
-                        max_iterations=max_iterations, seed=seed, R_starts=R_starts)
-        inliers = result.inliers
+    result, hypotheses, pose_c = None, None, start_c
+    if _robust_possible(robust, names, notes):
+        result = _robust_inliers(corr_c, rays, names, start_c, options, notes)
         pose_c = result.pose
         hypotheses = hypothesis_choice(fit1, fit2, result.n_inliers / max(n, 1), confidence)
+    inliers = result.inliers if result is not None else np.ones(n, dtype=bool)
     global_solution = None
-    if rank_deficient and inliers.sum() >= minimal.SAMPLE_SIZE and not (
-            result is not None and found_good_hypothesis(result, n)
-            and names != {"central"}):
-        extra = [p.R_2_1 for p in (pose_c, start_c) if p is not None]
-        global_solution = solve_global(corr_c.subset(inliers), np.array(extra) if extra
-                                       else None, residual=refine_kind)
+    if rank_deficient and _global_solve_needed(inliers, result, names):
+        global_solution = _global_pose(corr_c.subset(inliers), pose_c, start_c, refine_kind,
+                                       notes)
         pose_c = global_solution.refinement.pose
-        notes.append("the linear system is rank-deficient: the pose comes from the nonlinear "
-                     "solve on all inliers from 48 starting rotations")
-        if global_solution.alternatives:
-            notes.append(f"{len(global_solution.alternatives)} other pose(s) fit as well: "
-                         "the data do not choose between them (see nonlinear_solve)")
     if pose_c is None:
         raise InputError("no starting pose: give a linear estimate or use robust")
-    refinement, covariance = None, None
+    if not np.any(inliers):
+        _no_consensus(corr.name, len(corr), options)
     determined = dict(start_determined) if start_determined else {
         "rotation": True, "translation": True, "scale": not rays.central()}
-    mixture = None
-    if not np.any(inliers):
-        # A threshold below every residual: no consensus to refine on, an answer, not a crash.
-        where = f"{corr.name}: " if corr.name else ""
-        limit = (f"{threshold:g} file units" if threshold is not None else
-                 f"{threshold_deg:g} deg" if threshold_deg is not None else "the default")
-        raise DegenerateError(f"{where}no correspondence is within the inlier threshold "
-                              f"({limit}): no pose to refine", evidence={"inliers": 0, "n": n})
+    refinement, covariance, mixture = None, None, None
     if refine_pose:
-        used = rays.subset(inliers)
-        if robust and loss == "auto":
-            # The outliers' uniformity is judged over RANSAC's own window when it measured
-            # the same residual (its angular one is r / sqrt(2)).
-            test_width = None
-            if result is not None and result.residual == refine_kind:
-                test_width = (math.sqrt(2.0) * math.radians(result.threshold)
-                              if refine_kind == "angular" else result.threshold)
-            refinement, inliers, mixture = _mixture_refinement(
-                rays, pose_c, inliers, refine_kind,
-                widen=threshold is None and threshold_deg is None, seed=seed,
-                test_width=test_width)
-        else:
-            plain = "linear" if loss == "auto" else loss
-            refinement = refine(used, pose_c, residual=refine_kind, loss=plain,
-                                f_scale=_loss_scale(used, pose_c, refine_kind))
+        refinement, inliers, mixture = _refined(rays, pose_c, inliers, refine_kind, result,
+                                                options, notes)
         pose_c = refinement.pose
         covariance = _view_covariance(refinement.covariance, pose_c.R_2_1, fit1, fit2)
         determined = dict(refinement.determined)
-        if refinement.null_space_dim:
-            notes.append(f"the refined Jacobian has a null space of dimension "
-                         f"{refinement.null_space_dim}: the data do not fix the pose there")
-        if robust and mixture is None:  # the final inliers are those of the refined pose
-            scorer = _Scorer(rays, result.residual, math.radians(result.threshold)
-                             if result.residual == "angular" else result.threshold,
-                             True)
-            inliers, _ = scorer.inliers(pose_c)
     if global_solution is not None and global_solution.alternatives:
         determined = {"rotation": False, "translation": False,
                       "scale": determined.get("scale", False)}
-    if start_determined and refinement is not None:
-        fixed = [k for k, v in determined.items() if v and not start_determined.get(k, True)]
-        if fixed:
-            notes.append(f"the refined estimate determines the {', '.join(fixed)} that the "
-                         f"linear estimate did not (refined Jacobian: null space of dimension "
-                         f"{refinement.null_space_dim}, smallest singular value "
-                         f"{refinement.singular_values[-1]:.3g} of "
-                         f"{refinement.singular_values[0]:.3g})")
+    if refinement is not None:
+        _note_newly_fixed(determined, start_determined, refinement, notes)
     pose = view_pose(pose_c.R_2_1, pose_c.t_2_1, fit1, fit2)
     precision = None
     if covariance is not None:
-        # Centroids of the final inliers; of every row when the refined pose keeps none (a
-        # threshold below every residual), so that the verdict still has its displacement.
-        rows = inliers if np.any(inliers) else slice(None)
-        determined, precision = precision_verdict(
-            determined, covariance, pose, bounds, np.mean(corr.view1.origins[rows], axis=0),
-            np.mean(corr.view2.origins[rows], axis=0))
-        loose = [k for k in ("rotation", "translation", "scale")
-                 if refinement.determined.get(k) and not determined[k]]
-        if loose:
-            notes.append(f"the data fix the {', '.join(loose)} only loosely (rotation std "
-                         f"{precision['rotation_std_deg']:.3g} deg, t std "
-                         f"{precision['t_std_along']:.3g} along and "
-                         f"{precision['t_std_across']:.3g} across the displacement "
-                         f"of {precision['displacement_norm']:.3g}; bounds "
-                         f"{precision['bounds']['rotation_std_deg']:g} deg and "
-                         f"{precision['bounds']['t_std_relative']:.0%} of it): not determined")
+        determined, precision = _judged_precision(corr, inliers, determined, covariance, pose,
+                                                  refinement, bounds, notes)
     return RobustEstimate(pose, determined, inliers, result, refinement, covariance,
                           global_solution, mixture, notes, precision, hypotheses)
 
+
+@dataclass(frozen=True)
+class RobustOptions:
+    """The options of :func:`estimate_robust` that travel together to its steps.
+
+    Attributes
+    ----------
+    seed, confidence, max_iterations, threshold, threshold_deg
+        As in :func:`ransac`. For classes of :data:`PLANE_PARALLEL_CLASSES` an angular
+        threshold is turned into a distance one with the median depth of the meeting points
+        under a first pass's pose (:func:`_robust_inliers`).
+    loss : str
+        Loss of the refinement: a name of :func:`refine.refine` (scaled by the residuals'
+        MAD), or "auto": after RANSAC, the Gaussian-inliers-plus-uniform-outliers likelihood
+        fitted by EM (:func:`.mixture.mixture_loss`; plain least squares when it finds no
+        outliers), without RANSAC plain least squares.
+    bounds : dict, optional
+        ``{"rotation_std_deg", "t_std_relative"}``: the precision a part needs to count as
+        determined (:data:`DETERMINED_BOUNDS` for what is not given; :func:`precision_verdict`).
+    """
+
+    seed: int = 0
+    confidence: float = 0.999
+    max_iterations: int = 10_000
+    threshold: float | None = None
+    threshold_deg: float | None = None
+    loss: str = "auto"
+    bounds: dict | None = None
+
+
+def _robust_possible(robust: bool, names: set, notes: list) -> bool:
+    """Whether RANSAC runs: asked for, and not two central_infinite views (noted)."""
+    if robust and names == {"central_infinite"}:
+        notes.append("no robust estimation for two central_infinite views (orthographic: no "
+                     "minimal solver, the rotation is not fixed by two views): all "
+                     "correspondences used")
+        return False
+    return robust
+
+
+def _no_consensus(name: str, n: int, options: RobustOptions):
+    """Raise the DegenerateError of a threshold below every residual: no consensus to refine
+    on, an answer, not a crash."""
+    threshold, threshold_deg = options.threshold, options.threshold_deg
+    limit = (f"{threshold:g} file units" if threshold is not None else
+             f"{threshold_deg:g} deg" if threshold_deg is not None else "the default")
+    raise DegenerateError(f"{name + ': ' if name else ''}no correspondence is within the "
+                          f"inlier threshold ({limit}): no pose to refine",
+                          evidence={"inliers": 0, "n": n})
+
+
+def _robust_inliers(corr_c: CorrespondenceSet, rays: RayPairs, names: set, start_c,
+                    options: RobustOptions, notes: list) -> RansacResult:
+    """Step 1: LO-RANSAC in the canonical frames, seeded with ``start_c``'s rotation. For rays
+    nearly parallel to one plane (:data:`PLANE_PARALLEL_CLASSES`, :func:`directions_near_plane`)
+    without a distance threshold, inliers are judged by the ray-ray distance at the angular
+    threshold seen from the scene's depth: a first pass with the rays' size as the depth
+    finds a pose, whose inliers' median depth sets the threshold of the second pass."""
+    thr, thr_deg = options.threshold, options.threshold_deg
+    R_starts = None if start_c is None else start_c.R_2_1[None]
+    parallel = bool(names & set(PLANE_PARALLEL_CLASSES)) or directions_near_plane(rays)
+    common = {"max_iterations": options.max_iterations, "seed": options.seed}
+    if parallel and thr is None:
+        deg = thr_deg if thr_deg is not None else DEFAULT_THRESHOLD_DEG
+        # The first pass only sets the depth scale: a lower confidence does.
+        first = ransac(corr_c, threshold=math.tan(math.radians(deg)) * rays.size(),
+                       confidence=min(options.confidence, _DEPTH_PASS_CONFIDENCE),
+                       R_starts=R_starts, **common)
+        # The depth is bounded by the rays' own geometry: a wrong first pose (a huge
+        # translation in the plane) must not blow the threshold up.
+        depth = float(np.clip(_depth_scale(rays.subset(first.inliers), first.pose),
+                              DEPTH_BOUNDS[0] * rays.size(), DEPTH_BOUNDS[1] * rays.size()))
+        thr, thr_deg = math.tan(math.radians(deg)) * depth, None
+        R_starts = first.pose.R_2_1[None]
+        notes.append(f"rays nearly parallel to one plane ({'/'.join(sorted(names))}): "
+                     f"inliers judged by the ray-ray distance, {thr:.3g} file units "
+                     f"({deg:g} deg at the inliers' median depth {depth:.3g})")
+    return ransac(corr_c, threshold=thr, threshold_deg=thr_deg, confidence=options.confidence,
+                  R_starts=R_starts, **common)
+
+
+def _global_solve_needed(inliers, result, names: set) -> bool:
+    """With a rank-deficient linear system: whether the pose comes from :func:`solve_global`
+    (enough inliers, and RANSAC found no good hypothesis, :func:`found_good_hypothesis`; two
+    central views always: their rank deficiency is a planar scene's two-fold ambiguity,
+    which only the solve's alternatives show)."""
+    return bool(inliers.sum() >= minimal.SAMPLE_SIZE and not (
+        result is not None and found_good_hypothesis(result, len(inliers))
+        and names != {"central"}))
+
+
+def _global_pose(inliers_c: CorrespondenceSet, pose_c, start_c, kind: str, notes: list):
+    """Step 2 (a rank-deficient linear system): :func:`solve_global` on the inliers, seeded
+    with RANSAC's and the linear estimate's rotations."""
+    extra = [p.R_2_1 for p in (pose_c, start_c) if p is not None]
+    solution = solve_global(inliers_c, np.array(extra) if extra else None, residual=kind)
+    notes.append("the linear system is rank-deficient: the pose comes from the nonlinear "
+                 "solve on all inliers from 48 starting rotations")
+    if solution.alternatives:
+        notes.append(f"{len(solution.alternatives)} other pose(s) fit as well: "
+                     "the data do not choose between them (see nonlinear_solve)")
+    return solution
+
+
+def _refined(rays: RayPairs, pose_c: Pose, inliers, kind: str, result, options, notes):
+    """Step 3: the refinement on the inliers, canonical frames: after RANSAC with
+    ``loss="auto"`` the mixture likelihood (:func:`.mixture._mixture_refinement`), otherwise
+    the named loss scaled by the residuals' MAD (plain least squares for "auto");
+    ``(refinement, final inliers, mixture or None)``."""
+    mixture = None
+    if result is not None and options.loss == "auto":
+        # The outliers' uniformity is judged over RANSAC's own window when it measured
+        # the same residual (its angular one is r / sqrt(2)).
+        test_width = None
+        if result.residual == kind:
+            test_width = (math.sqrt(2.0) * math.radians(result.threshold)
+                          if kind == "angular" else result.threshold)
+        refinement, inliers, mixture = _mixture_refinement(
+            rays, pose_c, inliers, kind,
+            widen=options.threshold is None and options.threshold_deg is None,
+            seed=options.seed, test_width=test_width)
+    else:
+        used = rays.subset(inliers)
+        plain = "linear" if options.loss == "auto" else options.loss
+        refinement = refine(used, pose_c, residual=kind, loss=plain,
+                            f_scale=_loss_scale(used, pose_c, kind))
+    if refinement.null_space_dim:
+        notes.append(f"the refined Jacobian has a null space of dimension "
+                     f"{refinement.null_space_dim}: the data do not fix the pose there")
+    if result is not None and mixture is None:  # the final inliers are the refined pose's
+        scorer = _Scorer(rays, result.residual, math.radians(result.threshold)
+                         if result.residual == "angular" else result.threshold, True)
+        inliers, _ = scorer.inliers(refinement.pose)
+    return refinement, inliers, mixture
+
+
+def _note_newly_fixed(determined: dict, start_determined: dict, refinement, notes: list):
+    """Say what the refinement determines that the linear estimate (``start_determined``,
+    if given) did not."""
+    fixed = [k for k, v in determined.items()
+             if start_determined and v and not start_determined.get(k, True)]
+    if fixed:
+        notes.append(f"the refined estimate determines the {', '.join(fixed)} that the "
+                     f"linear estimate did not (refined Jacobian: null space of dimension "
+                     f"{refinement.null_space_dim}, smallest singular value "
+                     f"{refinement.singular_values[-1]:.3g} of "
+                     f"{refinement.singular_values[0]:.3g})")
+
+
+def _judged_precision(corr, inliers, determined, covariance, pose, refinement, bounds, notes):
+    """Step 4: :func:`precision_verdict` with the centroids of the final inliers' origins (of
+    every row when the refined pose keeps none: a threshold below every residual), and a
+    note on what the data fix only loosely; ``(determined, precision)``."""
+    rows = inliers if np.any(inliers) else slice(None)
+    determined, precision = precision_verdict(
+        determined, covariance, pose, bounds, np.mean(corr.view1.origins[rows], axis=0),
+        np.mean(corr.view2.origins[rows], axis=0))
+    loose = [k for k in ("rotation", "translation", "scale")
+             if refinement.determined.get(k) and not determined[k]]
+    if loose:
+        notes.append(f"the data fix the {', '.join(loose)} only loosely (rotation std "
+                     f"{precision['rotation_std_deg']:.3g} deg, t std "
+                     f"{precision['t_std_along']:.3g} along and "
+                     f"{precision['t_std_across']:.3g} across the displacement "
+                     f"of {precision['displacement_norm']:.3g}; bounds "
+                     f"{precision['bounds']['rotation_std_deg']:g} deg and "
+                     f"{precision['bounds']['t_std_relative']:.0%} of it): not determined")
+    return determined, precision
 
 
 def _loss_scale(rays, pose, kind) -> float:
