@@ -318,73 +318,27 @@ def check(corr: CorrespondenceSet, pose: Pose | str, max_rms=None, max_distance=
         or non-finite limit, ``min_inliers`` outside (0, 1] or without a per-correspondence
         limit, or a distance limit on a pose of undetermined scale.
     """
-    where = f"{corr.name}: " if corr.name else ""
-    if isinstance(pose, str):
-        if pose != "truth":
-            raise InputError(f"pose must be a Pose or \"truth\", got {pose!r}")
-        if corr.truth is None:
-            raise InputError(f"{where}no truth to check against (an HDF5 'truth' group, or "
-                             f"NAME.truth.json beside a CSV file)")
-        pose = corr.truth
-    if determined is not None and not isinstance(determined, dict):
-        raise InputError(f"{where}the pose's \"determined\" must be a dict like "
-                         f"{{\"scale\": False}}, got {determined!r}")
-    determined = {key: bool((determined or {}).get(key, True))
-                  for key in ("rotation", "translation", "scale")}
-    scale_determined = determined["scale"]
-    if len(corr) == 0:
-        raise InputError(f"{where}no correspondences to check")
     limits_given = {"max_rms": max_rms, "max_distance": max_distance,
                     "max_angle_deg": max_angle_deg, "max_rms_angle_deg": max_rms_angle_deg}
-    for key, value in limits_given.items():
-        if value is not None and not (math.isfinite(value) and value >= 0):
-            raise InputError(f"{where}{key} must be a finite number >= 0, got {value}")
-    if min_inliers is not None:
-        if not (0 < min_inliers <= 1):
-            raise InputError(f"{where}min_inliers must be a share in (0, 1], got {min_inliers}")
-        if max_distance is None and max_angle_deg is None:
-            raise InputError(f"{where}min_inliers needs a per-correspondence limit "
-                             f"(max-distance or max-angle) to count inliers by")
-    if not scale_determined and (max_rms is not None or max_distance is not None):
-        raise InputError(
-            f"{where}a distance limit (max-rms, max-distance) cannot be judged: the pose's scale "
-            "is undetermined (\"determined\": {\"scale\": false}, t is a unit vector); "
-            "use an angular limit (max-angle) instead")
-
+    pose, determined = _checked_request(corr, pose, determined, limits_given, min_inliers)
     res = residuals(corr, pose)
+    inlier = inliers(res, max_distance, max_angle_deg)
+    result = _check_result(res, pose, determined, inlier, limits_given, min_inliers,
+                           percentiles)
+    if return_per_ray:
+        return result, per_ray_table(res, inlier, determined["scale"])
+    return result
+
+
+def _check_result(res: Residuals, pose: Pose, determined: dict, inlier, limits_given: dict,
+                  min_inliers, percentiles) -> dict:
+    """Step 2 of :func:`check`: its JSON-ready result (the summaries, the judged limits
+    (:func:`_judged_limits`), the counts and the notes)."""
+    scale_determined = determined["scale"]
     distance = summarize(res.distance, percentiles) if scale_determined else None
     angle = summarize(res.angle_deg, percentiles)
-    inlier = inliers(res, max_distance, max_angle_deg)
     n_inliers = int(np.count_nonzero(inlier))
-    # Correspondences a per-correspondence limit must hold for: all, or min_inliers of them.
-    required = len(res) if min_inliers is None else min_inliers * len(res)
-
-    # RMS limits: over all rows, or over the inliers when their share is gated (min_inliers).
-    judged = inlier if min_inliers is not None else np.ones(len(res), dtype=bool)
-
-    def rms_limit(values, limit):
-        n = int(np.count_nonzero(judged))
-        value = float(np.sqrt(np.mean(values[judged] ** 2))) if n else None
-        return {"limit": limit, "value": value, "over": "inliers" if min_inliers else "all",
-                "n": n, "pass": value is not None and value <= limit}
-
-    limits = {}
-    if max_rms is not None:
-        limits["max_rms"] = rms_limit(res.distance, max_rms)
-    if max_distance is not None:
-        within = int(np.count_nonzero(res.distance <= max_distance))
-        limits["max_distance"] = {"limit": max_distance, "value": distance["max"],
-                                  "within": within, "pass": within >= required}
-    if max_angle_deg is not None:
-        within = int(np.count_nonzero(res.angle_deg <= max_angle_deg))
-        limits["max_angle_deg"] = {"limit": max_angle_deg, "value": angle["max"],
-                                   "within": within, "pass": within >= required}
-    if max_rms_angle_deg is not None:
-        limits["max_rms_angle_deg"] = rms_limit(res.angle_deg, max_rms_angle_deg)
-    if min_inliers is not None:
-        limits["min_inliers"] = {"limit": min_inliers, "value": n_inliers / len(res),
-                                 "within": n_inliers, "pass": n_inliers >= required}
-
+    limits = _judged_limits(res, inlier, limits_given, min_inliers, distance, angle)
     result = {
         "n_correspondences": len(res),
         "pose": pose.to_json(),
@@ -399,15 +353,88 @@ def check(corr: CorrespondenceSet, pose: Pose | str, max_rms=None, max_distance=
         "pass": all(v["pass"] for v in limits.values()),
         "notes": _notes(determined),
     }
-    if max_distance is not None or max_angle_deg is not None:
+    if limits_given["max_distance"] is not None or limits_given["max_angle_deg"] is not None:
         some = n_inliers > 0
         result["inlier_distance"] = (summarize(res.distance[inlier], percentiles)
                                      if some and scale_determined else None)
         result["inlier_angle_deg"] = summarize(res.angle_deg[inlier], percentiles) if some \
             else None
-    if return_per_ray:
-        return result, per_ray_table(res, inlier, scale_determined)
     return result
+
+
+def _checked_request(corr: CorrespondenceSet, pose, determined, limits_given: dict,
+                     min_inliers):
+    """Step 1 of :func:`check`: the pose to check (``"truth"`` resolved) and ``determined``
+    with every key, after checking the request (the InputErrors of :func:`check`)."""
+    where = f"{corr.name}: " if corr.name else ""
+    if isinstance(pose, str):
+        if pose != "truth":
+            raise InputError(f"pose must be a Pose or \"truth\", got {pose!r}")
+        if corr.truth is None:
+            raise InputError(f"{where}no truth to check against (an HDF5 'truth' group, or "
+                             f"NAME.truth.json beside a CSV file)")
+        pose = corr.truth
+    if determined is not None and not isinstance(determined, dict):
+        raise InputError(f"{where}the pose's \"determined\" must be a dict like "
+                         f"{{\"scale\": False}}, got {determined!r}")
+    determined = {key: bool((determined or {}).get(key, True))
+                  for key in ("rotation", "translation", "scale")}
+    if len(corr) == 0:
+        raise InputError(f"{where}no correspondences to check")
+    for key, value in limits_given.items():
+        if value is not None and not (math.isfinite(value) and value >= 0):
+            raise InputError(f"{where}{key} must be a finite number >= 0, got {value}")
+    per_row = limits_given["max_distance"] is not None or limits_given["max_angle_deg"] \
+        is not None
+    if min_inliers is not None:
+        if not (0 < min_inliers <= 1):
+            raise InputError(f"{where}min_inliers must be a share in (0, 1], got {min_inliers}")
+        if not per_row:
+            raise InputError(f"{where}min_inliers needs a per-correspondence limit "
+                             f"(max-distance or max-angle) to count inliers by")
+    if not determined["scale"] and (limits_given["max_rms"] is not None
+                                    or limits_given["max_distance"] is not None):
+        raise InputError(
+            f"{where}a distance limit (max-rms, max-distance) cannot be judged: the pose's scale "
+            "is undetermined (\"determined\": {\"scale\": false}, t is a unit vector); "
+            "use an angular limit (max-angle) instead")
+    return pose, determined
+
+
+def _judged_limits(res: Residuals, inlier, limits_given: dict, min_inliers, distance, angle):
+    """Step 3 of :func:`check`: each given limit's entry (``limit``, ``value``, ``within`` or
+    ``over`` and ``n``, ``pass``). A per-correspondence limit must hold for all rows, or for
+    ``min_inliers`` of them; the RMS limits are over all rows, or over the inliers when their
+    share is gated (``min_inliers``)."""
+    n_inliers = int(np.count_nonzero(inlier))
+    required = len(res) if min_inliers is None else min_inliers * len(res)
+    judged = inlier if min_inliers is not None else np.ones(len(res), dtype=bool)
+
+    def rms_limit(values, limit):
+        n = int(np.count_nonzero(judged))
+        value = float(np.sqrt(np.mean(values[judged] ** 2))) if n else None
+        return {"limit": limit, "value": value, "over": "inliers" if min_inliers else "all",
+                "n": n, "pass": value is not None and value <= limit}
+
+    def within_limit(values, limit, summary):
+        within = int(np.count_nonzero(values <= limit))
+        return {"limit": limit, "value": summary["max"], "within": within,
+                "pass": within >= required}
+
+    given = {k: v for k, v in limits_given.items() if v is not None}
+    limits = {}
+    if "max_rms" in given:
+        limits["max_rms"] = rms_limit(res.distance, given["max_rms"])
+    if "max_distance" in given:
+        limits["max_distance"] = within_limit(res.distance, given["max_distance"], distance)
+    if "max_angle_deg" in given:
+        limits["max_angle_deg"] = within_limit(res.angle_deg, given["max_angle_deg"], angle)
+    if "max_rms_angle_deg" in given:
+        limits["max_rms_angle_deg"] = rms_limit(res.angle_deg, given["max_rms_angle_deg"])
+    if min_inliers is not None:
+        limits["min_inliers"] = {"limit": min_inliers, "value": n_inliers / len(res),
+                                 "within": n_inliers, "pass": n_inliers >= required}
+    return limits
 
 
 def failed_limits(limits: dict, n: int) -> list[str]:
