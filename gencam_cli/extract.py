@@ -40,7 +40,7 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
-from . import plucker
+from . import minimal, plucker, raypairs
 from .essential import EssentialMap
 
 # Rotations of the search grid (deterministic: a fixed seed), the number of distinct minima
@@ -324,14 +324,14 @@ class Cheirality:
                           self.slack2)
 
     def front(self, R, t) -> float:
-        """The share of correspondences meeting in front of both origins. Meeting at an origin
-        (depth ~0) is not in front: the identity motion of a locally-central rig makes every
-        pair of rays meet at its camera's centre. Derived points count as in front unless the
-        point is behind them by more than their slack."""
+        """The share of correspondences meeting in front of both origins, by the ray layer's
+        one test (:func:`raypairs.in_front_depths`, at ``FRONT_EPS`` of the normalised unit
+        length). Meeting at an origin (depth ~0) is not in front: the identity motion of a
+        locally-central rig makes every pair of rays meet at its camera's centre. Derived
+        points count as in front unless the point is behind them by more than their slack."""
         d1, d2 = self.depths(R, t)
-        s1 = 1e-6 - (self.slack1 or 0.0)
-        s2 = 1e-6 - (self.slack2 or 0.0)
-        return float(np.mean((d1 > s1) & (d2 > s2)))
+        return float(np.mean(raypairs.in_front_depths(d1, d2, raypairs.FRONT_EPS, self.slack1,
+                                                      self.slack2)))
 
 
 def _front(cheirality, R, t) -> float:
@@ -510,16 +510,10 @@ def extract(emap: EssentialMap, W: np.ndarray, cheirality: Cheirality | None = N
 
 def _extract_central(emap: EssentialMap, struct: _Structure, W: np.ndarray, cheirality, unit):
     """Two central views: E = -[t]x R up to scale; the classic SVD decomposition."""
-    E = (emap.U @ W[:, 0]).reshape(3, 3)
-    U, s, Vt = np.linalg.svd(E)
-    if np.linalg.det(U) < 0:
-        U = -U
-    if np.linalg.det(Vt) < 0:
-        Vt = -Vt
-    Wz = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    R_a, R_b, t_dir, s = minimal.essential_decomposition((emap.U @ W[:, 0]).reshape(3, 3))
     candidates = []
-    for R in (U @ Wz @ Vt, U @ Wz.T @ Vt):
-        for t in (unit * U[:, 2], -unit * U[:, 2]):
+    for R in (R_a, R_b):
+        for t in (unit * t_dir, -unit * t_dir):
             candidates.append((_front(cheirality, R, t), R, t))
     candidates.sort(key=lambda C: C[0], reverse=True)
     score, R, t = candidates[0]

@@ -296,11 +296,39 @@ class _FormModel:
         return H, grad
 
 
+# The rotation by 90 degrees about z of the essential matrix's decomposition.
+_W_Z = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+
+
+def essential_decomposition(E: np.ndarray):
+    """The classic decomposition of essential matrices ``E = [t]x R`` (up to scale and sign;
+    Hartley and Zisserman, result 9.19), vectorised over leading axes.
+
+    Parameters
+    ----------
+    E : ndarray, shape (..., 3, 3)
+
+    Returns
+    -------
+    R_a, R_b : ndarray, shape (..., 3, 3)
+        The two rotations (a twisted pair): ``U W V^T`` and ``U W^T V^T``.
+    t : ndarray, shape (..., 3)
+        The unit direction of t up to sign (the last left singular vector).
+    singular_values : ndarray, shape (..., 3)
+        Of E (two equal and one zero for an exact essential matrix).
+    """
+    U, s, Vt = np.linalg.svd(E)
+    # E is known up to sign, so U and V can be made proper rotations independently.
+    U = U * np.sign(np.linalg.det(U))[..., None, None]
+    Vt = Vt * np.sign(np.linalg.det(Vt))[..., None, None]
+    return U @ _W_Z @ Vt, U @ _W_Z.T @ Vt, U[..., :, 2], s
+
+
 def essential_rotations(a1: np.ndarray, a2: np.ndarray) -> np.ndarray:
     """The two rotations of the direction-only essential matrix, one per ray set.
 
     Solves ``a2^T E a1 = 0`` (E = [t]x R, the central case of eq. 5) by least squares over the
-    rays, then decomposes E (Hartley and Zisserman, result 9.19).
+    rays, then decomposes E (:func:`essential_decomposition`).
 
     Parameters
     ----------
@@ -314,13 +342,8 @@ def essential_rotations(a1: np.ndarray, a2: np.ndarray) -> np.ndarray:
     A = (a2[..., :, None] * a1[..., None, :]).reshape(a1.shape[:-1] + (9,))
     # The null vector of A from the 9 x 9 normal matrix: cheap for any number of rays.
     _, V = np.linalg.eigh(np.einsum("...ni,...nj->...ij", A, A))
-    E = V[..., :, 0].reshape(a1.shape[:-2] + (3, 3))
-    U, _, Vt = np.linalg.svd(E)
-    # E is known up to sign, so U and V can be made proper rotations independently.
-    U = U * np.sign(np.linalg.det(U))[..., None, None]
-    Vt = Vt * np.sign(np.linalg.det(Vt))[..., None, None]
-    W = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
-    return np.stack([U @ W @ Vt, U @ W.T @ Vt], axis=-3)
+    R_a, R_b, _, _ = essential_decomposition(V[..., :, 0].reshape(a1.shape[:-2] + (3, 3)))
+    return np.stack([R_a, R_b], axis=-3)
 
 
 def solve(L1: np.ndarray, L2: np.ndarray, R_starts: np.ndarray | None = None,

@@ -60,14 +60,20 @@ class RayPairs:
         cheirality is judged for that view. None: ``o`` are observation points.
     """
 
+    # View 1, in its frame.
     a1: np.ndarray
     b1: np.ndarray
     o1: np.ndarray
+    # View 2, in its frame.
     a2: np.ndarray
     b2: np.ndarray
     o2: np.ndarray
+    # Derived points only (else None).
     q1: np.ndarray | None = None
     q2: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return len(self.a1)
 
     @classmethod
     def from_correspondences(cls, corr: CorrespondenceSet) -> "RayPairs":
@@ -76,9 +82,6 @@ class RayPairs:
         return cls(L1[:, :3], L1[:, 3:], corr.view1.origins, L2[:, :3], L2[:, 3:],
                    corr.view2.origins, corr.view1.viewpoint_distance2(),
                    corr.view2.viewpoint_distance2())
-
-    def __len__(self) -> int:
-        return len(self.a1)
 
     def subset(self, index) -> "RayPairs":
         return RayPairs(*(None if x is None else x[index]
@@ -242,13 +245,28 @@ def in_front(parts: dict, rays: RayPairs) -> np.ndarray:
     -------
     ndarray of bool, the shape of ``parts["lambda1"]``
     """
-    eps = FRONT_EPS * rays.size()
-    # A view whose points are derived (Plücker input: RayPairs.q1, q2) votes only on points
-    # clearly behind (rays.front_slack).
-    s1, s2 = (eps if q is None else eps - front_slack(q) for q in (rays.q1, rays.q2))
-    finite = (parts["lambda1"] > s1) & (parts["lambda2"] > s2)
+    finite = in_front_depths(parts["lambda1"], parts["lambda2"], FRONT_EPS * rays.size(),
+                             front_slack(rays.q1), front_slack(rays.q2))
     # A pair explained by the point at infinity is in front when the rays point alike.
     return finite | (parts["at_infinity"] & (parts["cosine"] > 0))
+
+
+def in_front_depths(depth1, depth2, eps: float, slack1=None, slack2=None) -> np.ndarray:
+    """The depth part of the one cheirality test: both feet of the common perpendicular more
+    than ``eps`` in front of their observation points, ``depth > eps - slack``.
+
+    Parameters
+    ----------
+    depth1, depth2 : ndarray
+        Signed distances along each ray from where it is observed to its foot (same shape).
+    eps : float
+        The least depth in front (:data:`FRONT_EPS` times the rays' length scale).
+    slack1, slack2 : float or None
+        For a view whose points are derived (Plücker input), how far behind them a point may
+        lie and still count (``RaySet.front_slack``: only points clearly behind the camera
+        vote); None (or 0) for observation points.
+    """
+    return (depth1 > eps - (slack1 or 0.0)) & (depth2 > eps - (slack2 or 0.0))
 
 
 def front_share(rays: RayPairs, R, t) -> np.ndarray:

@@ -85,15 +85,6 @@ _UNDETERMINED_SCALE_NOTE = (
     "the angular residual")
 
 
-def _notes(determined: dict) -> list[str]:
-    notes = [] if determined["scale"] else [_UNDETERMINED_SCALE_NOTE]
-    for part in ("rotation", "translation"):
-        if not determined[part]:
-            notes.append(f"the pose's {part} is undetermined: it is one member of a family of "
-                         f"poses that fit the data equally")
-    return notes
-
-
 @dataclass(frozen=True, eq=False)
 class Residuals:
     """Per-correspondence residuals of a pose, all arrays of shape (N,).
@@ -256,6 +247,15 @@ def per_ray_table(res: Residuals, inlier: np.ndarray, scale_determined: bool = T
                   "angle_deg": res.angle_deg, "at_infinity": res.at_infinity.astype(np.int64),
                   "behind": res.behind.astype(np.int64), "inlier": inlier.astype(np.int64)})
     return table
+
+
+def _notes(determined: dict) -> list[str]:
+    notes = [] if determined["scale"] else [_UNDETERMINED_SCALE_NOTE]
+    for part in ("rotation", "translation"):
+        if not determined[part]:
+            notes.append(f"the pose's {part} is undetermined: it is one member of a family of "
+                         f"poses that fit the data equally")
+    return notes
 
 
 def check(corr: CorrespondenceSet, pose: Pose | str, max_rms=None, max_distance=None,

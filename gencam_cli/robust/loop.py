@@ -81,6 +81,28 @@ SCORE_ROWS = 20_000
 _CHUNK = 1_500_000
 
 
+def required_iterations(inlier_share: float, confidence: float,
+                        sample_size: int = minimal.SAMPLE_SIZE) -> float:
+    """Samples needed to draw one all-inlier sample with probability ``confidence``."""
+    good = inlier_share ** sample_size
+    if good >= 1.0:
+        return 0.0
+    if good <= 0.0:
+        return math.inf
+    return math.log(1.0 - confidence) / math.log1p(-good)
+
+
+def _draw_samples(rng, n: int, count: int, size: int) -> np.ndarray:
+    """``count`` samples of ``size`` distinct indices in [0, n), shape (count, size)."""
+    idx = rng.integers(0, n, (count, size))
+    while True:
+        s = np.sort(idx, axis=1)
+        bad = np.any(s[:, 1:] == s[:, :-1], axis=1)
+        if not bad.any():
+            return idx
+        idx[bad] = rng.integers(0, n, (int(bad.sum()), size))
+
+
 @dataclass(frozen=True, eq=False)
 class RansacResult:
     """The result of :func:`ransac`.
@@ -128,28 +150,6 @@ class RansacResult:
             out["inlier_mask"] = self.inliers.astype(int).tolist()
         return out
 
-
-
-def required_iterations(inlier_share: float, confidence: float,
-                        sample_size: int = minimal.SAMPLE_SIZE) -> float:
-    """Samples needed to draw one all-inlier sample with probability ``confidence``."""
-    good = inlier_share ** sample_size
-    if good >= 1.0:
-        return 0.0
-    if good <= 0.0:
-        return math.inf
-    return math.log(1.0 - confidence) / math.log1p(-good)
-
-
-def _draw_samples(rng, n: int, count: int, size: int) -> np.ndarray:
-    """``count`` samples of ``size`` distinct indices in [0, n), shape (count, size)."""
-    idx = rng.integers(0, n, (count, size))
-    while True:
-        s = np.sort(idx, axis=1)
-        bad = np.any(s[:, 1:] == s[:, :-1], axis=1)
-        if not bad.any():
-            return idx
-        idx[bad] = rng.integers(0, n, (int(bad.sum()), size))
 
 
 class _Scorer:

@@ -98,6 +98,7 @@ class RobustEstimate:
     Attributes
     ----------
     pose : Pose
+        ``X_2 = R_2_1 X_1 + t_2_1``, view frames, file units.
     determined : dict
         ``{"rotation", "translation", "scale"}`` from the refined Jacobian's null space (or
         the caller's linear verdict when nothing was refined).
