@@ -132,7 +132,7 @@ def ray_residuals(rays: RayPairs, R: np.ndarray, t: np.ndarray, kind: str = "ang
 
     Parameters
     ----------
-    rays : RayArrays
+    rays : RayPairs
         N correspondences.
     R : ndarray, shape (..., 3, 3)
         ``R_2_1``.
@@ -158,18 +158,20 @@ def ray_residuals(rays: RayPairs, R: np.ndarray, t: np.ndarray, kind: str = "ang
     n = len(rays)
     if len(Rf) == 1 and "_tables" not in rays.__dict__:
         # One pose: the same terms directly, without building the tables (N x 63 floats).
-        numerator, cosine, e1, e2 = _one_pose_terms(rays, Rf[0].reshape(3, 3), tf[0])
+        numerator, cosine, sine, e1, e2 = _one_pose_terms(rays, Rf[0].reshape(3, 3), tf[0])
     else:
         T = rays.tables()
         # numerator = a2 . (R b1 - t x R a1) + b2 . R a1 = h + t . g   (eq. 5, minimal.py)
         g = (T["g"].reshape(n * 3, 9) @ Rf.T).reshape(n, 3, -1)           # (N, 3, H)
         numerator = (T["h"] @ Rf.T + np.einsum("nmh,hm->nh", g, tf)).T    # (H, N)
         cosine = Rf @ T["cos"].T                                          # a2 . R a1
+        sine = np.sqrt(np.einsum("nmh,nmh->hn", g, g))                    # |a2 x R a1|
         # w = R o1 + t - o2; e1 = (R a1) . w, e2 = a2 . w
         Rt_t = np.einsum("hji,hj->hi", Rf.reshape(-1, 3, 3), tf)          # R^T t
         e1 = T["a1o1"] + Rt_t @ rays.a1.T - Rf @ T["po2"].T
         e2 = Rf @ T["o1a2"].T + tf @ rays.a2.T - T["o2a2"]
-    sine = np.sqrt(np.maximum(1.0 - cosine * cosine, 0.0))
+    # The sine from the cross product, not sqrt(1 - cos^2): that loses digits at small angles.
+    sine_exact, parallel = sine, sine <= _MIN_SINE
     sine = np.maximum(sine, _MIN_SINE)
     den = sine * sine
     lam1 = (cosine * e2 - e1) / den
@@ -183,8 +185,9 @@ def ray_residuals(rays: RayPairs, R: np.ndarray, t: np.ndarray, kind: str = "ang
         weight = 1.0 / (sine * rho)
         r = numerator * weight
         # The point at infinity on the bisector: each ray misses it by half their angle.
-        r_inf = np.arctan2(sine, np.abs(cosine)) / math.sqrt(2.0)
-        at_infinity = np.abs(r) > r_inf
+        r_inf = np.arctan2(sine_exact, np.abs(cosine)) / math.sqrt(2.0)
+        # Parallel rays meet only there (their depths are ill-conditioned).
+        at_infinity = (np.abs(r) > r_inf) | parallel
         r = np.where(at_infinity, r_inf, r)
     elif kind == "distance":
         weight = 1.0 / sine
@@ -199,22 +202,24 @@ def ray_residuals(rays: RayPairs, R: np.ndarray, t: np.ndarray, kind: str = "ang
                  "at_infinity": at_infinity}
         if kind == "angular":
             parts["rho"] = rho
+            parts["reach1"] = np.sqrt(_reach2(lam1, rays.q1))
+            parts["reach2"] = np.sqrt(_reach2(lam2, rays.q2))
         return r, {k: v.reshape(shape) for k, v in parts.items()}
     return r
 
 
 def _one_pose_terms(rays: RayPairs, R: np.ndarray, t: np.ndarray):
     """:func:`ray_residuals`' bilinear terms for one pose, each (1, N): the numerator
-    ``a2 . (R b1 - t x R a1) + b2 . R a1``, the cosine ``a2 . R a1`` and, with
-    ``w = R o1 + t - o2``, ``e1 = (R a1) . w``, ``e2 = a2 . w``."""
+    ``a2 . (R b1 - t x R a1) + b2 . R a1``, the cosine ``a2 . R a1``, the sine
+    ``|a2 x R a1|`` and, with ``w = R o1 + t - o2``, ``e1 = (R a1) . w``, ``e2 = a2 . w``."""
     p, q, w = rays.a1 @ R.T, rays.b1 @ R.T, rays.o1 @ R.T + (t - rays.o2)
 
     def dot(u, v):
         return np.einsum("ij,ij->i", u, v)[None, :]
 
-    numerator = dot(rays.a2, q) + dot(rays.b2, p) + dot(plucker.cross(rays.a2, p), np.broadcast_to(
-        t, p.shape))
-    return numerator, dot(rays.a2, p), dot(p, w), dot(rays.a2, w)
+    c = plucker.cross(rays.a2, p)
+    numerator = dot(rays.a2, q) + dot(rays.b2, p) + dot(c, np.broadcast_to(t, p.shape))
+    return numerator, dot(rays.a2, p), plucker.norm(c)[None, :], dot(p, w), dot(rays.a2, w)
 
 
 def _reach2(lam, q):
@@ -222,9 +227,6 @@ def _reach2(lam, q):
     in front (``max(lam, 0)^2``), or from the viewpoint (``lam^2 + q``) for derived points."""
     return np.maximum(lam, 0.0) ** 2 if q is None else lam * lam + q
 
-
-#: Alias of :class:`RayPairs` (its name before the ray layer had its own module).
-RayArrays = RayPairs
 
 #: Depths below this share of the rays' size count as at the origin, not in front.
 FRONT_EPS = 1e-6

@@ -20,8 +20,9 @@ perpendicular of L1' and L2, :func:`plucker.distance`::
     d = |(o2 - o1') x a1'|                            (parallel lines, sin(phi) < 1e-10)
 
 Angular residual, degrees: the one angular residual of gencam (robust scoring, refinement,
-``--threshold-deg`` and ``check --max-angle`` all measure it; :func:`refine.ray_residuals`
-computes the same quantity, batched over poses, as ``r_i = sqrt(2) theta_i`` in radians).
+``--threshold-deg`` and ``check --max-angle`` all measure it: the ray layer computes it,
+:func:`raypairs.ray_residuals`, batched over poses, as ``r_i = sqrt(2) theta_i`` in radians,
+and ``check`` takes its angles, depths and cheirality from there).
 Real rays come from pixels, so their noise is an angle about where each ray is observed.
 Let ``lambda_i`` be the distance from that place on ray i to its foot ``p_i`` of the common
 perpendicular (the depth along the ray, counted only in front: a negative depth is 0). The
@@ -39,7 +40,8 @@ similar distances: 0.04 deg for the 0.057 deg of 0.5 px at f = 500 px; tests/mak
 has the general formula). Nearly parallel rays meet far away: there the point at infinity
 on their bisector is the better meeting point, and each ray misses it by half the angle
 between the two lines, ``theta_inf = phi / 2``, ``phi = atan2(|a1' x a2|, |a1' . a2|)``; the
-smaller of ``theta`` and ``theta_inf`` is kept (``at_infinity`` says which). It is a ratio of
+smaller of ``theta`` and ``theta_inf`` is kept (``at_infinity`` says which; parallel rays,
+``sin(phi) <= 1e-12``, meet only at infinity). It is a ratio of
 lengths, so it is unchanged when the scene, the ray origins and t are scaled together (from
 metres to millimetres, or an estimate's unit t for a central camera whose ray origins are its
 centre); it is the residual to judge by when the pose's scale is undetermined.
@@ -52,7 +54,7 @@ the ray, whatever the side: only the lines are used.
 
 Lines are undirected in eq. 5, and so are the algebraic and distance residuals. The ray
 directions of the file enter the angle (depths count in front only) and ``behind``: the correspondences whose foot of the common perpendicular lies
-behind the origin of either ray (``a_i . (p_i - o_i) < 0``; at infinity: ``a1' . a2 < 0``),
+behind the origin of either ray (``a_i . (p_i - o_i) <= 0``: not strictly in front; at infinity: ``a1' . a2 <= 0``),
 evidence of a pose on the wrong side (cheirality), reported and not judged; for a view whose
 points are derived (Plücker input) only a foot behind the derived point by more than
 ``RaySet.front_slack`` counts (behind wherever the camera observed the ray).
@@ -69,6 +71,7 @@ import numpy as np
 
 from . import plucker
 from .errors import InputError
+from .raypairs import RayPairs, in_front_depths, ray_residuals
 from .rays import CorrespondenceSet, Pose, front_slack
 
 #: Percentiles reported in every summary besides the median and the max.
@@ -180,38 +183,23 @@ def line_residuals(L1_1, o1_1, L2_2, o2_2, R_2_1, t_2_1, q1=None, q2=None, slack
     L1_2 = plucker.transform(L1_1, R_2_1, t_2_1)
     algebraic = plucker.reciprocal(L1_2, L2_2)
     distance = plucker.distance(L1_2, L2_2)
-
-    a1, a2 = L1_2[:, :3], L2_2[:, :3]
-    o1_2 = o1_1 @ R_2_1.T + t_2_1
-    p1, p2 = plucker.closest_points(L1_2, L2_2)
-    depth1 = np.einsum("ij,ij->i", a1, p1 - o1_2)
-    depth2 = np.einsum("ij,ij->i", a2, p2 - o2_2)
-    # Distances from where each ray is observed to its foot of the common perpendicular:
-    # depths in front only for observation points, from the viewpoint for derived ones.
-    lam1 = np.maximum(depth1, 0.0) ** 2 if q1 is None else depth1 ** 2 + q1
-    lam2 = np.maximum(depth2, 0.0) ** 2 if q2 is None else depth2 ** 2 + q2
-    rho2 = np.maximum(lam1 + lam2, 1e-300)
-    # First-order optimal meeting point on the common perpendicular: each ray misses it by
-    # theta_i = delta lambda_i / rho^2, and theta = delta / (rho sqrt 2) is their RMS.
-    theta1 = distance * np.sqrt(lam1) / rho2
-    theta2 = distance * np.sqrt(lam2) / rho2
-    theta = distance / np.sqrt(2.0 * rho2)
-
-    cos_phi = np.einsum("ij,ij->i", a1, a2)
-    sin_phi = plucker.norm(plucker.cross(a1, a2))
-    theta_inf = 0.5 * np.arctan2(sin_phi, np.abs(cos_phi))
-    at_infinity = ~(theta <= theta_inf)    # NaN (parallel rays meeting nowhere): infinity
-    theta1 = np.where(at_infinity, theta_inf, theta1)
-    theta2 = np.where(at_infinity, theta_inf, theta2)
-    theta = np.where(at_infinity, theta_inf, theta)
+    # The angles and depths of the ray layer, the same as robust scoring and refinement use.
+    pairs = RayPairs(L1_1[:, :3], L1_1[:, 3:], o1_1, L2_2[:, :3], L2_2[:, 3:], o2_2, q1, q2)
+    r, parts = ray_residuals(pairs, R_2_1, t_2_1, "angular", with_parts=True)
+    at_infinity = parts["at_infinity"]
+    # r = +-delta / rho; each ray misses the meeting point by delta reach_i / rho^2, and
+    # theta = |r| / sqrt(2) is their RMS (at infinity each misses it by half the rays' angle).
+    theta = np.abs(r) / math.sqrt(2.0)
+    theta1 = np.where(at_infinity, theta, np.abs(r) * parts["reach1"] / parts["rho"])
+    theta2 = np.where(at_infinity, theta, np.abs(r) * parts["reach2"] / parts["rho"])
     if q1 is not None and slack1 is None:
         slack1 = front_slack(q1)
     if q2 is not None and slack2 is None:
         slack2 = front_slack(q2)
-    behind1 = depth1 < (0.0 if q1 is None else -slack1)
-    behind2 = depth2 < (0.0 if q2 is None else -slack2)
-    behind = np.where(at_infinity, cos_phi < 0, behind1 | behind2)
-
+    # Behind: not in front of both rays' observation points by any margin (the one cheirality
+    # test with eps = 0), or at infinity, rays pointing apart.
+    behind = np.where(at_infinity, parts["cosine"] <= 0,
+                      ~in_front_depths(parts["lambda1"], parts["lambda2"], 0.0, slack1, slack2))
     return (algebraic, distance, np.degrees(theta1), np.degrees(theta2), np.degrees(theta),
             at_infinity, behind)
 

@@ -30,11 +30,10 @@ class TestRayPairs:
         pairs = raypairs.RayPairs.from_correspondences(lines)
         assert pairs.q1.shape == (len(corr),) and np.all(pairs.q1 >= 0)
 
-    def test_subset_keeps_rows_and_old_name_is_the_same_class(self):
+    def test_subset_keeps_rows(self):
         _, pairs = pairs_of()
         sub = pairs.subset(np.arange(5, 15))
         np.testing.assert_array_equal(sub.a1, pairs.a1[5:15])
-        assert refine.RayArrays is raypairs.RayPairs is raypairs.RayArrays
 
     def test_central_views_in_canonical_frames(self):
         _, pairs = pairs_of("central", canonical=True)
@@ -72,6 +71,29 @@ class TestAngularResidual:
         res = residuals.residuals(corr, pose)
         np.testing.assert_allclose(res.angle_deg, np.degrees(np.abs(r) / np.sqrt(2.0)),
                                    rtol=1e-9, atol=1e-12)
+
+    @pytest.mark.parametrize("angle", [1e-3, 1e-6])
+    @pytest.mark.parametrize("batched", [False, True])
+    def test_nearly_parallel_rays_keep_their_distance(self, angle, batched):
+        """The sine comes from the cross product: at an angle of 1e-6 rad, sqrt(1 - cos^2)
+        would leave only ~4 digits of the ray-ray distance."""
+        rng = np.random.default_rng(5)
+        n, d = 50, 0.3
+        a1 = rng.normal(size=(n, 3))
+        a1 /= np.linalg.norm(a1, axis=1, keepdims=True)
+        u = np.cross(a1, rng.normal(size=(n, 3)))
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        w = np.cross(a1, u)
+        o1 = rng.normal(size=(n, 3))
+        # Ray 2: ray 1 tilted by `angle` about u, moved by d along u (their common normal).
+        a2 = np.cos(angle) * a1 + np.sin(angle) * w
+        o2 = o1 + d * u
+        corr = CorrespondenceSet(RaySet.from_origins(o1, a1), RaySet.from_origins(o2, a2))
+        pairs = raypairs.RayPairs.from_correspondences(corr)
+        if batched:
+            pairs.tables()
+        r = raypairs.ray_residuals(pairs, np.eye(3), np.zeros(3), "distance")
+        np.testing.assert_allclose(np.abs(r), d, rtol=1e-9)
 
     def test_unknown_kind_is_a_value_error(self):
         corr, pairs = pairs_of()
