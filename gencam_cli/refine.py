@@ -72,9 +72,7 @@ from .blas import single_threaded_blas
 from .errors import InputError
 from .plucker import cross, tangent_basis
 from .rays import CorrespondenceSet, Pose
-# The ray layer (RayArrays, ray_residuals) lives in raypairs.py; its names stay importable here.
-from .raypairs import (_MIN_RHO, _MIN_SINE, CENTRAL_TOL, RayArrays, RayPairs,  # noqa: F401
-                       ray_residuals)
+from .raypairs import _MIN_RHO, _MIN_SINE, RayPairs, ray_residuals
 
 #: A singular value of the column-normalised Jacobian below this share of the largest marks an
 #: undetermined direction. Exact invariances give ~1e-15; a genuinely determined but weak

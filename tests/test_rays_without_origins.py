@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from gencam_cli import io, refine, residuals, simulate
+from gencam_cli import io, raypairs, refine, residuals, simulate
 from gencam_cli.estimate import estimate
 from gencam_cli.rays import CorrespondenceSet, RaySet
 
@@ -55,7 +55,7 @@ def test_one_angular_residual_for_check_and_refinement(as_plucker):
             @ corr.truth.R_2_1
         t = corr.truth.t_2_1 + rng.normal(scale=0.1, size=3)
         res = residuals.residuals(corr, type(corr.truth)(R, t))
-        r = refine.ray_residuals(refine.RayArrays.from_correspondences(corr), R, t)
+        r = raypairs.ray_residuals(raypairs.RayPairs.from_correspondences(corr), R, t)
         assert np.allclose(res.angle_deg, np.degrees(np.abs(r) / np.sqrt(2.0)), rtol=1e-9,
                            atol=1e-12)
         assert np.allclose(res.angle_deg, np.sqrt((res.angle1_deg ** 2

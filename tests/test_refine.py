@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from gencam_cli import estimate as est
+from gencam_cli import raypairs
 from gencam_cli import refine as rf
 from gencam_cli import residuals as rs
 from gencam_cli import robust
@@ -43,21 +44,21 @@ class TestResiduals:
         sim = simulate("non_central", n=40, seed=seed % 1000, noise_deg=0.2)
         rng = np.random.default_rng(seed)
         pose = perturbed(sim.truth, rng, 0.05, 0.1)
-        mine = np.abs(rf.ray_residuals(rf.RayArrays.from_correspondences(sim.corr),
+        mine = np.abs(raypairs.ray_residuals(raypairs.RayPairs.from_correspondences(sim.corr),
                                        pose.R_2_1, pose.t_2_1, "distance"))
         theirs = rs.residuals(sim.corr, pose).distance
         np.testing.assert_allclose(mine, theirs, rtol=1e-9, atol=1e-12)
 
     def test_batched_equals_one_by_one(self):
         sim = simulate("axial", n=30, seed=1, noise_deg=0.1)
-        rays = rf.RayArrays.from_correspondences(sim.corr)
+        rays = raypairs.RayPairs.from_correspondences(sim.corr)
         rng = np.random.default_rng(2)
         poses = [perturbed(sim.truth, rng, 0.1, 0.1) for _ in range(5)]
         R = np.stack([p.R_2_1 for p in poses])
         t = np.stack([p.t_2_1 for p in poses])
-        batched = rf.ray_residuals(rays, R, t)
+        batched = raypairs.ray_residuals(rays, R, t)
         for k, p in enumerate(poses):
-            np.testing.assert_allclose(batched[k], rf.ray_residuals(rays, p.R_2_1, p.t_2_1),
+            np.testing.assert_allclose(batched[k], raypairs.ray_residuals(rays, p.R_2_1, p.t_2_1),
                                        rtol=1e-12, atol=1e-15)
 
     @pytest.mark.parametrize("kind", ["angular", "distance"])
@@ -65,7 +66,7 @@ class TestResiduals:
     def test_jacobian_matches_finite_differences(self, kind, name):
         """Away from the truth (noisy rays, a perturbed pose), weights included."""
         sim = simulate(name, n=25, seed=4, noise_deg=0.5)
-        rays = rf.RayArrays.from_correspondences(sim.corr)
+        rays = raypairs.RayPairs.from_correspondences(sim.corr)
         pose = perturbed(sim.truth, np.random.default_rng(5), 0.02, 0.05)
         R, t = pose.R_2_1, pose.t_2_1
         _, J = rf.residual_jacobian(rays, R, t, kind)
@@ -76,8 +77,8 @@ class TestResiduals:
             e[k] = h
             Rp = Rotation.from_rotvec(e[:3]).as_matrix() @ R
             Rm = Rotation.from_rotvec(-e[:3]).as_matrix() @ R
-            fd[:, k] = (rf.ray_residuals(rays, Rp, t + e[3:], kind)
-                        - rf.ray_residuals(rays, Rm, t - e[3:], kind)) / (2 * h)
+            fd[:, k] = (raypairs.ray_residuals(rays, Rp, t + e[3:], kind)
+                        - raypairs.ray_residuals(rays, Rm, t - e[3:], kind)) / (2 * h)
         np.testing.assert_allclose(J, fd, rtol=1e-5, atol=1e-8)
 
 
@@ -238,7 +239,7 @@ class TestChunkedOptimizer:
 
         def fun(x):
             R = Rotation.from_rotvec(x[:3]).as_matrix() @ R0
-            r = rf.ray_residuals(rays, R, t0 + x[3:], kind)
+            r = raypairs.ray_residuals(rays, R, t0 + x[3:], kind)
             return rf._robustified(r, None, rho, f_scale)[0]
 
         sol = least_squares(fun, np.zeros(6), method="lm", x_scale="jac", xtol=1e-14,
@@ -249,7 +250,7 @@ class TestChunkedOptimizer:
                                            ("x_slit", "cauchy"), ("non_central", "mixture")])
     def test_same_optimum_as_least_squares(self, name, loss):
         sim = simulate(name, n=200, seed=21, noise_deg=0.1, outliers=0.1)
-        rays = rf.RayArrays.from_correspondences(sim.corr)
+        rays = raypairs.RayPairs.from_correspondences(sim.corr)
         start = perturbed(sim.truth, np.random.default_rng(6), 0.01, 0.02)
         f_scale = np.radians(0.2)
         rho = (robust.mixture_loss(0.9, np.radians(0.1), np.radians(2.0)) if loss == "mixture"

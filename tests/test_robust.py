@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from gencam_cli import classes, minimal, plucker, robust
+from gencam_cli import classes, minimal, plucker, raypairs, robust
 from gencam_cli import estimate as est
 from gencam_cli import refine as rf
 from gencam_cli.errors import InputError
@@ -32,7 +32,7 @@ def canonical(sim):
 
 
 def scaled_lines(corr):
-    rays = rf.RayArrays.from_correspondences(corr)
+    rays = raypairs.RayPairs.from_correspondences(corr)
     size = 1.0 if rays.central() else rays.size()
     return (np.concatenate([rays.a1, rays.b1 / size], axis=1),
             np.concatenate([rays.a2, rays.b2 / size], axis=1), size)

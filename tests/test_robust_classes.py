@@ -13,7 +13,7 @@ import pytest
 from click.testing import CliRunner
 from scipy.spatial.transform import Rotation
 
-from gencam_cli import classes, io, plucker, robust
+from gencam_cli import classes, io, plucker, raypairs, robust
 from gencam_cli import estimate as est
 from gencam_cli import refine as rf
 from gencam_cli.cli import main
@@ -80,7 +80,7 @@ class TestOutliers:
         assert np.mean(mask == sim.inlier) > 0.95
         out = res.to_json()
         threshold = out["robust"].get("threshold")
-        assert threshold is None or threshold < 0.1 * rf.RayArrays.from_correspondences(
+        assert threshold is None or threshold < 0.1 * raypairs.RayPairs.from_correspondences(
             sim.corr).size()
 
     @pytest.mark.xfail(strict=True, reason=(
