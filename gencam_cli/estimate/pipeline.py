@@ -16,10 +16,10 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from . import classes, essential, extract, plucker
-from .classes import ClassFit
-from .errors import DegenerateError, InputError
-from .rays import CorrespondenceSet, Pose
+from .. import classes, essential, extract, plucker
+from ..classes import ClassFit
+from ..errors import DegenerateError, InputError
+from ..rays import CorrespondenceSet, Pose
 
 #: Relative singular value of the design matrix (over the largest) at or below which a
 #: direction is a null direction: noise-free data put structural null directions at ~1e-15
@@ -400,7 +400,7 @@ def estimate(corr: CorrespondenceSet, model: str | None = None, fits=None, stric
     -------
     EstimateResult
     """
-    from . import residuals as residuals_mod
+    from .. import residuals as residuals_mod
 
     robust_options = dict(robust=robust, refine=refine, seed=seed, confidence=confidence,
                           max_iterations=max_iterations, threshold=threshold,
@@ -521,7 +521,7 @@ def _robust_stage(corr, lin: LinearEstimate, robust_options: dict):
     then no refinement can choose a member, and it only wanders along the family (its
     angular error is not even suited to parallel rays), so None and the linear estimate
     stands."""
-    from . import robust as robust_mod
+    from .. import robust as robust_mod
 
     if _rotation_free(lin):
         return None
