@@ -1,0 +1,364 @@
+"""Model selection: which camera classes the rays support (paper section 3, Table 1).
+
+A class's estimator on rays of a sub-class has a multi-dimensional solution space (exactly
+without noise, nearly under noise), so a model more general than the rays does not determine
+the pose. Two selections share one rule, :func:`_select` (the most specific candidate whose
+fit passes :func:`nested_test` against the best fit):
+
+- :func:`_noise_ladder`: classified views, classified again at the looser tolerances of
+  :data:`LADDER` (measured rays are noisy); also reports an elliptic linear congruence
+  (:func:`_congruence_evidence`) and refuses rays near a degenerate class
+  (:func:`_refuse_degenerate`).
+- :func:`_forced_too_general`: a forced (or given) model, tested against its sub-classes
+  (:data:`SUBCLASSES`).
+
+Candidates are compared by their RMS angular residual (degrees, scale-free) on a seeded
+sample of at most ``_LADDER_SAMPLE`` correspondences.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from .. import classes, residuals
+from ..errors import DegenerateError, InputError
+from ..rays import Pose
+from .linear import (NEAR_GAP, LinearEstimate, _class_label, _degenerate, _fmt, _model_name,
+                     estimate_linear)
+
+#: Tolerances, relative to each view's extent, at which the views are classified again when
+#: the noise-free default leaves one non-central (or the system nearly degenerate): measured
+#: rays are noisy, and a model more general than the rays is degenerate (section 3).
+LADDER = (1e-4, 1e-3, 1e-2)
+# Correspondences on which the candidates' residuals are compared, and rays per view
+# classified again.
+_LADDER_SAMPLE = 2000
+_LADDER_CLASSIFY = 20000
+
+# Misfit of a pose to its candidate space at or below which the fit is exact (rounding).
+_EXACT_MISFIT = 1e-8
+
+#: The classes whose rays are all rays of a class (Table 1): the class's estimator has a
+#: multi-dimensional solution space on them (section 3).
+SUBCLASSES = {
+    "non_central": ("axial", "axial_infinite", "x_slit", "x_slit_infinite", "central",
+                    "central_infinite", classes.LINEAR_COMPLEX),
+    classes.LINEAR_COMPLEX: ("axial", "axial_infinite", "x_slit", "x_slit_infinite",
+                             "central", "central_infinite"),
+    "axial": ("x_slit", "x_slit_infinite", "central"),
+    "axial_infinite": ("x_slit_infinite", "central_infinite"),
+}
+# Relative floor of the RMS angular residual (deg) at which noise-free candidates tie.
+_RMS_FLOOR = 1e-9
+
+
+#: Significance level of the nested-model test of :func:`nested_test`: a more specific model
+#: is rejected when its worse fit would be this unlikely under the noise alone.
+SELECTION_ALPHA = 1e-3
+
+
+def nested_test(rms_specific: float, p_specific: int, rms_general: float, p_general: int,
+                n: int, alpha: float = SELECTION_ALPHA) -> dict:
+    """F-test of a specific model against a more general one on the same n residuals.
+
+    Under Gaussian angular noise the sums of squared angular residuals of the two fits,
+    ``RSS = n rms^2``, are sigma^2 chi-square with ``n - p`` degrees of freedom, p the
+    unknowns of each model's linear system (the rank of its essential map: 18 for two
+    non-central views, 9 for two central ones). The specific model explains the data as well
+    as the general one when ::
+
+        F = ((RSS_s - RSS_g) / (p_g - p_s)) / (RSS_g / (n - p_g))
+
+    is within the ``1 - alpha`` quantile of F(p_g - p_s, n - p_g): the sampling scatter of the
+    RMS at this n (about ``1 / sqrt(2 n)``), not a fixed factor. RMS values below
+    :data:`_RMS_FLOOR` tie (noise-free data). Returns the JSON-ready evidence with ``"pass"``.
+    """
+    from scipy.special import fdtri
+
+    dfn = max(p_general - p_specific, 1)
+    dfd = max(n - p_general, 1)
+    rss_g = n * max(rms_general, _RMS_FLOOR) ** 2
+    rss_s = n * max(rms_specific, _RMS_FLOOR) ** 2
+    F = (rss_s - rss_g) / dfn / (rss_g / dfd)
+    critical = float(fdtri(dfn, dfd, 1.0 - alpha))
+    return {"F": float(F), "critical": critical, "dof": [dfn, dfd], "alpha": alpha,
+            "pass": bool(F <= critical or rms_specific <= _RMS_FLOOR)}
+
+
+def _select(cands, n: int, specificity) -> tuple:
+    """The most specific of ``cands`` (tuples whose ``[-2]`` is a LinearEstimate and ``[-1]``
+    its RMS angle on n residuals) that passes :func:`nested_test` against the best-fitting
+    one; ``specificity`` orders them (smallest first). Returns (candidate, tests), ``tests``
+    the evidence of each candidate in order."""
+    best = min(cands, key=lambda c: c[-1])
+    tests = [nested_test(c[-1], c[-2].unknowns, best[-1], best[-2].unknowns, n)
+             for c in cands]
+    chosen = min((c for c, t in zip(cands, tests) if t["pass"]), key=specificity)
+    return chosen, tests
+
+
+def _rms_angle_deg(corr, pose: Pose) -> float:
+    """RMS angular residual (degrees, scale-free) of a pose: how model selection compares
+    candidate classes."""
+    a = residuals.residuals(corr, pose).angle_deg
+    return float(np.sqrt(np.mean(a[np.isfinite(a)] ** 2)))
+
+
+def _classified_views(corr, rng: np.random.Generator) -> tuple:
+    """Both views' rays to classify again: all of them up to ``_LADDER_CLASSIFY``, else a
+    sample of that many drawn from ``rng`` (view 1's first). A camera's class does not need
+    a million rays."""
+    n = len(corr)
+    if n <= _LADDER_CLASSIFY:
+        return corr.view1, corr.view2
+    return tuple(v.subset(rng.choice(n, _LADDER_CLASSIFY, replace=False))
+                 for v in (corr.view1, corr.view2))
+
+
+def _pair_json(lin: LinearEstimate) -> dict:
+    """``{"view1": model, "view2": model}`` of a candidate."""
+    return {"view1": _model_name(lin.fit1), "view2": _model_name(lin.fit2)}
+
+
+# --- classified views: the noise ladder ------------------------------------------------------
+
+def _noise_ladder(corr, lin0: LinearEstimate, seed: int):
+    """Model selection for rays that may be noisy: classify both views at the tolerances of
+    :data:`LADDER`, estimate with each new pair of classes, and keep the most specific pair
+    whose estimate fits (RMS angular residual, scale-free) as well as the best by
+    :func:`nested_test` (the sampling scatter at this N, not a fixed factor). Rays that are a
+    degenerate class of Table 1 within 1e-2 of their extent raise :class:`DegenerateError`.
+
+    Rays that form an elliptic linear congruence at some tolerance are reported
+    (``selection["congruence"]`` and a warning): the 17-point system is degenerate on them.
+
+    Returns (LinearEstimate, selection dict for the JSON, list of warnings).
+    """
+    rng = np.random.default_rng(seed)
+    n = len(corr)
+    sub = corr.subset(rng.choice(n, _LADDER_SAMPLE, replace=False)) if n > _LADDER_SAMPLE \
+        else corr
+    cands, congruence = _ladder_candidates(corr, lin0, _classified_views(corr, rng), sub,
+                                           seed)
+    (k, lin, rms), tests = _select(cands, len(sub), lambda c: -c[0])
+    selection = {"tolerance_relative": k, "rms_angle_deg": rms, "candidates": [
+        {"model": _pair_json(c[1]), "tolerance_relative": c[0], "rms_angle_deg": c[2],
+         "unknowns": c[1].unknowns, "nested_test": test} for c, test in zip(cands, tests)]}
+    notes = []
+    if lin is not lin0:
+        notes.append(
+            f"the rays are {_class_label(lin0.fit1, lin0.fit2)} at the noise-free default "
+            f"tolerance but {_class_label(lin.fit1, lin.fit2)} within {k:g} of their extent, "
+            f"whose estimate fits as well (RMS angular residual {rms:.3g} deg, against "
+            f"{cands[0][2]:.3g}): estimated with it (--tol or --classify1 decide instead)")
+    if congruence is not None and "non_central" in _pair_json(lin).values():
+        selection["congruence"] = congruence
+        notes.append(_congruence_note(congruence, lin.extraction.misfit))
+        # Whatever the extraction's algebra said of its candidate space: a 4-dimensional
+        # span of line space leaves the 17-point system without a unique solution, unless
+        # the pose fits the exact null space exactly (noise-free rays: misfit ~1e-14).
+        if lin.extraction.misfit > _EXACT_MISFIT:
+            lin = replace(lin, determined={"rotation": False, "translation": False,
+                                           "scale": False})
+    return lin, selection, notes
+
+
+def _ladder_candidates(corr, lin0: LinearEstimate, views, sub, seed: int):
+    """The rungs of the ladder: ``[(tolerance, LinearEstimate, RMS angle on sub)]``, the
+    noise-free ``lin0`` first (tolerance 0), then one per new pair of classes the views'
+    rays (``views``) fall in at a tolerance of :data:`LADDER` (relative to their extent);
+    and the congruence evidence of the first elliptic congruence met (or None).
+
+    Raises :class:`DegenerateError` at the first rung where a view is a degenerate class."""
+    extents = [classes.extent(v) for v in views]
+    cands = [(0.0, lin0, _rms_angle_deg(sub, lin0.pose))]
+    seen = {(lin0.fit1.name, lin0.fit2.name)}
+    congruence = None
+    for k in LADDER:
+        cs = [classes.classify(v, k * e) for v, e in zip(views, extents)]
+        bad = [(view, c) for view, c in enumerate(cs, 1) if c.fit is None]
+        if bad:
+            # Rays this close to a degenerate configuration fit many poses about equally:
+            # whatever the residuals say, no estimate of them is to be trusted.
+            view, c = bad[0]
+            raise classes.degenerate_error(c, view, corr.name, rel_tol=k)
+        for view, c in enumerate(cs, 1):
+            if congruence is None and c.pencil == "elliptic" and c.name == "non_central":
+                congruence = _congruence_evidence(c, view, k)
+        key = (cs[0].fit.name, cs[1].fit.name)
+        if key in seen:
+            continue
+        seen.add(key)
+        try:
+            lin = estimate_linear(corr, cs[0].fit, cs[1].fit, seed=seed)
+        except (InputError, DegenerateError):
+            continue
+        cands.append((k, lin, _rms_angle_deg(sub, lin.pose)))
+    return cands, congruence
+
+
+def _congruence_note(congruence: dict, misfit: float) -> str:
+    """The warning of non-central rays that form an elliptic linear congruence."""
+    return (
+        f"the rays of view {congruence['view']} form an elliptic linear congruence within "
+        f"{congruence['tolerance_relative']:g} of their extent (classify: null space of "
+        f"dimension {congruence['null_dim']}, smallest singular values "
+        f"{_fmt(congruence['singular_values'][-3:])}; pencil form eigenvalues "
+        f"{_fmt(congruence['form_eigenvalues'])} of one sign: no real line meets every "
+        f"ray): non-central, but they span only 4 dimensions of line space, so the "
+        f"17-point system is degenerate on them (no reduced system exists for this "
+        f"class)" + ("" if misfit <= _EXACT_MISFIT else
+                     ": the linear estimate determines none of the pose, it is one "
+                     "member of that solution space (a robust/nonlinear estimate may "
+                     "fix it)"))
+
+
+def _refuse_degenerate(corr, seed: int):
+    """Raise, as :func:`_noise_ladder` does, when either view's rays are a degenerate class
+    of Table 1 within the loosest tolerance of :data:`LADDER`: also when the noise-free
+    classes needed no ladder (noisy coplanar rays through one centre are central at the
+    default tolerance, and their 8-point estimate looks determined but is not)."""
+    k = LADDER[-1]
+    views = _classified_views(corr, np.random.default_rng(seed))
+    for view, rays in enumerate(views, 1):
+        c = classes.classify(rays, k * classes.extent(rays))
+        if c.fit is None:
+            raise classes.degenerate_error(c, view, corr.name, rel_tol=k)
+
+
+def _congruence_evidence(c: classes.Classification, view: int, k: float) -> dict:
+    """Why the 17-point system is degenerate on an elliptic linear congruence: the
+    classification's null space and the pencil's definite form (JSON-ready)."""
+    return {"view": view, "type": c.pencil, "tolerance_relative": k, "null_dim": c.null_dim,
+            "singular_values": c.singular_values.tolist(),
+            "form_eigenvalues": c.pencil_form.tolist()}
+
+
+# --- forced models: more general than the data? ---------------------------------------------
+
+def _forced_too_general(corr, lin0: LinearEstimate, tol, seed: int, inliers=None):
+    """Whether the forced (or given) classes of ``lin0`` are more general than the rays.
+
+    Each view's rays are fitted with every sub-class of its class (:data:`SUBCLASSES`), the
+    pose is estimated with each candidate pair, and the model-selection rule of
+    :func:`_noise_ladder` decides: the most specific pair whose estimate fits (RMS angular
+    residual) as well as the best by :func:`nested_test`. With ``tol`` the views are instead
+    classified at it and only that classification is a candidate. With ``inliers`` (bool,
+    shape (N,): a robust stage's), the candidates, the forced classes included, are
+    estimated and compared on those correspondences only. The forced classes are kept
+    unless a sub-class passes the nested test against the best fit: a model the data
+    determine is never swapped for another.
+
+    Returns None when the forced classes are kept, else (LinearEstimate of the specific
+    classes on all correspondences, selection dict for the JSON, warning).
+    """
+    fit1, fit2 = lin0.fit1, lin0.fit2
+    rng = np.random.default_rng(seed)
+    sub = _comparison_sample(corr, inliers, rng)
+    lin_forced = lin0
+    if sub is not corr:
+        try:
+            lin_forced = estimate_linear(sub, fit1, fit2, seed=seed)
+        except (InputError, DegenerateError):
+            return None  # too few inliers to compare classes on
+    pairs = _candidate_pairs(_classified_views(corr, rng), fit1, fit2, tol, seed)
+    cands = [(lin_forced, _rms_angle_deg(sub, lin_forced.pose))]
+    for b1, b2 in pairs:
+        if b1 is None or b2 is None or not (b1.dim <= fit1.dim and b2.dim <= fit2.dim
+                                            and b1.dim + b2.dim < fit1.dim + fit2.dim):
+            continue
+        try:
+            lin = estimate_linear(sub, b1, b2, seed=seed)
+        except (InputError, DegenerateError):
+            continue
+        cands.append((lin, _rms_angle_deg(sub, lin.pose)))
+    # Most specific: the smallest reduced coordinates, then the fewest sub-classes (an axis
+    # before a linear complex, both of dimension 5), then the best fit.
+    (lin, rms), tests = _select(cands, len(sub), lambda c: (
+        c[0].fit1.dim + c[0].fit2.dim, len(SUBCLASSES.get(c[0].fit1.name, ()))
+        + len(SUBCLASSES.get(c[0].fit2.name, ())), c[1]))
+    # A forced model is kept unless the data cannot determine it: a sub-class explains them
+    # as well (its extra parameters fit only the noise; section 3: its system is degenerate
+    # on rays of a sub-class, exactly without noise).
+    if lin is lin_forced:
+        return None
+    test = next(t for c, t in zip(cands, tests) if c[0] is lin)
+    if sub is not corr:
+        lin = estimate_linear(corr, lin.fit1, lin.fit2, seed=seed)
+    selection = _forced_selection(lin0, rms, cands, tests)
+    return lin, selection, _too_general_message(lin0, lin_forced, lin, selection, test,
+                                                len(sub))
+
+
+def _comparison_sample(corr, inliers, rng: np.random.Generator):
+    """The correspondences the candidates are compared on: the inliers (all without), a
+    sorted sample of ``_LADDER_SAMPLE`` of them drawn from ``rng`` beyond that; ``corr``
+    itself when that is all of it."""
+    n = len(corr)
+    idx = np.flatnonzero(inliers) if inliers is not None else np.arange(n)
+    if len(idx) > _LADDER_SAMPLE:
+        idx = np.sort(rng.choice(idx, _LADDER_SAMPLE, replace=False))
+    return corr if len(idx) == n else corr.subset(idx)
+
+
+def _candidate_pairs(views, fit1, fit2, tol, seed: int) -> list:
+    """The pairs of classes ``(b1, b2)`` to test against the forced ``(fit1, fit2)``: the
+    views' rays classified at ``tol`` when given (a class may be None: degenerate), else,
+    per name among both views' :data:`SUBCLASSES`, that sub-class fitted to each view whose
+    class has it (the other view keeps its forced class)."""
+    if tol is not None:
+        return [tuple(classes.classify(v, tol).fit for v in views)]
+    subs = (SUBCLASSES.get(fit1.name, ()), SUBCLASSES.get(fit2.name, ()))
+    pairs = []
+    for name in dict.fromkeys(subs[0] + subs[1]):
+        try:
+            pairs.append(tuple(classes.fit_class(v, name, seed) if name in s else f
+                               for v, s, f in zip(views, subs, (fit1, fit2))))
+        except (InputError, DegenerateError):
+            continue  # these rays cannot be fitted with this class at all
+    return pairs
+
+
+def _forced_selection(lin0: LinearEstimate, rms: float, cands, tests) -> dict:
+    """The ``model_selection`` JSON of a forced model found too general: the forced model's
+    system, and every candidate ``(LinearEstimate, RMS angle)`` (the forced one first) with
+    its nested test."""
+    s0 = lin0.singular_values
+    return {
+        "forced": _pair_json(lin0),
+        "rms_angle_deg": rms, "forced_rms_angle_deg": cands[0][1],
+        "forced_smallest_singular_values": s0[-4:].tolist(),
+        "forced_null_dim": lin0.null_dim,
+        "forced_null_dim_exact": lin0.extraction.evidence.get("null_dim_exact",
+                                                              lin0.null_dim),
+        "candidates": [
+            {"model": _pair_json(c[0]), "rms_angle_deg": c[1], "unknowns": c[0].unknowns,
+             "nested_test": test,
+             "class_residuals": {"view1": c[0].fit1.residuals, "view2": c[0].fit2.residuals}}
+            for c, test in zip(cands, tests)]}
+
+
+def _too_general_message(lin0, lin_forced, lin, selection: dict, test: dict, n: int) -> str:
+    """The warning (or, with ``strict``, the error) that the forced model of ``lin0`` is more
+    general than the data, which are ``lin``'s classes within the noise (compared on n
+    correspondences, ``lin_forced`` the forced model's estimate on them)."""
+    label0, label = _class_label(lin0.fit1, lin0.fit2), _class_label(lin.fit1, lin.fit2)
+    s0 = lin0.singular_values
+    exact = selection["forced_null_dim_exact"]
+    if exact > 1:
+        system = (f"a multi-dimensional solution space on them, exact null space of "
+                  f"dimension {exact}")
+    elif _degenerate(lin_forced):
+        system = (f"a nearly degenerate system on them, its {lin_forced.null_dim} smallest "
+                  f"singular values within a factor {NEAR_GAP:g}")
+    else:
+        system = ("parameters the data do not support: a sub-class explains them as well, "
+                  "so its extra unknowns fit only the noise")
+    return (f"model {label0} is more general than the data (section 3: its linear system has "
+            f"{system}, smallest singular values {_fmt(s0[-3:])}): the rays are {label} "
+            f"within the noise (RMS angular residual {selection['rms_angle_deg']:.3g} deg "
+            f"against {selection['forced_rms_angle_deg']:.3g} for {label0} on {n} "
+            f"correspondences, F = {test['F']:.3g} within {test['critical']:.3g} of "
+            f"F{tuple(test['dof'])} at {test['alpha']:g}); estimated with that model")
