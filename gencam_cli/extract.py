@@ -243,7 +243,7 @@ def _score(solutions, struct, W, cheirality, unit, cache):
     head = sorted((S for S in ok if -S[1] <= tie), key=lambda S: (S[0], S[1]), reverse=True)
     rest = sorted((S for S in rows if not any(S is H for H in head)),
                   key=lambda S: (S[0] >= 0.5, S[1]), reverse=True)
-    return head + rest, None
+    return head + rest
 
 
 def _nearest_rotation(A: np.ndarray) -> np.ndarray:
@@ -446,13 +446,20 @@ def extract(emap: EssentialMap, W: np.ndarray, cheirality: Cheirality | None = N
     struct = _Structure(emap)
     if not emap.rotation_visible and W.shape[1] == 1:
         return _extract_central(emap, struct, W, cheirality, unit)
+    starts = _extraction_starts(emap, struct, W, cheirality, R_init, search)
+    solutions, scored = _polish_starts(struct, W, starts, cheirality, unit)
+    return _verdict(solutions, scored)
 
-    # Where E sees all of R (its block in v is untouched by M's null space), the minimum-norm
-    # pose vector holds lambda R itself: the nearest rotation (section 6.5) is the only start.
-    # Elsewhere the grid's distinct minima, best first, in batches: a few steps from each,
-    # then to convergence from those that lead, until an equally good minimum has its rays
-    # meeting in front (the spurious minima of rigs, where rays meet at the camera centres, fit
-    # as well as the true one and are told apart only by cheirality).
+
+def _extraction_starts(emap: EssentialMap, struct: _Structure, W: np.ndarray, cheirality,
+                       R_init, search: bool) -> list:
+    """The starts ``[(R0 (3, 3), y0 (m,))]`` of the polish, normalised frames, best first.
+
+    Where E sees all of R (its block in v is untouched by M's null space), the minimum-norm
+    pose vector holds lambda R itself: the nearest rotation (section 6.5) is the only start.
+    Without ``search``, the given ``R_init``; elsewhere the given ones and the grid's
+    distinct minima (:func:`_starts`).
+    """
     starts = None
     if W.shape[1] == 1 and R_init is None and np.abs(emap.null[9:]).max(initial=0.0) < 1e-12:
         starts = [(_nearest_rotation((np.linalg.pinv(emap.Mw) @ W[:, 0])[9:].reshape(3, 3)),
@@ -465,6 +472,18 @@ def extract(emap: EssentialMap, W: np.ndarray, cheirality: Cheirality | None = N
         # A large solution space (a model far more general than the data): its minima form
         # continua; a few starts say as much as many.
         starts = starts[:_N_POLISH]
+    return starts
+
+
+def _polish_starts(struct: _Structure, W: np.ndarray, starts: list, cheirality, unit: float):
+    """(solutions, scored): the distinct polished minima ``(R, y, misfit, jac)`` by misfit,
+    and the same scored by :func:`_score` (with t, cheirality; best first).
+
+    The starts go in batches of ``_N_POLISH``: a few steps from each, then to convergence from
+    those that lead, until an equally good minimum has its rays meeting in front (the
+    spurious minima of rigs, where rays meet at the camera centres, fit as well as the true
+    one and are told apart only by cheirality).
+    """
     solutions, scored, lead, scored_cache = [], [], np.inf, {}
     for first in range(0, len(starts), _N_POLISH):
         rough = [_polish(struct, W, R0, y0, max_nfev=_ROUGH_NFEV)
@@ -483,9 +502,17 @@ def extract(emap: EssentialMap, W: np.ndarray, cheirality: Cheirality | None = N
             if not any(_angle(R, S[0]) < _SAME_SOLUTION for S in solutions):
                 solutions.append((R, y, f, jac))
         solutions.sort(key=lambda S: S[2])
-        scored, scores = _score(solutions, struct, W, cheirality, unit, scored_cache)
+        scored = _score(solutions, struct, W, cheirality, unit, scored_cache)
         if scored[0][0] >= _IN_FRONT:
             break
+    return solutions, scored
+
+
+def _verdict(solutions: list, scored: list) -> Extraction:
+    """The best scored minimum as an :class:`Extraction`, with what is determined: R unless
+    an equally good minimum that cheirality cannot tell apart turns it, or the Jacobian of the
+    polished misfit has a null direction that turns it; t and its length as
+    :func:`_translation` found them."""
     score, neg_f, R, t, det_t, ev_t, jac = scored[0]
     # Equally good minima that cheirality cannot tell apart leave R ambiguous.
     tie = 2.0 * -neg_f + 1e-10

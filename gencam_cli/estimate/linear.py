@@ -35,15 +35,11 @@ _NEAR_MAX = 3
 #: planar.
 PLANAR_TOL = 1e-3
 
-# Correspondences used by the cheirality test (a seeded subsample beyond this).
-_FRONT_SAMPLE = 1000
-# Correspondences of the homography test of two central views (the first ones).
-_HOMOGRAPHY_ROWS = 20000
-
 
 @dataclass(frozen=True, eq=False)
 class LinearEstimate:
-    """The linear estimate of the pose and its evidence.
+    """The linear estimate of the pose and its evidence (:func:`estimate_linear`), with the
+    JSON of ``gencam estimate``'s linear part (``to_json()``).
 
     Attributes
     ----------
@@ -226,6 +222,10 @@ def _slack(rays, fit: ClassFit, cond: essential.Conditioning):
     return None if slack is None else slack / cond.scale
 
 
+# Correspondences used by the cheirality test (a seeded subsample beyond this).
+_FRONT_SAMPLE = 1000
+
+
 def _cheirality_sample(corr, fit1, fit2, cond1, cond2, seed: int) -> extract.Cheirality:
     """The cheirality test on a seeded sample of at most ``_FRONT_SAMPLE`` correspondences,
     lines and observation points in the normalised frames (``cond1``, ``cond2``)."""
@@ -284,6 +284,10 @@ def _best_extraction(emap, sol, dims, cheirality, R_init_n, unit: float, search:
                                                  T[0]))
     ext.evidence["null_dim_tried"] = {str(m): r for r, m, _ in tried}
     return null_dim, ext
+
+
+# Correspondences of the homography test of two central views (the first ones).
+_HOMOGRAPHY_ROWS = 20000
 
 
 def _central_homography(corr, cond1, cond2, s: np.ndarray) -> dict:

@@ -94,9 +94,11 @@ class EstimateOptions:
                     bounds={"rotation_std_deg": self.max_rotation_std_deg,
                             "t_std_relative": self.max_t_std})
 
+
 @dataclass(frozen=True, eq=False)
 class EstimateResult:
-    """What ``gencam estimate`` reports.
+    """What ``gencam estimate`` reports: :func:`estimate`'s answer, its JSON ``to_json()``
+    (CONVENTIONS.md).
 
     Attributes
     ----------
