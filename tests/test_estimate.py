@@ -1,4 +1,4 @@
-"""The linear estimate of every class and mixed pair (estimate.py, extract.py): exact at the
+"""The linear estimate of every class and mixed pair (estimate/, extract.py): exact at the
 minimal count, errors falling with N under noise, covariant under units and frames, the rig
 cases recovered, degeneracies reported."""
 
@@ -477,3 +477,23 @@ def test_nested_test_follows_the_sampling_scatter():
     assert nested_test(1.04, 9, 1.0, 18, 300)["pass"]
     assert not nested_test(1.04, 9, 1.0, 18, 30000)["pass"]
     assert nested_test(3e-13, 9, 1e-13, 18, 300)["pass"]
+
+
+# --- issue 11: estimate() over one options object --------------------------------------------
+
+def test_options_object_and_keywords_give_the_same_estimate():
+    """``estimate(corr, **keywords)`` builds an EstimateOptions; giving one (with keywords
+    over it) is the same call; a misspelt keyword or a non-options positional is a TypeError,
+    not a silently ignored setting."""
+    from gencam_cli.estimate import EstimateOptions
+
+    sim = simulate.simulate("axial", n=60, seed=4, noise_deg=0.01)
+    by_keywords = estimate(sim.corr, model="axial", seed=3)
+    by_options = estimate(sim.corr, EstimateOptions(model="central", seed=3), model="axial")
+    assert by_options.to_json() == by_keywords.to_json()
+    with pytest.raises(TypeError, match="modle"):
+        estimate(sim.corr, modle="axial")
+    with pytest.raises(TypeError, match="EstimateOptions"):
+        estimate(sim.corr, "axial")
+    with pytest.raises(AttributeError):
+        EstimateOptions().model = "axial"  # frozen: one call's options cannot drift
