@@ -171,24 +171,14 @@ def ray_residuals(rays: RayPairs, R: np.ndarray, t: np.ndarray, kind: str = "ang
         e1 = T["a1o1"] + Rt_t @ rays.a1.T - Rf @ T["po2"].T
         e2 = Rf @ T["o1a2"].T + tf @ rays.a2.T - T["o2a2"]
     # The sine from the cross product, not sqrt(1 - cos^2): that loses digits at small angles.
-    sine_exact, parallel = sine, sine <= _MIN_SINE
-    sine = np.maximum(sine, _MIN_SINE)
+    sine_exact, sine = sine, np.maximum(sine, _MIN_SINE)
     den = sine * sine
     lam1 = (cosine * e2 - e1) / den
     lam2 = (e2 - cosine * e1) / den
     at_infinity = np.zeros(numerator.shape, dtype=bool)
     if kind == "angular":
-        # Only depths in front count (a point behind a ray's origin is moved to it); from a
-        # derived point, the distance from the view's viewpoint (RayPairs.q1, q2).
-        rho = np.sqrt(_reach2(lam1, rays.q1) + _reach2(lam2, rays.q2))
-        rho = np.maximum(rho, _MIN_RHO * rays.size())
-        weight = 1.0 / (sine * rho)
-        r = numerator * weight
-        # The point at infinity on the bisector: each ray misses it by half their angle.
-        r_inf = np.arctan2(sine_exact, np.abs(cosine)) / math.sqrt(2.0)
-        # Parallel rays meet only there (their depths are ill-conditioned).
-        at_infinity = (np.abs(r) > r_inf) | parallel
-        r = np.where(at_infinity, r_inf, r)
+        r, weight, rho, at_infinity = _angular(rays, numerator, sine, sine_exact, cosine,
+                                               lam1, lam2)
     elif kind == "distance":
         weight = 1.0 / sine
         r = numerator * weight
@@ -206,6 +196,23 @@ def ray_residuals(rays: RayPairs, R: np.ndarray, t: np.ndarray, kind: str = "ang
             parts["reach2"] = np.sqrt(_reach2(lam2, rays.q2))
         return r, {k: v.reshape(shape) for k, v in parts.items()}
     return r
+
+
+def _angular(rays: RayPairs, numerator, sine, sine_exact, cosine, lam1, lam2):
+    """The angular residual ``r`` (module docstring) from :func:`ray_residuals`' terms, with
+    its weight ``1 / (sine rho)``, the depth scale ``rho`` and where the point at infinity is
+    the better meeting point."""
+    # Only depths in front count (a point behind a ray's origin is moved to it); from a
+    # derived point, the distance from the view's viewpoint (RayPairs.q1, q2).
+    rho = np.sqrt(_reach2(lam1, rays.q1) + _reach2(lam2, rays.q2))
+    rho = np.maximum(rho, _MIN_RHO * rays.size())
+    weight = 1.0 / (sine * rho)
+    r = numerator * weight
+    # The point at infinity on the bisector: each ray misses it by half their angle. Parallel
+    # rays meet only there (their depths are ill-conditioned).
+    r_inf = np.arctan2(sine_exact, np.abs(cosine)) / math.sqrt(2.0)
+    at_infinity = (np.abs(r) > r_inf) | (sine_exact <= _MIN_SINE)
+    return np.where(at_infinity, r_inf, r), weight, rho, at_infinity
 
 
 def _one_pose_terms(rays: RayPairs, R: np.ndarray, t: np.ndarray):

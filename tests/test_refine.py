@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
+from gencam_cli import classes
 from gencam_cli import estimate as est
 from gencam_cli import raypairs
 from gencam_cli import refine as rf
@@ -104,7 +105,7 @@ class TestRefine:
         """From the linear estimate, refinement lowers the cost and lands where refining
         from the truth lands (the maximum-likelihood-like optimum)."""
         sim, corr = canonical_sim(name, n=300, seed=12, noise_deg=0.1)
-        fit1, fit2 = est.classes.fit_class(corr.view1, name), est.classes.fit_class(
+        fit1, fit2 = classes.fit_class(corr.view1, name), classes.fit_class(
             corr.view2, name)
         lin = est.estimate_linear(corr, fit1, fit2)
         start = lin.pose
@@ -217,8 +218,8 @@ class TestRefine:
 
 def test_to_canonical_round_trip():
     sim = simulate("axial", n=50, seed=18)
-    fit1 = est.classes.fit_class(sim.corr.view1, "axial")
-    fit2 = est.classes.fit_class(sim.corr.view2, "axial")
+    fit1 = classes.fit_class(sim.corr.view1, "axial")
+    fit2 = classes.fit_class(sim.corr.view2, "axial")
     c = robust.to_canonical(sim.corr, fit1, fit2)
     back = robust.view_pose(c.truth.R_2_1, c.truth.t_2_1, fit1, fit2)
     np.testing.assert_allclose(back.R_2_1, sim.truth.R_2_1, atol=1e-12)

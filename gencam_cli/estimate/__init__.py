@@ -16,9 +16,6 @@ support: the nested F-test, the noise ladder, forced models against their sub-cl
 :class:`EstimateResult`).
 """
 
-# tests/test_refine.py reads the classes module as ``estimate.classes`` (estimate.py imported
-# it at module level); kept reachable for it until that test imports gencam_cli.classes.
-from .. import classes  # noqa: F401
 from .linear import NEAR_GAP, NULL_TOL, PLANAR_TOL, LinearEstimate, estimate_linear
 from .pipeline import (RESIDUAL_SAMPLE, EstimateOptions, EstimateResult, estimate,
                        fit_from_json)
