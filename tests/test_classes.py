@@ -603,3 +603,29 @@ def test_a_zero_chart_step_gives_the_line_back():
     q, v = _chart_step(p, u, *_line_chart(u), np.zeros(4))
     np.testing.assert_allclose(v, u, atol=1e-15)
     assert abs(q @ u) < 1e-15 and np.linalg.norm(np.cross(q - p, u)) < 1e-14
+
+
+@pytest.mark.parametrize("name, n", [("non_central", 600), ("axial", 9000)])
+def test_classifying_again_at_other_tolerances_reuses_the_line_fits(monkeypatch, name, n):
+    """The line fits of a ray set are made once for every tolerance it is classified at
+    (estimate's noise ladder), and the answers are those of a fresh classification (9000
+    rays: the coarse subsample stage too)."""
+    from gencam_cli.classes import primitives
+    rays = simulate.simulate(name, n=n, noise_deg=0.05, seed=4).corr.view1
+    calls = []
+    real = primitives._refine_line
+    monkeypatch.setattr(primitives, "_refine_line",
+                        lambda r, p, u: calls.append(1) or real(r, p, u))
+    e = classes.extent(rays)
+    tols = (1e-4 * e, 1e-3 * e, 1e-2 * e)
+    again = [classes.classify(rays, tol) for tol in tols]
+    once = len(calls)
+    assert once > 0
+    classes.classify(rays, tols[0])
+    assert len(calls) == once          # nothing refitted
+    for tol, c in zip(tols, again):
+        fresh = classes.classify(RaySet.from_origins(rays.origins.copy(),
+                                                     rays.directions.copy()), tol)
+        assert c.name == fresh.name
+        np.testing.assert_array_equal(c.singular_values, fresh.singular_values)
+        assert c.residuals == fresh.residuals

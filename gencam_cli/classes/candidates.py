@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import functools
 import operator
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -388,25 +389,63 @@ def _summary(acc: dict, n: int, s: float, lever_n: float) -> dict:
     out["rms_equiv"] = rms_equiv
     return out
 
-def _context(fr: _Frame, seed: int, tol_n: float = np.inf, lever_n: float = 1.0,
-             pencil_thresh: float = 1e-12):
-    """What several fitters share (:class:`.primitives._Context`: the moment matrix's
-    eigenvectors, its pencil and the pencil's type at ``pencil_thresh``, the tolerance and
-    the lever in normalised units, the coarse subsample) and the seeded subsample of
-    :data:`FIT_SAMPLE` rays for the iterative fits. Returns (context, sample)."""
+@dataclass(frozen=True, eq=False)
+class _Draws:
+    """What classifying one ray set shares at every tolerance (none of it depends on the
+    tolerance): the moment matrix's eigenvectors ``V`` and their pencil, the seeded subsample
+    of :data:`FIT_SAMPLE` rays for the iterative fits, the coarse subsample of
+    :data:`_COARSE_SAMPLE` rays within it (None when the subsample is small) and the line
+    fits made on them (:func:`.primitives._fit_line`), all in the normalised frame."""
+
+    V: np.ndarray
+    pencil: tuple
+    sample: _Rays
+    coarse: _Rays | None
+    line_fits: dict
+
+
+# The draws of each ray set (a RaySet is immutable) per (seed, FIT_SAMPLE), for as long as the
+# ray set lives: estimate classifies each view at the default tolerance and again at each
+# rung of its noise ladder, and the line fits, by far the costliest part, are the same.
+_DRAWS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _draws(fr: _Frame, seed: int, rays=None) -> _Draws:
+    """The :class:`_Draws` of ``fr`` (the normalised frame of ``rays``), drawn once per ray
+    set and seed when ``rays`` is given (and can be weakly referenced)."""
+    key = (seed, FIT_SAMPLE)
+    try:
+        memo = _DRAWS.setdefault(rays, {}) if rays is not None else None
+    except TypeError:
+        memo = None
+    if memo is not None and key in memo:
+        return memo[key]
     _, V = _eigh(fr.M)
     rng = np.random.default_rng(seed)
-    n_sample = FIT_SAMPLE
-    if fr.n > n_sample:
-        sample = fr.rays(np.sort(rng.choice(fr.n, n_sample, replace=False)))
+    if fr.n > FIT_SAMPLE:
+        sample = fr.rays(np.sort(rng.choice(fr.n, FIT_SAMPLE, replace=False)))
     else:
         sample = fr.rays()
     coarse = None
-    if sample.n > 2 * _COARSE_SAMPLE and np.isfinite(tol_n):
+    if sample.n > 2 * _COARSE_SAMPLE:
         coarse = sample.subset(np.sort(rng.choice(sample.n, _COARSE_SAMPLE, replace=False)))
-    pencil = _pencil(V)
-    return _Context(V, pencil, _pencil_type(pencil[1], pencil_thresh), tol_n, lever_n,
-                    coarse), sample
+    draws = _Draws(V, _pencil(V), sample, coarse, {})
+    if memo is not None:
+        memo[key] = draws
+    return draws
+
+
+def _context(fr: _Frame, seed: int, tol_n: float = np.inf, lever_n: float = 1.0,
+             pencil_thresh: float = 1e-12, rays=None):
+    """What several fitters share (:class:`.primitives._Context`: the moment matrix's
+    eigenvectors, its pencil and the pencil's type at ``pencil_thresh``, the tolerance and
+    the lever in normalised units, the coarse subsample when there is a tolerance, the line
+    fits) and the seeded subsample of :data:`FIT_SAMPLE` rays for the iterative fits, from
+    :func:`_draws` (of ``rays``, once per ray set). Returns (context, sample)."""
+    d = _draws(fr, seed, rays)
+    coarse = d.coarse if np.isfinite(tol_n) else None
+    return _Context(d.V, d.pencil, _pencil_type(d.pencil[1], pencil_thresh), tol_n, lever_n,
+                    coarse, d.line_fits), d.sample
 
 
 def _singular_values(V, chunks, n):

@@ -61,7 +61,7 @@ def fit_class(rays, name: str, seed: int = 0) -> ClassFit:
         raise InputError(f"unknown class {name!r}; expected one of "
                          f"{', '.join(MODEL_CLASSES + (LINEAR_COMPLEX,))}")
     fr = _frame(rays)
-    ctx, sample = _context(fr, seed)
+    ctx, sample = _context(fr, seed, rays=rays)
     cand = _FITTERS[name](fr, sample, ctx)
 
     def evidence():
@@ -279,7 +279,7 @@ def classify(rays, tol: float | None = None, seed: int = 0, full_residuals: bool
         Fewer than 2 rays, a NaN or infinite coordinate, a zero direction, a bad tolerance.
     """
     fr, tols = _tolerances(rays, tol, tol_angle)
-    search = _Search.start(fr, tols, seed, full_residuals)
+    search = _Search.start(fr, tols, seed, full_residuals, rays)
     for names in _levels():
         search.fit_level(names)
     search.polish_chosen()
@@ -367,16 +367,16 @@ class _Search:
     chosen: str | None = None
 
     @classmethod
-    def start(cls, fr: _Frame, tols: _Tolerances, seed: int, full_residuals: bool):
+    def start(cls, fr: _Frame, tols: _Tolerances, seed: int, full_residuals: bool, rays=None):
         """The context and subsamples (in normalised units: tol / extent, lever / extent),
         the pencil's type at the tolerance, and which candidates N rays can test: a class
         only when ``N * per_ray > params`` (:data:`CANDIDATES`)."""
         ctx, sample = _context(fr, seed, tols.tol / fr.s, tols.lever / fr.s,
-                               max(tols.tol / fr.s, 1e-12))
+                               max(tols.tol / fr.s, 1e-12), rays)
         tested = {name: not params or fr.n * per_ray > params
                   for name, (_, per_ray, params) in _CANDIDATE_COUNTS.items()}
-        # The fits that are only reported have no coarse stage and their own line fits.
-        quick_ctx = dataclasses.replace(ctx, coarse=None, line_fits={})
+        # The fits that are only reported have no coarse stage.
+        quick_ctx = dataclasses.replace(ctx, coarse=None)
         return cls(fr, tols, ctx, sample, full_residuals, tested, quick_ctx)
 
     @property

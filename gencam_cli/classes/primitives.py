@@ -231,7 +231,8 @@ class _Context:
     coarse : _Rays or None
         The coarse subsample of the line fits (:data:`_COARSE_SAMPLE` rays), or None.
     line_fits : dict
-        :func:`_fit_line`'s fits, so that each distinct one runs once.
+        :func:`_refined`'s fits, so that each distinct one runs once (shared by every
+        classification of the same rays: :class:`.candidates._Draws`).
     """
 
     V: np.ndarray
@@ -247,23 +248,24 @@ def _fit_line(sample: _Rays, ctx: _Context, p0, u0):
     """A line touching the rays: least squares on a coarse sample, then on the whole sample
     unless the coarse fit is already far outside the tolerance. Returns (point closest to
     the origin, unit direction), normalised frame."""
-    # Several classes start from the same line of the same null space (axial, x_slit and
-    # x_slit_infinite): each distinct fit runs once per classification.
-    key = (id(sample), np.asarray(p0, float).tobytes(), np.asarray(u0, float).tobytes())
-    fits = ctx.line_fits
-    if key not in fits:   # the sample is kept with its fit, so that its id stays its own
-        fits[key] = (sample, _fit_line_once(sample, ctx, p0, u0))
-    return fits[key][1]
-
-
-def _fit_line_once(sample: _Rays, ctx: _Context, p0, u0):
     coarse = ctx.coarse
     if coarse is not None:
-        p0, u0 = _refine_line(coarse, p0, u0)
+        p0, u0 = _refined(coarse, ctx, p0, u0)
         rc = _line_signed(coarse, p0, u0)
         if np.sqrt(np.mean(rc * rc)) > _SAMPLE_MARGIN * ctx.tol_n:
             return p0, u0
-    return _refine_line(sample, p0, u0)
+    return _refined(sample, ctx, p0, u0)
+
+
+def _refined(rays: _Rays, ctx: _Context, p0, u0):
+    """:func:`_refine_line` of ``rays`` from ``(p0, u0)``, once: several classes start from
+    the same line of the same null space (axial, x_slit and x_slit_infinite), and the same
+    rays are classified at several tolerances (``ctx.line_fits`` is shared by them)."""
+    key = (id(rays), np.asarray(p0, float).tobytes(), np.asarray(u0, float).tobytes())
+    fits = ctx.line_fits
+    if key not in fits:   # the rays are kept with their fit, so that their id stays their own
+        fits[key] = (rays, _refine_line(rays, p0, u0))
+    return fits[key][1]
 
 
 def _pencil(V):
