@@ -141,6 +141,15 @@ class _Structure:
             return x[:3] / x[3]
         return x[:3] / max(np.linalg.norm(x[:3]), 1e-300)
 
+    def translations(self, Rs: np.ndarray, W: np.ndarray, Y: np.ndarray) -> np.ndarray:
+        """:meth:`translation` for rotations (n, 3, 3) and their y (n, m) at once: (n, 3)
+        (the pseudo-inverse at the same relative cut-off as its least squares)."""
+        x = np.einsum("nkr,nr->nk", np.linalg.pinv(self.H(Rs), rcond=1e-10), Y @ W.T)
+        lam = x[:, 3]
+        finite = np.abs(lam) > 1e-9 * np.linalg.norm(x, axis=1)
+        scale = np.where(finite, lam, np.maximum(np.linalg.norm(x[:, :3], axis=1), 1e-300))
+        return x[:, :3] / scale[:, None]
+
     def residual(self, R: np.ndarray, W: np.ndarray, y: np.ndarray) -> np.ndarray:
         U, _, _ = np.linalg.svd(self.H(R[None])[0], full_matrices=False)
         Uq = U[:, :self.q]
@@ -277,8 +286,8 @@ def _starts(struct, W, R_init, cheirality=None):
     if cheirality is not None:
         head = order[len(inits):len(inits) + _FRONT_CHECKED]
         sample = cheirality.subset(_FRONT_SUBSAMPLE)
-        ok = {i: sample.front(grid[i], struct.translation(grid[i], W, Y[i])) >= 0.5
-              for i in head}
+        fronts = sample.fronts(grid[head], struct.translations(grid[head], W, Y[head]))
+        ok = dict(zip(head, fronts >= 0.5))
         order = order[:len(inits)] + sorted(head, key=lambda i: not ok[i]) \
             + order[len(inits) + _FRONT_CHECKED:]
     chosen = list(range(len(inits)))
@@ -310,13 +319,20 @@ class Cheirality:
         self.slack1, self.slack2 = slack1, slack2
 
     def depths(self, R, t):
-        """(N,), (N,): signed distances along ray 1 and ray 2 from their origins to their
-        closest points, for the pose ``X_2 = R X_1 + t``."""
-        L1 = plucker.transform(self.L1, R, t)
-        o1 = self.o1 @ R.T + t
+        """(..., N), (..., N): signed distances along ray 1 and ray 2 from their origins to
+        their closest points, for the poses ``X_2 = R X_1 + t`` (R (..., 3, 3), t (..., 3))."""
+        R, t = np.asarray(R, dtype=float), np.asarray(t, dtype=float)
+        if R.ndim == 2:
+            L1 = plucker.transform(self.L1, R, t)
+            o1 = self.o1 @ R.T + t
+        else:   # a stack of poses: the same section 2 motion of ray 1, broadcast
+            Rt = np.swapaxes(R, -1, -2)
+            Ra, Rb = self.L1[:, :3] @ Rt, self.L1[:, 3:] @ Rt
+            L1 = np.concatenate([Ra, Rb - plucker.cross(t[..., None, :], Ra)], axis=-1)
+            o1 = self.o1 @ Rt + t[..., None, :]
         p1, p2 = plucker.closest_points(L1, self.L2)
-        return (np.einsum("ij,ij->i", p1 - o1, L1[:, :3]),
-                np.einsum("ij,ij->i", p2 - self.o2, self.L2[:, :3]))
+        return (np.einsum("...ij,...ij->...i", p1 - o1, L1[..., :3]),
+                np.einsum("...ij,...ij->...i", p2 - self.o2, self.L2[:, :3]))
 
     def subset(self, n: int) -> "Cheirality":
         """The first n correspondences (the caller's sample is already random)."""
@@ -329,9 +345,13 @@ class Cheirality:
         length). Meeting at an origin (depth ~0) is not in front: the identity motion of a
         locally-central rig makes every pair of rays meet at its camera's centre. Derived
         points count as in front unless the point is behind them by more than their slack."""
+        return float(self.fronts(R, t))
+
+    def fronts(self, R, t) -> np.ndarray:
+        """:meth:`front` of the poses R (..., 3, 3), t (..., 3): shape (...)."""
         d1, d2 = self.depths(R, t)
-        return float(np.mean(raypairs.in_front_depths(d1, d2, raypairs.FRONT_EPS, self.slack1,
-                                                      self.slack2)))
+        return np.mean(raypairs.in_front_depths(d1, d2, raypairs.FRONT_EPS, self.slack1,
+                                                self.slack2), axis=-1)
 
 
 def _front(cheirality, R, t) -> float:

@@ -51,3 +51,28 @@ def test_angle_between_rotations_in_closed_form():
         Rb = Rotation.random(random_state=rng).as_matrix()
         Ra = Rotation.from_rotvec(angle * axis / np.linalg.norm(axis)).as_matrix() @ Rb
         assert abs(extract._angle(Ra, Rb) - angle) < 1e-12 + 1e-9 * angle
+
+
+@pytest.mark.parametrize("name", ["non_central", "axial", "x_slit"])
+def test_batched_translations_and_fronts_equal_one_pose_at_a_time(name):
+    """The grid's cheirality sort takes its rough translations and front shares for all
+    starts at once: the same as one start at a time (rounding aside)."""
+    sim = simulate(name, n=80, seed=6, canonical=True)
+    c = sim.corr
+    fit1, fit2 = classes.fit_class(c.view1, name), classes.fit_class(c.view2, name)
+    struct = extract._Structure(essential.factor_map(fit1.basis, fit2.basis))
+    rng = np.random.default_rng(2)
+    r = struct.Mw.shape[0]
+    W = rng.normal(size=(r, 2))
+    Rs = Rotation.random(12, random_state=rng).as_matrix()
+    Rs[0] = sim.corr.truth.R_2_1
+    Y = rng.normal(size=(12, 2))
+    ts = struct.translations(Rs, W, Y)
+    for R, y, t in zip(Rs, Y, ts):
+        np.testing.assert_allclose(t, struct.translation(R, W, y), rtol=1e-8, atol=1e-10)
+    cheir = extract.Cheirality(c.view1.plucker, c.view1.origins, c.view2.plucker,
+                               c.view2.origins)
+    ts[0] = sim.corr.truth.t_2_1
+    fronts = cheir.fronts(Rs, ts)
+    assert fronts.shape == (12,) and fronts[0] == 1.0
+    np.testing.assert_array_equal(fronts, [cheir.front(R, t) for R, t in zip(Rs, ts)])
