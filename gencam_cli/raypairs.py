@@ -93,9 +93,25 @@ class RayPairs:
         origins (1 when every origin is at its frame's origin)."""
         cached = self.__dict__.get("_size")
         if cached is None:
-            s = float(np.sqrt(np.mean(np.concatenate([self.o1, self.o2]) ** 2) * 3.0))
-            cached = self.__dict__["_size"] = s if s > 0 else 1.0
+            cached = self.__dict__["_size"] = _size_of(self.o1, self.o2)
         return cached
+
+    def blocks(self, index=None, rows: int | None = None):
+        """The rows ``index`` (default all) in blocks of ``rows`` (default
+        :data:`BLOCK_ROWS`): pairs ``(positions, RayPairs)``, the positions within ``index``
+        of each block's rows, and the block, whose :meth:`size` is the whole selection's, so
+        that evaluating block by block gives the numbers of one evaluation of the selection,
+        with temporaries of a block's length."""
+        rows = rows or BLOCK_ROWS
+        if index is None:
+            n, size = len(self), self.size()
+        else:
+            n, size = len(index), _size_of(self.o1[index], self.o2[index])
+        for start in range(0, n, rows):
+            at = slice(start, min(start + rows, n))
+            block = self.subset(at if index is None else index[at])
+            block.__dict__["_size"] = size
+            yield at, block
 
     def tables(self) -> dict:
         """Per-ray coefficients that make residuals bilinear in ``(vec(R), t)`` (row-major
@@ -121,6 +137,12 @@ class RayPairs:
         """True when every ray of both views passes through its frame's origin."""
         tol = CENTRAL_TOL * max(self.size(), 1.0)
         return bool(np.all(np.abs(self.b1) <= tol) and np.all(np.abs(self.b2) <= tol))
+
+
+def _size_of(o1: np.ndarray, o2: np.ndarray) -> float:
+    """:meth:`RayPairs.size` of the rays observed at ``o1``, ``o2`` (N, 3)."""
+    s = float(np.sqrt(np.mean(np.concatenate([o1, o2]) ** 2) * 3.0))
+    return s if s > 0 else 1.0
 
 
 def ray_residuals(rays: RayPairs, R: np.ndarray, t: np.ndarray, kind: str = "angular",
@@ -227,6 +249,28 @@ def _one_pose_terms(rays: RayPairs, R: np.ndarray, t: np.ndarray):
     c = plucker.cross(rays.a2, p)
     numerator = dot(rays.a2, q) + dot(rays.b2, p) + dot(c, np.broadcast_to(t, p.shape))
     return numerator, dot(rays.a2, p), plucker.norm(c)[None, :], dot(p, w), dot(rays.a2, w)
+
+
+#: Rows per block of :func:`residuals_and_depths`: bounds its temporaries (~15 arrays of a
+#: block's length) whatever N.
+BLOCK_ROWS = 1 << 17
+
+
+def residuals_and_depths(rays: RayPairs, R: np.ndarray, t: np.ndarray,
+                         kind: str = "angular"):
+    """:func:`ray_residuals` of one pose with only the depth scale ``rho`` of its parts
+    (what the mixture stage needs of every row), computed in blocks of :data:`BLOCK_ROWS`
+    rows: two arrays of N floats, whatever N, instead of a dozen.
+
+    Returns (r (N,), rho (N,) or None for ``kind="distance"``)."""
+    n = len(rays)
+    r = np.empty(n)
+    rho = np.empty(n) if kind == "angular" else None
+    for rows, block in rays.blocks():
+        r[rows], parts = ray_residuals(block, R, t, kind, with_parts=True)
+        if rho is not None:
+            rho[rows] = parts["rho"]
+    return r, rho
 
 
 def _reach2(lam, q):

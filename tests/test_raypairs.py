@@ -156,3 +156,33 @@ def test_essential_decomposition_recovers_the_pose():
     np.testing.assert_allclose(s, [1.0, 1.0, 0.0], atol=1e-9)
     batched = minimal.essential_decomposition(np.stack([E, 2.0 * E]))
     assert batched[0].shape == (2, 3, 3) and batched[2].shape == (2, 3)
+
+
+class TestBlocks:
+    """Evaluating block by block (bounded temporaries on large inputs) gives the numbers of
+    one evaluation over the whole selection."""
+
+    def test_residuals_and_depths_in_blocks_equal_one_evaluation(self, monkeypatch):
+        corr, pairs = pairs_of(n=200, noise_deg=0.1, outliers=0.3)
+        R, t = corr.truth.R_2_1, corr.truth.t_2_1 + 0.02
+        r, parts = raypairs.ray_residuals(pairs, R, t, with_parts=True)
+        monkeypatch.setattr(raypairs, "BLOCK_ROWS", 7)
+        rb, rho = raypairs.residuals_and_depths(raypairs.RayPairs.from_correspondences(corr),
+                                                R, t)
+        np.testing.assert_array_equal(rb, r)
+        np.testing.assert_array_equal(rho, parts["rho"])
+        rd, none = raypairs.residuals_and_depths(pairs, R, t, "distance")
+        np.testing.assert_array_equal(rd, raypairs.ray_residuals(pairs, R, t, "distance"))
+        assert none is None
+
+    def test_blocks_of_a_selection_keep_its_size(self):
+        corr, pairs = pairs_of(n=100)
+        idx = np.flatnonzero(np.arange(100) % 3 == 0)
+        whole = pairs.subset(idx)
+        got = list(pairs.blocks(idx, rows=8))
+        assert [len(b) for _, b in got] == [8] * 4 + [2]
+        assert all(b.size() == whole.size() for _, b in got)
+        J = np.concatenate([refine.residual_jacobian(b, corr.truth.R_2_1, corr.truth.t_2_1)[1]
+                            for _, b in got])
+        np.testing.assert_array_equal(
+            J, refine.residual_jacobian(whole, corr.truth.R_2_1, corr.truth.t_2_1)[1])

@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from ..raypairs import ray_residuals
+from ..raypairs import ray_residuals, residuals_and_depths
 from ..refine import _LOSSES, refine, residual_jacobian
 
 #: Without a threshold from the user, the final refinement's window is widened until it
@@ -57,7 +57,7 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0,
     (``mixture["outliers_uniform"]`` false).
     """
     all_rays, n = rays, len(rays)
-    r, parts = ray_residuals(rays, pose.R_2_1, pose.t_2_1, kind, with_parts=True)
+    r, parts = _rows_residuals(rays, pose, kind)
     half_width = float(np.max(np.abs(r[inliers])))
     sampled = n > REFINE_ROWS
     if sampled:
@@ -73,7 +73,7 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0,
                                      FINAL_NFEV)
         pose = refinement.pose
     if sampled:
-        r, parts = ray_residuals(all_rays, pose.R_2_1, pose.t_2_1, kind, with_parts=True)
+        r, parts = _rows_residuals(all_rays, pose, kind)
     window = np.abs(r) <= half_width
     width = max(half_width, test_width or 0.0)
     # No correspondence beyond RANSAC's window: no outlier was seen, so none is assumed
@@ -133,11 +133,20 @@ def _em_rounds(rays, pose, kind: str, half_width: float, widen: bool, r, parts):
     return refinement, (share, sigma, half_width), (pose, r, parts)
 
 
+def _rows_residuals(rays, pose, kind: str):
+    """The residuals of ``pose`` on every row and the parts of them this stage reads (the
+    depth scale ``rho`` of :func:`_depth_odds`), in blocks of rows
+    (:func:`raypairs.residuals_and_depths`): the mixture stage sees all N rows of large
+    inputs, where a dozen N-long parts would dominate the memory."""
+    r, rho = residuals_and_depths(rays, pose.R_2_1, pose.t_2_1, kind)
+    return r, ({} if rho is None else {"rho": rho})
+
+
 def _refined_window(rays, pose, kind: str, share: float, sigma: float, half_width: float,
                     max_nfev: int):
     """One refinement on the mixture's likelihood over the rows of ``rays`` within the
     window ``|r| <= half_width`` of ``pose`` (with their depth odds)."""
-    r, parts = ray_residuals(rays, pose.R_2_1, pose.t_2_1, kind, with_parts=True)
+    r, parts = _rows_residuals(rays, pose, kind)
     window = np.abs(r) <= half_width
     odds = _depth_odds(parts, window)
     return refine(rays.subset(window), pose, residual=kind,
@@ -179,7 +188,10 @@ def _hidden_outliers(rays, pose, mask, kind, sigma) -> np.ndarray:
     rows rarely do: the others' leverages are ~p / N).
     """
     idx = np.flatnonzero(mask)
-    r, J = residual_jacobian(rays.subset(idx), pose.R_2_1, pose.t_2_1, kind)
+    # Block by block (the Jacobian's temporaries are a dozen arrays of the block's length).
+    r, J = np.empty(len(idx)), np.empty((len(idx), 6))
+    for at, block in rays.blocks(idx):
+        r[at], J[at] = residual_jacobian(block, pose.R_2_1, pose.t_2_1, kind)
     A_inv = np.linalg.pinv(J.T @ J, rcond=1e-10)
     h = np.clip(np.einsum("ij,jk,ik->i", J, A_inv, J), 0.0, 1.0 - 1e-12)
     studentized = np.abs(r) / (sigma * np.sqrt(1.0 - h))
