@@ -1,4 +1,4 @@
-"""Accuracy and speed of robust estimation and refinement (gencam_cli/robust.py, refine.py).
+"""Accuracy and speed of robust estimation and refinement (gencam_cli/robust/, refine.py).
 
 Tables (medians over seeded trials):
 

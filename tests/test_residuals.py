@@ -1,7 +1,7 @@
 """Residuals of a pose on ray correspondences (gencam_cli/residuals.py).
 
 The geometric tests build small seeded scenes by hand, because each needs to control where
-the rays are observed and where they meet; the per-class test at the truth uses simulate.py.
+the rays are observed and where they meet; the per-class test at the truth uses simulate/.
 """
 
 from __future__ import annotations

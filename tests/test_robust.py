@@ -1,5 +1,5 @@
 """Minimal solver, LO-RANSAC and the nonlinear solve of degenerate rig data
-(gencam_cli/minimal.py, gencam_cli/robust.py)."""
+(gencam_cli/minimal.py, gencam_cli/robust/)."""
 
 from __future__ import annotations
 
