@@ -137,18 +137,13 @@ class _Structure:
         """The least-squares ``t = tau / lambda`` for R and the candidate ``W y`` (rough: a
         unit direction when lambda vanishes)."""
         x, *_ = np.linalg.lstsq(self.H(R[None])[0], W @ y, rcond=1e-10)
-        if abs(x[3]) > 1e-9 * np.linalg.norm(x):
-            return x[:3] / x[3]
-        return x[:3] / max(np.linalg.norm(x[:3]), 1e-300)
+        return _tau_over_lambda(x)
 
     def translations(self, Rs: np.ndarray, W: np.ndarray, Y: np.ndarray) -> np.ndarray:
         """:meth:`translation` for rotations (n, 3, 3) and their y (n, m) at once: (n, 3)
         (the pseudo-inverse at the same relative cut-off as its least squares)."""
         x = np.einsum("nkr,nr->nk", np.linalg.pinv(self.H(Rs), rcond=1e-10), Y @ W.T)
-        lam = x[:, 3]
-        finite = np.abs(lam) > 1e-9 * np.linalg.norm(x, axis=1)
-        scale = np.where(finite, lam, np.maximum(np.linalg.norm(x[:, :3], axis=1), 1e-300))
-        return x[:, :3] / scale[:, None]
+        return _tau_over_lambda(x)
 
     def residual(self, R: np.ndarray, W: np.ndarray, y: np.ndarray) -> np.ndarray:
         U, _, _ = np.linalg.svd(self.H(R[None])[0], full_matrices=False)
@@ -299,6 +294,15 @@ def _starts(struct, W, R_init, cheirality=None):
     return [(grid[i], Y[i]) for i in chosen]
 
 
+def _tau_over_lambda(x: np.ndarray) -> np.ndarray:
+    """``t = tau / lambda`` of solutions ``x = (tau, lambda)`` (..., 4), or the unit direction
+    of tau where lambda vanishes (``|lambda| <= 1e-9 |x|``): (..., 3)."""
+    lam = x[..., 3]
+    finite = np.abs(lam) > 1e-9 * np.linalg.norm(x, axis=-1)
+    scale = np.where(finite, lam, np.maximum(np.linalg.norm(x[..., :3], axis=-1), 1e-300))
+    return x[..., :3] / scale[..., None]
+
+
 class Cheirality:
     """Depths of the point where each pair of rays meets, along both rays, under a pose.
 
@@ -318,19 +322,20 @@ class Cheirality:
         self.L1, self.o1, self.L2, self.o2 = L1, o1, L2, o2
         self.slack1, self.slack2 = slack1, slack2
 
+    def meeting(self, R, t):
+        """Ray 1 moved into view 2 by the poses ``X_2 = R X_1 + t`` (R (3, 3) or (H, 3, 3),
+        t (3,) or (H, 3)), its origins there, and the closest points of the two rays:
+        (L1 (..., N, 6), o1 (..., N, 3), p1 (..., N, 3), p2 (..., N, 3))."""
+        R, t = np.asarray(R, dtype=float), np.asarray(t, dtype=float)
+        L1 = plucker.transform(self.L1, R, t)
+        o1 = self.o1 @ np.swapaxes(R, -1, -2) + (t if R.ndim == 2 else t[..., None, :])
+        p1, p2 = plucker.closest_points(L1, self.L2)
+        return L1, o1, p1, p2
+
     def depths(self, R, t):
         """(..., N), (..., N): signed distances along ray 1 and ray 2 from their origins to
-        their closest points, for the poses ``X_2 = R X_1 + t`` (R (..., 3, 3), t (..., 3))."""
-        R, t = np.asarray(R, dtype=float), np.asarray(t, dtype=float)
-        if R.ndim == 2:
-            L1 = plucker.transform(self.L1, R, t)
-            o1 = self.o1 @ R.T + t
-        else:   # a stack of poses: the same section 2 motion of ray 1, broadcast
-            Rt = np.swapaxes(R, -1, -2)
-            Ra, Rb = self.L1[:, :3] @ Rt, self.L1[:, 3:] @ Rt
-            L1 = np.concatenate([Ra, Rb - plucker.cross(t[..., None, :], Ra)], axis=-1)
-            o1 = self.o1 @ Rt + t[..., None, :]
-        p1, p2 = plucker.closest_points(L1, self.L2)
+        their closest points, for the poses of :meth:`meeting`."""
+        L1, o1, p1, p2 = self.meeting(R, t)
         return (np.einsum("...ij,...ij->...i", p1 - o1, L1[..., :3]),
                 np.einsum("...ij,...ij->...i", p2 - self.o2, self.L2[:, :3]))
 

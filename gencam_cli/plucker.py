@@ -90,11 +90,17 @@ def to_origins(lines: np.ndarray):
 def transform(lines: np.ndarray, R_b_a: np.ndarray, t_b_a: np.ndarray) -> np.ndarray:
     """Lines of frame a expressed in frame b, where points map as ``X_b = R_b_a X_a + t_b_a``.
 
-    Section 2: ``a_b = R a_a``, ``b_b = R b_a - [t]x R a_a``.
+    Section 2: ``a_b = R a_a``, ``b_b = R b_a - [t]x R a_a``. One pose (R (3, 3), t (3,)):
+    lines (..., 6) -> (..., 6); a stack of poses (R (H, 3, 3), t (H, 3)): lines (N, 6) ->
+    (H, N, 6).
     """
     lines = np.asarray(lines, dtype=float)
-    Ra = lines[..., :3] @ R_b_a.T
-    Rb = lines[..., 3:] @ R_b_a.T
+    R_b_a, t_b_a = np.asarray(R_b_a, dtype=float), np.asarray(t_b_a, dtype=float)
+    if R_b_a.ndim > 2:       # each pose's t against each of its lines
+        t_b_a = t_b_a[..., None, :]
+    R_t = np.swapaxes(R_b_a, -1, -2)
+    Ra = lines[..., :3] @ R_t
+    Rb = lines[..., 3:] @ R_t
     return np.concatenate([Ra, Rb - cross(t_b_a, Ra)], axis=-1)
 
 

@@ -214,8 +214,6 @@ def ray_residuals(rays: RayPairs, R: np.ndarray, t: np.ndarray, kind: str = "ang
                  "at_infinity": at_infinity}
         if kind == "angular":
             parts["rho"] = rho
-            parts["reach1"] = np.sqrt(_reach2(lam1, rays.q1))
-            parts["reach2"] = np.sqrt(_reach2(lam2, rays.q2))
         return r, {k: v.reshape(shape) for k, v in parts.items()}
     return r
 
@@ -271,6 +269,12 @@ def residuals_and_depths(rays: RayPairs, R: np.ndarray, t: np.ndarray,
         if rho is not None:
             rho[rows] = parts["rho"]
     return r, rho
+
+
+def reach(lam, q):
+    """Distance from where a ray is observed to its foot at depth ``lam`` (:func:`_reach2`):
+    the terms of ``rho`` each ray contributes."""
+    return np.sqrt(_reach2(lam, q))
 
 
 def _reach2(lam, q):

@@ -53,8 +53,9 @@ q_i`` is the squared distance from the view's viewpoint (the point nearest all i
 the ray, whatever the side: only the lines are used.
 
 Lines are undirected in eq. 5, and so are the algebraic and distance residuals. The ray
-directions of the file enter the angle (depths count in front only) and ``behind``: the correspondences whose foot of the common perpendicular lies
-behind the origin of either ray (``a_i . (p_i - o_i) <= 0``: not strictly in front; at infinity: ``a1' . a2 <= 0``),
+directions of the file enter the angle (depths count in front only) and ``behind``: the
+correspondences whose foot of the common perpendicular lies behind the origin of either ray
+(``a_i . (p_i - o_i) <= 0``: not strictly in front; at infinity: ``a1' . a2 <= 0``),
 evidence of a pose on the wrong side (cheirality), reported and not judged; for a view whose
 points are derived (Plücker input) only a foot behind the derived point by more than
 ``RaySet.front_slack`` counts (behind wherever the camera observed the ray).
@@ -71,7 +72,7 @@ import numpy as np
 
 from . import plucker
 from .errors import InputError
-from .raypairs import RayPairs, in_front_depths, ray_residuals
+from .raypairs import RayPairs, in_front_depths, ray_residuals, reach
 from .rays import CorrespondenceSet, Pose, front_slack
 
 #: Percentiles reported in every summary besides the median and the max.
@@ -190,8 +191,8 @@ def line_residuals(L1_1, o1_1, L2_2, o2_2, R_2_1, t_2_1, q1=None, q2=None, slack
     # r = +-delta / rho; each ray misses the meeting point by delta reach_i / rho^2, and
     # theta = |r| / sqrt(2) is their RMS (at infinity each misses it by half the rays' angle).
     theta = np.abs(r) / math.sqrt(2.0)
-    theta1 = np.where(at_infinity, theta, np.abs(r) * parts["reach1"] / parts["rho"])
-    theta2 = np.where(at_infinity, theta, np.abs(r) * parts["reach2"] / parts["rho"])
+    theta1 = np.where(at_infinity, theta, np.abs(r) * reach(parts["lambda1"], q1) / parts["rho"])
+    theta2 = np.where(at_infinity, theta, np.abs(r) * reach(parts["lambda2"], q2) / parts["rho"])
     if q1 is not None and slack1 is None:
         slack1 = front_slack(q1)
     if q2 is not None and slack2 is None:

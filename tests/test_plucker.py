@@ -104,3 +104,17 @@ def test_normalize_and_plucker_residual():
     assert np.abs(plucker.plucker_residual(L)).max() < 1e-12
     at_infinity = np.array([[0, 0, 0, 0, 3.0, 4.0]])
     np.testing.assert_allclose(plucker.normalize(at_infinity), [[0, 0, 0, 0, 0.6, 0.8]])
+
+
+def test_transform_of_a_stack_of_poses_is_each_pose_in_turn():
+    rng = np.random.default_rng(11)
+    L = plucker.from_origins(rng.normal(size=(7, 3)), rng.normal(size=(7, 3)))
+    R = Rotation.random(4, random_state=rng).as_matrix()
+    t = rng.normal(size=(4, 3))
+    stacked = plucker.transform(L, R, t)
+    assert stacked.shape == (4, 7, 6)
+    for k in range(4):
+        np.testing.assert_allclose(stacked[k], plucker.transform(L, R[k], t[k]),
+                                   rtol=1e-13, atol=1e-14)
+    one = plucker.transform(L[0], R[0], t[0])          # a single line keeps its shape
+    assert one.shape == (6,)

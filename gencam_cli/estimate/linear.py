@@ -333,8 +333,7 @@ def _homography_test(a1, a2, e_gap: float) -> dict:
 def _planarity(cheirality: extract.Cheirality, R, t) -> float:
     """Thickness of the scene the pose triangulates: the smallest over the largest singular
     value of the centred meeting points (0 for a plane, a calibration board)."""
-    L1 = plucker.transform(cheirality.L1, R, t)
-    p1, p2 = plucker.closest_points(L1, cheirality.L2)
+    _, _, p1, p2 = cheirality.meeting(R, t)
     X = 0.5 * (p1 + p2)
     X = X[np.all(np.isfinite(X), axis=1)]
     if len(X) < 4:
