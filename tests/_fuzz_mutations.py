@@ -10,6 +10,7 @@ input: 0, or 1 for a failed answer).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
@@ -291,6 +292,14 @@ def _ray_dataset(rng, f):
     return group, key
 
 
+@contextlib.contextmanager
+def _edited(base, target):
+    """A copy of the HDF5 file ``base`` at ``target``, open for editing."""
+    shutil.copyfile(base, target)
+    with h5py.File(target, "a") as f:
+        yield f
+
+
 def _replace(group, key, value, **kwargs):
     del group[key]
     group.create_dataset(key, data=value, **kwargs)
@@ -313,9 +322,8 @@ def h5_bytes(rng, base, target, command):
 
 
 def h5_values(rng, base, target, command):
-    shutil.copyfile(base, target)
     value = _pick(rng, [np.nan, np.inf, -np.inf, 1e300, -1e308, 1e31])
-    with h5py.File(target, "a") as f:
+    with _edited(base, target) as f:
         group, key = _ray_dataset(rng, f)
         name = group.name
         arr = group[key][()]
@@ -325,8 +333,7 @@ def h5_values(rng, base, target, command):
 
 
 def h5_zero_direction(rng, base, target, command):
-    shutil.copyfile(base, target)
-    with h5py.File(target, "a") as f:
+    with _edited(base, target) as f:
         name = _pick(rng, _ray_groups(f))
         group = f[name]
         key = "plucker" if "plucker" in group else "directions"
@@ -337,8 +344,7 @@ def h5_zero_direction(rng, base, target, command):
 
 
 def h5_shape_or_type(rng, base, target, command):
-    shutil.copyfile(base, target)
-    with h5py.File(target, "a") as f:
+    with _edited(base, target) as f:
         group, key = _ray_dataset(rng, f)
         name = group.name
         arr = group[key][()]
@@ -367,8 +373,7 @@ def h5_shape_or_type(rng, base, target, command):
 
 
 def h5_structure(rng, base, target, command):
-    shutil.copyfile(base, target)
-    with h5py.File(target, "a") as f:
+    with _edited(base, target) as f:
         group, key = _ray_dataset(rng, f)
         name = group.name
         n = len(group[key])
@@ -412,8 +417,7 @@ def h5_structure(rng, base, target, command):
 
 
 def h5_truth(rng, base, target, command):
-    shutil.copyfile(base, target)
-    with h5py.File(target, "a") as f:
+    with _edited(base, target) as f:
         if "truth" not in f:
             return Mutant("no truth to break", VALID)
         how = _pick(rng, ["R scaled", "R shape", "R nan", "t huge", "t strings", "as dataset",
