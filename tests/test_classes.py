@@ -627,5 +627,24 @@ def test_classifying_again_at_other_tolerances_reuses_the_line_fits(monkeypatch,
         fresh = classes.classify(RaySet.from_origins(rays.origins.copy(),
                                                      rays.directions.copy()), tol)
         assert c.name == fresh.name
-        np.testing.assert_array_equal(c.singular_values, fresh.singular_values)
-        assert c.residuals == fresh.residuals
+        # Same computations on copies: equal but for rounding (BLAS may take other paths
+        # for other memory), never for a different fit.
+        np.testing.assert_allclose(c.singular_values, fresh.singular_values, rtol=1e-12,
+                                   atol=1e-15)
+        _assert_close_tree(c.residuals, fresh.residuals)
+
+
+def _assert_close_tree(a, b, rtol=1e-10):
+    """Nested dicts/lists of the same keys and strings, their numbers within ``rtol``."""
+    if isinstance(a, dict):
+        assert a.keys() == b.keys()
+        for k in a:
+            _assert_close_tree(a[k], b[k], rtol)
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b)
+        for x, y in zip(a, b):
+            _assert_close_tree(x, y, rtol)
+    elif isinstance(a, float):
+        assert b == pytest.approx(a, rel=rtol, abs=1e-15)
+    else:
+        assert a == b

@@ -73,6 +73,13 @@ def test_batched_translations_and_fronts_equal_one_pose_at_a_time(name):
     cheir = extract.Cheirality(c.view1.plucker, c.view1.origins, c.view2.plucker,
                                c.view2.origins)
     ts[0] = sim.corr.truth.t_2_1
+    d1, d2 = cheir.depths(Rs, ts)
+    for R, t, e1, e2 in zip(Rs, ts, d1, d2):
+        one1, one2 = cheir.depths(R, t)
+        np.testing.assert_allclose(e1, one1, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(e2, one2, rtol=1e-10, atol=1e-12)
     fronts = cheir.fronts(Rs, ts)
-    assert fronts.shape == (12,) and fronts[0] == 1.0
-    np.testing.assert_array_equal(fronts, [cheir.front(R, t) for R, t in zip(Rs, ts)])
+    assert fronts.shape == (12,) and fronts[0] == 1.0          # all of them, at the truth
+    # Shares of the same depths: equal unless a depth lies within rounding of the bound.
+    np.testing.assert_allclose(fronts, [cheir.front(R, t) for R, t in zip(Rs, ts)],
+                               atol=1.0 / len(c) + 1e-12)

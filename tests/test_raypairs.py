@@ -169,10 +169,12 @@ class TestBlocks:
         monkeypatch.setattr(raypairs, "BLOCK_ROWS", 7)
         rb, rho = raypairs.residuals_and_depths(raypairs.RayPairs.from_correspondences(corr),
                                                 R, t)
-        np.testing.assert_array_equal(rb, r)
-        np.testing.assert_array_equal(rho, parts["rho"])
+        # The same per-row arithmetic (the blocks keep the whole set's size): rounding only.
+        np.testing.assert_allclose(rb, r, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(rho, parts["rho"], rtol=1e-12, atol=1e-15)
         rd, none = raypairs.residuals_and_depths(pairs, R, t, "distance")
-        np.testing.assert_array_equal(rd, raypairs.ray_residuals(pairs, R, t, "distance"))
+        np.testing.assert_allclose(rd, raypairs.ray_residuals(pairs, R, t, "distance"),
+                                   rtol=1e-12, atol=1e-15)
         assert none is None
 
     def test_blocks_of_a_selection_keep_its_size(self):
@@ -184,5 +186,6 @@ class TestBlocks:
         assert all(b.size() == whole.size() for _, b in got)
         J = np.concatenate([refine.residual_jacobian(b, corr.truth.R_2_1, corr.truth.t_2_1)[1]
                             for _, b in got])
-        np.testing.assert_array_equal(
-            J, refine.residual_jacobian(whole, corr.truth.R_2_1, corr.truth.t_2_1)[1])
+        np.testing.assert_allclose(
+            J, refine.residual_jacobian(whole, corr.truth.R_2_1, corr.truth.t_2_1)[1],
+            rtol=1e-12, atol=1e-12)
