@@ -24,6 +24,8 @@ from gencam_cli.simulate import simulate
 HALF_PIXEL_DEG = float(np.degrees(0.5 / 500.0))
 #: The spherical mirror of case 3: small and close to its pinhole, so nearly central.
 WEAK_MIRROR = {"radius": 0.02, "distance": 2.0}
+#: The noise of bench/bench_classes_outliers.py (degrees), whose seeds some tests replay.
+BENCH_NOISE_DEG = 0.057
 REAL = Path(__file__).resolve().parent.parent / ".." / "shared" / "data" / "real_stereo"
 
 
@@ -83,12 +85,11 @@ class TestOutliers:
         assert threshold is None or threshold < 0.1 * raypairs.RayPairs.from_correspondences(
             sim.corr).size()
 
-    @pytest.mark.xfail(strict=True, reason=(
-        "open (issue 10): after merging the one angular residual and derived-point cheirality "
-        "with the class-aware robust stage, seed 0 is 0.062 deg off against the ML optimum's "
-        "0.029 (2.2x; it was within 1.5x on the robust stage alone)"))
     def test_central_with_catadioptric(self):
-        """Case 3 with outliers: a central camera and an axial spherical-mirror one."""
+        """Case 3 with outliers: a central camera and an axial spherical-mirror one. One
+        wrong match fits the geometry within the noise (no test can reject it): the answer
+        is the least squares of the inliers with it, converged (it was 0.062 deg off when the
+        mixture rounds' few evaluations were the answer)."""
         sim = simulate("central", "axial", n=200, seed=0, noise_deg=HALF_PIXEL_DEG,
                        outliers=0.3, options2=WEAK_MIRROR)
         res = gencam(sim)
@@ -105,6 +106,67 @@ class TestOutliers:
         assert robust.found_good_hypothesis(
             robust.RansacResult(Pose(np.eye(3), np.zeros(3)), np.ones(200, bool), 60, 1, 0.0,
                                 "angular", 0.35, False, 0), 200)
+
+    def test_narrow_window_keeps_the_inliers_tails(self):
+        """50 % outliers, every one beyond RANSAC's window (about 3 sigmas): EM within the
+        window alone took the inliers' tails for outliers (17 of 100 true inliers dropped,
+        1.3x the optimum); the outliers' density beyond the window says none is inside."""
+        sim = simulate("axial", n=200, seed=4, noise_deg=HALF_PIXEL_DEG, outliers=0.5)
+        res = gencam(sim, seed=0)
+        mask = np.asarray(res.robust["inlier_mask"], bool)
+        assert np.sum(sim.inlier & ~mask) == 0 and np.sum(~sim.inlier & mask) == 0
+        ml = ml_rotation_error(sim.corr, sim.inlier)
+        assert rotation_error_deg(res.pose.R_2_1, sim.truth.R_2_1) < 1.05 * ml
+
+    def test_genuine_row_of_high_leverage_is_kept(self):
+        """A true inlier seen from an unusual direction carries over half of the information
+        on a direction of the pose (hat diagonal 0.54) at a depth typical of the scene: it
+        stays (dropping it took the error from the optimum's 0.018 to 0.029 deg)."""
+        sim = simulate("axial", n=200, seed=0, noise_deg=BENCH_NOISE_DEG, outliers=0.5)
+        res = gencam(sim, seed=0)
+        mask = np.asarray(res.robust["inlier_mask"], bool)
+        assert np.array_equal(mask, sim.inlier)
+        ml = ml_rotation_error(sim.corr, sim.inlier)
+        assert rotation_error_deg(res.pose.R_2_1, sim.truth.R_2_1) < 1.05 * ml
+
+    def test_wrong_matches_near_a_camera_are_removed_one_after_another(self):
+        """Five wrong matches whose rays nearly meet near the cameras (depth ~1 against the
+        scene's 4-10) pull the pose onto themselves together: each one's leverage shows
+        once the others are gone (removed in one round only, three stayed: 0.49 deg off,
+        11x the optimum, 'determined')."""
+        sim = simulate("central", "x_slit", n=200, seed=8, noise_deg=HALF_PIXEL_DEG,
+                       outliers=0.5)
+        res = gencam(sim, seed=0)
+        mask = np.asarray(res.robust["inlier_mask"], bool)
+        assert np.sum(~sim.inlier & mask) <= 1
+        ml = ml_rotation_error(sim.corr, sim.inlier)
+        assert rotation_error_deg(res.pose.R_2_1, sim.truth.R_2_1) < 2.0 * ml
+        assert res.to_json()["refine"]["mixture"]["hidden_outliers"] >= 4
+
+    def test_outlier_share_from_beyond_the_window(self):
+        """Outliers spread far wider than the window: their count in the band beyond it
+        predicts their count inside, within binomial scatter."""
+        rng = np.random.default_rng(3)
+        sigma, n_in, n_out, spread = 1.0, 2000, 20000, 100.0
+        r = np.concatenate([rng.normal(0, sigma, n_in), rng.uniform(-spread, spread, n_out)])
+        w = 3.0 * sigma
+        inside_out = n_out * w / spread
+        share = robust.mixture.window_outlier_share(r, w)
+        expected = inside_out / np.count_nonzero(np.abs(r) <= w)
+        # The band holds 3 x inside_out rows: the estimate's relative scatter ~1/sqrt(1800).
+        assert abs(share - expected) < 4 * expected / np.sqrt(3 * inside_out)
+        assert robust.mixture.window_outlier_share(r[np.abs(r) <= w], w) == 0.0
+
+    def test_known_share_recovers_sigma_in_a_narrow_window(self):
+        """At a known inlier share EM fits sigma alone: 3 sigmas of Gaussian residuals and no
+        outliers give sigma within sampling scatter (free EM trades the tails for a uniform
+        component there)."""
+        rng = np.random.default_rng(5)
+        r = rng.normal(0, 2.0, 20000)
+        r = r[np.abs(r) <= 6.0]
+        share, sigma = robust.fit_mixture(r, 6.0, share=1.0)
+        assert share == 1.0
+        assert abs(sigma - 2.0) < 4 * 2.0 / np.sqrt(2 * len(r))
 
     def test_mixture_outlier_test(self):
         """Uniform outliers in the window are recognised; a heavy-tailed inlier distribution

@@ -91,10 +91,11 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0,
     hidden = np.zeros(0, dtype=np.int64)
     if uniform:
         final = window & (np.abs(r) <= _likelier_inlier(share, sigma, half_width, odds))
-        if final.sum() > 12:
-            hidden = _hidden_outliers(all_rays, refinement.pose, final, kind, sigma)
-        if len(hidden):
-            final[hidden] = False
+        refinement, final, hidden = _without_hidden(all_rays, refinement, final, kind, sigma,
+                                                    _depth_suspects(parts, odds, window))
+        if not len(hidden) and not sampled:
+            # The rounds stop after a few evaluations each (they follow a moving model):
+            # the answer is least squares on the final inliers, converged.
             refinement = refine(all_rays.subset(final), refinement.pose, residual=kind)
     mixture = {"inlier_share": share, "sigma": sigma, "half_width": half_width,
                "outliers_uniform": uniform, "hidden_outliers": int(len(hidden)),
@@ -117,7 +118,8 @@ def _em_rounds(rays, pose, kind: str, half_width: float, widen: bool, r, parts):
     for _ in range(_MIXTURE_ROUNDS):
         window = np.abs(r) <= half_width
         odds = _depth_odds(parts, window)
-        fitted = fit_mixture(r[window], half_width, outlier_odds=odds[window])
+        fitted = fit_mixture(r[window], half_width, outlier_odds=odds[window],
+                             share=1.0 - window_outlier_share(r, half_width))
         if refinement is not None and np.allclose(fitted, (share, sigma), rtol=0.02):
             break   # the model no longer moves: another round would not either
         share, sigma = fitted
@@ -131,6 +133,29 @@ def _em_rounds(rays, pose, kind: str, half_width: float, widen: bool, r, parts):
         if widen:
             half_width = max(half_width, WINDOW_SIGMAS * sigma)
     return refinement, (share, sigma, half_width), (pose, r, parts)
+
+
+#: Rows with ``w < |r| <= OUTLIER_BAND w`` (just beyond the window of half width w) measure
+#: the outliers' density near zero (:func:`window_outlier_share`).
+OUTLIER_BAND = 4.0
+
+
+def window_outlier_share(r: np.ndarray, half_width: float) -> float:
+    """The share of the rows within the window ``|r| <= half_width`` that are outliers,
+    measured by the outliers' density just beyond it.
+
+    Within a window a few sigmas wide, a Gaussian's tail and a uniform component trade off
+    (EM finds "outliers" among inliers' tails, and sigma too small). Beyond the window every
+    row is an outlier, and outliers spread far wider than the window are locally uniform in
+    ``|r|``: the ``n_band`` rows of the band ``(w, OUTLIER_BAND w]`` predict
+    ``n_band / (OUTLIER_BAND - 1)`` of them within the window. ``r``: every row's residual.
+    """
+    a = np.abs(r)
+    n_window = np.count_nonzero(a <= half_width)
+    n_band = np.count_nonzero((a > half_width) & (a <= OUTLIER_BAND * half_width))
+    if n_window == 0:
+        return 0.0
+    return float(min(n_band / (OUTLIER_BAND - 1.0) / n_window, 1.0 - 1e-6))
 
 
 def _rows_residuals(rays, pose, kind: str):
@@ -173,7 +198,53 @@ STUDENTIZED_LIMIT = 4.0
 LEVERAGE_LIMIT = 0.5
 
 
-def _hidden_outliers(rays, pose, mask, kind, sigma) -> np.ndarray:
+#: Rounds of :func:`_without_hidden` (at most): removing a wrong match that pulled the pose
+#: onto itself lets the next one's leverage and residual show.
+HIDDEN_ROUNDS = 4
+
+
+#: A row whose log depth is farther than this many robust sigmas (1.4826 MAD) from the
+#: median of the window's is atypical of the inliers (:func:`_depth_suspects`).
+DEPTH_SIGMAS = 3.0
+
+
+def _depth_suspects(parts, odds, window) -> np.ndarray | None:
+    """The rows (N,) whose triangulated depth makes them suspect: typical of the outliers
+    (``odds > 1``, :func:`_depth_odds`) or atypical of the window's rows (log depth
+    ``rho`` beyond :data:`DEPTH_SIGMAS` robust sigmas of their median). A wrong match that
+    nearly meets near a camera is consistent with the pose and pulls it; the depths of the
+    true scene points are elsewhere. None without depths (distance residuals): every row
+    is suspect."""
+    rho = parts.get("rho")
+    if rho is None:
+        return None
+    logd = np.log(np.maximum(rho, 1e-300))
+    centre = np.median(logd[window])
+    spread = 1.4826 * np.median(np.abs(logd[window] - centre))
+    return (np.asarray(odds) > 1.0) | (np.abs(logd - centre) > DEPTH_SIGMAS * spread)
+
+
+def _without_hidden(rays, refinement, final, kind: str, sigma: float, suspect):
+    """Remove :func:`_hidden_outliers` from ``final`` and refine without them, round after
+    round until none is left (at most :data:`HIDDEN_ROUNDS`); ``(refinement, final,
+    indices removed)``. Two wrong matches near a camera share their pull: each one's
+    leverage shows only once the other is gone."""
+    final = final.copy()
+    removed = []
+    for _ in range(HIDDEN_ROUNDS):
+        if final.sum() <= 12:
+            break
+        hidden = _hidden_outliers(rays, refinement.pose, final, kind, sigma, suspect)
+        if not len(hidden):
+            break
+        removed.append(hidden)
+        final[hidden] = False
+        refinement = refine(rays.subset(final), refinement.pose, residual=kind)
+    return refinement, final, (np.concatenate(removed) if removed else
+                               np.zeros(0, dtype=np.int64))
+
+
+def _hidden_outliers(rays, pose, mask, kind, sigma, suspect=None) -> np.ndarray:
     """Indices of ``mask``'s rows whose residual, corrected for their leverage, is too large:
     ``|r_i| / (sigma sqrt(1 - h_i)) > STUDENTIZED_LIMIT`` with ``h_i`` the diagonal of the hat
     matrix ``J (J^T J)^+ J^T`` of the refined pose.
@@ -185,7 +256,10 @@ def _hidden_outliers(rays, pose, mask, kind, sigma) -> np.ndarray:
     any other. A wrong match can also be consistent (its rays nearly meet, near a camera):
     then only its leverage shows it, and where outliers are known to be present no single
     row is trusted to fix more than ``LEVERAGE_LIMIT`` of a direction of the pose (genuine
-    rows rarely do: the others' leverages are ~p / N).
+    rows rarely do: the others' leverages are ~p / N). With depths known, that distrust is
+    only for the ``suspect`` rows (N,) (:func:`_depth_suspects`): a genuine row seen from
+    an unusual direction also carries a large share of the information, and the pose
+    needs it.
     """
     idx = np.flatnonzero(mask)
     # Block by block (the Jacobian's temporaries are a dozen arrays of the block's length).
@@ -194,8 +268,12 @@ def _hidden_outliers(rays, pose, mask, kind, sigma) -> np.ndarray:
         r[at], J[at] = residual_jacobian(block, pose.R_2_1, pose.t_2_1, kind)
     A_inv = np.linalg.pinv(J.T @ J, rcond=1e-10)
     h = np.clip(np.einsum("ij,jk,ik->i", J, A_inv, J), 0.0, 1.0 - 1e-12)
-    studentized = np.abs(r) / (sigma * np.sqrt(1.0 - h))
-    return idx[(studentized > STUDENTIZED_LIMIT) | (h > LEVERAGE_LIMIT)]
+    scaled = np.abs(r) / np.sqrt(1.0 - h)
+    # The rows' own scale (1.4826 MAD of the leverage-scaled residuals), not the mixture's
+    # sigma: the wrong matches this looks for inflate a fitted sigma and hide behind it.
+    studentized = scaled / (1.4826 * float(np.median(scaled)) or sigma)
+    suspect = np.ones(len(idx), bool) if suspect is None else suspect[idx]
+    return idx[(studentized > STUDENTIZED_LIMIT) | ((h > LEVERAGE_LIMIT) & suspect)]
 
 
 def _outliers_uniform(r_window, sigma: float, half_width: float) -> bool:
@@ -299,9 +377,11 @@ def mixture_loss(inlier_share: float, sigma: float, half_width: float, outlier_o
     return rho, drho
 
 
-def fit_mixture(r: np.ndarray, half_width: float, iterations: int = 30, outlier_odds=1.0):
+def fit_mixture(r: np.ndarray, half_width: float, iterations: int = 30, outlier_odds=1.0,
+                share: float | None = None):
     """EM estimate of (inlier share, sigma) of residuals ``r`` under :func:`mixture_loss`'s
-    model, starting from sigma = 1.4826 median |r| (the MAD) and an inlier share of 0.9.
+    model, starting from sigma = 1.4826 median |r| (the MAD) and an inlier share of 0.9, or
+    of sigma alone at a known inlier ``share`` (:func:`window_outlier_share`).
 
     The residuals are those within ``[-half_width, half_width]``, so the Gaussian is taken
     as truncated there: its density is renormalised in the E-step and the M-step's variance
@@ -313,7 +393,7 @@ def fit_mixture(r: np.ndarray, half_width: float, iterations: int = 30, outlier_
 
     r = np.asarray(r, dtype=float)
     sigma = max(1.4826 * float(np.median(np.abs(r))), 1e-300)
-    g = 0.9
+    g = 0.9 if share is None else float(np.clip(share, 1e-6, 1.0))
     r2 = r * r
     for _ in range(iterations):
         c = half_width / sigma
@@ -322,7 +402,8 @@ def fit_mixture(r: np.ndarray, half_width: float, iterations: int = 30, outlier_
                                                         * max(mass, 1e-300))
         dens_out = (1.0 - g) / (2.0 * half_width) * np.asarray(outlier_odds, dtype=float)
         p = dens_in / np.maximum(dens_in + dens_out, 1e-300)
-        g = float(np.clip(p.mean(), 1e-6, 1.0))
+        if share is None:
+            g = float(np.clip(p.mean(), 1e-6, 1.0))
         var = float(p @ r2) / max(float(p.sum()), 1e-300)
         ratio = 1.0 - 2.0 * c * math.exp(-0.5 * c * c) / (math.sqrt(2 * math.pi)
                                                            * max(mass, 1e-300))
