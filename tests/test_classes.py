@@ -615,7 +615,7 @@ def test_classifying_again_at_other_tolerances_reuses_the_line_fits(monkeypatch,
     calls = []
     real = primitives._refine_line
     monkeypatch.setattr(primitives, "_refine_line",
-                        lambda r, p, u: calls.append(1) or real(r, p, u))
+                        lambda r, p, u, **kw: calls.append(1) or real(r, p, u, **kw))
     e = classes.extent(rays)
     tols = (1e-4 * e, 1e-3 * e, 1e-2 * e)
     again = [classes.classify(rays, tol) for tol in tols]
@@ -648,3 +648,93 @@ def _assert_close_tree(a, b, rtol=1e-10):
         assert b == pytest.approx(a, rel=rtol, abs=1e-15)
     else:
         assert a == b
+
+
+# -- the floor of line fits --------------------------------------------------------------------
+
+def _line_rms(rays, line):
+    """RMS distance (file units) of rays (RaySet) from a line {"point", "direction"}."""
+    L = plucker.from_origins(np.asarray(line["point"], float)[None],
+                             _unit(line["direction"])[None])
+    return float(np.sqrt(np.mean(plucker.distance(rays.plucker, L) ** 2)))
+
+
+@pytest.mark.parametrize("name, model, noise", [
+    ("non_central", "rig", 0.0), ("non_central", "ellipsoid_mirror", 0.0),
+    ("axial", None, 1e-3), ("x_slit", None, 1e-3), ("axial_infinite", None, 1e-3),
+    ("central_infinite", None, 0.0), ("linear_complex", None, 1e-3)])
+def test_no_line_comes_closer_to_the_rays_than_the_floor(name, model, noise):
+    """The floor of the line fits is a lower bound on every line's RMS distance to the rays:
+    below the least-squares axis (fitted in full), below random lines and lines through two
+    of the rays."""
+    from gencam_cli.classes.frame import _frame
+    from gencam_cli.classes.primitives import _line_floor
+    rays, _ = simulate.simulate_rays(name, 400, seed=3, model=model, noise=noise)
+    fr = _frame(rays)
+    floor = _line_floor(fr.M, fr.n) * fr.s
+    axial = classes.fit_class(rays, "axial") if name != "central_infinite" else None
+    if axial is not None:
+        assert floor <= axial.residuals["rms"] * (1 + 1e-9)
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        i, j = rng.choice(len(rays), 2, replace=False)
+        p = rays.origins[i] + rng.normal() * rays.directions[i]
+        q = rays.origins[j] + rng.normal() * rays.directions[j]
+        assert floor <= _line_rms(rays, {"point": p, "direction": q - p}) * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("name", ["axial", "x_slit", "x_slit_infinite", "central"])
+def test_the_floor_is_zero_for_rays_that_touch_a_line(name):
+    """Noise-free rays of a class with a line (or, central, every line through the centre)
+    have a floor of 0 despite the squared system's rounding: their fits are never cut short."""
+    from gencam_cli.classes.frame import _frame
+    from gencam_cli.classes.primitives import _line_floor
+    rays, _ = simulate.simulate_rays(name, 500, seed=2)
+    fr = _frame(rays)
+    assert _line_floor(fr.M, fr.n) == 0.0
+
+
+def test_a_fit_the_floor_rules_out_is_short_and_reports_its_own_residual(monkeypatch):
+    """On rays that no line comes near (a 4-pinhole rig), the line fits stop after a few
+    passes: the class is the same as with full fits, and each line class's reported residual
+    is the true RMS distance of the rays to the primitive it reports, above the floor."""
+    from gencam_cli.classes import primitives
+    from gencam_cli.classes.frame import _frame
+    rays, _ = simulate.simulate_rays("non_central", 800, seed=5, model="rig")
+    fr = _frame(rays)
+    floor = primitives._line_floor(fr.M, fr.n) * fr.s
+    passes = []
+    real = primitives._refine_line
+    monkeypatch.setattr(primitives, "_refine_line", lambda r, p, u, max_passes=400: (
+        passes.append(max_passes) or real(r, p, u, max_passes=max_passes)))
+    short = classes.classify(rays, seed=1)
+    assert passes and set(passes) == {primitives._FLOOR_PASSES}
+    for key in ("axial", "x_slit_infinite"):
+        fit = short.fits[key]
+        res = fit.residuals["parts"]["slit"] if key == "x_slit_infinite" else fit.residuals
+        line = (fit.primitives["axis"] if key == "axial" else fit.primitives["slits"][0])
+        assert _line_rms(rays, line) == pytest.approx(res["rms"], rel=1e-9)
+        assert res["rms"] >= floor
+    for i, slit in enumerate(short.fits["x_slit"].primitives["slits"]):
+        got = short.fits["x_slit"].residuals["parts"][f"slit{i + 1}"]["rms"]
+        assert _line_rms(rays, slit) == pytest.approx(got, rel=1e-9) and got >= floor
+    monkeypatch.setattr(primitives, "_FLOOR_MARGIN", np.inf)   # no floor: full fits
+    passes.clear()
+    full = classes.classify(rays, seed=1)
+    assert set(passes) == {400}
+    assert (full.name, full.linear_complex) == (short.name, short.linear_complex)
+    np.testing.assert_allclose(full.singular_values, short.singular_values, rtol=1e-12)
+
+
+def test_short_fits_are_kept_apart_from_full_ones():
+    """Rays classified first where the floor rules lines out (the default tolerance) and then
+    where it does not (a tolerance above the noise) get the answer of a fresh classification
+    at that tolerance: the short fits are not reused for it."""
+    rays, _ = simulate.simulate_rays("axial", 600, seed=6, noise=1e-3)
+    tol = 5e-3
+    classes.classify(rays)
+    again = classes.classify(rays, tol)
+    fresh = classes.classify(RaySet.from_origins(rays.origins.copy(),
+                                                 rays.directions.copy()), tol)
+    assert again.name == fresh.name == "axial"
+    _assert_close_tree(again.residuals, fresh.residuals)

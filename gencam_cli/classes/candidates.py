@@ -21,9 +21,9 @@ from .canonical import LINEAR_COMPLEX, ClassFit, from_primitive, _unit
 from .frame import _eigh, _Frame, _Rays
 from .primitives import (_COARSE_SAMPLE, _along, _angle_to_direction, _angle_to_plane,
                          _as_line, _central_point, _Context, _direction_axes, _fit_line,
-                         _line_distance_both_ends, _line_signed, _normal_plane_basis, _pencil,
-                         _pencil_roots, _pencil_type, _plane_distance, _plane_through,
-                         _point_distance, _sign_fixed)
+                         _line_distance_both_ends, _line_floor, _line_signed,
+                         _normal_plane_basis, _pencil, _pencil_roots, _pencil_type,
+                         _plane_distance, _plane_through, _point_distance, _sign_fixed)
 
 #: Candidate classes of :func:`classify`, with (dimension of the linear span of their rays
 #: in line space, constraints one ray puts on the primitive, parameters of the primitive).
@@ -394,14 +394,16 @@ class _Draws:
     """What classifying one ray set shares at every tolerance (none of it depends on the
     tolerance): the moment matrix's eigenvectors ``V`` and their pencil, the seeded subsample
     of :data:`FIT_SAMPLE` rays for the iterative fits, the coarse subsample of
-    :data:`_COARSE_SAMPLE` rays within it (None when the subsample is small) and the line
-    fits made on them (:func:`.primitives._fit_line`), all in the normalised frame."""
+    :data:`_COARSE_SAMPLE` rays within it (None when the subsample is small), the line
+    fits made on them (:func:`.primitives._fit_line`) and the floor no line fit can beat
+    (:func:`.primitives._line_floor`), all in the normalised frame."""
 
     V: np.ndarray
     pencil: tuple
     sample: _Rays
     coarse: _Rays | None
     line_fits: dict
+    line_floor: float = 0.0
 
 
 # The draws of each ray set (a RaySet is immutable) per (seed, FIT_SAMPLE), for as long as the
@@ -429,7 +431,7 @@ def _draws(fr: _Frame, seed: int, rays=None) -> _Draws:
     coarse = None
     if sample.n > 2 * _COARSE_SAMPLE:
         coarse = sample.subset(np.sort(rng.choice(sample.n, _COARSE_SAMPLE, replace=False)))
-    draws = _Draws(V, _pencil(V), sample, coarse, {})
+    draws = _Draws(V, _pencil(V), sample, coarse, {}, _line_floor(fr.M, fr.n))
     if memo is not None:
         memo[key] = draws
     return draws
@@ -445,7 +447,7 @@ def _context(fr: _Frame, seed: int, tol_n: float = np.inf, lever_n: float = 1.0,
     d = _draws(fr, seed, rays)
     coarse = d.coarse if np.isfinite(tol_n) else None
     return _Context(d.V, d.pencil, _pencil_type(d.pencil[1], pencil_thresh), tol_n, lever_n,
-                    coarse, d.line_fits), d.sample
+                    coarse, d.line_fits, d.line_floor), d.sample
 
 
 def _singular_values(V, chunks, n):

@@ -162,10 +162,11 @@ def _line_rows(a, b, p, u, e1, e2):
     return ok, rec / sine, J
 
 
-def _refine_line(r: _Rays, p0, u0):
+def _refine_line(r: _Rays, p0, u0, max_passes: int = 400):
     """Least squares on the distance of rays r to a line: Levenberg-Marquardt
-    (:func:`lm.minimize`) with the exact Jacobian of :func:`_line_rows`, re-centred on the
-    current line after each step. Returns (point, unit direction)."""
+    (:func:`lm.minimize`, at most ``max_passes`` passes over r, the start's included) with
+    the exact Jacobian of :func:`_line_rows`, re-centred on the current line after each
+    step. Returns (point, unit direction): the best line met, never worse than the start."""
     from .. import lm
 
     def evaluate(line):
@@ -188,7 +189,7 @@ def _refine_line(r: _Rays, p0, u0):
     # with fewer residuals than parameters.
     if r.n < 4 or not np.sqrt(2.0 * start.cost / r.n) > 1e-14:
         return _closest_to_origin(p0, u0), u0
-    end, _, _ = lm.minimize(start, evaluate, retract, max_passes=400, dof=r.n - 4,
+    end, _, _ = lm.minimize(start, evaluate, retract, max_passes=max_passes, dof=r.n - 4,
                             ftol=1e-12)
     p, u = end.state if end.cost < start.cost else (p0, u0)
     return _closest_to_origin(p, u), u
@@ -200,6 +201,43 @@ def _chart_step(p, u, e1, e2, dx):
     beta e2)``, as (its point closest to the origin, its unit direction)."""
     u_new = _unit(u + dx[2] * e1 + dx[3] * e2)
     return _closest_to_origin(p + dx[0] * e1 + dx[1] * e2, u_new), u_new
+
+
+#: A line fit stops after this many passes (the start's included) when no line can come
+#: within the tolerance (:func:`_line_floor`): the class is rejected whatever the fit, and
+#: its reported residual is that of the line reached, an upper bound on the least-squares
+#: optimum (Levenberg-Marquardt's first steps take the most of the decrease: within ~15 % of
+#: the optimum on a 4-pinhole rig, where the full fit takes ~40 passes).
+_FLOOR_PASSES = 6
+#: Rejected by the floor only when it exceeds the tolerance by this factor (the floor is a
+#: true lower bound; the factor keeps the decision clear of the rounding of both sides).
+_FLOOR_MARGIN = 2.0
+#: The floor's eigenvalues are lowered by this share of ``trace(M)`` (~2N) before the square
+#: root: they come from the squared system, whose rounding (~1e-16 of the largest, times the
+#: conditioning of the Schur complement, at most _FLOOR_COND) must never raise the bound.
+_FLOOR_ROUNDING = 1e-9
+#: The Schur complement is used only while ``sum a a^T`` is conditioned better than this.
+_FLOOR_COND = 1e3
+
+
+def _line_floor(M, n: int) -> float:
+    """A lower bound (normalised units) on the RMS distance of the n rays of moment matrix M
+    (normalised frame, ``sum L L^T``) to any line: no line fit can do better.
+
+    A ray (a, b) (|a| = 1) is at distance ``|a . m + b . u| / sine`` from the line of unit
+    direction u and moment part m (the reciprocal product over the sine of their angle, eq.
+    2): at least the reciprocal product, whose sum of squares is the quadratic form of M in
+    (u, m). Its minimum over m for each u is the Schur complement
+    ``S = M_bb - M_ba M_aa^-1 M_ab`` (3, 3), and over unit u its smallest eigenvalue (at
+    least M's smallest: |(u, m)| >= 1). The Plücker constraint ``u . m = 0`` is dropped, so
+    the bound can only be lower. Eigenvalues are lowered by :data:`_FLOOR_ROUNDING` x
+    ``trace(M)``, which makes the floor 0 for rays that touch a line to rounding."""
+    lam = _eigh(M)[0][0]
+    w, V = _eigh(M[:3, :3])
+    if w[0] > w[2] / _FLOOR_COND:
+        Bv = M[3:, :3] @ V
+        lam = max(lam, _eigh(M[3:, 3:] - (Bv / w) @ Bv.T)[0][0])
+    return float(np.sqrt(max(lam - _FLOOR_ROUNDING * np.trace(M), 0.0) / n))
 
 
 #: Rays of the first, coarse stage of a line fit; the fit continues on the whole subsample
@@ -228,6 +266,8 @@ class _Context:
         :func:`_pencil_type` of the pencil at the tolerance.
     tol_n, lever_n : float
         The tolerance and the lever over the extent (``tol_n`` inf: no tolerance).
+    line_floor : float
+        :func:`_line_floor` of all the rays (normalised units): no line comes closer.
     coarse : _Rays or None
         The coarse subsample of the line fits (:data:`_COARSE_SAMPLE` rays), or None.
     line_fits : dict
@@ -242,13 +282,23 @@ class _Context:
     lever_n: float
     coarse: _Rays | None
     line_fits: dict = field(default_factory=dict)
+    line_floor: float = 0.0
+
+    @property
+    def lines_ruled_out(self) -> bool:
+        """No line can come within the tolerance of all the rays (:func:`_line_floor`)."""
+        return self.line_floor > _FLOOR_MARGIN * self.tol_n
 
 
 def _fit_line(sample: _Rays, ctx: _Context, p0, u0):
     """A line touching the rays: least squares on a coarse sample, then on the whole sample
-    unless the coarse fit is already far outside the tolerance. Returns (point closest to
-    the origin, unit direction), normalised frame."""
+    unless the coarse fit is already far outside the tolerance. When no line can come
+    within the tolerance (``ctx.lines_ruled_out``), only :data:`_FLOOR_PASSES` passes on
+    the coarse sample (the sample without one). Returns (point closest to the origin, unit
+    direction), normalised frame."""
     coarse = ctx.coarse
+    if ctx.lines_ruled_out:
+        return _refined(coarse or sample, ctx, p0, u0, _FLOOR_PASSES)
     if coarse is not None:
         p0, u0 = _refined(coarse, ctx, p0, u0)
         rc = _line_signed(coarse, p0, u0)
@@ -257,14 +307,19 @@ def _fit_line(sample: _Rays, ctx: _Context, p0, u0):
     return _refined(sample, ctx, p0, u0)
 
 
-def _refined(rays: _Rays, ctx: _Context, p0, u0):
-    """:func:`_refine_line` of ``rays`` from ``(p0, u0)``, once: several classes start from
-    the same line of the same null space (axial, x_slit and x_slit_infinite), and the same
-    rays are classified at several tolerances (``ctx.line_fits`` is shared by them)."""
-    key = (id(rays), np.asarray(p0, float).tobytes(), np.asarray(u0, float).tobytes())
+def _refined(rays: _Rays, ctx: _Context, p0, u0, max_passes: int | None = None):
+    """:func:`_refine_line` of ``rays`` from ``(p0, u0)`` (with at most ``max_passes``
+    passes when given), once: several classes start from the same line of the same null
+    space (axial, x_slit and x_slit_infinite), and the same rays are classified at several
+    tolerances (``ctx.line_fits`` is shared by them; a short fit is kept apart from the full
+    one, so that every answer is the same whichever tolerance came first)."""
+    key = (id(rays), np.asarray(p0, float).tobytes(), np.asarray(u0, float).tobytes(),
+           max_passes)
     fits = ctx.line_fits
     if key not in fits:   # the rays are kept with their fit, so that their id stays their own
-        fits[key] = (rays, _refine_line(rays, p0, u0))
+        fit = (_refine_line(rays, p0, u0) if max_passes is None
+               else _refine_line(rays, p0, u0, max_passes=max_passes))
+        fits[key] = (rays, fit)
     return fits[key][1]
 
 
