@@ -47,7 +47,7 @@ class _Rays:
     def feet(self) -> np.ndarray:
         """Each ray's point closest to the normalised origin (the centroid): ``b x a``."""
         if "_feet" not in self.__dict__:
-            object.__setattr__(self, "_feet", np.cross(self.b, self.a))
+            object.__setattr__(self, "_feet", plucker.cross(self.b, self.a))
         return self.__dict__["_feet"]
 
     def moments(self) -> np.ndarray:
@@ -97,14 +97,23 @@ class _Frame:
         return {"point": self.point(delta * np.asarray(n)), "normal": _unit(n)}
 
 def _to_frame(lines, c, s) -> _Rays:
-    """Lines (K, 6) of the input frame in the normalised frame (unit a)."""
-    inv = 1.0 / plucker.norm(lines[:, :3])[:, None]
-    a = lines[:, :3] * inv
-    # Moving the origin to c: b' = a x (o - c) = b + c x a; then lengths over s.
-    b = lines[:, 3:] * inv + plucker.cross(c, a)
+    """Lines (K, 6) of the input frame in the normalised frame (unit a): the rays' a and b
+    are the two halves of one new (K, 6) array (:func:`_normalised`)."""
+    return _normalised(lines, c, s)[0]
+
+
+def _normalised(lines, c, s):
+    """Lines (K, 6) of the input frame moved to the origin c and lengths over s, with unit
+    a: returns (:class:`_Rays` whose a and b are views of L, L (K, 6)). One array written in
+    place: ``a = a_in / |a_in|``; moving the origin to c, ``b = b_in / |a_in| + c x a``
+    (``a x (o - c)``), then over s."""
+    inv = 1.0 / np.sqrt(np.einsum("ij,ij->i", lines[:, :3], lines[:, :3]))
+    L = np.multiply(lines, inv[:, None])
+    a, b = L[:, :3], L[:, 3:]
+    b += plucker.cross(c, a)
     if s != 1.0:
         b *= 1.0 / s
-    return _Rays(a, b)
+    return _Rays(a, b), L
 
 
 def _frame(rays) -> _Frame:
@@ -122,33 +131,11 @@ def _frame(rays) -> _Frame:
         bad = ~np.isfinite(origins).all(axis=1)
         raise InputError(f"ray {int(np.argmax(bad))}: non-finite origin (NaN or inf); "
                          f"{int(bad.sum())} such rays")
-    M0, a_sum, f_sum, f_sc, spread2 = np.zeros((6, 6)), np.zeros(3), np.zeros(3), \
-        np.zeros((3, 3)), 0.0
-    # A NaN, an infinity or a zero direction makes the sums non-finite: checked once at the
-    # end, and only then is the first bad ray looked for.
     keep = n * 48 <= _CACHE_BYTES
-    cache = []
     with np.errstate(divide="ignore", invalid="ignore"):
-        for start in range(0, n, CHUNK):
-            ch = _to_frame(L[start:start + CHUNK], c, 1.0)
-            if keep:
-                cache.append(ch)
-            M0 += ch.moments()
-            a_sum += ch.a.sum(axis=0)
-            f_sum += ch.feet.sum(axis=0)
-            f_sc += ch.feet.T @ ch.feet
-            d = origins[start:start + CHUNK] - c
-            spread2 += float(np.einsum("ij,ij->", d, d))
+        M0, sums, f_sc, spread2, cache = _moments(L, origins, c, keep)
     if not (np.isfinite(M0).all() and np.isfinite(f_sc).all()):
-        bad = ~np.isfinite(L).all(axis=1)
-        if bad.any():
-            raise InputError(f"ray {int(np.argmax(bad))}: non-finite coordinate (NaN or "
-                             f"inf); {int(bad.sum())} such rays")
-        zero = ~(plucker.norm(L[:, :3]) > 0)
-        if zero.any():
-            raise InputError(f"ray {int(np.argmax(zero))}: zero direction; {int(zero.sum())} "
-                             f"such rays")
-        raise InputError("the rays' moments overflow: coordinates too large")
+        _raise_bad(L)
     s = max(float(np.sqrt(np.trace(M0[3:, 3:]) / n)), float(np.sqrt(spread2 / n)))
     if not s > 1e-10 * np.linalg.norm(c):
         # Every ray passes through one point and every origin is that point (s is rounding):
@@ -158,8 +145,49 @@ def _frame(rays) -> _Frame:
         np.multiply(ch.b, 1.0 / s, out=ch.b)
         ch.__dict__.pop("_feet", None)   # recomputed, in the scaled frame, when needed
     D = np.concatenate([np.ones(3), np.full(3, 1.0 / s)])
-    return _Frame(L, c, s, M0 * np.outer(D, D), a_sum, f_sum / s, f_sc / s**2,
+    # The feet q = b x a are linear in the products a_j b_k: their sum is read off M0.
+    M_ab = M0[:3, 3:]
+    f_sum = np.array([M_ab[2, 1] - M_ab[1, 2], M_ab[0, 2] - M_ab[2, 0],
+                      M_ab[1, 0] - M_ab[0, 1]])
+    return _Frame(L, c, s, M0 * np.outer(D, D), sums[:3], f_sum / s, f_sc / s**2,
                   cache if keep else None)
+
+
+def _moments(L, origins, c, keep: bool):
+    """One pass over the rays in chunks of :data:`CHUNK`, origin at c, unscaled: the moment
+    matrix ``sum L L^T`` (6, 6), the sums of a and b (6,), the scatter of the feet
+    ``sum q q^T`` (3, 3) (q = b x a), the origins' ``sum |o - c|^2`` and the chunks (a list
+    of :class:`_Rays`, empty unless ``keep``). A NaN, an infinity or a zero direction makes
+    the sums non-finite (checked by the caller)."""
+    M0, sums, f_sc, spread2, cache = np.zeros((6, 6)), np.zeros(6), np.zeros((3, 3)), 0.0, []
+    ones = np.ones(min(CHUNK, len(L)))
+    feet = np.empty((len(ones), 3))
+    for start in range(0, len(L), CHUNK):
+        ch, Lc = _normalised(L[start:start + CHUNK], c, 1.0)
+        k = ch.n
+        if keep:
+            cache.append(ch)
+        M0 += Lc.T @ Lc
+        sums += ones[:k] @ Lc
+        q = plucker.cross(ch.b, ch.a, out=feet[:k])
+        f_sc += q.T @ q
+        d = origins[start:start + CHUNK] - c
+        spread2 += float(np.einsum("ij,ij->", d, d))
+    return M0, sums, f_sc, spread2, cache
+
+
+def _raise_bad(L):
+    """The InputError naming the first bad ray of L (N, 6): a non-finite coordinate or a zero
+    direction, else an overflow of the moments."""
+    bad = ~np.isfinite(L).all(axis=1)
+    if bad.any():
+        raise InputError(f"ray {int(np.argmax(bad))}: non-finite coordinate (NaN or "
+                         f"inf); {int(bad.sum())} such rays")
+    zero = ~(plucker.norm(L[:, :3]) > 0)
+    if zero.any():
+        raise InputError(f"ray {int(np.argmax(zero))}: zero direction; {int(zero.sum())} "
+                         f"such rays")
+    raise InputError("the rays' moments overflow: coordinates too large")
 
 
 def _eigh(S):
