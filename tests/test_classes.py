@@ -738,3 +738,28 @@ def test_short_fits_are_kept_apart_from_full_ones():
                                                  rays.directions.copy()), tol)
     assert again.name == fresh.name == "axial"
     _assert_close_tree(again.residuals, fresh.residuals)
+
+
+def test_a_ray_set_is_normalised_once_and_its_closed_forms_fitted_once(monkeypatch):
+    """The frame (one pass over the rays), the singular values and the candidates that do
+    not depend on the tolerance (all but the line fits) are made once per ray set, however
+    many tolerances it is classified at; a copy of the rays gets its own."""
+    from gencam_cli.classes import candidates, frame
+    rays, _ = simulate.simulate_rays("non_central", 700, seed=8, model="rig", noise=1e-3)
+    made = []
+    real = frame._new_frame
+    monkeypatch.setattr(frame, "_new_frame", lambda r: made.append(r) or real(r))
+    e = classes.extent(rays)
+    answers = [classes.classify(rays, k * e) for k in (1e-4, 1e-3, 1e-2)]
+    assert len(made) == 1
+    fr = frame._frame(rays)
+    ctx, sample = candidates._context(fr, 0, rays=rays)
+    ctx2, _ = candidates._context(fr, 0, 1e-2, 1.0, rays=rays)
+    for name in ("central_plus_1d", "central_1d", "single_ray", "linear_complex"):
+        assert candidates._FITTERS[name](fr, sample, ctx) is candidates._FITTERS[name](
+            fr, sample, ctx2)
+    assert ctx.fits["singular_values"] is answers[0].singular_values
+    copy = RaySet.from_origins(rays.origins.copy(), rays.directions.copy())
+    fresh = classes.classify(copy, 1e-3 * e)
+    assert len(made) == 2
+    _assert_close_tree(answers[1].residuals, fresh.residuals)

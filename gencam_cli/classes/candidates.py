@@ -78,6 +78,15 @@ class _Candidate:
     #: candidate with other lines (used to polish them on all rays).
     lines: list | None = None
     rebuild: object = None
+    #: Residual sums already taken (:func:`_accumulate`), by the id of the rays they are of.
+    sums: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def sample_sums(self, sample: _Rays) -> dict:
+        """:func:`_accumulate` over ``sample``, once (a memoized candidate is summarised again
+        at every tolerance)."""
+        if id(sample) not in self.sums:
+            self.sums[id(sample)] = _accumulate(self, [sample])
+        return self.sums[id(sample)]
 
     def class_fit(self) -> ClassFit:
         """The canonical-frame ClassFit of a fitted model-class candidate (ValueError for a
@@ -234,7 +243,7 @@ def _fit_central_1d(fr, sample, ctx):
                         lambda r: [("center", _point_distance(r, p), "length"),
                                    ("plane", _angle_to_plane(r, n), "angle")])
     return min((finite, at_inf), key=lambda cand: _summary(
-        _accumulate(cand, [sample]), sample.n, fr.s, ctx.lever_n)["rms_equiv"])
+        cand.sample_sums(sample), sample.n, fr.s, ctx.lever_n)["rms_equiv"])
 
 
 def _fit_non_central_1d(fr, sample, ctx):
@@ -247,6 +256,22 @@ def _fit_non_central_1d(fr, sample, ctx):
     return _Candidate("non_central_1d", {"plane": fr.plane(n, delta)},
                       lambda r: [("plane", _plane_distance(r, n, delta, ctx.lever_n),
                                   "length")])
+
+
+def _once(fitter):
+    """The fitter, its candidate made once per subsample and lever (``ctx.fits``): for the
+    fits that depend on nothing else of the tolerance (all but the line fits), which
+    estimate's noise ladder would repeat at every rung (the alternations of central_plus_1d,
+    the residuals on the subsample)."""
+
+    @functools.wraps(fitter)
+    def fit(fr, sample, ctx):
+        key = (fitter.__name__, id(sample), ctx.lever_n)
+        if key not in ctx.fits:   # the sample is kept with its fit, so its id stays its own
+            ctx.fits[key] = (sample, fitter(fr, sample, ctx))
+        return ctx.fits[key][1]
+
+    return fit
 
 
 def _fit_central_plus_1d(fr, sample, ctx):
@@ -335,13 +360,16 @@ def _fit_linear_complex(fr, sample, ctx):
                       lambda r: [("complex", (r.a @ C_n[3:] + r.b @ C_n[:3]) / na, "length")])
 
 
+#: The fitter of each class; those without a line fit (which depends on the tolerance:
+#: :func:`.primitives._fit_line`) are made once per ray set (:func:`_once`).
 _FITTERS = {
-    "single_ray": _fit_single_ray, "central_1d": _fit_central_1d, "central": _fit_central,
-    "central_infinite": _fit_central_infinite, "non_central_1d": _fit_non_central_1d,
-    "central_plus_1d": _fit_central_plus_1d, "x_slit": _fit_x_slit,
+    "single_ray": _once(_fit_single_ray), "central_1d": _once(_fit_central_1d),
+    "central": _once(_fit_central), "central_infinite": _once(_fit_central_infinite),
+    "non_central_1d": _once(_fit_non_central_1d),
+    "central_plus_1d": _once(_fit_central_plus_1d), "x_slit": _fit_x_slit,
     "x_slit_infinite": _fit_x_slit_infinite, "axial": _fit_axial,
-    "axial_infinite": _fit_axial_infinite, "non_central": _fit_non_central,
-    LINEAR_COMPLEX: _fit_linear_complex,
+    "axial_infinite": _once(_fit_axial_infinite), "non_central": _once(_fit_non_central),
+    LINEAR_COMPLEX: _once(_fit_linear_complex),
 }
 
 
@@ -396,7 +424,8 @@ class _Draws:
     of :data:`FIT_SAMPLE` rays for the iterative fits, the coarse subsample of
     :data:`_COARSE_SAMPLE` rays within it (None when the subsample is small), the line
     fits made on them (:func:`.primitives._fit_line`) and the floor no line fit can beat
-    (:func:`.primitives._line_floor`), all in the normalised frame."""
+    (:func:`.primitives._line_floor`), and the candidates that do not depend on the
+    tolerance (:func:`_once`), all in the normalised frame."""
 
     V: np.ndarray
     pencil: tuple
@@ -404,6 +433,7 @@ class _Draws:
     coarse: _Rays | None
     line_fits: dict
     line_floor: float = 0.0
+    fits: dict = field(default_factory=dict)
 
 
 # The draws of each ray set (a RaySet is immutable) per (seed, FIT_SAMPLE), for as long as the
@@ -447,7 +477,7 @@ def _context(fr: _Frame, seed: int, tol_n: float = np.inf, lever_n: float = 1.0,
     d = _draws(fr, seed, rays)
     coarse = d.coarse if np.isfinite(tol_n) else None
     return _Context(d.V, d.pencil, _pencil_type(d.pencil[1], pencil_thresh), tol_n, lever_n,
-                    coarse, d.line_fits, d.line_floor), d.sample
+                    coarse, d.line_fits, d.line_floor, d.fits), d.sample
 
 
 def _singular_values(V, chunks, n):

@@ -407,7 +407,7 @@ class _Search:
         for n in names:
             self.cands[n] = _FITTERS[n](self.fr, fit_on, ctx)
             if self.cands[n].reason is None:
-                self.summaries[n] = _summary(_accumulate(self.cands[n], [self.sample]),
+                self.summaries[n] = _summary(self.cands[n].sample_sums(self.sample),
                                              self.sample.n, self.fr.s, self.lever_n)
                 self.n_of[n] = self.sample.n
         if quick:
@@ -424,6 +424,8 @@ class _Search:
         todo = [n for n in names if self.cands[n].reason is None and self.n_of[n] < self.fr.n
                 and (self.full_residuals
                      or self.summaries[n]["rms_equiv"] <= _SAMPLE_MARGIN * self.tols.tol)]
+        if self.sv is None:   # measured once per ray set, whatever the tolerance
+            self.sv = self.ctx.fits.get("singular_values")
         if not todo and self.sv is not None:
             return
         acc = {n: {} for n in todo}
@@ -435,6 +437,7 @@ class _Search:
                 ss += _sv_squares(r, self.ctx.V)
         if self.sv is None:
             self.sv = np.sort(np.sqrt(ss / self.fr.n))[::-1]
+            self.ctx.fits["singular_values"] = self.sv
         for n in todo:
             self.summaries[n] = _summary(acc[n], self.fr.n, self.fr.s, self.lever_n)
             self.n_of[n] = self.fr.n

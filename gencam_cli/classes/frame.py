@@ -15,6 +15,8 @@ subsample of FIT_SAMPLE rays (:mod:`.candidates`), and first a coarse one.
 
 from __future__ import annotations
 
+import dataclasses
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -116,7 +118,28 @@ def _normalised(lines, c, s):
     return _Rays(a, b), L
 
 
+#: The frame of each ray set (a RaySet is immutable), for as long as the ray set lives:
+#: estimate's noise ladder takes a view's extent and classifies it at three tolerances. The
+#: chunks are kept with it only up to _MEMO_CACHE_BYTES (the ladder's 20,000-ray views), so
+#: that a million-ray view does not hold 48 MB beyond its classification.
+_FRAMES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_MEMO_CACHE_BYTES = 1 << 24
+
+
 def _frame(rays) -> _Frame:
+    """The rays' :class:`_Frame` (:func:`_new_frame`), made once per ray set."""
+    try:
+        fr = _FRAMES.get(rays)
+    except TypeError:   # not weakly referenceable: no memo
+        return _new_frame(rays)
+    if fr is None:
+        fr = _new_frame(rays)
+        keep = fr.cache is None or fr.n * 48 <= _MEMO_CACHE_BYTES
+        _FRAMES[rays] = fr if keep else dataclasses.replace(fr, cache=None)
+    return fr
+
+
+def _new_frame(rays) -> _Frame:
     """Validate the rays and accumulate their moments in the normalised frame (one pass)."""
     L = np.asarray(rays.plucker, dtype=float)
     if L.ndim != 2 or L.shape[1] != 6:

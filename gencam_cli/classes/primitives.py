@@ -268,6 +268,9 @@ class _Context:
         The tolerance and the lever over the extent (``tol_n`` inf: no tolerance).
     line_floor : float
         :func:`_line_floor` of all the rays (normalised units): no line comes closer.
+    fits : dict
+        The candidates that do not depend on the tolerance, made once per ray set
+        (:func:`.candidates._once`).
     coarse : _Rays or None
         The coarse subsample of the line fits (:data:`_COARSE_SAMPLE` rays), or None.
     line_fits : dict
@@ -283,6 +286,7 @@ class _Context:
     coarse: _Rays | None
     line_fits: dict = field(default_factory=dict)
     line_floor: float = 0.0
+    fits: dict = field(default_factory=dict)
 
     @property
     def lines_ruled_out(self) -> bool:
