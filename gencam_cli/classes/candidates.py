@@ -491,7 +491,12 @@ def _singular_values(V, chunks, n):
 
 
 def _sv_squares(r: _Rays, V):
-    """``sum_i (L_i . V[:, k])^2`` for each column k (matrix-vector products: unthreaded)."""
+    """``sum_i (L_i . V[:, k])^2`` for each column k: one product with the rays' (K, 6)
+    lines when they have them (classify runs with one BLAS thread), else matrix-vector
+    products."""
+    if r.lines is not None:
+        Y = r.lines @ V
+        return np.einsum("ij,ij->j", Y, Y)
     out = np.empty(V.shape[1])
     for k in range(V.shape[1]):
         y = r.a @ V[:3, k] + r.b @ V[3:, k]

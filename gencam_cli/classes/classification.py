@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..blas import single_threaded_blas
 from ..errors import DegenerateError, InputError
 from .canonical import (DEGENERATE_CLASSES, LINEAR_COMPLEX, MODEL_CLASSES, ClassFit,
                         _jsonable)
@@ -25,6 +26,7 @@ from .primitives import _SAMPLE_MARGIN, _Context, _polish_lines
 DEFAULT_REL_TOL = 1e-9
 
 
+@single_threaded_blas
 def fit_class(rays, name: str, seed: int = 0) -> ClassFit:
     """Fit one class of :data:`MODEL_CLASSES` (or :data:`LINEAR_COMPLEX`) to a ray set by
     least squares on the distance of the rays to its primitive.
@@ -230,6 +232,7 @@ _SEPARATION_MARGIN = 10.0
 _LEVER_MIN = 100.0
 
 
+@single_threaded_blas
 def classify(rays, tol: float | None = None, seed: int = 0, full_residuals: bool = False,
              tol_angle: float | None = None) -> Classification:
     """The most constrained camera class (section 3, Table 1) that fits a ray set.

@@ -36,10 +36,12 @@ MIN_RAYS = 2
 
 @dataclass(frozen=True, eq=False)
 class _Rays:
-    """Some rays in the normalised frame: ``a`` (K, 3) unit directions, ``b`` (K, 3)."""
+    """Some rays in the normalised frame: ``a`` (K, 3) unit directions, ``b`` (K, 3); and
+    ``lines`` (K, 6), when a and b are its two halves (:func:`_normalised`), else None."""
 
     a: np.ndarray
     b: np.ndarray
+    lines: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -115,7 +117,7 @@ def _normalised(lines, c, s):
     b += plucker.cross(c, a)
     if s != 1.0:
         b *= 1.0 / s
-    return _Rays(a, b), L
+    return _Rays(a, b, L), L
 
 
 #: The frame of each ray set (a RaySet is immutable), for as long as the ray set lives:
