@@ -758,8 +758,27 @@ def test_a_ray_set_is_normalised_once_and_its_closed_forms_fitted_once(monkeypat
     for name in ("central_plus_1d", "central_1d", "single_ray", "linear_complex"):
         assert candidates._FITTERS[name](fr, sample, ctx) is candidates._FITTERS[name](
             fr, sample, ctx2)
-    assert ctx.fits["singular_values"] is answers[0].singular_values
+    np.testing.assert_array_equal(ctx.fits["singular_values"], answers[0].singular_values)
     copy = RaySet.from_origins(rays.origins.copy(), rays.directions.copy())
     fresh = classes.classify(copy, 1e-3 * e)
     assert len(made) == 2
     _assert_close_tree(answers[1].residuals, fresh.residuals)
+
+
+def test_what_a_caller_does_with_a_classification_does_not_reach_the_next():
+    """The memoized candidates serve every classification of a ray set: the primitives,
+    fits and singular values handed out are copies."""
+    rays, _ = simulate.simulate_rays("central", 300, seed=9, noise=1e-3)
+    tol = 1e-2
+    first = classes.classify(rays, tol)
+    assert first.name == "central"
+    center = first.fit.primitives["center"].copy()
+    first.fit.primitives["center"][:] = 99.0
+    first.primitives["center"][:] = 98.0
+    first.singular_values[:] = -1.0
+    first.fits["central_1d"]["primitives"]["center"][:] = 97.0
+    again = classes.classify(rays, tol)
+    np.testing.assert_array_equal(again.fit.primitives["center"], center)
+    np.testing.assert_array_equal(again.primitives["center"], center)
+    assert (again.singular_values >= 0).all()
+    assert not np.any(again.fits["central_1d"]["primitives"]["center"] == 97.0)

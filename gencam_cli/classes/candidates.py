@@ -91,8 +91,10 @@ class _Candidate:
     def class_fit(self) -> ClassFit:
         """The canonical-frame ClassFit of a fitted model-class candidate (ValueError for a
         degenerate row of Table 1, InputError when its primitive has no canonical frame)."""
-        return from_primitive(self.name, lambda *keys: functools.reduce(
-            operator.getitem, keys, self.primitives))
+        # Copies: a memoized candidate (:func:`_once`) serves every classification of its
+        # rays, and what one caller does with its fit must not reach the next.
+        return from_primitive(self.name, lambda *keys: np.array(functools.reduce(
+            operator.getitem, keys, self.primitives), dtype=float))
 
 
 def _fail(name, reason):

@@ -8,6 +8,7 @@ count as angle x lever.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from dataclasses import dataclass, field
 
@@ -460,9 +461,11 @@ class _Search:
         fits, residuals = self._reports()
         key = LINEAR_COMPLEX if lc else chosen
         fit = fits[key] if isinstance(fits[key], ClassFit) else None
+        # Copies of what memoized candidates and the ray set's singular values share.
         return Classification(
-            name=chosen, fit=fit, fits=fits, primitives=self.cands[key].primitives,
-            singular_values=self.sv, null_dim=null_dim, linear_complex=bool(lc), tol=tol,
+            name=chosen, fit=fit, fits=fits,
+            primitives=copy.deepcopy(self.cands[key].primitives),
+            singular_values=self.sv.copy(), null_dim=null_dim, linear_complex=bool(lc), tol=tol,
             tol_default=self.tols.default, extent=fr.s, n_rays=fr.n,
             pencil=self.ctx.pencil_type if null_dim == 2 else None,
             pencil_form=self.ctx.pencil[1] if null_dim == 2 else None,
@@ -512,4 +515,4 @@ def _fit_or_dict(cand: _Candidate, summary: dict):
             return cand.class_fit().with_residuals(**res)
         except InputError as e:
             summary = {**summary, "canonical_frame_error": str(e)}
-    return {"primitives": cand.primitives, "residuals": summary}
+    return {"primitives": copy.deepcopy(cand.primitives), "residuals": summary}
