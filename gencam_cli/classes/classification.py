@@ -251,6 +251,15 @@ def classify(rays, tol: float | None = None, seed: int = 0, full_residuals: bool
     class are then only reported (fitted on a small subsample, residuals on the subsample,
     marked ``"n_rays"``), unless ``full_residuals``.
 
+    When no line at all comes within ``tol`` of the rays (a lower bound on every line's RMS
+    distance, :func:`.primitives._line_floor`, exceeds 2 tol), the line classes (axial,
+    x_slit, x_slit_infinite) cannot be accepted whatever their fit: their least squares then
+    stop after a few passes (:data:`.primitives._FLOOR_PASSES`), and their residuals are
+    those of the lines reported, true residuals of that primitive and an upper bound on the
+    least-squares optimum (within ~15 % of it on a 4-pinhole rig; far above it where the
+    full fit would have travelled far from its start, e.g. an x_slit of noisy axial rays,
+    whose slits would have merged into the axis).
+
     Parameters
     ----------
     rays : RaySet

@@ -207,7 +207,8 @@ def _chart_step(p, u, e1, e2, dx):
 #: within the tolerance (:func:`_line_floor`): the class is rejected whatever the fit, and
 #: its reported residual is that of the line reached, an upper bound on the least-squares
 #: optimum (Levenberg-Marquardt's first steps take the most of the decrease: within ~15 % of
-#: the optimum on a 4-pinhole rig, where the full fit takes ~40 passes).
+#: the optimum on a 4-pinhole rig, where the full fit takes ~40 passes; far above it where
+#: the full fit travels far, e.g. an x_slit of noisy axial rays collapsing onto the axis).
 _FLOOR_PASSES = 6
 #: Rejected by the floor only when it exceeds the tolerance by this factor (the floor is a
 #: true lower bound; the factor keeps the decision clear of the rounding of both sides).
