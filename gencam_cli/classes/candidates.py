@@ -21,9 +21,9 @@ from .canonical import LINEAR_COMPLEX, ClassFit, from_primitive, _unit
 from .frame import _eigh, _Frame, _Rays
 from .primitives import (_COARSE_SAMPLE, _along, _angle_to_direction, _angle_to_plane,
                          _as_line, _central_point, _Context, _direction_axes, _fit_line,
-                         _line_distance_both_ends, _line_signed, _normal_plane_basis, _pencil,
-                         _pencil_roots, _pencil_type, _plane_distance, _plane_through,
-                         _point_distance, _sign_fixed)
+                         _line_distance_both_ends, _line_floor, _line_signed,
+                         _normal_plane_basis, _pencil, _pencil_roots, _pencil_type,
+                         _plane_distance, _plane_through, _point_distance, _sign_fixed)
 
 #: Candidate classes of :func:`classify`, with (dimension of the linear span of their rays
 #: in line space, constraints one ray puts on the primitive, parameters of the primitive).
@@ -78,12 +78,23 @@ class _Candidate:
     #: candidate with other lines (used to polish them on all rays).
     lines: list | None = None
     rebuild: object = None
+    #: Residual sums already taken (:func:`_accumulate`), by the id of the rays they are of.
+    sums: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def sample_sums(self, sample: _Rays) -> dict:
+        """:func:`_accumulate` over ``sample``, once (a memoized candidate is summarised again
+        at every tolerance)."""
+        if id(sample) not in self.sums:
+            self.sums[id(sample)] = _accumulate(self, [sample])
+        return self.sums[id(sample)]
 
     def class_fit(self) -> ClassFit:
         """The canonical-frame ClassFit of a fitted model-class candidate (ValueError for a
         degenerate row of Table 1, InputError when its primitive has no canonical frame)."""
-        return from_primitive(self.name, lambda *keys: functools.reduce(
-            operator.getitem, keys, self.primitives))
+        # Copies: a memoized candidate (:func:`_once`) serves every classification of its
+        # rays, and what one caller does with its fit must not reach the next.
+        return from_primitive(self.name, lambda *keys: np.array(functools.reduce(
+            operator.getitem, keys, self.primitives), dtype=float))
 
 
 def _fail(name, reason):
@@ -234,7 +245,7 @@ def _fit_central_1d(fr, sample, ctx):
                         lambda r: [("center", _point_distance(r, p), "length"),
                                    ("plane", _angle_to_plane(r, n), "angle")])
     return min((finite, at_inf), key=lambda cand: _summary(
-        _accumulate(cand, [sample]), sample.n, fr.s, ctx.lever_n)["rms_equiv"])
+        cand.sample_sums(sample), sample.n, fr.s, ctx.lever_n)["rms_equiv"])
 
 
 def _fit_non_central_1d(fr, sample, ctx):
@@ -247,6 +258,22 @@ def _fit_non_central_1d(fr, sample, ctx):
     return _Candidate("non_central_1d", {"plane": fr.plane(n, delta)},
                       lambda r: [("plane", _plane_distance(r, n, delta, ctx.lever_n),
                                   "length")])
+
+
+def _once(fitter):
+    """The fitter, its candidate made once per subsample and lever (``ctx.fits``): for the
+    fits that depend on nothing else of the tolerance (all but the line fits), which
+    estimate's noise ladder would repeat at every rung (the alternations of central_plus_1d,
+    the residuals on the subsample)."""
+
+    @functools.wraps(fitter)
+    def fit(fr, sample, ctx):
+        key = (fitter.__name__, id(sample), ctx.lever_n)
+        if key not in ctx.fits:   # the sample is kept with its fit, so its id stays its own
+            ctx.fits[key] = (sample, fitter(fr, sample, ctx))
+        return ctx.fits[key][1]
+
+    return fit
 
 
 def _fit_central_plus_1d(fr, sample, ctx):
@@ -335,13 +362,16 @@ def _fit_linear_complex(fr, sample, ctx):
                       lambda r: [("complex", (r.a @ C_n[3:] + r.b @ C_n[:3]) / na, "length")])
 
 
+#: The fitter of each class; those without a line fit (which depends on the tolerance:
+#: :func:`.primitives._fit_line`) are made once per ray set (:func:`_once`).
 _FITTERS = {
-    "single_ray": _fit_single_ray, "central_1d": _fit_central_1d, "central": _fit_central,
-    "central_infinite": _fit_central_infinite, "non_central_1d": _fit_non_central_1d,
-    "central_plus_1d": _fit_central_plus_1d, "x_slit": _fit_x_slit,
+    "single_ray": _once(_fit_single_ray), "central_1d": _once(_fit_central_1d),
+    "central": _once(_fit_central), "central_infinite": _once(_fit_central_infinite),
+    "non_central_1d": _once(_fit_non_central_1d),
+    "central_plus_1d": _once(_fit_central_plus_1d), "x_slit": _fit_x_slit,
     "x_slit_infinite": _fit_x_slit_infinite, "axial": _fit_axial,
-    "axial_infinite": _fit_axial_infinite, "non_central": _fit_non_central,
-    LINEAR_COMPLEX: _fit_linear_complex,
+    "axial_infinite": _once(_fit_axial_infinite), "non_central": _once(_fit_non_central),
+    LINEAR_COMPLEX: _once(_fit_linear_complex),
 }
 
 
@@ -394,14 +424,18 @@ class _Draws:
     """What classifying one ray set shares at every tolerance (none of it depends on the
     tolerance): the moment matrix's eigenvectors ``V`` and their pencil, the seeded subsample
     of :data:`FIT_SAMPLE` rays for the iterative fits, the coarse subsample of
-    :data:`_COARSE_SAMPLE` rays within it (None when the subsample is small) and the line
-    fits made on them (:func:`.primitives._fit_line`), all in the normalised frame."""
+    :data:`_COARSE_SAMPLE` rays within it (None when the subsample is small), the line
+    fits made on them (:func:`.primitives._fit_line`) and the floor no line fit can beat
+    (:func:`.primitives._line_floor`), and the candidates that do not depend on the
+    tolerance (:func:`_once`), all in the normalised frame."""
 
     V: np.ndarray
     pencil: tuple
     sample: _Rays
     coarse: _Rays | None
     line_fits: dict
+    line_floor: float = 0.0
+    fits: dict = field(default_factory=dict)
 
 
 # The draws of each ray set (a RaySet is immutable) per (seed, FIT_SAMPLE), for as long as the
@@ -429,7 +463,7 @@ def _draws(fr: _Frame, seed: int, rays=None) -> _Draws:
     coarse = None
     if sample.n > 2 * _COARSE_SAMPLE:
         coarse = sample.subset(np.sort(rng.choice(sample.n, _COARSE_SAMPLE, replace=False)))
-    draws = _Draws(V, _pencil(V), sample, coarse, {})
+    draws = _Draws(V, _pencil(V), sample, coarse, {}, _line_floor(fr.M, fr.n))
     if memo is not None:
         memo[key] = draws
     return draws
@@ -445,7 +479,7 @@ def _context(fr: _Frame, seed: int, tol_n: float = np.inf, lever_n: float = 1.0,
     d = _draws(fr, seed, rays)
     coarse = d.coarse if np.isfinite(tol_n) else None
     return _Context(d.V, d.pencil, _pencil_type(d.pencil[1], pencil_thresh), tol_n, lever_n,
-                    coarse, d.line_fits), d.sample
+                    coarse, d.line_fits, d.line_floor, d.fits), d.sample
 
 
 def _singular_values(V, chunks, n):
@@ -459,7 +493,12 @@ def _singular_values(V, chunks, n):
 
 
 def _sv_squares(r: _Rays, V):
-    """``sum_i (L_i . V[:, k])^2`` for each column k (matrix-vector products: unthreaded)."""
+    """``sum_i (L_i . V[:, k])^2`` for each column k: one product with the rays' (K, 6)
+    lines when they have them (classify runs with one BLAS thread), else matrix-vector
+    products."""
+    if r.lines is not None:
+        Y = r.lines @ V
+        return np.einsum("ij,ij->j", Y, Y)
     out = np.empty(V.shape[1])
     for k in range(V.shape[1]):
         y = r.a @ V[:3, k] + r.b @ V[3:, k]

@@ -8,11 +8,13 @@ count as angle x lever.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..blas import single_threaded_blas
 from ..errors import DegenerateError, InputError
 from .canonical import (DEGENERATE_CLASSES, LINEAR_COMPLEX, MODEL_CLASSES, ClassFit,
                         _jsonable)
@@ -25,6 +27,7 @@ from .primitives import _SAMPLE_MARGIN, _Context, _polish_lines
 DEFAULT_REL_TOL = 1e-9
 
 
+@single_threaded_blas
 def fit_class(rays, name: str, seed: int = 0) -> ClassFit:
     """Fit one class of :data:`MODEL_CLASSES` (or :data:`LINEAR_COMPLEX`) to a ray set by
     least squares on the distance of the rays to its primitive.
@@ -230,6 +233,7 @@ _SEPARATION_MARGIN = 10.0
 _LEVER_MIN = 100.0
 
 
+@single_threaded_blas
 def classify(rays, tol: float | None = None, seed: int = 0, full_residuals: bool = False,
              tol_angle: float | None = None) -> Classification:
     """The most constrained camera class (section 3, Table 1) that fits a ray set.
@@ -246,6 +250,15 @@ def classify(rays, tol: float | None = None, seed: int = 0, full_residuals: bool
     lines get one Gauss-Newton step on all rays; candidates more general than the chosen
     class are then only reported (fitted on a small subsample, residuals on the subsample,
     marked ``"n_rays"``), unless ``full_residuals``.
+
+    When no line at all comes within ``tol`` of the rays (a lower bound on every line's RMS
+    distance, :func:`.primitives._line_floor`, exceeds 2 tol), the line classes (axial,
+    x_slit, x_slit_infinite) cannot be accepted whatever their fit: their least squares then
+    stop after a few passes (:data:`.primitives._FLOOR_PASSES`), and their residuals are
+    those of the lines reported, true residuals of that primitive and an upper bound on the
+    least-squares optimum (within ~15 % of it on a 4-pinhole rig; far above it where the
+    full fit would have travelled far from its start, e.g. an x_slit of noisy axial rays,
+    whose slits would have merged into the axis).
 
     Parameters
     ----------
@@ -407,7 +420,7 @@ class _Search:
         for n in names:
             self.cands[n] = _FITTERS[n](self.fr, fit_on, ctx)
             if self.cands[n].reason is None:
-                self.summaries[n] = _summary(_accumulate(self.cands[n], [self.sample]),
+                self.summaries[n] = _summary(self.cands[n].sample_sums(self.sample),
                                              self.sample.n, self.fr.s, self.lever_n)
                 self.n_of[n] = self.sample.n
         if quick:
@@ -424,6 +437,8 @@ class _Search:
         todo = [n for n in names if self.cands[n].reason is None and self.n_of[n] < self.fr.n
                 and (self.full_residuals
                      or self.summaries[n]["rms_equiv"] <= _SAMPLE_MARGIN * self.tols.tol)]
+        if self.sv is None:   # measured once per ray set, whatever the tolerance
+            self.sv = self.ctx.fits.get("singular_values")
         if not todo and self.sv is not None:
             return
         acc = {n: {} for n in todo}
@@ -435,6 +450,7 @@ class _Search:
                 ss += _sv_squares(r, self.ctx.V)
         if self.sv is None:
             self.sv = np.sort(np.sqrt(ss / self.fr.n))[::-1]
+            self.ctx.fits["singular_values"] = self.sv
         for n in todo:
             self.summaries[n] = _summary(acc[n], self.fr.n, self.fr.s, self.lever_n)
             self.n_of[n] = self.fr.n
@@ -454,9 +470,11 @@ class _Search:
         fits, residuals = self._reports()
         key = LINEAR_COMPLEX if lc else chosen
         fit = fits[key] if isinstance(fits[key], ClassFit) else None
+        # Copies of what memoized candidates and the ray set's singular values share.
         return Classification(
-            name=chosen, fit=fit, fits=fits, primitives=self.cands[key].primitives,
-            singular_values=self.sv, null_dim=null_dim, linear_complex=bool(lc), tol=tol,
+            name=chosen, fit=fit, fits=fits,
+            primitives=copy.deepcopy(self.cands[key].primitives),
+            singular_values=self.sv.copy(), null_dim=null_dim, linear_complex=bool(lc), tol=tol,
             tol_default=self.tols.default, extent=fr.s, n_rays=fr.n,
             pencil=self.ctx.pencil_type if null_dim == 2 else None,
             pencil_form=self.ctx.pencil[1] if null_dim == 2 else None,
@@ -506,4 +524,4 @@ def _fit_or_dict(cand: _Candidate, summary: dict):
             return cand.class_fit().with_residuals(**res)
         except InputError as e:
             summary = {**summary, "canonical_frame_error": str(e)}
-    return {"primitives": cand.primitives, "residuals": summary}
+    return {"primitives": copy.deepcopy(cand.primitives), "residuals": summary}
