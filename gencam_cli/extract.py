@@ -17,7 +17,7 @@ function of R alone (variable projection)::
     f(R)^2 = lambda_min( W^T (I - P(R)) W ),    P(R) the projector on the columns of [J(R), c(R)]
 
 f is evaluated on a fixed grid of rotations at once (batched SVDs), the best few distinct
-minima are polished by ``scipy.optimize.least_squares`` on the rotation vector, and the best
+minima are polished by Levenberg-Marquardt on the exact Jacobian (rotation and y), and the best
 is kept; minima that fit equally well (two central views: the twisted pair and the sign of t;
 a locally-central rig: the identity motion, which makes every ray of a camera meet its twin at
 the camera centre) are told apart by cheirality (rays must meet in front of both views).
@@ -37,7 +37,6 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
-from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from . import minimal, plucker, raypairs
@@ -68,6 +67,8 @@ _SAME_SOLUTION = 1e-6
 _ROUGH_NFEV = 24
 # Function evaluations of a full polish at most (converged problems take ~5-30).
 _MAX_NFEV = 400
+# The polish's convergence tolerances (MINPACK's xtol, ftol and gtol, as least_squares had).
+_TOL = 1e-12
 # Relative singular value below which a direction is undetermined (noise-free data gives
 # ~1e-15; a determined direction of noisy data is O(1)).
 _RANK_TOL = 1e-7
@@ -174,34 +175,69 @@ class _Structure:
 
 def _polish(struct: _Structure, W: np.ndarray, R0: np.ndarray, y0: np.ndarray,
             max_nfev: int | None = None):
-    """least_squares on (rotation vector, y) from R0: the polished R, y, misfit, Jacobian."""
+    """Levenberg-Marquardt on (rotation, y) from R0: the polished R (3, 3), unit y (m,),
+    misfit and the Jacobian (rows r [+ 1], columns 3 [+ m]) at the polished point.
+
+    The unknowns are a rotation ``exp([w]x) R`` about the current R (w = 0 at every step, so
+    the rotation columns of the Jacobian are :meth:`_Structure.residual_jacobian`'s D_w) and,
+    for m > 1, y with the extra residual ``y . y - 1``. Each evaluation takes the residual
+    and its Jacobian together (they share one SVD), so a trial step costs one evaluation;
+    ``max_nfev`` bounds the evaluations (MINPACK's rule for the default).
+    """
     m = W.shape[1]
-
-    def fun(x):
-        R = Rotation.from_rotvec(x[:3]).as_matrix() @ R0
-        if m == 1:
-            return struct.residual(R, W, np.ones(1))
-        y = x[3:]
-        return np.concatenate([struct.residual(R, W, y), [y @ y - 1.0]])
-
-    def jac(x):
-        R = Rotation.from_rotvec(x[:3]).as_matrix() @ R0
-        _, D_w, D_y = struct.residual_jacobian(R, W, x[3:] if m > 1 else np.ones(1))
-        D_x = D_w @ _left_jacobian(x[:3])     # w of exp([w]x) R against the rotation vector x
-        if m == 1:
-            return D_x
-        last = np.concatenate([np.zeros(3), 2.0 * x[3:]])
-        return np.vstack([np.hstack([D_x, D_y]), last])
-
-    x0 = np.concatenate([np.zeros(3), y0]) if m > 1 else np.zeros(3)
-    n_res = W.shape[0] + (m > 1)
-    method = "lm" if n_res >= len(x0) else "trf"
-    sol = least_squares(fun, x0, jac=jac, method=method, xtol=1e-12, ftol=1e-12, gtol=1e-12,
-                        max_nfev=max_nfev or min(100 * (len(x0) + 1), _MAX_NFEV))
-    R = Rotation.from_rotvec(sol.x[:3]).as_matrix() @ R0
-    y = sol.x[3:] / np.linalg.norm(sol.x[3:]) if m > 1 else np.ones(1)
+    R, y = R0, (np.asarray(y0, float) if m > 1 else np.ones(1))
+    n_x = 3 + (m if m > 1 else 0)
+    budget = max_nfev or min(100 * (n_x + 1), _MAX_NFEV)
+    r, J = _evaluate(struct, W, R, y)
+    nfev, mu, nu = 1, None, 2.0
+    while nfev < budget:
+        cost, g = r @ r, J.T @ r
+        A = J.T @ J
+        scale = np.sqrt(np.maximum(np.diag(A), 1e-300))
+        if cost == 0.0 or np.max(np.abs(g) / (scale * np.sqrt(cost))) <= _TOL:
+            break
+        mu = 1e-3 * np.max(np.diag(A)) if mu is None else mu
+        step = -np.linalg.solve(A + mu * np.diag(np.diag(A) + 1e-300), g)
+        R_new, y_new = _rodrigues(step[:3]) @ R, (y + step[3:] if m > 1 else y)
+        r_new, J_new = _evaluate(struct, W, R_new, y_new)
+        nfev += 1
+        cost_new = r_new @ r_new
+        predicted = -(2.0 * g @ step + step @ A @ step)
+        if cost_new < cost:
+            R, y, r, J = R_new, y_new, r_new, J_new
+            rho = (cost - cost_new) / max(predicted, 1e-300)
+            mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+            nu = 2.0
+            if cost - cost_new <= _TOL * cost and predicted <= _TOL * cost:
+                break
+        else:
+            mu, nu = mu * nu, 2.0 * nu
+        if np.linalg.norm(step[:3]) <= _TOL and np.linalg.norm(step[3:]) <= _TOL * np.linalg.norm(y):
+            break
+    y = y / np.linalg.norm(y) if m > 1 else y
     f = np.linalg.norm(struct.residual(R, W, y))
-    return R, y, f, sol.jac
+    return R, y, f, J
+
+
+def _evaluate(struct: _Structure, W: np.ndarray, R: np.ndarray, y: np.ndarray):
+    """The polish's residual and Jacobian at (R, y): ``(I - P(R)) W y`` and, for m > 1, the
+    norm constraint ``y . y - 1`` appended; the Jacobian against the rotation ``exp([w]x) R``
+    at w = 0 and (m > 1) y."""
+    r, D_w, D_y = struct.residual_jacobian(R, W, y)
+    if W.shape[1] == 1:
+        return r, D_w
+    J = np.zeros((len(r) + 1, 3 + len(y)))
+    J[:-1, :3], J[:-1, 3:], J[-1, 3:] = D_w, D_y, 2.0 * y
+    return np.append(r, y @ y - 1.0), J
+
+
+def _rodrigues(w: np.ndarray) -> np.ndarray:
+    """``exp([w]x)``, the rotation by the rotation vector w (3,) (radians)."""
+    theta = np.linalg.norm(w)
+    K = plucker.skew(w)
+    if theta < 1e-8:
+        return np.eye(3) + K + 0.5 * K @ K
+    return np.eye(3) + np.sin(theta) / theta * K + (1 - np.cos(theta)) / theta ** 2 * K @ K
 
 
 def _left_jacobian(w: np.ndarray) -> np.ndarray:
