@@ -37,7 +37,6 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from . import minimal, plucker, raypairs
 from .essential import EssentialMap
@@ -76,7 +75,23 @@ _RANK_TOL = 1e-7
 
 @lru_cache(maxsize=1)
 def _grid() -> np.ndarray:
-    return Rotation.random(_GRID_SIZE, random_state=np.random.default_rng(20050124)).as_matrix()
+    """The search grid, (_GRID_SIZE, 3, 3) rotations (uniform over SO(3), fixed seed)."""
+    return random_rotations(_GRID_SIZE, np.random.default_rng(20050124))
+
+
+def random_rotations(n: int, rng: np.random.Generator) -> np.ndarray:
+    """n rotations (n, 3, 3) uniform over SO(3): the unit quaternions of n x 4 normal draws of
+    ``rng``. The same draws, the same arithmetic and so the same matrices as scipy's
+    ``Rotation.random(n, random_state=rng).as_matrix()``, without importing scipy.spatial
+    (~0.2 s of every process's start-up)."""
+    q = rng.normal(size=(n, 4))
+    x, y, z, w = (q / np.linalg.norm(q, axis=1, keepdims=True)).T
+    x2, y2, z2, w2 = x * x, y * y, z * z, w * w
+    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
+    return np.stack([np.stack([x2 - y2 - z2 + w2, 2 * (xy - zw), 2 * (xz + yw)], axis=-1),
+                     np.stack([2 * (xy + zw), -x2 + y2 - z2 + w2, 2 * (yz - xw)], axis=-1),
+                     np.stack([2 * (xz - yw), 2 * (yz + xw), -x2 - y2 + z2 + w2], axis=-1)],
+                    axis=1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -113,10 +128,11 @@ class _Structure:
         self.G = np.stack([Mw[:, :9] @ np.kron(-plucker.skew(np.eye(3)[k]), np.eye(3))
                            for k in range(3)])  # (3, r, 9)
         self.Mr = Mw[:, 9:]  # (r, 9)
-        H = self.H(Rotation.random(random_state=np.random.default_rng(7)).as_matrix()[None])[0]
+        H = self.H(random_rotations(1, np.random.default_rng(7)))[0]
         s = np.linalg.svd(H, compute_uv=False)
         # The rank of [J, c] at a generic rotation (3 for two central views: c = 0).
         self.q = int(np.count_nonzero(s > 1e-10 * s[0]))
+        self._grid_basis = None
 
     def H(self, Rs: np.ndarray) -> np.ndarray:
         """[J(R), c(R)], shape (n, r, 4), for rotations (n, 3, 3)."""
@@ -127,12 +143,19 @@ class _Structure:
 
     def misfit(self, Rs: np.ndarray, W: np.ndarray):
         """f(R) for rotations (n, 3, 3) and the best unit y (n, m) of each."""
+        return _misfit(self.basis(Rs), W)
+
+    def grid_misfit(self, W: np.ndarray):
+        """:meth:`misfit` of the search grid's rotations (:func:`_grid`): their bases, the
+        costly part, are computed once per structure (every candidate space W shares them)."""
+        if self._grid_basis is None:
+            self._grid_basis = self.basis(_grid())
+        return _misfit(self._grid_basis, W)
+
+    def basis(self, Rs: np.ndarray) -> np.ndarray:
+        """Orthonormal bases (n, r, q) of the column spaces of H(R) for rotations (n, 3, 3)."""
         U, _, _ = np.linalg.svd(self.H(Rs), full_matrices=False)
-        Uq = U[:, :, :self.q]
-        perp = W[None] - Uq @ np.einsum("nrq,rm->nqm", Uq, W)
-        gram = np.einsum("nrm,nrp->nmp", perp, perp)
-        vals, vecs = np.linalg.eigh(gram)
-        return np.sqrt(np.maximum(vals[:, 0], 0.0)), vecs[:, :, 0]
+        return U[:, :, :self.q]
 
     def translation(self, R: np.ndarray, W: np.ndarray, y: np.ndarray) -> np.ndarray:
         """The least-squares ``t = tau / lambda`` for R and the candidate ``W y`` (rough: a
@@ -147,107 +170,171 @@ class _Structure:
         return _tau_over_lambda(x)
 
     def residual(self, R: np.ndarray, W: np.ndarray, y: np.ndarray) -> np.ndarray:
-        U, _, _ = np.linalg.svd(self.H(R[None])[0], full_matrices=False)
-        Uq = U[:, :self.q]
-        Wy = W @ y
-        return Wy - Uq @ (Uq.T @ Wy)
+        """``(I - P(R)) W y`` (r,) for one rotation R (3, 3) and y (m,)."""
+        return self.residuals(R[None], W, np.asarray(y, float)[None])[0]
+
+    def residuals(self, Rs: np.ndarray, W: np.ndarray, Y: np.ndarray) -> np.ndarray:
+        """:meth:`residual` of rotations Rs (n, 3, 3) and their y (n, m) at once: (n, r)."""
+        U, _, _ = np.linalg.svd(self.H(Rs), full_matrices=False)
+        Uq = U[:, :, :self.q]
+        Wy = Y @ W.T
+        return Wy - np.einsum("nrq,nq->nr", Uq, np.einsum("nrq,nr->nq", Uq, Wy))
 
     def residual_jacobian(self, R: np.ndarray, W: np.ndarray, y: np.ndarray):
         """The residual ``r = (I - P) W y`` (P the projector onto the rank-q column space of
         H(R)) and its exact derivatives: (r, D_w (r, 3), D_y (r, m)), w the rotation vector
-        of ``exp([w]x) R`` at w = 0.
+        of ``exp([w]x) R`` at w = 0 (:meth:`residual_jacobians` of one rotation)."""
+        r, D_w, D_y = self.residual_jacobians(R[None], W, np.asarray(y, float)[None])
+        return r[0], D_w[0], D_y[0]
+
+    def residual_jacobians(self, Rs: np.ndarray, W: np.ndarray, Y: np.ndarray):
+        """:meth:`residual_jacobian` of rotations Rs (n, 3, 3) and their y (n, m) at once:
+        r (n, r), D_w (n, r, 3), D_y (n, r, m).
 
         With ``v = H^+ W y``: ``dP W y = (I - P) dH v + H^+^T dH^T r`` (the derivative of a
         projector of constant rank), and H is linear in R: ``dH_k = H([e_k]x R)``.
         """
-        U, s, Vt = np.linalg.svd(self.H(R[None])[0], full_matrices=False)
-        Uq, sq, Vq = U[:, :self.q], s[:self.q], Vt[:self.q].T
-        Wy = W @ y
-        r = Wy - Uq @ (Uq.T @ Wy)
-        v = Vq @ ((Uq.T @ Wy) / sq)                                   # H^+ W y
-        dH = self.H(plucker.skew(np.eye(3)) @ R)                       # (3, r, 4)
-        dHv = dH @ v                                                   # (3, r)
-        first = dHv - (dHv @ Uq) @ Uq.T                                # (I - P) dH v
-        second = ((dH.transpose(0, 2, 1) @ r) @ Vq / sq) @ Uq.T        # H^+^T dH^T r
-        D_y = W - Uq @ (Uq.T @ W)
-        return r, -(first + second).T, D_y
+        n, q = len(Rs), self.q
+        U, s, Vt = np.linalg.svd(self.H(Rs), full_matrices=False)
+        Uq, sq, Vq = U[:, :, :q], s[:, :q], np.swapaxes(Vt[:, :q], 1, 2)   # Vq (n, 4, q)
+        Wy = Y @ W.T                                                     # (n, r)
+        c = np.einsum("nrq,nr->nq", Uq, Wy)
+        r = Wy - np.einsum("nrq,nq->nr", Uq, c)
+        v = np.einsum("niq,nq->ni", Vq, c / sq)                          # H^+ W y
+        dH = self.H((plucker.skew(np.eye(3))[None] @ Rs[:, None]).reshape(3 * n, 3, 3))
+        dH = dH.reshape(n, 3, -1, 4)                                     # (n, 3, r, 4)
+        dHv = np.einsum("nkri,ni->nkr", dH, v)
+        first = dHv - np.einsum("nkq,nrq->nkr", np.einsum("nkr,nrq->nkq", dHv, Uq), Uq)
+        back = np.einsum("nkri,nr->nki", dH, r) @ Vq / sq[:, None, :]     # H^+^T dH^T r
+        second = np.einsum("nkq,nrq->nkr", back, Uq)
+        D_y = W[None] - Uq @ np.einsum("nrq,rm->nqm", Uq, W)
+        return r, -np.swapaxes(first + second, 1, 2), D_y
+
+
+def _misfit(Uq: np.ndarray, W: np.ndarray):
+    """f (n,) and the best unit y (n, m) of each rotation from its basis Uq (n, r, q) of H(R):
+    ``f^2 = lambda_min(W^T (I - P) W)``."""
+    perp = W[None] - Uq @ np.einsum("nrq,rm->nqm", Uq, W)
+    gram = np.einsum("nrm,nrp->nmp", perp, perp)
+    vals, vecs = np.linalg.eigh(gram)
+    return np.sqrt(np.maximum(vals[:, 0], 0.0)), vecs[:, :, 0]
+
+
+# The structure of the last map extracted from (estimate_linear extracts from up to three
+# candidate spaces of one map: they share its grid bases).
+_LAST_STRUCTURE: tuple = (None, None)
+
+
+def _structure(emap: EssentialMap) -> _Structure:
+    """The :class:`_Structure` of ``emap``, reused when the previous call had the same map."""
+    global _LAST_STRUCTURE
+    last_map, last = _LAST_STRUCTURE
+    if last_map is emap:
+        return last
+    struct = _Structure(emap)
+    _LAST_STRUCTURE = (emap, struct)
+    return struct
 
 
 def _polish(struct: _Structure, W: np.ndarray, R0: np.ndarray, y0: np.ndarray,
             max_nfev: int | None = None):
-    """Levenberg-Marquardt on (rotation, y) from R0: the polished R (3, 3), unit y (m,),
-    misfit and the Jacobian (rows r [+ 1], columns 3 [+ m]) at the polished point.
+    """:func:`_polishes` of one start: (R, y, misfit, Jacobian)."""
+    return _polishes(struct, W, np.asarray(R0, float)[None],
+                     np.asarray(y0, float).reshape(1, -1), max_nfev)[0]
+
+
+def _polishes(struct: _Structure, W: np.ndarray, R0s: np.ndarray, Y0: np.ndarray,
+              max_nfev: int | None = None) -> list:
+    """Levenberg-Marquardt on (rotation, y) from each start R0s (n, 3, 3), Y0 (n, m), all at
+    once: per start the polished R (3, 3), unit y (m,), misfit and the Jacobian (rows r
+    [+ 1], columns 3 [+ m]) at the polished point.
 
     The unknowns are a rotation ``exp([w]x) R`` about the current R (w = 0 at every step, so
-    the rotation columns of the Jacobian are :meth:`_Structure.residual_jacobian`'s D_w) and,
+    the rotation columns of the Jacobian are :meth:`_Structure.residual_jacobians`' D_w) and,
     for m > 1, y with the extra residual ``y . y - 1``. Each evaluation takes the residual
     and its Jacobian together (they share one SVD), so a trial step costs one evaluation;
-    ``max_nfev`` bounds the evaluations (MINPACK's rule for the default).
+    every start takes one trial a round until it converges (MINPACK's xtol, ftol, gtol:
+    ``_TOL``) or has used ``max_nfev`` evaluations (default MINPACK's rule). The starts are
+    independent: each ends as it would alone.
     """
     m = W.shape[1]
-    R, y = R0, (np.asarray(y0, float) if m > 1 else np.ones(1))
-    n_x = 3 + (m if m > 1 else 0)
-    budget = max_nfev or min(100 * (n_x + 1), _MAX_NFEV)
-    r, J = _evaluate(struct, W, R, y)
-    nfev, mu, nu = 1, None, 2.0
-    while nfev < budget:
-        cost, g = r @ r, J.T @ r
-        A = J.T @ J
-        scale = np.sqrt(np.maximum(np.diag(A), 1e-300))
-        if cost == 0.0 or np.max(np.abs(g) / (scale * np.sqrt(cost))) <= _TOL:
+    R, Y = np.array(R0s, float), (np.array(Y0, float) if m > 1 else np.ones((len(R0s), 1)))
+    budget = max_nfev or min(100 * (3 + (m if m > 1 else 0) + 1), _MAX_NFEV)
+    r, J = _evaluate(struct, W, R, Y)
+    mu, nu = np.full(len(R), np.nan), np.full(len(R), 2.0)
+    active = np.ones(len(R), bool)
+    for _ in range(budget - 1):
+        i = np.flatnonzero(active)
+        cost, g = np.einsum("nk,nk->n", r[i], r[i]), np.einsum("nkp,nk->np", J[i], r[i])
+        A = np.swapaxes(J[i], 1, 2) @ J[i]
+        d = np.diagonal(A, axis1=1, axis2=2)
+        scale = np.sqrt(np.maximum(d, 1e-300))
+        done = (cost == 0.0) | (np.max(np.abs(g) / (scale * np.sqrt(np.maximum(cost, 1e-300))
+                                                     [:, None]), axis=1) <= _TOL)
+        active[i[done]] = False
+        i, cost, g, A, d = i[~done], cost[~done], g[~done], A[~done], d[~done]
+        if len(i) == 0:
             break
-        mu = 1e-3 * np.max(np.diag(A)) if mu is None else mu
-        step = -np.linalg.solve(A + mu * np.diag(np.diag(A) + 1e-300), g)
-        R_new, y_new = _rodrigues(step[:3]) @ R, (y + step[3:] if m > 1 else y)
-        r_new, J_new = _evaluate(struct, W, R_new, y_new)
-        nfev += 1
-        cost_new = r_new @ r_new
-        predicted = -(2.0 * g @ step + step @ A @ step)
-        if cost_new < cost:
-            R, y, r, J = R_new, y_new, r_new, J_new
-            rho = (cost - cost_new) / max(predicted, 1e-300)
-            mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
-            nu = 2.0
-            if cost - cost_new <= _TOL * cost and predicted <= _TOL * cost:
-                break
-        else:
-            mu, nu = mu * nu, 2.0 * nu
-        if np.linalg.norm(step[:3]) <= _TOL and np.linalg.norm(step[3:]) <= _TOL * np.linalg.norm(y):
-            break
-    y = y / np.linalg.norm(y) if m > 1 else y
-    f = np.linalg.norm(struct.residual(R, W, y))
-    return R, y, f, J
+        mu[i] = np.where(np.isnan(mu[i]), 1e-3, mu[i])
+        step = _lm_steps(J[i], r[i], scale[~done], mu[i])
+        R_new = _rodrigues(step[:, :3]) @ R[i]
+        Y_new = Y[i] + step[:, 3:] if m > 1 else Y[i]
+        r_new, J_new = _evaluate(struct, W, R_new, Y_new)
+        cost_new = np.einsum("nk,nk->n", r_new, r_new)
+        predicted = -(2.0 * np.einsum("np,np->n", g, step)
+                      + np.einsum("np,npq,nq->n", step, A, step))
+        ok = cost_new < cost
+        R[i[ok]], Y[i[ok]], r[i[ok]], J[i[ok]] = R_new[ok], Y_new[ok], r_new[ok], J_new[ok]
+        rho = (cost - cost_new) / np.maximum(predicted, 1e-300)
+        mu[i] = np.where(ok, mu[i] * np.maximum(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3),
+                         mu[i] * nu[i])
+        nu[i] = np.where(ok, 2.0, 2.0 * nu[i])
+        flat = ok & (cost - cost_new <= _TOL * cost) & (predicted <= _TOL * cost)
+        tiny = (np.linalg.norm(step[:, :3], axis=1) <= _TOL) & (
+            np.linalg.norm(step[:, 3:], axis=1) <= _TOL * np.linalg.norm(Y[i], axis=1))
+        active[i[flat | tiny]] = False
+    if m > 1:
+        Y = Y / np.linalg.norm(Y, axis=1, keepdims=True)
+    f = np.linalg.norm(struct.residuals(R, W, Y), axis=1)
+    return [(R[k], Y[k], float(f[k]), J[k]) for k in range(len(R))]
 
 
-def _evaluate(struct: _Structure, W: np.ndarray, R: np.ndarray, y: np.ndarray):
-    """The polish's residual and Jacobian at (R, y): ``(I - P(R)) W y`` and, for m > 1, the
-    norm constraint ``y . y - 1`` appended; the Jacobian against the rotation ``exp([w]x) R``
-    at w = 0 and (m > 1) y."""
-    r, D_w, D_y = struct.residual_jacobian(R, W, y)
+def _lm_steps(J: np.ndarray, r: np.ndarray, scale: np.ndarray, mu: np.ndarray) -> np.ndarray:
+    """Levenberg-Marquardt steps (n, p) for Jacobians J (n, k, p), residuals r (n, k), column
+    norms ``scale`` (n, p) and damping mu (n,): ``min |J p + r|^2 + mu |scale * p|^2``, by the
+    SVD of the column-scaled J. Directions whose singular value is at most ``_RANK_TOL`` of the
+    largest (those :func:`_verdict` calls undetermined, e.g. the rotation family of two
+    central_infinite views) get no step: rounding cannot walk the pose along them.
+    """
+    U, s, Vt = np.linalg.svd(J / scale[:, None, :], full_matrices=False)
+    kept = s > _RANK_TOL * s[:, :1]
+    gain = np.where(kept, s / (s ** 2 + mu[:, None]), 0.0)
+    return -np.einsum("nqp,nq->np", Vt, gain * np.einsum("nkq,nk->nq", U, r)) / scale
+
+
+def _evaluate(struct: _Structure, W: np.ndarray, Rs: np.ndarray, Y: np.ndarray):
+    """The polish's residuals and Jacobians at rotations Rs (n, 3, 3) and Y (n, m):
+    ``(I - P(R)) W y`` and, for m > 1, the norm constraint ``y . y - 1`` appended (n, k); the
+    Jacobians (n, k, 3 [+ m]) against the rotation ``exp([w]x) R`` at w = 0 and (m > 1) y."""
+    r, D_w, D_y = struct.residual_jacobians(Rs, W, Y)
     if W.shape[1] == 1:
         return r, D_w
-    J = np.zeros((len(r) + 1, 3 + len(y)))
-    J[:-1, :3], J[:-1, 3:], J[-1, 3:] = D_w, D_y, 2.0 * y
-    return np.append(r, y @ y - 1.0), J
+    n, k, m = r.shape[0], r.shape[1], Y.shape[1]
+    J = np.zeros((n, k + 1, 3 + m))
+    J[:, :-1, :3], J[:, :-1, 3:], J[:, -1, 3:] = D_w, D_y, 2.0 * Y
+    return np.concatenate([r, np.einsum("nm,nm->n", Y, Y)[:, None] - 1.0], axis=1), J
 
 
 def _rodrigues(w: np.ndarray) -> np.ndarray:
-    """``exp([w]x)``, the rotation by the rotation vector w (3,) (radians)."""
-    theta = np.linalg.norm(w)
+    """``exp([w]x)``: the rotations (..., 3, 3) by the rotation vectors w (..., 3)
+    (radians)."""
+    theta = np.linalg.norm(w, axis=-1)[..., None, None]
     K = plucker.skew(w)
-    if theta < 1e-8:
-        return np.eye(3) + K + 0.5 * K @ K
-    return np.eye(3) + np.sin(theta) / theta * K + (1 - np.cos(theta)) / theta ** 2 * K @ K
-
-
-def _left_jacobian(w: np.ndarray) -> np.ndarray:
-    """``J_l(w)``: ``exp([w + dw]x) = exp([J_l dw]x) exp([w]x)`` to first order."""
-    theta = np.linalg.norm(w)
-    K = plucker.skew(w)
-    if theta < 1e-8:
-        return np.eye(3) + 0.5 * K
-    return (np.eye(3) + (1 - np.cos(theta)) / theta ** 2 * K
-            + (theta - np.sin(theta)) / theta ** 3 * K @ K)
+    small = theta < 1e-8
+    safe = np.where(small, 1.0, theta)
+    a = np.where(small, 1.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5, (1.0 - np.cos(safe)) / safe ** 2)
+    return np.eye(3) + a * K + b * (K @ K)
 
 
 def _rough_front(struct, W, S, cheirality) -> float:
@@ -312,7 +399,8 @@ def _starts(struct, W, R_init, cheirality=None):
     """
     inits = np.zeros((0, 3, 3)) if R_init is None else np.asarray(R_init, float).reshape(-1, 3, 3)
     grid = np.concatenate([inits, _grid()])
-    f, Y = struct.misfit(grid, W)
+    f, Y = (np.concatenate(parts) for parts in zip(struct.misfit(inits, W),
+                                                    struct.grid_misfit(W)))
     order = list(range(len(inits))) + list(np.argsort(f[len(inits):]) + len(inits))
     if cheirality is not None:
         head = order[len(inits):len(inits) + _FRONT_CHECKED]
@@ -504,7 +592,7 @@ def extract(emap: EssentialMap, W: np.ndarray, cheirality: Cheirality | None = N
     Extraction
     """
     W = np.asarray(W, dtype=float).reshape(emap.rank, -1)
-    struct = _Structure(emap)
+    struct = _structure(emap)
     if not emap.rotation_visible and W.shape[1] == 1:
         return _extract_central(emap, struct, W, cheirality, unit)
     starts = _extraction_starts(emap, struct, W, cheirality, R_init, search)
@@ -547,19 +635,23 @@ def _polish_starts(struct: _Structure, W: np.ndarray, starts: list, cheirality, 
     """
     solutions, scored, lead, scored_cache = [], [], np.inf, {}
     for first in range(0, len(starts), _N_POLISH):
-        rough = [_polish(struct, W, R0, y0, max_nfev=_ROUGH_NFEV)
-                 for R0, y0 in starts[first:first + _N_POLISH]]
+        batch = starts[first:first + _N_POLISH]
+        rough = _polishes(struct, W, np.stack([R0 for R0, _ in batch]),
+                          np.stack([y0 for _, y0 in batch]), max_nfev=_ROUGH_NFEV)
         # Rough poses whose rays meet in front lead, then the smallest misfits (see _score).
         front_ok = [_rough_front(struct, W, S, cheirality) >= 0.5 for S in rough]
         lead = min([lead] + [S[2] for S, ok in zip(rough, front_ok) if ok or
                              cheirality is None])
         order = sorted(range(len(rough)), key=lambda i: (not front_ok[i], rough[i][2]))
-        for i in order[:_N_FULL]:
-            R0, y0, f0, _ = rough[i]
-            if (f0 > 10.0 * lead + 1e-8 and not front_ok[i]) \
-                    or any(_angle(R0, S[0]) < 1e-3 for S in solutions):
+        leaders = [rough[i] for i in order[:_N_FULL]
+                   if not (rough[i][2] > 10.0 * lead + 1e-8 and not front_ok[i])
+                   and not any(_angle(rough[i][0], S[0]) < 1e-3 for S in solutions)]
+        full = _polishes(struct, W, np.stack([S[0] for S in leaders]),
+                         np.stack([S[1] for S in leaders])) if leaders else []
+        for (R0, _, _, _), (R, y, f, jac) in zip(leaders, full):
+            # (A leader near the one polished before it is not kept: as polished one by one.)
+            if any(_angle(R0, S[0]) < 1e-3 for S in solutions):
                 continue
-            R, y, f, jac = _polish(struct, W, R0, y0)
             if not any(_angle(R, S[0]) < _SAME_SOLUTION for S in solutions):
                 solutions.append((R, y, f, jac))
         solutions.sort(key=lambda S: S[2])

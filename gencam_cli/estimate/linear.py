@@ -15,7 +15,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from .. import classes, essential, extract, plucker
 from ..classes import ClassFit
@@ -357,7 +356,7 @@ def _structural(fit1: ClassFit, fit2: ClassFit) -> dict:
     """What an exact reduced matrix of these classes determines (a random pose, no noise)."""
     rng = np.random.default_rng(1)
     emap = essential.factor_map(fit1.basis, fit2.basis)
-    R = Rotation.random(random_state=rng).as_matrix()
+    R = extract.random_rotations(1, rng)[0]
     t = rng.normal(size=3)
     w = emap.Mw @ essential.pose_vector(R, t)
     ext = extract.extract(emap, (w / np.linalg.norm(w))[:, None], None, R[None])
