@@ -290,8 +290,9 @@ def _polishes(struct: _Structure, W: np.ndarray, R0s: np.ndarray, Y0: np.ndarray
                          mu[i] * nu[i])
         nu[i] = np.where(ok, 2.0, 2.0 * nu[i])
         flat = ok & (cost - cost_new <= _TOL * cost) & (predicted <= _TOL * cost)
-        tiny = (np.linalg.norm(step[:, :3], axis=1) <= _TOL) & (
-            np.linalg.norm(step[:, 3:], axis=1) <= _TOL * np.linalg.norm(Y[i], axis=1))
+        sq = step * step
+        tiny = (sq[:, :3].sum(axis=1) <= _TOL ** 2) & (
+            sq[:, 3:].sum(axis=1) <= _TOL ** 2 * np.einsum("nm,nm->n", Y[i], Y[i]))
         active[i[flat | tiny]] = False
     if m > 1:
         Y = Y / np.linalg.norm(Y, axis=1, keepdims=True)
