@@ -383,12 +383,18 @@ def _nearest_rotation(A: np.ndarray) -> np.ndarray:
 
 
 def _angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
-    """The angle (radians) of ``Ra Rb^T``, in closed form: ``|D - D^T|_F = 2 sqrt(2) sin``,
-    ``trace D = 1 + 2 cos`` (full precision near 0 and pi; scipy's Rotation costs ~1 ms a
-    call, and this is called for every pair of candidate solutions)."""
-    D = Ra @ Rb.T
-    sine = np.linalg.norm(D - D.T) / (2.0 * np.sqrt(2.0))
-    return float(np.arctan2(sine, (np.trace(D) - 1.0) / 2.0))
+    """The angle (radians) of ``Ra Rb^T`` (:func:`_angles` of one pair)."""
+    return float(_angles(Ra, Rb))
+
+
+def _angles(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
+    """The angles (radians) of ``Ra Rb^T`` for rotations Ra, Rb (..., 3, 3) broadcast
+    together, in closed form: ``|D - D^T|_F = 2 sqrt(2) sin``, ``trace D = 1 + 2 cos`` (full
+    precision near 0 and pi; scipy's Rotation costs ~1 ms a call, and this is called for
+    every pair of candidate solutions)."""
+    D = Ra @ np.swapaxes(Rb, -1, -2)
+    sine = np.linalg.norm(D - np.swapaxes(D, -1, -2), axis=(-2, -1)) / (2.0 * np.sqrt(2.0))
+    return np.arctan2(sine, (np.trace(D, axis1=-2, axis2=-1) - 1.0) / 2.0)
 
 
 def _starts(struct, W, R_init, cheirality=None):
@@ -410,13 +416,36 @@ def _starts(struct, W, R_init, cheirality=None):
         ok = dict(zip(head, fronts >= 0.5))
         order = order[:len(inits)] + sorted(head, key=lambda i: not ok[i]) \
             + order[len(inits) + _FRONT_CHECKED:]
-    chosen = list(range(len(inits)))
-    for i in order[len(inits):]:
-        if len(chosen) >= len(inits) + _MAX_STARTS:
-            break
-        if all(_angle(grid[i], grid[j]) > _DISTINCT_START for j in chosen):
-            chosen.append(i)
+    chosen = _distinct(grid, order[len(inits):], list(range(len(inits))),
+                       len(inits) + _MAX_STARTS)
     return [(grid[i], Y[i]) for i in chosen]
+
+
+# Candidates of the greedy choice of distinct starts whose angles are taken at once.
+_DISTINCT_CHUNK = 64
+
+
+def _distinct(Rs: np.ndarray, order, chosen: list, limit: int) -> list:
+    """``chosen`` (indices into the rotations Rs (n, 3, 3)) and, greedily in ``order``, each
+    rotation more than ``_DISTINCT_START`` from every one chosen before it, up to ``limit``
+    in all. The angles are taken a chunk of candidates at a time (against those chosen and
+    within the chunk), the greedy choice then runs on their verdicts."""
+    chosen = list(chosen)
+    order = np.asarray(order, dtype=int)
+    for lo in range(0, len(order), _DISTINCT_CHUNK):
+        if len(chosen) >= limit:
+            break
+        chunk = Rs[order[lo:lo + _DISTINCT_CHUNK]]
+        far_old = np.all(_angles(chunk[:, None], Rs[chosen][None]) > _DISTINCT_START, axis=1)
+        far_new = _angles(chunk[:, None], chunk[None]) > _DISTINCT_START
+        picked = []
+        for a in np.flatnonzero(far_old):
+            if len(chosen) + len(picked) >= limit:
+                break
+            if far_new[a, picked].all():
+                picked.append(a)
+        chosen += [int(order[lo + a]) for a in picked]
+    return chosen
 
 
 def _tau_over_lambda(x: np.ndarray) -> np.ndarray:

@@ -205,3 +205,27 @@ def test_lm_steps_have_no_component_along_null_directions():
             expect = -Vs[keep].T @ (ss[keep] / (ss[keep] ** 2 + mu) * (Us[:, keep].T @ r[k]))
             np.testing.assert_allclose(step[k] * scale[k], expect, rtol=1e-9, atol=1e-12)
             assert abs((step[k] * scale[k]) @ Vs[~keep].T).max() < 1e-12
+
+
+@pytest.mark.parametrize("chosen", [[], [0, 1]])
+def test_distinct_starts_equal_the_greedy_choice_one_pair_at_a_time(chosen):
+    """The chunked choice of distinct starts is the plain greedy one: rotations clustered in
+    a few places, so that most candidates are refused and the choice runs over several
+    chunks."""
+    rng = np.random.default_rng(14)
+    centres = Rotation.random(6, random_state=rng).as_matrix()
+    jitter = Rotation.from_rotvec(0.3 * rng.normal(size=(300, 3))).as_matrix()
+    Rs = jitter @ centres[rng.integers(0, 6, size=300)]
+    order = [int(i) for i in rng.permutation(300) if i not in chosen]
+    for limit in (len(chosen) + 15, len(chosen) + 3):
+        expect = list(chosen)
+        for i in order:
+            if len(expect) >= limit:
+                break
+            if all(extract._angle(Rs[i], Rs[j]) > extract._DISTINCT_START for j in expect):
+                expect.append(i)
+        assert extract._distinct(Rs, order, chosen, limit) == expect
+    assert len(expect) > len(chosen) + 1
+    angles = extract._angles(Rs[:5, None], Rs[None, :7])
+    np.testing.assert_allclose(angles, [[extract._angle(a, b) for b in Rs[:7]] for a in Rs[:5]],
+                               atol=1e-15)
