@@ -658,16 +658,20 @@ def _polish_starts(struct: _Structure, W: np.ndarray, starts: list, cheirality, 
     """(solutions, scored): the distinct polished minima ``(R, y, misfit, jac)`` by misfit,
     and the same scored by :func:`_score` (with t, cheirality; best first).
 
-    The starts go in batches of ``_N_POLISH``: a few steps from each, then to convergence from
-    those that lead, until an equally good minimum has its rays meeting in front (the
-    spurious minima of rigs, where rays meet at the camera centres, fit as well as the true
-    one and are told apart only by cheirality).
+    The starts go in batches of ``_N_POLISH``: a few steps from each (the first batch's
+    polished alone, the others' together when it does not settle the search), then to
+    convergence from those that lead, until an equally good minimum has its rays meeting in
+    front (the spurious minima of rigs, where rays meet at the camera centres, fit as well as
+    the true one and are told apart only by cheirality).
     """
-    solutions, scored, lead, scored_cache = [], [], np.inf, {}
+    solutions, scored, lead, scored_cache, roughs = [], [], np.inf, {}, []
     for first in range(0, len(starts), _N_POLISH):
-        batch = starts[first:first + _N_POLISH]
-        rough = _polishes(struct, W, np.stack([R0 for R0, _ in batch]),
-                          np.stack([y0 for _, y0 in batch]), max_nfev=_ROUGH_NFEV)
+        if first >= len(roughs):
+            # The first batch alone (it often settles the search), then all the rest at once.
+            span = starts[first:first + _N_POLISH] if first == 0 else starts[first:]
+            roughs += _polishes(struct, W, np.stack([R0 for R0, _ in span]),
+                                np.stack([y0 for _, y0 in span]), max_nfev=_ROUGH_NFEV)
+        rough = roughs[first:first + _N_POLISH]
         # Rough poses whose rays meet in front lead, then the smallest misfits (see _score).
         front_ok = [_rough_front(struct, W, S, cheirality) >= 0.5 for S in rough]
         lead = min([lead] + [S[2] for S, ok in zip(rough, front_ok) if ok or
