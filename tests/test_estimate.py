@@ -497,3 +497,19 @@ def test_options_object_and_keywords_give_the_same_estimate():
         estimate(sim.corr, "axial")
     with pytest.raises(AttributeError):
         EstimateOptions().model = "axial"  # frozen: one call's options cannot drift
+
+
+def test_estimate_does_not_import_scipy_optimize():
+    """The linear estimate's polish is the project's own (extract._polishes): a fresh process
+    that runs the default estimate (classification, robust stage, refinement) never imports
+    scipy.optimize (~0.1 s of start-up)."""
+    import subprocess
+    import sys
+    code = ("import sys\n"
+            "from gencam_cli.estimate import estimate\n"
+            "from gencam_cli.simulate import simulate\n"
+            "estimate(simulate('axial', n=60, seed=1, noise=1e-3).corr)\n"
+            "print(sorted(m for m in sys.modules if m.startswith('scipy.optimize')))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "[]", out.stdout
