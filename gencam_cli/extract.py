@@ -338,12 +338,13 @@ def _rodrigues(w: np.ndarray) -> np.ndarray:
     return np.eye(3) + a * K + b * (K @ K)
 
 
-def _rough_front(struct, W, S, cheirality) -> float:
-    """Cheirality of a roughly polished minimum, on a small sample (1 without cheirality)."""
+def _rough_fronts(struct, W, rough: list, cheirality) -> np.ndarray:
+    """Cheirality (n,) of roughly polished minima ``[(R, y, ...)]``, on a small sample, all at
+    once (batched translations and depths; 1 without cheirality)."""
     if cheirality is None:
-        return 1.0
-    R, y = S[0], S[1]
-    return cheirality.subset(_FRONT_SUBSAMPLE).front(R, struct.translation(R, W, y))
+        return np.ones(len(rough))
+    Rs, Y = np.stack([S[0] for S in rough]), np.stack([S[1] for S in rough])
+    return cheirality.subset(_FRONT_SUBSAMPLE).fronts(Rs, struct.translations(Rs, W, Y))
 
 
 def _score(solutions, struct, W, cheirality, unit, cache):
@@ -673,7 +674,7 @@ def _polish_starts(struct: _Structure, W: np.ndarray, starts: list, cheirality, 
                                 np.stack([y0 for _, y0 in span]), max_nfev=_ROUGH_NFEV)
         rough = roughs[first:first + _N_POLISH]
         # Rough poses whose rays meet in front lead, then the smallest misfits (see _score).
-        front_ok = [_rough_front(struct, W, S, cheirality) >= 0.5 for S in rough]
+        front_ok = list(_rough_fronts(struct, W, rough, cheirality) >= 0.5)
         lead = min([lead] + [S[2] for S, ok in zip(rough, front_ok) if ok or
                              cheirality is None])
         order = sorted(range(len(rough)), key=lambda i: (not front_ok[i], rough[i][2]))
