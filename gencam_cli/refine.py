@@ -85,6 +85,10 @@ def residual_jacobian(rays: RayPairs, R: np.ndarray, t: np.ndarray, kind: str = 
     """Residuals and their exact Jacobian with respect to ``(w, t)``, ``R = exp([w]x) R``
     at w = 0.
 
+    Every derivative is a combination, with one coefficient per row, of six 3-vectors per
+    row (:func:`_jacobian_vectors`), so the Jacobian is built in the columns layout (3, N)
+    without (N, 6) temporaries (:func:`_jacobian_coefficients`).
+
     Parameters
     ----------
     evaluated : (r, parts), optional
@@ -98,52 +102,79 @@ def residual_jacobian(rays: RayPairs, R: np.ndarray, t: np.ndarray, kind: str = 
     """
     r, P = evaluated if evaluated is not None else ray_residuals(rays, R, t, kind,
                                                                   with_parts=True)
-    a2, b2 = rays.a2, rays.b2
-    p, q, m = rays.a1 @ R.T, rays.b1 @ R.T, rays.o1 @ R.T        # R a1, R b1, R o1
-    W = m + t - rays.o2
-    n = len(r)
-    zeros = np.zeros((n, 3))
+    r = r.reshape(-1)
+    V = _jacobian_vectors(rays, R, t, kind)
+    k_num, k_dc, k_e1, k_e2 = _jacobian_coefficients(rays, r, P, kind)
+    J = np.empty((6, len(r)))
+    rot, trans = J[:3], J[3:]
+    # J_w = k_num A + k_dc DC + k_e1 E1 + k_e2 E2;  J_t = -k_num DC + k_e1 p + k_e2 a2
+    np.multiply(V["A"], k_num, out=rot)
+    rot += V["DC"] * k_dc
+    np.multiply(V["DC"], -k_num, out=trans)
+    if k_e1 is not None:
+        rot += V["E1"] * k_e1
+        rot += V["E2"] * k_e2
+        trans += V["p"] * k_e1
+        trans += V["a2"] * k_e2
+    return r, J.T
 
-    def both(rot, trans):
-        return np.concatenate([rot, trans], axis=1)              # (N, 6)
 
-    # With dp = w x p (and likewise q, m): d(u . p)/dw = p x u for a fixed u.
-    # numerator = a2 . (q - t x p) + b2 . p
-    d_num = both(cross(q, a2) + cross(p, b2) - cross(p, cross(a2, t)),
-                 cross(a2, p))
-    weight = P["weight"]
-    c, s = P["cosine"], P["sine"]
-    d_c = both(cross(p, a2), zeros)                           # c = a2 . p
-    free = s > _MIN_SINE                                         # not clamped
-    d_s = np.where(free[:, None], -c[:, None] * d_c / s[:, None], 0.0)
-    d_logw = d_s / s[:, None]                                    # d(log sine)
+def _cross_columns(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``u x v`` of columns, (3, N) each (or (3, 1) broadcast) -> (3, N)."""
+    return np.stack([u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2],
+                     u[0] * v[1] - u[1] * v[0]])
+
+
+def _jacobian_vectors(rays: RayPairs, R: np.ndarray, t: np.ndarray, kind: str) -> dict:
+    """The 3-vectors (3, N) of :func:`residual_jacobian`'s derivatives, with ``p = R a1``,
+    ``q = R b1``, ``m = R o1``: ``A = q x a2 + p x b2 - p x (a2 x t)`` (the numerator's
+    rotation derivative; its t derivative is ``a2 x p = -DC``), ``DC = p x a2`` (the
+    cosine's ``a2 . p``), and for the angular residual ``E1 = p x (t - o2)``, ``E2 = m x a2``
+    (of ``e1 = p . W``, ``e2 = a2 . W``, ``W = m + t - o2``; their t derivatives are p and
+    a2). With ``dp = w x p``: ``d(u . p)/dw = p x u`` for a fixed u."""
+    a2 = np.ascontiguousarray(rays.a2.T)
+    p, q = R @ rays.a1.T, R @ rays.b1.T
+    tc = np.asarray(t, dtype=float).reshape(3, 1)
+    V = {"a2": a2, "p": p, "DC": _cross_columns(p, a2),
+         "A": _cross_columns(q, a2) + _cross_columns(p, rays.b2.T)
+         - _cross_columns(p, _cross_columns(a2, tc))}
     if kind == "angular":
-        e1, e2 = P["e1"], P["e2"]
-        lam1, lam2, rho = P["lambda1"], P["lambda2"], P["rho"]
-        d_e1 = both(cross(p, W) + cross(m, p), p)          # e1 = p . W
-        d_e2 = both(cross(m, a2), np.broadcast_to(a2, (n, 3)))  # e2 = a2 . W
-        den = s * s
-        d_den = 2.0 * s[:, None] * d_s
-        d_lam1 = (d_c * e2[:, None] + c[:, None] * d_e2 - d_e1 - lam1[:, None] * d_den) \
-            / den[:, None]
-        d_lam2 = (d_e2 - d_c * e1[:, None] - c[:, None] * d_e1 - lam2[:, None] * d_den) \
-            / den[:, None]
-        # d(rho^2) / 2 = lam+ d lam (in front only), or lam d lam from a viewpoint.
-        lam1p = np.maximum(lam1, 0.0) if rays.q1 is None else lam1
-        lam2p = np.maximum(lam2, 0.0) if rays.q2 is None else lam2
-        floored = rho <= _MIN_RHO * rays.size()
-        d_rho = np.where(floored[:, None], 0.0,
-                         (lam1p[:, None] * d_lam1 + lam2p[:, None] * d_lam2)
-                         / np.where(floored, 1.0, rho)[:, None])
-        d_logw = d_logw + d_rho / rho[:, None]
-    # r = numerator * weight, d weight = -weight d(log(1 / weight))
-    J = weight[:, None] * d_num - (r[:, None]) * d_logw
-    if kind == "angular":
-        # At infinity r = arccos(|c|) / sqrt(2): dr = -sign(c) dc / (sine sqrt(2)).
-        inf = P["at_infinity"]
-        J_inf = -np.sign(c)[:, None] * d_c / (s[:, None] * math.sqrt(2.0))
-        J = np.where(inf[:, None], J_inf, J)
-    return r, J
+        V["E1"] = _cross_columns(p, tc - rays.o2.T)
+        V["E2"] = _cross_columns(R @ rays.o1.T, a2)
+    return V
+
+
+def _jacobian_coefficients(rays: RayPairs, r: np.ndarray, P: dict, kind: str):
+    """Per-row coefficients (N,) of :func:`residual_jacobian`'s vectors.
+
+    ``r = numerator * weight`` with ``log(1 / weight) = log(sine) (+ log(rho))``, so
+    ``dr = weight d(numerator) - r d(log(1 / weight))``. The sine's derivative is
+    ``-(c / s) DC`` (0 where clamped); with ``den = s^2``, ``lambda1 = (c e2 - e1) / den`` and
+    ``lambda2 = (e2 - c e1) / den``, ``d(rho) = (lam1+ d lam1 + lam2+ d lam2) / rho``
+    (0 where floored), which collects into coefficients of DC, E1 (and p), E2 (and a2).
+    Rows at infinity: ``r = arccos(|c|) / sqrt(2)``, ``dr = -sign(c) dc / (s sqrt(2))``.
+    Returns ``(k_num, k_dc, k_e1, k_e2)``; the last two None for ``kind="distance"``."""
+    c, s = P["cosine"].reshape(-1), P["sine"].reshape(-1)
+    weight = P["weight"].reshape(-1)
+    ds = np.where(s > _MIN_SINE, -c / s, 0.0)      # d(sine) = ds DC
+    gamma = ds / s                                  # d(log sine) = gamma DC
+    if kind != "angular":
+        return weight, -r * gamma, None, None
+    e1, e2 = P["e1"].reshape(-1), P["e2"].reshape(-1)
+    lam1, lam2, rho = (P[k].reshape(-1) for k in ("lambda1", "lambda2", "rho"))
+    lam1p = np.maximum(lam1, 0.0) if rays.q1 is None else lam1
+    lam2p = np.maximum(lam2, 0.0) if rays.q2 is None else lam2
+    floored = rho <= _MIN_RHO * rays.size()
+    k = np.where(floored, 0.0, 1.0 / (np.where(floored, 1.0, rho) * rho * (s * s)))
+    alpha = k * (lam1p * c + lam2p)                 # of E2 and a2 in d(log rho)
+    beta = k * (lam1p + lam2p * c)                  # of -E1 and -p
+    two_s_ds = 2.0 * s * ds                         # d(den) = two_s_ds DC
+    gamma = gamma + k * (lam1p * (e2 - lam1 * two_s_ds) - lam2p * (e1 + lam2 * two_s_ds))
+    inf = P["at_infinity"].reshape(-1)
+    rr = np.where(inf, 0.0, r)
+    k_num = np.where(inf, 0.0, weight)
+    k_dc = np.where(inf, -np.sign(c) / (s * math.sqrt(2.0)), -rr * gamma)
+    return k_num, k_dc, rr * beta, -rr * alpha
 
 
 @dataclass(frozen=True, eq=False)
