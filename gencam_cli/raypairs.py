@@ -238,15 +238,34 @@ def _angular(rays: RayPairs, numerator, sine, sine_exact, cosine, lam1, lam2):
 def _one_pose_terms(rays: RayPairs, R: np.ndarray, t: np.ndarray):
     """:func:`ray_residuals`' bilinear terms for one pose, each (1, N): the numerator
     ``a2 . (R b1 - t x R a1) + b2 . R a1``, the cosine ``a2 . R a1``, the sine
-    ``|a2 x R a1|`` and, with ``w = R o1 + t - o2``, ``e1 = (R a1) . w``, ``e2 = a2 . w``."""
-    p, q, w = rays.a1 @ R.T, rays.b1 @ R.T, rays.o1 @ R.T + (t - rays.o2)
+    ``|a2 x R a1|`` and, with ``w = R o1 + t - o2``, ``e1 = (R a1) . w``, ``e2 = a2 . w``.
+    Computed in the columns layout (3, N): each row of a product is one contiguous array
+    (2x faster than row-wise (N, 3) products at a million rows)."""
+    t = np.asarray(t, dtype=float).reshape(3, 1)
+    a2 = np.ascontiguousarray(rays.a2.T)
+    p, q = R @ rays.a1.T, R @ rays.b1.T
+    w = R @ rays.o1.T
+    w += t
+    w -= rays.o2.T
+    c = cross_columns(a2, p)
+    numerator = dot_columns(a2, q) + dot_columns(rays.b2.T, p) + dot_columns(c, t)
+    return (numerator[None, :], dot_columns(a2, p)[None, :],
+            np.sqrt(dot_columns(c, c))[None, :], dot_columns(p, w)[None, :],
+            dot_columns(a2, w)[None, :])
 
-    def dot(u, v):
-        return np.einsum("ij,ij->i", u, v)[None, :]
 
-    c = plucker.cross(rays.a2, p)
-    numerator = dot(rays.a2, q) + dot(rays.b2, p) + dot(c, np.broadcast_to(t, p.shape))
-    return numerator, dot(rays.a2, p), plucker.norm(c)[None, :], dot(p, w), dot(rays.a2, w)
+def cross_columns(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``u x v`` of column vectors, (3, N) each (or (3, 1), broadcast) -> (3, N)."""
+    return np.stack([u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2],
+                     u[0] * v[1] - u[1] * v[0]])
+
+
+def dot_columns(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``u . v`` of column vectors, (3, N) each (or (3, 1), broadcast) -> (N,)."""
+    out = u[0] * v[0]
+    out += u[1] * v[1]
+    out += u[2] * v[2]
+    return out
 
 
 #: Rows per block of :func:`residuals_and_depths`: bounds its temporaries (~15 arrays of a

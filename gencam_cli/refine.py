@@ -70,9 +70,9 @@ from scipy.spatial.transform import Rotation
 from . import lm
 from .blas import single_threaded_blas
 from .errors import InputError
-from .plucker import cross, tangent_basis
+from .plucker import tangent_basis
 from .rays import CorrespondenceSet, Pose
-from .raypairs import _MIN_RHO, _MIN_SINE, RayPairs, ray_residuals
+from .raypairs import _MIN_RHO, _MIN_SINE, RayPairs, cross_columns, ray_residuals
 
 #: A singular value of the column-normalised Jacobian below this share of the largest marks an
 #: undetermined direction. Exact invariances give ~1e-15; a genuinely determined but weak
@@ -119,12 +119,6 @@ def residual_jacobian(rays: RayPairs, R: np.ndarray, t: np.ndarray, kind: str = 
     return r, J.T
 
 
-def _cross_columns(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """``u x v`` of columns, (3, N) each (or (3, 1) broadcast) -> (3, N)."""
-    return np.stack([u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2],
-                     u[0] * v[1] - u[1] * v[0]])
-
-
 def _jacobian_vectors(rays: RayPairs, R: np.ndarray, t: np.ndarray, kind: str) -> dict:
     """The 3-vectors (3, N) of :func:`residual_jacobian`'s derivatives, with ``p = R a1``,
     ``q = R b1``, ``m = R o1``: ``A = q x a2 + p x b2 - p x (a2 x t)`` (the numerator's
@@ -135,12 +129,12 @@ def _jacobian_vectors(rays: RayPairs, R: np.ndarray, t: np.ndarray, kind: str) -
     a2 = np.ascontiguousarray(rays.a2.T)
     p, q = R @ rays.a1.T, R @ rays.b1.T
     tc = np.asarray(t, dtype=float).reshape(3, 1)
-    V = {"a2": a2, "p": p, "DC": _cross_columns(p, a2),
-         "A": _cross_columns(q, a2) + _cross_columns(p, rays.b2.T)
-         - _cross_columns(p, _cross_columns(a2, tc))}
+    V = {"a2": a2, "p": p, "DC": cross_columns(p, a2),
+         "A": cross_columns(q, a2) + cross_columns(p, rays.b2.T)
+         - cross_columns(p, cross_columns(a2, tc))}
     if kind == "angular":
-        V["E1"] = _cross_columns(p, tc - rays.o2.T)
-        V["E2"] = _cross_columns(R @ rays.o1.T, a2)
+        V["E1"] = cross_columns(p, tc - rays.o2.T)
+        V["E2"] = cross_columns(R @ rays.o1.T, a2)
     return V
 
 

@@ -193,7 +193,9 @@ def _hidden_outliers(rays, pose, mask, kind, sigma) -> np.ndarray:
     for at, block in rays.blocks(idx):
         r[at], J[at] = residual_jacobian(block, pose.R_2_1, pose.t_2_1, kind)
     A_inv = np.linalg.pinv(J.T @ J, rcond=1e-10)
-    h = np.clip(np.einsum("ij,jk,ik->i", J, A_inv, J), 0.0, 1.0 - 1e-12)
+    # J_i A^+ J_i^T as one (N, 6) product and a row-wise dot (a three-operand einsum
+    # loops without BLAS: 4x slower at 1e6 rows).
+    h = np.clip(np.einsum("ij,ij->i", J @ A_inv, J), 0.0, 1.0 - 1e-12)
     studentized = np.abs(r) / (sigma * np.sqrt(1.0 - h))
     return idx[(studentized > STUDENTIZED_LIMIT) | (h > LEVERAGE_LIMIT)]
 
