@@ -77,11 +77,20 @@ class RayPairs:
 
     @classmethod
     def from_correspondences(cls, corr: CorrespondenceSet) -> "RayPairs":
-        L1 = plucker.normalize(corr.view1.plucker)
-        L2 = plucker.normalize(corr.view2.plucker)
-        return cls(L1[:, :3], L1[:, 3:], corr.view1.origins, L2[:, :3], L2[:, 3:],
-                   corr.view2.origins, corr.view1.viewpoint_distance2(),
-                   corr.view2.viewpoint_distance2())
+        """The rays of ``corr``. The normalised arrays are computed once per correspondence
+        set and kept on ``corr`` (they are never written), so the stages that each start
+        from the same set (the robust pipeline, RANSAC) share one copy instead of one each
+        (144 MB at a million rows); each call returns a new RayPairs over them, whose own
+        caches (:meth:`tables`, :meth:`size`) start empty as before."""
+        arrays = corr.__dict__.get("_ray_pair_arrays")
+        if arrays is None:
+            L1 = plucker.normalize(corr.view1.plucker)
+            L2 = plucker.normalize(corr.view2.plucker)
+            arrays = (L1[:, :3], L1[:, 3:], corr.view1.origins, L2[:, :3], L2[:, 3:],
+                      corr.view2.origins, corr.view1.viewpoint_distance2(),
+                      corr.view2.viewpoint_distance2())
+            corr.__dict__["_ray_pair_arrays"] = arrays
+        return cls(*arrays)
 
     def subset(self, index) -> "RayPairs":
         return RayPairs(*(None if x is None else x[index]
@@ -242,7 +251,7 @@ def _one_pose_terms(rays: RayPairs, R: np.ndarray, t: np.ndarray):
     Computed in the columns layout (3, N): each row of a product is one contiguous array
     (2x faster than row-wise (N, 3) products at a million rows)."""
     t = np.asarray(t, dtype=float).reshape(3, 1)
-    a2 = np.ascontiguousarray(rays.a2.T)
+    a2 = rays.a2.T     # a strided view: a copy would cost memory on every row at once
     p, q = R @ rays.a1.T, R @ rays.b1.T
     w = R @ rays.o1.T
     w += t

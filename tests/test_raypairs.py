@@ -35,6 +35,17 @@ class TestRayPairs:
         sub = pairs.subset(np.arange(5, 15))
         np.testing.assert_array_equal(sub.a1, pairs.a1[5:15])
 
+    def test_one_set_shares_its_arrays_not_its_caches(self):
+        """A second RayPairs of the same set reuses the normalised arrays (memory) but is a
+        new object: tables built on the first do not change how the second evaluates."""
+        corr, first = pairs_of()
+        first.tables()
+        second = raypairs.RayPairs.from_correspondences(corr)
+        assert second is not first and second.a1 is first.a1 and second.b2 is first.b2
+        assert "_tables" not in second.__dict__
+        other = raypairs.RayPairs.from_correspondences(corr.subset(np.arange(10)))
+        np.testing.assert_array_equal(other.a1, first.a1[:10])
+
     def test_central_views_in_canonical_frames(self):
         _, pairs = pairs_of("central", canonical=True)
         assert pairs.central()
@@ -94,6 +105,19 @@ class TestAngularResidual:
             pairs.tables()
         r = raypairs.ray_residuals(pairs, np.eye(3), np.zeros(3), "distance")
         np.testing.assert_allclose(np.abs(r), d, rtol=1e-9)
+
+    @pytest.mark.parametrize("kind", ["angular", "distance"])
+    def test_columns_layout_equals_row_products(self, kind):
+        """The one-pose terms (columns layout) against the same residual from the bilinear
+        tables (row products, another summation order): equal to rounding."""
+        corr, pairs = pairs_of(n=200, noise_deg=0.5)
+        R = Rotation.from_rotvec([0.02, -0.01, 0.03]).as_matrix() @ corr.truth.R_2_1
+        t = corr.truth.t_2_1 + 0.05
+        one = raypairs.ray_residuals(pairs, R, t, kind)
+        tabled = raypairs.RayPairs.from_correspondences(corr)
+        tabled.tables()
+        np.testing.assert_allclose(one, raypairs.ray_residuals(tabled, R, t, kind),
+                                   rtol=1e-10, atol=1e-13 * np.abs(one).max())
 
     def test_unknown_kind_is_a_value_error(self):
         corr, pairs = pairs_of()

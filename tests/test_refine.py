@@ -83,6 +83,41 @@ class TestResiduals:
         np.testing.assert_allclose(J, fd, rtol=1e-5, atol=1e-8)
 
 
+    @pytest.mark.parametrize("swap", [False, True])
+    @pytest.mark.parametrize("kind", ["angular", "distance"])
+    def test_jacobian_of_outliers_matches_finite_differences(self, kind, swap):
+        """Wrong matches give rows met at infinity and behind an origin (the clamped branches
+        of the columns-layout coefficients; ``swap`` exchanges the views, so that view 1's
+        depths are the negative ones): every row where the residual is smooth across the
+        difference step (one-sided differences agree) matches them."""
+        sim = simulate("non_central", n=400, seed=6, noise_deg=0.5, outliers=0.5)
+        R, t = sim.truth.R_2_1, sim.truth.t_2_1
+        corr = sim.corr
+        if swap:
+            corr, R, t = CorrespondenceSet(corr.view2, corr.view1), R.T, -R.T @ t
+        rays = raypairs.RayPairs.from_correspondences(corr)
+        r0, J = rf.residual_jacobian(rays, R, t, kind)
+        _, parts = raypairs.ray_residuals(rays, R, t, kind, with_parts=True)
+        h = 1e-7
+        smooth = np.ones(len(r0), dtype=bool)
+        fd = np.empty_like(J)
+        for k in range(6):
+            e = np.zeros(6)
+            e[k] = h
+            rp = raypairs.ray_residuals(rays, Rotation.from_rotvec(e[:3]).as_matrix() @ R,
+                                        t + e[3:], kind)
+            rm = raypairs.ray_residuals(rays, Rotation.from_rotvec(-e[:3]).as_matrix() @ R,
+                                        t - e[3:], kind)
+            fd[:, k] = (rp - rm) / (2 * h)
+            smooth &= np.abs((rp - r0) - (r0 - rm)) <= 1e-4 * h * (1.0 + np.abs(fd[:, k]))
+        if kind == "angular":
+            behind = parts["lambda2" if not swap else "lambda1"] < 0
+            assert np.any(parts["at_infinity"] & smooth)
+            assert np.any(behind & ~parts["at_infinity"] & smooth)
+        assert smooth.mean() > 0.9
+        np.testing.assert_allclose(J[smooth], fd[smooth], rtol=1e-5, atol=1e-7)
+
+
 class TestRefine:
     @pytest.mark.parametrize("name", ANGULAR_CLASSES)
     def test_noise_free_stays_at_truth(self, name):
