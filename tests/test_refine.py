@@ -334,3 +334,35 @@ class TestChunkedOptimizer:
         ref = rf.refine(sim.corr, start, max_nfev=3)
         assert ref.nfev <= 3
         assert ref.cost_after < ref.cost_before
+
+
+class TestMixtureRows:
+    """The mixture stage's one pass over every row (robust/mixture.py): residuals, depths and
+    Jacobian together, and the leverage test reading that Jacobian."""
+
+    def test_rows_jacobian_equals_separate_passes(self, monkeypatch):
+        from gencam_cli.robust import mixture
+
+        monkeypatch.setattr(raypairs, "BLOCK_ROWS", 64)     # several blocks
+        sim = simulate("non_central", n=300, seed=8, noise_deg=0.2, outliers=0.3)
+        rays = raypairs.RayPairs.from_correspondences(sim.corr)
+        r, parts, J = mixture._rows_jacobian(rays, sim.truth, "angular")
+        r0, parts0 = mixture._rows_residuals(rays, sim.truth, "angular")
+        np.testing.assert_allclose(r, r0, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(parts["rho"], parts0["rho"], rtol=1e-12)
+        _, J0 = rf.residual_jacobian(rays, sim.truth.R_2_1, sim.truth.t_2_1)
+        np.testing.assert_allclose(J, J0, rtol=1e-10, atol=1e-12 * np.abs(J0).max())
+
+    def test_leverage_test_from_the_shared_jacobian(self):
+        from gencam_cli.robust import mixture
+
+        sim = simulate("non_central", n=300, seed=9, noise_deg=0.2, outliers=0.3)
+        rays = raypairs.RayPairs.from_correspondences(sim.corr)
+        r, _, J = mixture._rows_jacobian(rays, sim.truth, "angular")
+        mask = np.abs(r) < 0.02
+        sigma = float(np.std(r[mask]))
+        # A small sigma flags some rows, so that the two paths are compared on a verdict.
+        got = mixture._hidden_outliers(rays, sim.truth, mask, "angular", sigma / 3, (r, J))
+        want = mixture._hidden_outliers(rays, sim.truth, mask, "angular", sigma / 3)
+        assert len(want) > 0
+        np.testing.assert_array_equal(got, want)

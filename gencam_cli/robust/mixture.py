@@ -72,8 +72,10 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0,
         refinement = _refined_window(all_rays, pose, kind, share, sigma, half_width,
                                      FINAL_NFEV)
         pose = refinement.pose
+    jacobian = None     # (r, J) of every row at the refined pose, for the leverage test
     if sampled:
-        r, parts = _rows_residuals(all_rays, pose, kind)
+        r, parts, J = _rows_jacobian(all_rays, pose, kind)
+        jacobian = (r, J)
     window = np.abs(r) <= half_width
     width = max(half_width, test_width or 0.0)
     # No correspondence beyond RANSAC's window: no outlier was seen, so none is assumed
@@ -92,7 +94,8 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0,
     if uniform:
         final = window & (np.abs(r) <= _likelier_inlier(share, sigma, half_width, odds))
         if final.sum() > 12:
-            hidden = _hidden_outliers(all_rays, refinement.pose, final, kind, sigma)
+            hidden = _hidden_outliers(all_rays, refinement.pose, final, kind, sigma,
+                                      jacobian)
         if len(hidden):
             final[hidden] = False
             refinement = refine(all_rays.subset(final), refinement.pose, residual=kind)
@@ -142,6 +145,22 @@ def _rows_residuals(rays, pose, kind: str):
     return r, ({} if rho is None else {"rho": rho})
 
 
+def _rows_jacobian(rays, pose, kind: str):
+    """:func:`_rows_residuals` with the Jacobian of every row, (N, 6), in the same pass
+    (blocks of :data:`raypairs.BLOCK_ROWS` rows): the leverage test reads it instead of
+    evaluating its rows again. Returns ``(r (N,), parts, J (N, 6))``."""
+    n = len(rays)
+    r, J = np.empty(n), np.empty((n, 6))
+    rho = np.empty(n) if kind == "angular" else None
+    R, t = pose.R_2_1, pose.t_2_1
+    for rows, block in rays.blocks():
+        evaluated = ray_residuals(block, R, t, kind, with_parts=True)
+        r[rows], J[rows] = residual_jacobian(block, R, t, kind, evaluated=evaluated)
+        if rho is not None:
+            rho[rows] = evaluated[1]["rho"]
+    return r, ({} if rho is None else {"rho": rho}), J
+
+
 def _refined_window(rays, pose, kind: str, share: float, sigma: float, half_width: float,
                     max_nfev: int):
     """One refinement on the mixture's likelihood over the rows of ``rays`` within the
@@ -173,7 +192,7 @@ STUDENTIZED_LIMIT = 4.0
 LEVERAGE_LIMIT = 0.5
 
 
-def _hidden_outliers(rays, pose, mask, kind, sigma) -> np.ndarray:
+def _hidden_outliers(rays, pose, mask, kind, sigma, jacobian=None) -> np.ndarray:
     """Indices of ``mask``'s rows whose residual, corrected for their leverage, is too large:
     ``|r_i| / (sigma sqrt(1 - h_i)) > STUDENTIZED_LIMIT`` with ``h_i`` the diagonal of the hat
     matrix ``J (J^T J)^+ J^T`` of the refined pose.
@@ -186,12 +205,18 @@ def _hidden_outliers(rays, pose, mask, kind, sigma) -> np.ndarray:
     then only its leverage shows it, and where outliers are known to be present no single
     row is trusted to fix more than ``LEVERAGE_LIMIT`` of a direction of the pose (genuine
     rows rarely do: the others' leverages are ~p / N).
+
+    ``jacobian``: ``(r (N,), J (N, 6))`` of every row at ``pose`` when already evaluated
+    (:func:`_rows_jacobian`); else the rows of ``mask`` are evaluated here.
     """
     idx = np.flatnonzero(mask)
-    # Block by block (the Jacobian's temporaries are a dozen arrays of the block's length).
-    r, J = np.empty(len(idx)), np.empty((len(idx), 6))
-    for at, block in rays.blocks(idx):
-        r[at], J[at] = residual_jacobian(block, pose.R_2_1, pose.t_2_1, kind)
+    if jacobian is not None:
+        r, J = jacobian[0][idx], jacobian[1][idx]
+    else:
+        # Block by block (the Jacobian's temporaries are a dozen arrays of a block's length).
+        r, J = np.empty(len(idx)), np.empty((len(idx), 6))
+        for at, block in rays.blocks(idx):
+            r[at], J[at] = residual_jacobian(block, pose.R_2_1, pose.t_2_1, kind)
     A_inv = np.linalg.pinv(J.T @ J, rcond=1e-10)
     # J_i A^+ J_i^T as one (N, 6) product and a row-wise dot (a three-operand einsum
     # loops without BLAS: 4x slower at 1e6 rows).
