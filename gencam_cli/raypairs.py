@@ -264,9 +264,13 @@ def _one_pose_terms(rays: RayPairs, R: np.ndarray, t: np.ndarray):
 
 
 def cross_columns(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """``u x v`` of column vectors, (3, N) each (or (3, 1), broadcast) -> (3, N)."""
-    return np.stack([u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2],
-                     u[0] * v[1] - u[1] * v[0]])
+    """``u x v`` of column vectors, (3, N) each (or (3, 1), broadcast) -> (3, N), written
+    row by row into one output (no stacking copy)."""
+    out = np.empty((3, max(u.shape[1], v.shape[1])))
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        np.multiply(u[j], v[k], out=out[i])
+        out[i] -= u[k] * v[j]
+    return out
 
 
 def dot_columns(u: np.ndarray, v: np.ndarray) -> np.ndarray:

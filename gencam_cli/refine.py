@@ -121,7 +121,7 @@ def residual_jacobian(rays: RayPairs, R: np.ndarray, t: np.ndarray, kind: str = 
 
 def _jacobian_vectors(rays: RayPairs, R: np.ndarray, t: np.ndarray, kind: str) -> dict:
     """The 3-vectors (3, N) of :func:`residual_jacobian`'s derivatives, with ``p = R a1``,
-    ``q = R b1``, ``m = R o1``: ``A = q x a2 + p x b2 - p x (a2 x t)`` (the numerator's
+    ``q = R b1``, ``m = R o1``: ``A = q x a2 + p x (b2 - a2 x t)`` (the numerator's
     rotation derivative; its t derivative is ``a2 x p = -DC``), ``DC = p x a2`` (the
     cosine's ``a2 . p``), and for the angular residual ``E1 = p x (t - o2)``, ``E2 = m x a2``
     (of ``e1 = p . W``, ``e2 = a2 . W``, ``W = m + t - o2``; their t derivatives are p and
@@ -129,9 +129,9 @@ def _jacobian_vectors(rays: RayPairs, R: np.ndarray, t: np.ndarray, kind: str) -
     a2 = np.ascontiguousarray(rays.a2.T)
     p, q = R @ rays.a1.T, R @ rays.b1.T
     tc = np.asarray(t, dtype=float).reshape(3, 1)
-    V = {"a2": a2, "p": p, "DC": cross_columns(p, a2),
-         "A": cross_columns(q, a2) + cross_columns(p, rays.b2.T)
-         - cross_columns(p, cross_columns(a2, tc))}
+    A = cross_columns(p, rays.b2.T - cross_columns(a2, tc))
+    A += cross_columns(q, a2)
+    V = {"a2": a2, "p": p, "DC": cross_columns(p, a2), "A": A}
     if kind == "angular":
         V["E1"] = cross_columns(p, tc - rays.o2.T)
         V["E2"] = cross_columns(R @ rays.o1.T, a2)
