@@ -435,9 +435,15 @@ def test_written_files_follow_the_umask_not_mkstemp(tmp_path):
     (ORIGIN_HEADER + "0,0,0,0,0,1\n1e31,0,0,0,0,1\n",
      r"line 3, column ox: value 1e\+31 out of range \(\|value\| > 1e\+30"),
     (ORIGIN_HEADER + "0,0,0,0,0,1\n0,0,0,1e-31,0,0\n", r"line 3: direction too short"),
+    # |d|^2 = 2.4e-60 < 3 MIN_DIRECTION^2: decided by the row checks, not the flat pass.
+    (ORIGIN_HEADER + "0,0,0,0,0,1\n0,0,0,9e-31,9e-31,9e-31\n", r"line 3: direction too short"),
+    (ORIGIN_HEADER + "0,0,0,0,0,1\n0,0,0,1e-200,0,0\n0,0,0,0,0,0\n",
+     r"line 3: direction too short"),
     ("ox,oy,oz,dx,dy,dz,camera\n0,0,0,0,0,1,1.5\n", r"line 2, column camera: camera number"),
 ])
 def test_bad_csv_rays(tmp_path, text, message):
+    """Each error at its row (the flat checks of the all-good case only decide that there is
+    none)."""
     path = write_text(tmp_path / "bad.csv", text)
     with pytest.raises(InputError, match=message) as info:
         gio.read_rays(path)
@@ -459,6 +465,15 @@ def test_bad_csv_correspondences(tmp_path, text, message):
     path = write_text(tmp_path / "bad.csv", text)
     with pytest.raises(InputError, match=message):
         gio.read_correspondences(path)
+
+
+@pytest.mark.parametrize("row", ["1e-30,1e-30,0", "2e-30,0,0", "0,-1e-30,0"])
+def test_shortest_accepted_directions(tmp_path, row):
+    """Directions whose largest component is MIN_DIRECTION are accepted, on either side of
+    the flat pass's bound |d|^2 >= 3 MIN_DIRECTION^2."""
+    got = gio.read_rays(write_text(tmp_path / "short.csv",
+                                   ORIGIN_HEADER + GOOD_ROW + "0,0,0," + row + "\n"))
+    assert len(got) == 2 and np.all(np.isfinite(got.plucker))
 
 
 @pytest.mark.parametrize("digits", [6, 9])

@@ -99,28 +99,41 @@ def _rays_from_values(blocks: list[np.ndarray], form: str, camera, at) -> RaySet
     """
     _check_entries(blocks, at)
     direction = blocks[1] if form == "origins" else blocks[0][:, :3]
-    i = _first_short(direction)
+    # Every direction long enough (|d|^2 >= 3 MIN_DIRECTION^2: then its largest component is
+    # not below MIN_DIRECTION, and it is not all 0): one flat pass; else the row checks.
+    long_enough = bool(np.einsum("ij,ij->i", direction, direction).min(initial=np.inf)
+                       >= 3.0 * MIN_DIRECTION ** 2)
+    i = None if long_enough else _first_short(direction)
     if i is not None:
         raise InputError(f"{at(i, None)}: direction too short to normalise (largest component "
                          f"below {MIN_DIRECTION:g})")
     if form == "origins":
-        rays = _rays_from_origins(*blocks, at)
+        rays = _rays_from_origins(*blocks, at, zero_checked=long_enough)
         derived, what = rays.plucker, "its Plücker coordinates d x o"
     else:
-        rays = _rays_from_lines(*blocks, at)
+        rays = _rays_from_lines(*blocks, at, zero_checked=long_enough)
         derived, what = rays.origins, "its origin (b x a)/|a|^2"
-    with np.errstate(invalid="ignore"):
-        beyond = ~(np.abs(derived) <= MAX_ABS)
-    i = _first(beyond.any(axis=1))
-    if i is not None:
-        raise InputError(f"{at(i, None)}: values out of range: {what} exceeds {MAX_ABS:g} in "
-                         f"magnitude")
+    if not _within(derived):
+        with np.errstate(invalid="ignore"):
+            beyond = ~(np.abs(derived) <= MAX_ABS)
+        i = _first(beyond.any(axis=1))
+        if i is not None:
+            raise InputError(f"{at(i, None)}: values out of range: {what} exceeds "
+                             f"{MAX_ABS:g} in magnitude")
     return rays if camera is None else rays.with_camera(_camera_numbers(camera, at))
+
+
+def _within(a: np.ndarray) -> bool:
+    """Every entry of ``a`` finite and within :data:`MAX_ABS` in magnitude: two flat
+    reductions without temporaries (a NaN makes both comparisons false)."""
+    return a.size == 0 or bool(a.max() <= MAX_ABS and a.min() >= -MAX_ABS)
 
 
 def _check_entries(blocks: list[np.ndarray], at) -> None:
     """InputError at the first NaN or infinity, else at the first value beyond :data:`MAX_ABS`,
     of ``blocks`` (arrays of shape (N, k), side by side)."""
+    if all(_within(b) for b in blocks):
+        return
     bad = _first_not_finite(blocks)
     if bad is not None:
         raise InputError(f"{at(*bad)}: NaN or infinite value")
@@ -131,20 +144,23 @@ def _check_entries(blocks: list[np.ndarray], at) -> None:
                          f"file units)")
 
 
-def _rays_from_origins(origins: np.ndarray, directions: np.ndarray, at) -> RaySet:
+def _rays_from_origins(origins: np.ndarray, directions: np.ndarray, at,
+                       zero_checked: bool = False) -> RaySet:
     """Rays ``o + lambda d`` from origins and directions (N, 3) each, file units; the Plücker
-    lines ``(d, d x o)`` are derived (an overflow there is reported by the caller)."""
-    i = _first(_all_zero(directions))
+    lines ``(d, d x o)`` are derived (an overflow there is reported by the caller).
+    ``zero_checked``: the caller knows no direction is all 0."""
+    i = None if zero_checked else _first(_all_zero(directions))
     if i is not None:
         raise InputError(f"{at(i, None)}: zero-length direction (dx, dy, dz all 0)")
     with np.errstate(over="ignore", invalid="ignore"):   # overflow is reported by the caller
         return RaySet.from_origins(origins, directions, None)
 
 
-def _rays_from_lines(lines: np.ndarray, at) -> RaySet:
+def _rays_from_lines(lines: np.ndarray, at, zero_checked: bool = False) -> RaySet:
     """Rays from the paper's Plücker lines ``(a, b)`` (N, 6), checked to be lines (``a . b``
-    = 0 within :data:`PLUCKER_TOL` of ``|a||b|``); the origins ``(b x a)/|a|^2`` are derived."""
-    i = _first(_all_zero(lines[:, :3]))
+    = 0 within :data:`PLUCKER_TOL` of ``|a||b|``); the origins ``(b x a)/|a|^2`` are derived.
+    ``zero_checked``: the caller knows no direction a is all 0."""
+    i = None if zero_checked else _first(_all_zero(lines[:, :3]))
     if i is not None:
         raise InputError(f"{at(i, None)}: zero direction a (ax, ay, az all 0): a line at "
                          f"infinity is not a ray")
