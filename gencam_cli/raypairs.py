@@ -42,6 +42,8 @@ _MIN_RHO = 1e-12
 # Sines below this are treated as parallel rays (their distance is ill-conditioned).
 _MIN_SINE = 1e-12
 
+_SQRT_HALF = math.sqrt(0.5)
+
 
 @dataclass(frozen=True, eq=False)
 class RayPairs:
@@ -238,10 +240,21 @@ def _angular(rays: RayPairs, numerator, sine, sine_exact, cosine, lam1, lam2):
     weight = 1.0 / (sine * rho)
     r = numerator * weight
     # The point at infinity on the bisector: each ray misses it by half their angle. Parallel
-    # rays meet only there (their depths are ill-conditioned).
-    r_inf = np.arctan2(sine_exact, np.abs(cosine)) / math.sqrt(2.0)
-    at_infinity = (np.abs(r) > r_inf) | (sine_exact <= _MIN_SINE)
-    return np.where(at_infinity, r_inf, r), weight, rho, at_infinity
+    # rays meet only there (their depths are ill-conditioned). The angle is at least its sine,
+    # so only rows with |r| beyond sine / sqrt(2) (less a rounding margin) can be explained
+    # better there: the arctangent is taken on those alone.
+    sine_exact = np.broadcast_to(sine_exact, r.shape)
+    maybe = ((np.abs(r) > sine_exact * (_SQRT_HALF * (1.0 - 1e-12)))
+             | (sine_exact <= _MIN_SINE))
+    at_infinity = np.zeros(r.shape, dtype=bool)
+    if maybe.any():
+        abs_cos = np.abs(np.broadcast_to(cosine, r.shape)[maybe])
+        r_inf = np.arctan2(sine_exact[maybe], abs_cos) / math.sqrt(2.0)
+        r_maybe = r[maybe]
+        inf = (np.abs(r_maybe) > r_inf) | (sine_exact[maybe] <= _MIN_SINE)
+        at_infinity[maybe] = inf
+        r[maybe] = np.where(inf, r_inf, r_maybe)
+    return r, weight, rho, at_infinity
 
 
 def _one_pose_terms(rays: RayPairs, R: np.ndarray, t: np.ndarray):

@@ -119,6 +119,22 @@ class TestAngularResidual:
         np.testing.assert_allclose(one, raypairs.ray_residuals(tabled, R, t, kind),
                                    rtol=1e-10, atol=1e-13 * np.abs(one).max())
 
+    @pytest.mark.parametrize("batched", [False, True])
+    def test_point_at_infinity_only_where_it_is_better(self, batched):
+        """The arctangent is taken only on rows that can be at infinity: the verdict and the
+        residual are those of comparing every row with ``arctan2(sine, |cos|) / sqrt(2)``."""
+        corr, pairs = pairs_of(n=2000, outliers=0.5, noise_deg=1.0)
+        R, t = corr.truth.R_2_1, corr.truth.t_2_1
+        if batched:
+            R, t = np.stack([R, R.T]), np.stack([t, -t])
+        r, parts = raypairs.ray_residuals(pairs, R, t, with_parts=True)
+        plain = parts["numerator"] * parts["weight"]
+        r_inf = np.arctan2(parts["sine"], np.abs(parts["cosine"])) / np.sqrt(2.0)
+        want = (np.abs(plain) > r_inf) | (parts["sine"] <= raypairs._MIN_SINE)
+        assert 0 < want.mean() < 1
+        np.testing.assert_array_equal(parts["at_infinity"], want)
+        np.testing.assert_array_equal(r, np.where(want, r_inf, plain))
+
     def test_unknown_kind_is_a_value_error(self):
         corr, pairs = pairs_of()
         with pytest.raises(ValueError, match="Expected `kind`"):
