@@ -294,9 +294,11 @@ def dot_columns(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return out
 
 
-#: Rows per block of :func:`residuals_and_depths`: bounds its temporaries (~15 arrays of a
-#: block's length) whatever N.
-BLOCK_ROWS = 1 << 17
+#: Rows per block of :func:`residuals_and_depths` and :meth:`RayPairs.blocks`: bounds their
+#: temporaries (~15 arrays of a block's length) whatever N, and keeps them in cache: per row,
+#: residuals took 151 ns in blocks of 16384 against 210 ns in blocks of 131072, and
+#: residuals with their Jacobian 307 against 534 ns (5e5 rows, one BLAS thread).
+BLOCK_ROWS = 1 << 14
 
 
 def residuals_and_depths(rays: RayPairs, R: np.ndarray, t: np.ndarray,
