@@ -17,7 +17,7 @@ function of R alone (variable projection)::
     f(R)^2 = lambda_min( W^T (I - P(R)) W ),    P(R) the projector on the columns of [J(R), c(R)]
 
 f is evaluated on a fixed grid of rotations at once (batched SVDs), the best few distinct
-minima are polished by ``scipy.optimize.least_squares`` on the rotation vector, and the best
+minima are polished by Levenberg-Marquardt on the exact Jacobian (rotation and y), and the best
 is kept; minima that fit equally well (two central views: the twisted pair and the sign of t;
 a locally-central rig: the identity motion, which makes every ray of a camera meet its twin at
 the camera centre) are told apart by cheirality (rays must meet in front of both views).
@@ -37,8 +37,6 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
-from scipy.optimize import least_squares
-from scipy.spatial.transform import Rotation
 
 from . import minimal, plucker, raypairs
 from .essential import EssentialMap
@@ -68,6 +66,8 @@ _SAME_SOLUTION = 1e-6
 _ROUGH_NFEV = 24
 # Function evaluations of a full polish at most (converged problems take ~5-30).
 _MAX_NFEV = 400
+# The polish's convergence tolerances (MINPACK's xtol, ftol and gtol, as least_squares had).
+_TOL = 1e-12
 # Relative singular value below which a direction is undetermined (noise-free data gives
 # ~1e-15; a determined direction of noisy data is O(1)).
 _RANK_TOL = 1e-7
@@ -75,7 +75,23 @@ _RANK_TOL = 1e-7
 
 @lru_cache(maxsize=1)
 def _grid() -> np.ndarray:
-    return Rotation.random(_GRID_SIZE, random_state=np.random.default_rng(20050124)).as_matrix()
+    """The search grid, (_GRID_SIZE, 3, 3) rotations (uniform over SO(3), fixed seed)."""
+    return random_rotations(_GRID_SIZE, np.random.default_rng(20050124))
+
+
+def random_rotations(n: int, rng: np.random.Generator) -> np.ndarray:
+    """n rotations (n, 3, 3) uniform over SO(3): the unit quaternions of n x 4 normal draws of
+    ``rng``. The same draws, the same arithmetic and so the same matrices as scipy's
+    ``Rotation.random(n, random_state=rng).as_matrix()``, without importing scipy.spatial
+    (~0.2 s of every process's start-up)."""
+    q = rng.normal(size=(n, 4))
+    x, y, z, w = (q / np.linalg.norm(q, axis=1, keepdims=True)).T
+    x2, y2, z2, w2 = x * x, y * y, z * z, w * w
+    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
+    return np.stack([np.stack([x2 - y2 - z2 + w2, 2 * (xy - zw), 2 * (xz + yw)], axis=-1),
+                     np.stack([2 * (xy + zw), -x2 + y2 - z2 + w2, 2 * (yz - xw)], axis=-1),
+                     np.stack([2 * (xz - yw), 2 * (yz + xw), -x2 - y2 + z2 + w2], axis=-1)],
+                    axis=1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,10 +128,11 @@ class _Structure:
         self.G = np.stack([Mw[:, :9] @ np.kron(-plucker.skew(np.eye(3)[k]), np.eye(3))
                            for k in range(3)])  # (3, r, 9)
         self.Mr = Mw[:, 9:]  # (r, 9)
-        H = self.H(Rotation.random(random_state=np.random.default_rng(7)).as_matrix()[None])[0]
+        H = self.H(random_rotations(1, np.random.default_rng(7)))[0]
         s = np.linalg.svd(H, compute_uv=False)
         # The rank of [J, c] at a generic rotation (3 for two central views: c = 0).
         self.q = int(np.count_nonzero(s > 1e-10 * s[0]))
+        self._grid_basis = None
 
     def H(self, Rs: np.ndarray) -> np.ndarray:
         """[J(R), c(R)], shape (n, r, 4), for rotations (n, 3, 3)."""
@@ -126,12 +143,19 @@ class _Structure:
 
     def misfit(self, Rs: np.ndarray, W: np.ndarray):
         """f(R) for rotations (n, 3, 3) and the best unit y (n, m) of each."""
+        return _misfit(self.basis(Rs), W)
+
+    def grid_misfit(self, W: np.ndarray):
+        """:meth:`misfit` of the search grid's rotations (:func:`_grid`): their bases, the
+        costly part, are computed once per structure (every candidate space W shares them)."""
+        if self._grid_basis is None:
+            self._grid_basis = self.basis(_grid())
+        return _misfit(self._grid_basis, W)
+
+    def basis(self, Rs: np.ndarray) -> np.ndarray:
+        """Orthonormal bases (n, r, q) of the column spaces of H(R) for rotations (n, 3, 3)."""
         U, _, _ = np.linalg.svd(self.H(Rs), full_matrices=False)
-        Uq = U[:, :, :self.q]
-        perp = W[None] - Uq @ np.einsum("nrq,rm->nqm", Uq, W)
-        gram = np.einsum("nrm,nrp->nmp", perp, perp)
-        vals, vecs = np.linalg.eigh(gram)
-        return np.sqrt(np.maximum(vals[:, 0], 0.0)), vecs[:, :, 0]
+        return U[:, :, :self.q]
 
     def translation(self, R: np.ndarray, W: np.ndarray, y: np.ndarray) -> np.ndarray:
         """The least-squares ``t = tau / lambda`` for R and the candidate ``W y`` (rough: a
@@ -146,80 +170,181 @@ class _Structure:
         return _tau_over_lambda(x)
 
     def residual(self, R: np.ndarray, W: np.ndarray, y: np.ndarray) -> np.ndarray:
-        U, _, _ = np.linalg.svd(self.H(R[None])[0], full_matrices=False)
-        Uq = U[:, :self.q]
-        Wy = W @ y
-        return Wy - Uq @ (Uq.T @ Wy)
+        """``(I - P(R)) W y`` (r,) for one rotation R (3, 3) and y (m,)."""
+        return self.residuals(R[None], W, np.asarray(y, float)[None])[0]
+
+    def residuals(self, Rs: np.ndarray, W: np.ndarray, Y: np.ndarray) -> np.ndarray:
+        """:meth:`residual` of rotations Rs (n, 3, 3) and their y (n, m) at once: (n, r)."""
+        U, _, _ = np.linalg.svd(self.H(Rs), full_matrices=False)
+        Uq = U[:, :, :self.q]
+        Wy = Y @ W.T
+        return Wy - np.einsum("nrq,nq->nr", Uq, np.einsum("nrq,nr->nq", Uq, Wy))
 
     def residual_jacobian(self, R: np.ndarray, W: np.ndarray, y: np.ndarray):
         """The residual ``r = (I - P) W y`` (P the projector onto the rank-q column space of
         H(R)) and its exact derivatives: (r, D_w (r, 3), D_y (r, m)), w the rotation vector
-        of ``exp([w]x) R`` at w = 0.
+        of ``exp([w]x) R`` at w = 0 (:meth:`residual_jacobians` of one rotation)."""
+        r, D_w, D_y = self.residual_jacobians(R[None], W, np.asarray(y, float)[None])
+        return r[0], D_w[0], D_y[0]
+
+    def residual_jacobians(self, Rs: np.ndarray, W: np.ndarray, Y: np.ndarray):
+        """:meth:`residual_jacobian` of rotations Rs (n, 3, 3) and their y (n, m) at once:
+        r (n, r), D_w (n, r, 3), D_y (n, r, m).
 
         With ``v = H^+ W y``: ``dP W y = (I - P) dH v + H^+^T dH^T r`` (the derivative of a
         projector of constant rank), and H is linear in R: ``dH_k = H([e_k]x R)``.
         """
-        U, s, Vt = np.linalg.svd(self.H(R[None])[0], full_matrices=False)
-        Uq, sq, Vq = U[:, :self.q], s[:self.q], Vt[:self.q].T
-        Wy = W @ y
-        r = Wy - Uq @ (Uq.T @ Wy)
-        v = Vq @ ((Uq.T @ Wy) / sq)                                   # H^+ W y
-        dH = self.H(plucker.skew(np.eye(3)) @ R)                       # (3, r, 4)
-        dHv = dH @ v                                                   # (3, r)
-        first = dHv - (dHv @ Uq) @ Uq.T                                # (I - P) dH v
-        second = ((dH.transpose(0, 2, 1) @ r) @ Vq / sq) @ Uq.T        # H^+^T dH^T r
-        D_y = W - Uq @ (Uq.T @ W)
-        return r, -(first + second).T, D_y
+        n, q = len(Rs), self.q
+        U, s, Vt = np.linalg.svd(self.H(Rs), full_matrices=False)
+        Uq, sq, Vq = U[:, :, :q], s[:, :q], np.swapaxes(Vt[:, :q], 1, 2)   # Vq (n, 4, q)
+        Wy = Y @ W.T                                                     # (n, r)
+        c = np.einsum("nrq,nr->nq", Uq, Wy)
+        r = Wy - np.einsum("nrq,nq->nr", Uq, c)
+        v = np.einsum("niq,nq->ni", Vq, c / sq)                          # H^+ W y
+        dH = self.H((plucker.skew(np.eye(3))[None] @ Rs[:, None]).reshape(3 * n, 3, 3))
+        dH = dH.reshape(n, 3, -1, 4)                                     # (n, 3, r, 4)
+        dHv = np.einsum("nkri,ni->nkr", dH, v)
+        first = dHv - np.einsum("nkq,nrq->nkr", np.einsum("nkr,nrq->nkq", dHv, Uq), Uq)
+        back = np.einsum("nkri,nr->nki", dH, r) @ Vq / sq[:, None, :]     # H^+^T dH^T r
+        second = np.einsum("nkq,nrq->nkr", back, Uq)
+        D_y = W[None] - Uq @ np.einsum("nrq,rm->nqm", Uq, W)
+        return r, -np.swapaxes(first + second, 1, 2), D_y
+
+
+def _misfit(Uq: np.ndarray, W: np.ndarray):
+    """f (n,) and the best unit y (n, m) of each rotation from its basis Uq (n, r, q) of H(R):
+    ``f^2 = lambda_min(W^T (I - P) W)``."""
+    perp = W[None] - Uq @ np.einsum("nrq,rm->nqm", Uq, W)
+    gram = np.einsum("nrm,nrp->nmp", perp, perp)
+    vals, vecs = np.linalg.eigh(gram)
+    return np.sqrt(np.maximum(vals[:, 0], 0.0)), vecs[:, :, 0]
+
+
+# The structure of the last map extracted from (estimate_linear extracts from up to three
+# candidate spaces of one map: they share its grid bases).
+_LAST_STRUCTURE: tuple = (None, None)
+
+
+def _structure(emap: EssentialMap) -> _Structure:
+    """The :class:`_Structure` of ``emap``, reused when the previous call had the same map."""
+    global _LAST_STRUCTURE
+    last_map, last = _LAST_STRUCTURE
+    if last_map is emap:
+        return last
+    struct = _Structure(emap)
+    _LAST_STRUCTURE = (emap, struct)
+    return struct
 
 
 def _polish(struct: _Structure, W: np.ndarray, R0: np.ndarray, y0: np.ndarray,
             max_nfev: int | None = None):
-    """least_squares on (rotation vector, y) from R0: the polished R, y, misfit, Jacobian."""
+    """:func:`_polishes` of one start: (R, y, misfit, Jacobian)."""
+    return _polishes(struct, W, np.asarray(R0, float)[None],
+                     np.asarray(y0, float).reshape(1, -1), max_nfev)[0]
+
+
+def _polishes(struct: _Structure, W: np.ndarray, R0s: np.ndarray, Y0: np.ndarray,
+              max_nfev: int | None = None) -> list:
+    """Levenberg-Marquardt on (rotation, y) from each start R0s (n, 3, 3), Y0 (n, m), all at
+    once: per start the polished R (3, 3), unit y (m,), misfit and the Jacobian (rows r
+    [+ 1], columns 3 [+ m]) at the polished point.
+
+    The unknowns are a rotation ``exp([w]x) R`` about the current R (w = 0 at every step, so
+    the rotation columns of the Jacobian are :meth:`_Structure.residual_jacobians`' D_w) and,
+    for m > 1, y with the extra residual ``y . y - 1``. Each evaluation takes the residual
+    and its Jacobian together (they share one SVD), so a trial step costs one evaluation;
+    every start takes one trial a round until it converges (MINPACK's xtol, ftol, gtol:
+    ``_TOL``) or has used ``max_nfev`` evaluations (default MINPACK's rule). The starts are
+    independent: each ends as it would alone.
+    """
     m = W.shape[1]
+    R, Y = np.array(R0s, float), (np.array(Y0, float) if m > 1 else np.ones((len(R0s), 1)))
+    budget = max_nfev or min(100 * (3 + (m if m > 1 else 0) + 1), _MAX_NFEV)
+    r, J = _evaluate(struct, W, R, Y)
+    mu, nu = np.full(len(R), np.nan), np.full(len(R), 2.0)
+    active = np.ones(len(R), bool)
+    for _ in range(budget - 1):
+        i = np.flatnonzero(active)
+        cost, g = np.einsum("nk,nk->n", r[i], r[i]), np.einsum("nkp,nk->np", J[i], r[i])
+        A = np.swapaxes(J[i], 1, 2) @ J[i]
+        d = np.diagonal(A, axis1=1, axis2=2)
+        scale = np.sqrt(np.maximum(d, 1e-300))
+        done = (cost == 0.0) | (np.max(np.abs(g) / (scale * np.sqrt(np.maximum(cost, 1e-300))
+                                                     [:, None]), axis=1) <= _TOL)
+        active[i[done]] = False
+        i, cost, g, A, d = i[~done], cost[~done], g[~done], A[~done], d[~done]
+        if len(i) == 0:
+            break
+        mu[i] = np.where(np.isnan(mu[i]), 1e-3, mu[i])
+        step = _lm_steps(J[i], r[i], scale[~done], mu[i])
+        R_new = _rodrigues(step[:, :3]) @ R[i]
+        Y_new = Y[i] + step[:, 3:] if m > 1 else Y[i]
+        r_new, J_new = _evaluate(struct, W, R_new, Y_new)
+        cost_new = np.einsum("nk,nk->n", r_new, r_new)
+        predicted = -(2.0 * np.einsum("np,np->n", g, step)
+                      + np.einsum("np,npq,nq->n", step, A, step))
+        ok = cost_new < cost
+        R[i[ok]], Y[i[ok]], r[i[ok]], J[i[ok]] = R_new[ok], Y_new[ok], r_new[ok], J_new[ok]
+        rho = (cost - cost_new) / np.maximum(predicted, 1e-300)
+        mu[i] = np.where(ok, mu[i] * np.maximum(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3),
+                         mu[i] * nu[i])
+        nu[i] = np.where(ok, 2.0, 2.0 * nu[i])
+        flat = ok & (cost - cost_new <= _TOL * cost) & (predicted <= _TOL * cost)
+        sq = step * step
+        tiny = (sq[:, :3].sum(axis=1) <= _TOL ** 2) & (
+            sq[:, 3:].sum(axis=1) <= _TOL ** 2 * np.einsum("nm,nm->n", Y[i], Y[i]))
+        active[i[flat | tiny]] = False
+    if m > 1:
+        Y = Y / np.linalg.norm(Y, axis=1, keepdims=True)
+    f = np.linalg.norm(struct.residuals(R, W, Y), axis=1)
+    return [(R[k], Y[k], float(f[k]), J[k]) for k in range(len(R))]
 
-    def fun(x):
-        R = Rotation.from_rotvec(x[:3]).as_matrix() @ R0
-        if m == 1:
-            return struct.residual(R, W, np.ones(1))
-        y = x[3:]
-        return np.concatenate([struct.residual(R, W, y), [y @ y - 1.0]])
 
-    def jac(x):
-        R = Rotation.from_rotvec(x[:3]).as_matrix() @ R0
-        _, D_w, D_y = struct.residual_jacobian(R, W, x[3:] if m > 1 else np.ones(1))
-        D_x = D_w @ _left_jacobian(x[:3])     # w of exp([w]x) R against the rotation vector x
-        if m == 1:
-            return D_x
-        last = np.concatenate([np.zeros(3), 2.0 * x[3:]])
-        return np.vstack([np.hstack([D_x, D_y]), last])
-
-    x0 = np.concatenate([np.zeros(3), y0]) if m > 1 else np.zeros(3)
-    n_res = W.shape[0] + (m > 1)
-    method = "lm" if n_res >= len(x0) else "trf"
-    sol = least_squares(fun, x0, jac=jac, method=method, xtol=1e-12, ftol=1e-12, gtol=1e-12,
-                        max_nfev=max_nfev or min(100 * (len(x0) + 1), _MAX_NFEV))
-    R = Rotation.from_rotvec(sol.x[:3]).as_matrix() @ R0
-    y = sol.x[3:] / np.linalg.norm(sol.x[3:]) if m > 1 else np.ones(1)
-    f = np.linalg.norm(struct.residual(R, W, y))
-    return R, y, f, sol.jac
+def _lm_steps(J: np.ndarray, r: np.ndarray, scale: np.ndarray, mu: np.ndarray) -> np.ndarray:
+    """Levenberg-Marquardt steps (n, p) for Jacobians J (n, k, p), residuals r (n, k), column
+    norms ``scale`` (n, p) and damping mu (n,): ``min |J p + r|^2 + mu |scale * p|^2``, by the
+    SVD of the column-scaled J. Directions whose singular value is at most ``_RANK_TOL`` of the
+    largest (those :func:`_verdict` calls undetermined, e.g. the rotation family of two
+    central_infinite views) get no step: rounding cannot walk the pose along them.
+    """
+    U, s, Vt = np.linalg.svd(J / scale[:, None, :], full_matrices=False)
+    kept = s > _RANK_TOL * s[:, :1]
+    gain = np.where(kept, s / (s ** 2 + mu[:, None]), 0.0)
+    return -np.einsum("nqp,nq->np", Vt, gain * np.einsum("nkq,nk->nq", U, r)) / scale
 
 
-def _left_jacobian(w: np.ndarray) -> np.ndarray:
-    """``J_l(w)``: ``exp([w + dw]x) = exp([J_l dw]x) exp([w]x)`` to first order."""
-    theta = np.linalg.norm(w)
+def _evaluate(struct: _Structure, W: np.ndarray, Rs: np.ndarray, Y: np.ndarray):
+    """The polish's residuals and Jacobians at rotations Rs (n, 3, 3) and Y (n, m):
+    ``(I - P(R)) W y`` and, for m > 1, the norm constraint ``y . y - 1`` appended (n, k); the
+    Jacobians (n, k, 3 [+ m]) against the rotation ``exp([w]x) R`` at w = 0 and (m > 1) y."""
+    r, D_w, D_y = struct.residual_jacobians(Rs, W, Y)
+    if W.shape[1] == 1:
+        return r, D_w
+    n, k, m = r.shape[0], r.shape[1], Y.shape[1]
+    J = np.zeros((n, k + 1, 3 + m))
+    J[:, :-1, :3], J[:, :-1, 3:], J[:, -1, 3:] = D_w, D_y, 2.0 * Y
+    return np.concatenate([r, np.einsum("nm,nm->n", Y, Y)[:, None] - 1.0], axis=1), J
+
+
+def _rodrigues(w: np.ndarray) -> np.ndarray:
+    """``exp([w]x)``: the rotations (..., 3, 3) by the rotation vectors w (..., 3)
+    (radians)."""
+    theta = np.linalg.norm(w, axis=-1)[..., None, None]
     K = plucker.skew(w)
-    if theta < 1e-8:
-        return np.eye(3) + 0.5 * K
-    return (np.eye(3) + (1 - np.cos(theta)) / theta ** 2 * K
-            + (theta - np.sin(theta)) / theta ** 3 * K @ K)
+    small = theta < 1e-8
+    safe = np.where(small, 1.0, theta)
+    a = np.where(small, 1.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5, (1.0 - np.cos(safe)) / safe ** 2)
+    return np.eye(3) + a * K + b * (K @ K)
 
 
-def _rough_front(struct, W, S, cheirality) -> float:
-    """Cheirality of a roughly polished minimum, on a small sample (1 without cheirality)."""
+def _rough_fronts(struct, W, rough: list, cheirality) -> np.ndarray:
+    """Cheirality (n,) of roughly polished minima ``[(R, y, ...)]``, on a small sample, all at
+    once (batched translations and depths; 1 without cheirality)."""
     if cheirality is None:
-        return 1.0
-    R, y = S[0], S[1]
-    return cheirality.subset(_FRONT_SUBSAMPLE).front(R, struct.translation(R, W, y))
+        return np.ones(len(rough))
+    Rs, Y = np.stack([S[0] for S in rough]), np.stack([S[1] for S in rough])
+    return cheirality.subset(_FRONT_SUBSAMPLE).fronts(Rs, struct.translations(Rs, W, Y))
 
 
 def _score(solutions, struct, W, cheirality, unit, cache):
@@ -259,12 +384,18 @@ def _nearest_rotation(A: np.ndarray) -> np.ndarray:
 
 
 def _angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
-    """The angle (radians) of ``Ra Rb^T``, in closed form: ``|D - D^T|_F = 2 sqrt(2) sin``,
-    ``trace D = 1 + 2 cos`` (full precision near 0 and pi; scipy's Rotation costs ~1 ms a
-    call, and this is called for every pair of candidate solutions)."""
-    D = Ra @ Rb.T
-    sine = np.linalg.norm(D - D.T) / (2.0 * np.sqrt(2.0))
-    return float(np.arctan2(sine, (np.trace(D) - 1.0) / 2.0))
+    """The angle (radians) of ``Ra Rb^T`` (:func:`_angles` of one pair)."""
+    return float(_angles(Ra, Rb))
+
+
+def _angles(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
+    """The angles (radians) of ``Ra Rb^T`` for rotations Ra, Rb (..., 3, 3) broadcast
+    together, in closed form: ``|D - D^T|_F = 2 sqrt(2) sin``, ``trace D = 1 + 2 cos`` (full
+    precision near 0 and pi; scipy's Rotation costs ~1 ms a call, and this is called for
+    every pair of candidate solutions)."""
+    D = Ra @ np.swapaxes(Rb, -1, -2)
+    sine = np.linalg.norm(D - np.swapaxes(D, -1, -2), axis=(-2, -1)) / (2.0 * np.sqrt(2.0))
+    return np.arctan2(sine, (np.trace(D, axis1=-2, axis2=-1) - 1.0) / 2.0)
 
 
 def _starts(struct, W, R_init, cheirality=None):
@@ -276,7 +407,8 @@ def _starts(struct, W, R_init, cheirality=None):
     """
     inits = np.zeros((0, 3, 3)) if R_init is None else np.asarray(R_init, float).reshape(-1, 3, 3)
     grid = np.concatenate([inits, _grid()])
-    f, Y = struct.misfit(grid, W)
+    f, Y = (np.concatenate(parts) for parts in zip(struct.misfit(inits, W),
+                                                    struct.grid_misfit(W)))
     order = list(range(len(inits))) + list(np.argsort(f[len(inits):]) + len(inits))
     if cheirality is not None:
         head = order[len(inits):len(inits) + _FRONT_CHECKED]
@@ -285,13 +417,36 @@ def _starts(struct, W, R_init, cheirality=None):
         ok = dict(zip(head, fronts >= 0.5))
         order = order[:len(inits)] + sorted(head, key=lambda i: not ok[i]) \
             + order[len(inits) + _FRONT_CHECKED:]
-    chosen = list(range(len(inits)))
-    for i in order[len(inits):]:
-        if len(chosen) >= len(inits) + _MAX_STARTS:
-            break
-        if all(_angle(grid[i], grid[j]) > _DISTINCT_START for j in chosen):
-            chosen.append(i)
+    chosen = _distinct(grid, order[len(inits):], list(range(len(inits))),
+                       len(inits) + _MAX_STARTS)
     return [(grid[i], Y[i]) for i in chosen]
+
+
+# Candidates of the greedy choice of distinct starts whose angles are taken at once.
+_DISTINCT_CHUNK = 64
+
+
+def _distinct(Rs: np.ndarray, order, chosen: list, limit: int) -> list:
+    """``chosen`` (indices into the rotations Rs (n, 3, 3)) and, greedily in ``order``, each
+    rotation more than ``_DISTINCT_START`` from every one chosen before it, up to ``limit``
+    in all. The angles are taken a chunk of candidates at a time (against those chosen and
+    within the chunk), the greedy choice then runs on their verdicts."""
+    chosen = list(chosen)
+    order = np.asarray(order, dtype=int)
+    for lo in range(0, len(order), _DISTINCT_CHUNK):
+        if len(chosen) >= limit:
+            break
+        chunk = Rs[order[lo:lo + _DISTINCT_CHUNK]]
+        far_old = np.all(_angles(chunk[:, None], Rs[chosen][None]) > _DISTINCT_START, axis=1)
+        far_new = _angles(chunk[:, None], chunk[None]) > _DISTINCT_START
+        picked = []
+        for a in np.flatnonzero(far_old):
+            if len(chosen) + len(picked) >= limit:
+                break
+            if far_new[a, picked].all():
+                picked.append(a)
+        chosen += [int(order[lo + a]) for a in picked]
+    return chosen
 
 
 def _tau_over_lambda(x: np.ndarray) -> np.ndarray:
@@ -468,7 +623,7 @@ def extract(emap: EssentialMap, W: np.ndarray, cheirality: Cheirality | None = N
     Extraction
     """
     W = np.asarray(W, dtype=float).reshape(emap.rank, -1)
-    struct = _Structure(emap)
+    struct = _structure(emap)
     if not emap.rotation_visible and W.shape[1] == 1:
         return _extract_central(emap, struct, W, cheirality, unit)
     starts = _extraction_starts(emap, struct, W, cheirality, R_init, search)
@@ -504,26 +659,34 @@ def _polish_starts(struct: _Structure, W: np.ndarray, starts: list, cheirality, 
     """(solutions, scored): the distinct polished minima ``(R, y, misfit, jac)`` by misfit,
     and the same scored by :func:`_score` (with t, cheirality; best first).
 
-    The starts go in batches of ``_N_POLISH``: a few steps from each, then to convergence from
-    those that lead, until an equally good minimum has its rays meeting in front (the
-    spurious minima of rigs, where rays meet at the camera centres, fit as well as the true
-    one and are told apart only by cheirality).
+    The starts go in batches of ``_N_POLISH``: a few steps from each (the first batch's
+    polished alone, the others' together when it does not settle the search), then to
+    convergence from those that lead, until an equally good minimum has its rays meeting in
+    front (the spurious minima of rigs, where rays meet at the camera centres, fit as well as
+    the true one and are told apart only by cheirality).
     """
-    solutions, scored, lead, scored_cache = [], [], np.inf, {}
+    solutions, scored, lead, scored_cache, roughs = [], [], np.inf, {}, []
     for first in range(0, len(starts), _N_POLISH):
-        rough = [_polish(struct, W, R0, y0, max_nfev=_ROUGH_NFEV)
-                 for R0, y0 in starts[first:first + _N_POLISH]]
+        if first >= len(roughs):
+            # The first batch alone (it often settles the search), then all the rest at once.
+            span = starts[first:first + _N_POLISH] if first == 0 else starts[first:]
+            roughs += _polishes(struct, W, np.stack([R0 for R0, _ in span]),
+                                np.stack([y0 for _, y0 in span]), max_nfev=_ROUGH_NFEV)
+        rough = roughs[first:first + _N_POLISH]
         # Rough poses whose rays meet in front lead, then the smallest misfits (see _score).
-        front_ok = [_rough_front(struct, W, S, cheirality) >= 0.5 for S in rough]
+        front_ok = list(_rough_fronts(struct, W, rough, cheirality) >= 0.5)
         lead = min([lead] + [S[2] for S, ok in zip(rough, front_ok) if ok or
                              cheirality is None])
         order = sorted(range(len(rough)), key=lambda i: (not front_ok[i], rough[i][2]))
-        for i in order[:_N_FULL]:
-            R0, y0, f0, _ = rough[i]
-            if (f0 > 10.0 * lead + 1e-8 and not front_ok[i]) \
-                    or any(_angle(R0, S[0]) < 1e-3 for S in solutions):
+        leaders = [rough[i] for i in order[:_N_FULL]
+                   if not (rough[i][2] > 10.0 * lead + 1e-8 and not front_ok[i])
+                   and not any(_angle(rough[i][0], S[0]) < 1e-3 for S in solutions)]
+        full = _polishes(struct, W, np.stack([S[0] for S in leaders]),
+                         np.stack([S[1] for S in leaders])) if leaders else []
+        for (R0, _, _, _), (R, y, f, jac) in zip(leaders, full):
+            # (A leader near the one polished before it is not kept: as polished one by one.)
+            if any(_angle(R0, S[0]) < 1e-3 for S in solutions):
                 continue
-            R, y, f, jac = _polish(struct, W, R0, y0)
             if not any(_angle(R, S[0]) < _SAME_SOLUTION for S in solutions):
                 solutions.append((R, y, f, jac))
         solutions.sort(key=lambda S: S[2])

@@ -42,6 +42,8 @@ _MIN_RHO = 1e-12
 # Sines below this are treated as parallel rays (their distance is ill-conditioned).
 _MIN_SINE = 1e-12
 
+_SQRT_HALF = math.sqrt(0.5)
+
 
 @dataclass(frozen=True, eq=False)
 class RayPairs:
@@ -77,11 +79,20 @@ class RayPairs:
 
     @classmethod
     def from_correspondences(cls, corr: CorrespondenceSet) -> "RayPairs":
-        L1 = plucker.normalize(corr.view1.plucker)
-        L2 = plucker.normalize(corr.view2.plucker)
-        return cls(L1[:, :3], L1[:, 3:], corr.view1.origins, L2[:, :3], L2[:, 3:],
-                   corr.view2.origins, corr.view1.viewpoint_distance2(),
-                   corr.view2.viewpoint_distance2())
+        """The rays of ``corr``. The normalised arrays are computed once per correspondence
+        set and kept on ``corr`` (they are never written), so the stages that each start
+        from the same set (the robust pipeline, RANSAC) share one copy instead of one each
+        (144 MB at a million rows); each call returns a new RayPairs over them, whose own
+        caches (:meth:`tables`, :meth:`size`) start empty as before."""
+        arrays = corr.__dict__.get("_ray_pair_arrays")
+        if arrays is None:
+            L1 = plucker.normalize(corr.view1.plucker)
+            L2 = plucker.normalize(corr.view2.plucker)
+            arrays = (L1[:, :3], L1[:, 3:], corr.view1.origins, L2[:, :3], L2[:, 3:],
+                      corr.view2.origins, corr.view1.viewpoint_distance2(),
+                      corr.view2.viewpoint_distance2())
+            corr.__dict__["_ray_pair_arrays"] = arrays
+        return cls(*arrays)
 
     def subset(self, index) -> "RayPairs":
         return RayPairs(*(None if x is None else x[index]
@@ -229,29 +240,65 @@ def _angular(rays: RayPairs, numerator, sine, sine_exact, cosine, lam1, lam2):
     weight = 1.0 / (sine * rho)
     r = numerator * weight
     # The point at infinity on the bisector: each ray misses it by half their angle. Parallel
-    # rays meet only there (their depths are ill-conditioned).
-    r_inf = np.arctan2(sine_exact, np.abs(cosine)) / math.sqrt(2.0)
-    at_infinity = (np.abs(r) > r_inf) | (sine_exact <= _MIN_SINE)
-    return np.where(at_infinity, r_inf, r), weight, rho, at_infinity
+    # rays meet only there (their depths are ill-conditioned). The angle is at least its sine,
+    # so only rows with |r| beyond sine / sqrt(2) (less a rounding margin) can be explained
+    # better there: the arctangent is taken on those alone.
+    sine_exact = np.broadcast_to(sine_exact, r.shape)
+    maybe = ((np.abs(r) > sine_exact * (_SQRT_HALF * (1.0 - 1e-12)))
+             | (sine_exact <= _MIN_SINE))
+    at_infinity = np.zeros(r.shape, dtype=bool)
+    if maybe.any():
+        abs_cos = np.abs(np.broadcast_to(cosine, r.shape)[maybe])
+        r_inf = np.arctan2(sine_exact[maybe], abs_cos) / math.sqrt(2.0)
+        r_maybe = r[maybe]
+        inf = (np.abs(r_maybe) > r_inf) | (sine_exact[maybe] <= _MIN_SINE)
+        at_infinity[maybe] = inf
+        r[maybe] = np.where(inf, r_inf, r_maybe)
+    return r, weight, rho, at_infinity
 
 
 def _one_pose_terms(rays: RayPairs, R: np.ndarray, t: np.ndarray):
     """:func:`ray_residuals`' bilinear terms for one pose, each (1, N): the numerator
     ``a2 . (R b1 - t x R a1) + b2 . R a1``, the cosine ``a2 . R a1``, the sine
-    ``|a2 x R a1|`` and, with ``w = R o1 + t - o2``, ``e1 = (R a1) . w``, ``e2 = a2 . w``."""
-    p, q, w = rays.a1 @ R.T, rays.b1 @ R.T, rays.o1 @ R.T + (t - rays.o2)
+    ``|a2 x R a1|`` and, with ``w = R o1 + t - o2``, ``e1 = (R a1) . w``, ``e2 = a2 . w``.
+    Computed in the columns layout (3, N): each row of a product is one contiguous array
+    (2x faster than row-wise (N, 3) products at a million rows)."""
+    t = np.asarray(t, dtype=float).reshape(3, 1)
+    a2 = rays.a2.T     # a strided view: a copy would cost memory on every row at once
+    p, q = R @ rays.a1.T, R @ rays.b1.T
+    w = R @ rays.o1.T
+    w += t
+    w -= rays.o2.T
+    c = cross_columns(a2, p)
+    numerator = dot_columns(a2, q) + dot_columns(rays.b2.T, p) + dot_columns(c, t)
+    return (numerator[None, :], dot_columns(a2, p)[None, :],
+            np.sqrt(dot_columns(c, c))[None, :], dot_columns(p, w)[None, :],
+            dot_columns(a2, w)[None, :])
 
-    def dot(u, v):
-        return np.einsum("ij,ij->i", u, v)[None, :]
 
-    c = plucker.cross(rays.a2, p)
-    numerator = dot(rays.a2, q) + dot(rays.b2, p) + dot(c, np.broadcast_to(t, p.shape))
-    return numerator, dot(rays.a2, p), plucker.norm(c)[None, :], dot(p, w), dot(rays.a2, w)
+def cross_columns(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``u x v`` of column vectors, (3, N) each (or (3, 1), broadcast) -> (3, N), written
+    row by row into one output (no stacking copy)."""
+    out = np.empty((3, max(u.shape[1], v.shape[1])))
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        np.multiply(u[j], v[k], out=out[i])
+        out[i] -= u[k] * v[j]
+    return out
 
 
-#: Rows per block of :func:`residuals_and_depths`: bounds its temporaries (~15 arrays of a
-#: block's length) whatever N.
-BLOCK_ROWS = 1 << 17
+def dot_columns(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``u . v`` of column vectors, (3, N) each (or (3, 1), broadcast) -> (N,)."""
+    out = u[0] * v[0]
+    out += u[1] * v[1]
+    out += u[2] * v[2]
+    return out
+
+
+#: Rows per block of :func:`residuals_and_depths` and :meth:`RayPairs.blocks`: bounds their
+#: temporaries (~15 arrays of a block's length) whatever N, and keeps them in cache: per row,
+#: residuals took 151 ns in blocks of 16384 against 210 ns in blocks of 131072, and
+#: residuals with their Jacobian 307 against 534 ns (5e5 rows, one BLAS thread).
+BLOCK_ROWS = 1 << 14
 
 
 def residuals_and_depths(rays: RayPairs, R: np.ndarray, t: np.ndarray,

@@ -83,6 +83,41 @@ class TestResiduals:
         np.testing.assert_allclose(J, fd, rtol=1e-5, atol=1e-8)
 
 
+    @pytest.mark.parametrize("swap", [False, True])
+    @pytest.mark.parametrize("kind", ["angular", "distance"])
+    def test_jacobian_of_outliers_matches_finite_differences(self, kind, swap):
+        """Wrong matches give rows met at infinity and behind an origin (the clamped branches
+        of the columns-layout coefficients; ``swap`` exchanges the views, so that view 1's
+        depths are the negative ones): every row where the residual is smooth across the
+        difference step (one-sided differences agree) matches them."""
+        sim = simulate("non_central", n=400, seed=6, noise_deg=0.5, outliers=0.5)
+        R, t = sim.truth.R_2_1, sim.truth.t_2_1
+        corr = sim.corr
+        if swap:
+            corr, R, t = CorrespondenceSet(corr.view2, corr.view1), R.T, -R.T @ t
+        rays = raypairs.RayPairs.from_correspondences(corr)
+        r0, J = rf.residual_jacobian(rays, R, t, kind)
+        _, parts = raypairs.ray_residuals(rays, R, t, kind, with_parts=True)
+        h = 1e-7
+        smooth = np.ones(len(r0), dtype=bool)
+        fd = np.empty_like(J)
+        for k in range(6):
+            e = np.zeros(6)
+            e[k] = h
+            rp = raypairs.ray_residuals(rays, Rotation.from_rotvec(e[:3]).as_matrix() @ R,
+                                        t + e[3:], kind)
+            rm = raypairs.ray_residuals(rays, Rotation.from_rotvec(-e[:3]).as_matrix() @ R,
+                                        t - e[3:], kind)
+            fd[:, k] = (rp - rm) / (2 * h)
+            smooth &= np.abs((rp - r0) - (r0 - rm)) <= 1e-4 * h * (1.0 + np.abs(fd[:, k]))
+        if kind == "angular":
+            behind = parts["lambda2" if not swap else "lambda1"] < 0
+            assert np.any(parts["at_infinity"] & smooth)
+            assert np.any(behind & ~parts["at_infinity"] & smooth)
+        assert smooth.mean() > 0.9
+        np.testing.assert_allclose(J[smooth], fd[smooth], rtol=1e-5, atol=1e-7)
+
+
 class TestRefine:
     @pytest.mark.parametrize("name", ANGULAR_CLASSES)
     def test_noise_free_stays_at_truth(self, name):
@@ -299,3 +334,36 @@ class TestChunkedOptimizer:
         ref = rf.refine(sim.corr, start, max_nfev=3)
         assert ref.nfev <= 3
         assert ref.cost_after < ref.cost_before
+
+
+class TestMixtureRows:
+    """The mixture stage's one pass over every row (robust/mixture.py): residuals, depths and
+    Jacobian together, and the leverage test reading that Jacobian."""
+
+    def test_rows_jacobian_equals_separate_passes(self, monkeypatch):
+        from gencam_cli.robust import mixture
+
+        monkeypatch.setattr(raypairs, "BLOCK_ROWS", 64)     # several blocks
+        sim = simulate("non_central", n=300, seed=8, noise_deg=0.2, outliers=0.3)
+        rays = raypairs.RayPairs.from_correspondences(sim.corr)
+        r, parts, J = mixture._rows_jacobian(rays, sim.truth, "angular")
+        r0, parts0 = mixture._rows_residuals(rays, sim.truth, "angular")
+        np.testing.assert_allclose(r, r0, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(parts["rho"], parts0["rho"], rtol=1e-12)
+        _, J0 = rf.residual_jacobian(rays, sim.truth.R_2_1, sim.truth.t_2_1)
+        np.testing.assert_allclose(J, J0, rtol=1e-10, atol=1e-12 * np.abs(J0).max())
+
+    def test_leverage_test_from_the_shared_jacobian(self):
+        from gencam_cli.robust import mixture
+
+        sim = simulate("non_central", n=300, seed=9, noise_deg=0.2, outliers=0.3)
+        rays = raypairs.RayPairs.from_correspondences(sim.corr)
+        r, _, J = mixture._rows_jacobian(rays, sim.truth, "angular")
+        mask = np.abs(r) < 0.02
+        sigma = float(np.std(r[mask]))
+        # A small sigma flags some rows, so that the two paths are compared on a verdict.
+        got = mixture._hidden_outliers(rays, sim.truth, mask, "angular", sigma / 3,
+                                       jacobian=(r, J))
+        want = mixture._hidden_outliers(rays, sim.truth, mask, "angular", sigma / 3)
+        assert len(want) > 0
+        np.testing.assert_array_equal(got, want)

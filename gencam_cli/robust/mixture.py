@@ -25,11 +25,9 @@ _MIXTURE_ROUNDS = 4
 _MIXTURE_NFEV = 8
 
 #: Above this many correspondences, the EM-and-refine rounds run on a seeded uniform sample of
-#: this many (all rows, so the window's inlier share is that of the whole), and one final
-#: refinement on every row in the window starts from their pose (at most
-#: ``FINAL_NFEV`` residual evaluations: it starts within the sample's noise of the optimum).
+#: this many (all rows, so the window's inlier share is that of the whole), and the final
+#: inliers and their least squares are on every row, from the sample's pose.
 REFINE_ROWS = 50_000
-FINAL_NFEV = 4
 
 
 def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0,
@@ -45,10 +43,13 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0,
 
     Large N (more than :data:`REFINE_ROWS` rows): the rounds (EM fits, depth evidence and
     refinements) run on a seeded uniform sample of ``REFINE_ROWS`` of all rows (``seed``);
-    then the window, the depth evidence and one refinement of at most :data:`FINAL_NFEV`
-    residual evaluations are on all rows, with the sample's (share, sigma), and so is the
-    final mask. ``mixture["fitted_on"]`` says how many rows the rounds used;
-    ``refinement.n_used`` counts the final refinement's.
+    then the window, the depth evidence, the final mask and its refinement are on all rows,
+    with the sample's (share, sigma). ``mixture["fitted_on"]`` says how many rows the rounds
+    used; ``refinement.n_used`` counts the final refinement's.
+
+    With uniform outliers, the answer is least squares on the final inliers (converged):
+    those within the window where an inlier is the likelier explanation, without the hidden
+    outliers (:func:`_without_hidden`). Both sizes of input end in the same estimator.
 
     When RANSAC rejected nothing, or the residuals within ``test_width`` (RANSAC's
     threshold, default the window) show no uniform outliers (:func:`_outliers_uniform`),
@@ -68,12 +69,10 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0,
         rays, pose, kind, half_width, widen, r, parts)
     if refinement is None:
         refinement = refine(all_rays.subset(inliers), pose, residual=kind)
-    elif sampled:   # every row, from the sample's pose and mixture (docstring)
-        refinement = _refined_window(all_rays, pose, kind, share, sigma, half_width,
-                                     FINAL_NFEV)
-        pose = refinement.pose
-    if sampled:
-        r, parts = _rows_residuals(all_rays, pose, kind)
+    jacobian = None     # (r, J) of every row at the sample's pose, for the leverage test
+    if sampled:   # every row at the sample's pose and mixture (docstring)
+        r, parts, J = _rows_jacobian(all_rays, pose, kind)
+        jacobian = (r, J)
     window = np.abs(r) <= half_width
     width = max(half_width, test_width or 0.0)
     # No correspondence beyond RANSAC's window: no outlier was seen, so none is assumed
@@ -92,10 +91,12 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0,
     if uniform:
         final = window & (np.abs(r) <= _likelier_inlier(share, sigma, half_width, odds))
         refinement, final, hidden = _without_hidden(all_rays, refinement, final, kind, sigma,
-                                                    _depth_suspects(parts, odds, window))
-        if not len(hidden) and not sampled:
-            # The rounds stop after a few evaluations each (they follow a moving model):
-            # the answer is least squares on the final inliers, converged.
+                                                    _depth_suspects(parts, odds, window),
+                                                    jacobian)
+        if not len(hidden):
+            # The rounds stop after a few evaluations each (they follow a moving model), and
+            # a sample's pose is not every row's: the answer is least squares on the final
+            # inliers, converged.
             refinement = refine(all_rays.subset(final), refinement.pose, residual=kind)
     mixture = {"inlier_share": share, "sigma": sigma, "half_width": half_width,
                "outliers_uniform": uniform, "hidden_outliers": int(len(hidden)),
@@ -167,16 +168,20 @@ def _rows_residuals(rays, pose, kind: str):
     return r, ({} if rho is None else {"rho": rho})
 
 
-def _refined_window(rays, pose, kind: str, share: float, sigma: float, half_width: float,
-                    max_nfev: int):
-    """One refinement on the mixture's likelihood over the rows of ``rays`` within the
-    window ``|r| <= half_width`` of ``pose`` (with their depth odds)."""
-    r, parts = _rows_residuals(rays, pose, kind)
-    window = np.abs(r) <= half_width
-    odds = _depth_odds(parts, window)
-    return refine(rays.subset(window), pose, residual=kind,
-                  loss=mixture_loss(share, sigma, half_width, odds[window]), f_scale=sigma,
-                  max_nfev=max_nfev)
+def _rows_jacobian(rays, pose, kind: str):
+    """:func:`_rows_residuals` with the Jacobian of every row, (N, 6), in the same pass
+    (blocks of :data:`raypairs.BLOCK_ROWS` rows): the leverage test reads it instead of
+    evaluating its rows again. Returns ``(r (N,), parts, J (N, 6))``."""
+    n = len(rays)
+    r, J = np.empty(n), np.empty((n, 6))
+    rho = np.empty(n) if kind == "angular" else None
+    R, t = pose.R_2_1, pose.t_2_1
+    for rows, block in rays.blocks():
+        evaluated = ray_residuals(block, R, t, kind, with_parts=True)
+        r[rows], J[rows] = residual_jacobian(block, R, t, kind, evaluated=evaluated)
+        if rho is not None:
+            rho[rows] = evaluated[1]["rho"]
+    return r, ({} if rho is None else {"rho": rho}), J
 
 
 def _likelier_inlier(share: float, sigma: float, half_width: float, odds) -> np.ndarray:
@@ -224,27 +229,32 @@ def _depth_suspects(parts, odds, window) -> np.ndarray | None:
     return (np.asarray(odds) > 1.0) | (np.abs(logd - centre) > DEPTH_SIGMAS * spread)
 
 
-def _without_hidden(rays, refinement, final, kind: str, sigma: float, suspect):
+def _without_hidden(rays, refinement, final, kind: str, sigma: float, suspect,
+                    jacobian=None):
     """Remove :func:`_hidden_outliers` from ``final`` and refine without them, round after
     round until none is left (at most :data:`HIDDEN_ROUNDS`); ``(refinement, final,
     indices removed)``. Two wrong matches near a camera share their pull: each one's
-    leverage shows only once the other is gone."""
+    leverage shows only once the other is gone. ``jacobian``: every row's ``(r, J)`` at
+    ``refinement.pose`` if already evaluated (the first round reads it)."""
     final = final.copy()
     removed = []
     for _ in range(HIDDEN_ROUNDS):
         if final.sum() <= 12:
             break
-        hidden = _hidden_outliers(rays, refinement.pose, final, kind, sigma, suspect)
+        hidden = _hidden_outliers(rays, refinement.pose, final, kind, sigma, suspect,
+                                  jacobian)
         if not len(hidden):
             break
         removed.append(hidden)
         final[hidden] = False
         refinement = refine(rays.subset(final), refinement.pose, residual=kind)
+        jacobian = None     # evaluated at the pose before
     return refinement, final, (np.concatenate(removed) if removed else
                                np.zeros(0, dtype=np.int64))
 
 
-def _hidden_outliers(rays, pose, mask, kind, sigma, suspect=None) -> np.ndarray:
+def _hidden_outliers(rays, pose, mask, kind, sigma, suspect=None,
+                     jacobian=None) -> np.ndarray:
     """Indices of ``mask``'s rows whose residual, corrected for their leverage, is too large:
     ``|r_i| / (sigma sqrt(1 - h_i)) > STUDENTIZED_LIMIT`` with ``h_i`` the diagonal of the hat
     matrix ``J (J^T J)^+ J^T`` of the refined pose.
@@ -260,14 +270,22 @@ def _hidden_outliers(rays, pose, mask, kind, sigma, suspect=None) -> np.ndarray:
     only for the ``suspect`` rows (N,) (:func:`_depth_suspects`): a genuine row seen from
     an unusual direction also carries a large share of the information, and the pose
     needs it.
+
+    ``jacobian``: ``(r (N,), J (N, 6))`` of every row at ``pose`` when already evaluated
+    (:func:`_rows_jacobian`); else the rows of ``mask`` are evaluated here.
     """
     idx = np.flatnonzero(mask)
-    # Block by block (the Jacobian's temporaries are a dozen arrays of the block's length).
-    r, J = np.empty(len(idx)), np.empty((len(idx), 6))
-    for at, block in rays.blocks(idx):
-        r[at], J[at] = residual_jacobian(block, pose.R_2_1, pose.t_2_1, kind)
+    if jacobian is not None:
+        r, J = jacobian[0][idx], jacobian[1][idx]
+    else:
+        # Block by block (the Jacobian's temporaries are a dozen arrays of a block's length).
+        r, J = np.empty(len(idx)), np.empty((len(idx), 6))
+        for at, block in rays.blocks(idx):
+            r[at], J[at] = residual_jacobian(block, pose.R_2_1, pose.t_2_1, kind)
     A_inv = np.linalg.pinv(J.T @ J, rcond=1e-10)
-    h = np.clip(np.einsum("ij,jk,ik->i", J, A_inv, J), 0.0, 1.0 - 1e-12)
+    # J_i A^+ J_i^T as one (N, 6) product and a row-wise dot (a three-operand einsum
+    # loops without BLAS: 4x slower at 1e6 rows).
+    h = np.clip(np.einsum("ij,ij->i", J @ A_inv, J), 0.0, 1.0 - 1e-12)
     scaled = np.abs(r) / np.sqrt(1.0 - h)
     # The rows' own scale (1.4826 MAD of the leverage-scaled residuals), not the mixture's
     # sigma: the wrong matches this looks for inflate a fitted sigma and hide behind it.
@@ -279,12 +297,20 @@ def _hidden_outliers(rays, pose, mask, kind, sigma, suspect=None) -> np.ndarray:
 def _outliers_uniform(r_window, sigma: float, half_width: float) -> bool:
     """Whether the mixture's outlier component is what it claims, uniform over the window.
 
-    Beyond ``OUTLIER_SIGMAS`` fitted sigmas (where inliers are negligible) uniform outliers
-    fall into the window's outer half in proportion to its width; fewer there by more than
-    two binomial deviations reject it: the residuals have a heavy-tailed inlier distribution
-    (as measured corners do), and the mixture would throw good rows away.
+    Beyond ``OUTLIER_SIGMAS`` fitted sigmas, and beyond where fewer than half a Gaussian
+    inlier of the window's n rows is expected (``P(|z| > z_n) = 0.5 / n``: at 10,000 rows
+    3 sigmas still leave 27 inliers, which read as a heavy tail), uniform outliers fall into
+    the window's outer half in proportion to its width; fewer there by more than
+    :data:`UNIFORM_TEST_DEVIATIONS` binomial deviations reject it: the residuals have a
+    heavy-tailed inlier distribution (as measured corners do), and the mixture would throw
+    good rows away. (Three, not two: wrongly rejecting uniform outliers keeps every one
+    within the window, up to its edge, as an inlier; wrongly accepting them drops a few
+    inliers of the tail.)
     """
-    inner = OUTLIER_SIGMAS * sigma
+    from scipy.special import ndtri
+
+    z_n = -float(ndtri(0.25 / max(len(r_window), 1)))
+    inner = max(OUTLIER_SIGMAS, z_n) * sigma
     if not half_width > 2.0 * inner:
         return True
     r = np.abs(r_window)
@@ -294,13 +320,15 @@ def _outliers_uniform(r_window, sigma: float, half_width: float) -> bool:
         return True     # too few rows beyond the inliers to tell a tail from outliers
     outer = np.count_nonzero(r > 0.5 * half_width)
     p = 0.5 * half_width / (half_width - inner)
-    return not outer < n * p - 2.0 * math.sqrt(n * p * (1.0 - p))
+    return not outer < n * p - UNIFORM_TEST_DEVIATIONS * math.sqrt(n * p * (1.0 - p))
 
 
 #: Residuals beyond this many fitted sigmas are the outliers' (for :func:`_outliers_uniform`).
 OUTLIER_SIGMAS = 3.0
 #: Rows beyond OUTLIER_SIGMAS that :func:`_outliers_uniform` needs to reject uniformity.
 UNIFORM_TEST_MIN = 10
+#: Binomial deviations below the expected outer count that reject uniform outliers.
+UNIFORM_TEST_DEVIATIONS = 3.0
 
 
 #: Correspondences clearly rejected (beyond the window) needed to estimate the outliers'
