@@ -38,7 +38,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from . import minimal, plucker, raypairs
+from . import minimal, plucker, raypairs, rotations
 from .essential import EssentialMap
 
 # Rotations of the search grid (deterministic: a fixed seed), the number of distinct minima
@@ -76,22 +76,7 @@ _RANK_TOL = 1e-7
 @lru_cache(maxsize=1)
 def _grid() -> np.ndarray:
     """The search grid, (_GRID_SIZE, 3, 3) rotations (uniform over SO(3), fixed seed)."""
-    return random_rotations(_GRID_SIZE, np.random.default_rng(20050124))
-
-
-def random_rotations(n: int, rng: np.random.Generator) -> np.ndarray:
-    """n rotations (n, 3, 3) uniform over SO(3): the unit quaternions of n x 4 normal draws of
-    ``rng``. The same draws, the same arithmetic and so the same matrices as scipy's
-    ``Rotation.random(n, random_state=rng).as_matrix()``, without importing scipy.spatial
-    (~0.2 s of every process's start-up)."""
-    q = rng.normal(size=(n, 4))
-    x, y, z, w = (q / np.linalg.norm(q, axis=1, keepdims=True)).T
-    x2, y2, z2, w2 = x * x, y * y, z * z, w * w
-    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
-    return np.stack([np.stack([x2 - y2 - z2 + w2, 2 * (xy - zw), 2 * (xz + yw)], axis=-1),
-                     np.stack([2 * (xy + zw), -x2 + y2 - z2 + w2, 2 * (yz - xw)], axis=-1),
-                     np.stack([2 * (xz - yw), 2 * (yz + xw), -x2 - y2 + z2 + w2], axis=-1)],
-                    axis=1)
+    return rotations.random(_GRID_SIZE, np.random.default_rng(20050124))
 
 
 @dataclass(frozen=True, eq=False)
@@ -128,7 +113,7 @@ class _Structure:
         self.G = np.stack([Mw[:, :9] @ np.kron(-plucker.skew(np.eye(3)[k]), np.eye(3))
                            for k in range(3)])  # (3, r, 9)
         self.Mr = Mw[:, 9:]  # (r, 9)
-        H = self.H(random_rotations(1, np.random.default_rng(7)))[0]
+        H = self.H(rotations.random(1, np.random.default_rng(7)))[0]
         s = np.linalg.svd(H, compute_uv=False)
         # The rank of [J, c] at a generic rotation (3 for two central views: c = 0).
         self.q = int(np.count_nonzero(s > 1e-10 * s[0]))
@@ -277,7 +262,7 @@ def _polishes(struct: _Structure, W: np.ndarray, R0s: np.ndarray, Y0: np.ndarray
             break
         mu[i] = np.where(np.isnan(mu[i]), 1e-3, mu[i])
         step = _lm_steps(J[i], r[i], scale[~done], mu[i])
-        R_new = _rodrigues(step[:, :3]) @ R[i]
+        R_new = rotations.exp(step[:, :3]) @ R[i]
         Y_new = Y[i] + step[:, 3:] if m > 1 else Y[i]
         r_new, J_new = _evaluate(struct, W, R_new, Y_new)
         cost_new = np.einsum("nk,nk->n", r_new, r_new)
@@ -326,18 +311,6 @@ def _evaluate(struct: _Structure, W: np.ndarray, Rs: np.ndarray, Y: np.ndarray):
     return np.concatenate([r, np.einsum("nm,nm->n", Y, Y)[:, None] - 1.0], axis=1), J
 
 
-def _rodrigues(w: np.ndarray) -> np.ndarray:
-    """``exp([w]x)``: the rotations (..., 3, 3) by the rotation vectors w (..., 3)
-    (radians)."""
-    theta = np.linalg.norm(w, axis=-1)[..., None, None]
-    K = plucker.skew(w)
-    small = theta < 1e-8
-    safe = np.where(small, 1.0, theta)
-    a = np.where(small, 1.0, np.sin(safe) / safe)
-    b = np.where(small, 0.5, (1.0 - np.cos(safe)) / safe ** 2)
-    return np.eye(3) + a * K + b * (K @ K)
-
-
 def _rough_fronts(struct, W, rough: list, cheirality) -> np.ndarray:
     """Cheirality (n,) of roughly polished minima ``[(R, y, ...)]``, on a small sample, all at
     once (batched translations and depths; 1 without cheirality)."""
@@ -373,14 +346,6 @@ def _score(solutions, struct, W, cheirality, unit, cache):
     rest = sorted((S for S in rows if not any(S is H for H in head)),
                   key=lambda S: (S[0] >= 0.5, S[1]), reverse=True)
     return head + rest
-
-
-def _nearest_rotation(A: np.ndarray) -> np.ndarray:
-    """The rotation nearest ``lambda A`` for the best scale lambda of either sign (the paper's
-    section 6.5, step 1: ``R = U V^T`` from the SVD, times -1 if its determinant is -1)."""
-    U, _, Vt = np.linalg.svd(A)
-    R = U @ Vt
-    return -R if np.linalg.det(R) < 0 else R
 
 
 def _angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
@@ -642,7 +607,7 @@ def _extraction_starts(emap: EssentialMap, struct: _Structure, W: np.ndarray, ch
     """
     starts = None
     if W.shape[1] == 1 and R_init is None and np.abs(emap.null[9:]).max(initial=0.0) < 1e-12:
-        starts = [(_nearest_rotation((np.linalg.pinv(emap.Mw) @ W[:, 0])[9:].reshape(3, 3)),
+        starts = [(rotations.nearest((np.linalg.pinv(emap.Mw) @ W[:, 0])[9:].reshape(3, 3)),
                    np.ones(1))]
     if starts is None and not search and R_init is not None:
         starts = [(R0, np.ones(W.shape[1]) / np.sqrt(W.shape[1]))

@@ -48,8 +48,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
+from . import rotations
 from .plucker import skew, tangent_basis
 from .rays import Pose
 
@@ -221,7 +221,7 @@ def _damped_step(sub, R: np.ndarray, y: np.ndarray, damping: np.ndarray, eye: np
     with np.errstate(invalid="ignore"):
         step = -np.linalg.solve(A, grad[..., None])[..., 0]
     step = np.where(np.isfinite(step), step, 0.0)
-    R_new = Rotation.from_rotvec(step[:, :3]).as_matrix() @ R
+    R_new = rotations.exp(step[:, :3]) @ R
     y_new = y + (P @ step[:, 3:, None])[..., 0]
     if d == 3:
         y_new /= np.linalg.norm(y_new, axis=-1, keepdims=True)
@@ -406,7 +406,7 @@ def solve(L1: np.ndarray, L2: np.ndarray, R_starts: np.ndarray | None = None,
     if central:
         t = v / np.linalg.norm(v, axis=-1, keepdims=True)
         # The twisted pair: rotate by pi about t (Hartley and Zisserman, result 9.19).
-        Rt = Rotation.from_rotvec(np.pi * t.reshape(-1, 3)).as_matrix().reshape(R.shape) @ R
+        Rt = rotations.exp(np.pi * t.reshape(-1, 3)).reshape(R.shape) @ R
         R_all = np.concatenate([R, R, Rt, Rt], axis=1)
         t_all = np.concatenate([t, -t, t, -t], axis=1)
         return R_all, t_all, np.tile(lam, (1, 4))

@@ -35,7 +35,7 @@ such a view ``lambda`` is the distance from its viewpoint (``RaySet.viewpoint``,
 nearest all its rays) to the foot, ``lambda^2 = depth^2 + q`` with ``q`` the squared distance
 from the viewpoint to the ray (``raypairs.RayPairs.q1, q2``), on either side of it.
 
-Parametrisation: ``R = exp([w]x) R0`` (a rotation vector, scipy's ``Rotation``) and
+Parametrisation: ``R = exp([w]x) R0`` (a rotation vector, :func:`rotations.exp`) and
 ``t = t0 + tau``. When the scale of t is undetermined (both views central in frames with the
 centre at the origin: every ray's moment is 0) t moves on the sphere ``|t| = |t0|``
 (two tangent coordinates), so |t| is kept. The Jacobian is analytic and exact, weights
@@ -65,9 +65,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from . import lm
+from . import lm, rotations
 from .blas import single_threaded_blas
 from .errors import InputError
 from .plucker import tangent_basis
@@ -293,7 +292,7 @@ def _moved(pose, dx, norm_t0):
     ``t' = t + tau``, or on the sphere ``t' = |t0| (t + B tau) / |t + B tau|`` (B the
     tangent basis at t)."""
     R, t = pose
-    R_new = Rotation.from_rotvec(dx[:3]).as_matrix() @ R
+    R_new = rotations.exp(dx[:3]) @ R
     if norm_t0 is None:
         return R_new, t + dx[3:]
     v = t + tangent_basis(t / np.linalg.norm(t)) @ dx[3:]
@@ -392,7 +391,7 @@ def _refinement(start: lm.Factor, end: lm.Factor, m: int, residual: str, fix_sca
     down-weighted as the loss does)."""
     p = 5 if fix_scale else 6
     R_end, t_end = end.state
-    R = Rotation.from_matrix(R_end).as_matrix()  # re-orthonormalise
+    R = rotations.nearest(R_end)  # re-orthonormalise
     evidence = _determinacy(end.factor[:p, :p], m, fix_scale)
     sigma2 = _sigma2(2.0 * end.cost, m, p - evidence["null_space_dim"])
     cov_local = evidence.pop("covariance_unit") * sigma2

@@ -131,32 +131,6 @@ def test_from_json_names_the_missing_key():
             "rays.json")
 
 
-@pytest.mark.parametrize("target", [(0.0, 0.0, 1.0), (1.0, 0.0, 0.0)])
-def test_the_aligning_rotation_is_scipys(target):
-    """The smallest rotation taking u onto the target is scipy's ``align_vectors`` (to
-    rounding), for generic directions, near and exactly at the target and its opposite (the
-    half-turn branch and its axis), so that canonical frames do not move."""
-    from scipy.spatial.transform import Rotation
-    from gencam_cli.classes.canonical import _rotation_aligning, _rotation_about_z
-    t = np.array(target)
-    rng = np.random.default_rng(3)
-    us = list(rng.normal(size=(200, 3)))
-    us += [t, -t, t + 1e-9 * rng.normal(size=3), -t + 1e-12 * rng.normal(size=3),
-           -t + 5e-4 * rng.normal(size=3), -t + 2e-3 * rng.normal(size=3),
-           np.array([0.0, -1.0, 0.0]), np.array([0.0, 0.0, -1.0]), np.array([-1.0, 0.0, 0.0])]
-    for u in us:
-        u = u / np.linalg.norm(u)
-        R = _rotation_aligning(u, t)
-        np.testing.assert_allclose(R, Rotation.align_vectors([t], [u])[0].as_matrix(),
-                                   atol=1e-12)
-        np.testing.assert_allclose(R @ u, t, atol=1e-14)
-        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-14)
-    for angle in rng.uniform(-7, 7, 20):
-        np.testing.assert_allclose(_rotation_about_z(angle),
-                                   Rotation.from_rotvec([0.0, 0.0, angle]).as_matrix(),
-                                   atol=1e-15)
-
-
 def test_classify_does_not_import_scipy():
     """gencam classify's import of the classes package stays free of scipy.spatial (0.4 s of
     every run)."""

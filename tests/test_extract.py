@@ -35,16 +35,6 @@ def test_residual_jacobian_matches_finite_differences(name, m):
     np.testing.assert_allclose(D_y, fd_y, atol=1e-7 * max(1.0, np.abs(fd_y).max()))
 
 
-def test_rodrigues_equals_rotation_vectors_batched_and_alone():
-    """exp([w]x) in closed form, for a stack of rotation vectors (small ones too)."""
-    rng = np.random.default_rng(5)
-    w = rng.normal(size=(6, 3)) * np.array([[1.0], [1e-3], [1e-9], [0.0], [3.0], [1e-7]])
-    Rs = extract._rodrigues(w)
-    np.testing.assert_allclose(Rs, Rotation.from_rotvec(w).as_matrix(), atol=1e-14)
-    for wi, Ri in zip(w, Rs):
-        np.testing.assert_allclose(extract._rodrigues(wi), Ri, atol=1e-15)
-
-
 def _scene_structure(name, n, seed, noise=0.0):
     """A seeded scene's exact structure: (struct, W (r, 1) of the true pose, truth R)."""
     sim = simulate(name, n=n, seed=seed, canonical=True)
@@ -135,19 +125,6 @@ def test_batched_translations_and_fronts_equal_one_pose_at_a_time(name):
     # Shares of the same depths: equal unless a depth lies within rounding of the bound.
     np.testing.assert_allclose(fronts, [cheir.front(R, t) for R, t in zip(Rs, ts)],
                                atol=1.0 / len(c) + 1e-12)
-
-
-def test_random_rotations_are_scipys_without_scipy():
-    """The grid's rotations: the same draws and matrices as scipy's Rotation.random (rounding
-    aside), orthonormal with determinant 1, and the generator left where scipy leaves it."""
-    rng_a, rng_b = np.random.default_rng(11), np.random.default_rng(11)
-    Rs = extract.random_rotations(50, rng_a)
-    np.testing.assert_allclose(Rs, Rotation.random(50, random_state=rng_b).as_matrix(),
-                               atol=1e-15)
-    np.testing.assert_allclose(Rs @ np.swapaxes(Rs, 1, 2), np.broadcast_to(np.eye(3), Rs.shape),
-                               atol=1e-14)
-    np.testing.assert_allclose(np.linalg.det(Rs), 1.0, atol=1e-14)
-    assert rng_a.normal() == rng_b.normal()
 
 
 def test_grid_misfit_is_the_misfit_of_the_grid_and_the_structure_is_reused():

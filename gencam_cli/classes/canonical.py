@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import plucker
+from .. import plucker, rotations
 from ..errors import InputError
 
 #: The classes of CONVENTIONS.md that have an essential matrix (Table 3), most general first.
@@ -195,40 +195,7 @@ def _closest_to_origin(p, u) -> np.ndarray:
 
 def _rotation_to_z(u: np.ndarray) -> np.ndarray:
     """The smallest rotation taking the unit vector u onto +Z."""
-    return _rotation_aligning(u, np.array([0.0, 0.0, 1.0]))
-
-
-def _rotation_aligning(u: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """The smallest rotation R (3, 3) with ``R u = target`` (unit vectors): about
-    ``k = u x target`` by their angle (Rodrigues). The rotation of scipy's
-    ``Rotation.align_vectors([target], [u])``, whose import (scipy.spatial, ~0.4 s) classify
-    no longer needs: within 1e-3 rad of antiparallel it is written, as there, as the half
-    turn about k (about an axis from target's components when k = 0) followed by the small
-    rotation back."""
-    k = np.cross(u, target)
-    sine, cosine = float(np.linalg.norm(k)), float(u @ target)
-    theta = float(np.arctan2(sine, cosine))
-    if np.pi - theta >= 1e-3:
-        return _rodrigues(k / sine if sine > 0 else k, theta)
-    if sine == 0.0:   # exactly antiparallel: scipy's axis orthogonal to target
-        i = int(np.argmin(np.abs(target)))
-        k = np.zeros(3)
-        k[i - 1], k[i - 2] = target[i - 2], -target[i - 1]
-        return _rodrigues(k / np.linalg.norm(k), np.pi)
-    axis = k / sine
-    return _rodrigues(-axis, np.pi - theta) @ _rodrigues(axis, np.pi)
-
-
-def _rodrigues(axis: np.ndarray, angle: float) -> np.ndarray:
-    """The rotation (3, 3) by ``angle`` (radians) about the unit vector ``axis``:
-    ``I + sin(angle) [k]x + (1 - cos(angle)) [k]x^2``."""
-    K = plucker.skew(axis)
-    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * (K @ K)
-
-
-def _rotation_about_z(angle: float) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return rotations.aligning(u, np.array([0.0, 0.0, 1.0]))
 
 
 def _fit(name, primitives, R_c_v, t_c_v, params, basis_columns, coords) -> ClassFit:
@@ -271,7 +238,7 @@ def axial_infinite(plane_normal) -> ClassFit:
     """Axis at infinity: every ray direction is orthogonal to ``plane_normal``, which the
     canonical frame puts on X (axis ``(0, 0, 0, 1, 0, 0)``, rays with ``a1 = 0``)."""
     n = _unit(plane_normal)
-    R = _rotation_aligning(n, np.array([1.0, 0.0, 0.0]))
+    R = rotations.aligning(n, np.array([1.0, 0.0, 0.0]))
     return _fit("axial_infinite", {"plane_normal": n}, R, np.zeros(3), {},
                 [_E[1], _E[2], _E[3], _E[4], _E[5]], (1, 2, 3, 4, 5))
 
@@ -319,7 +286,7 @@ def x_slit(slit1, slit2) -> ClassFit:
     sine = np.linalg.norm(np.cross(z, u2))
     if not (Y > 0 and sine > 1e-12):
         raise InputError("the two slits meet or are parallel (coplanar): not an x_slit camera")
-    Rz = _rotation_about_z(np.pi / 2 - np.arctan2(perp[1], perp[0]))
+    Rz = rotations.about_z(np.pi / 2 - np.arctan2(perp[1], perp[0]))
     R = Rz @ R0
     t = Rz @ (t0 - np.array([0.0, 0.0, q1[2]]))
     X, _, Zc = Rz @ u2
@@ -338,7 +305,7 @@ def x_slit_infinite(slit, plane_normal) -> ClassFit:
     n0 = R0 @ _unit(plane_normal)
     # Rotate about Z so that the normal's XY part points along +Y: n = (0, cos T, sin T).
     phi = np.pi / 2 - np.arctan2(n0[1], n0[0]) if np.hypot(n0[0], n0[1]) > 1e-15 else 0.0
-    Rz = _rotation_about_z(phi)
+    Rz = rotations.about_z(phi)
     R, t = Rz @ R0, Rz @ t0
     n = Rz @ n0
     cos_t, sin_t = max(n[1], 0.0), n[2]

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import classes, essential, extract, plucker
+from .. import classes, essential, extract, plucker, rotations
 from ..classes import ClassFit
 from ..errors import InputError
 from ..rays import CorrespondenceSet, Pose
@@ -356,7 +356,7 @@ def _structural(fit1: ClassFit, fit2: ClassFit) -> dict:
     """What an exact reduced matrix of these classes determines (a random pose, no noise)."""
     rng = np.random.default_rng(1)
     emap = essential.factor_map(fit1.basis, fit2.basis)
-    R = extract.random_rotations(1, rng)[0]
+    R = rotations.random(1, rng)[0]
     t = rng.normal(size=3)
     w = emap.Mw @ essential.pose_vector(R, t)
     ext = extract.extract(emap, (w / np.linalg.norm(w))[:, None], None, R[None])
