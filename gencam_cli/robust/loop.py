@@ -187,8 +187,15 @@ class _Scorer:
         return score, count
 
     def inliers(self, pose: Pose):
-        r = self.residuals(pose.R_2_1[None], pose.t_2_1[None])[0]
-        return r * r < self.thr2, float(np.minimum(r * r, self.thr2).sum())
+        """One pose's inlier mask (N,) and MSAC score, in blocks of rows
+        (:meth:`RayPairs.blocks`): the residuals' parts are a dozen N-long arrays."""
+        mask = np.empty(len(self.rays), dtype=bool)
+        score = 0.0
+        for rows, block in self.rays.blocks():
+            r = self.on(block).residuals(pose.R_2_1[None], pose.t_2_1[None])[0]
+            mask[rows] = r * r < self.thr2
+            score += float(np.minimum(r * r, self.thr2).sum())
+        return mask, score
 
 
 @dataclass(frozen=True)
