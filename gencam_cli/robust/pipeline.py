@@ -342,6 +342,9 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
     if refine_pose:
         refinement, inliers, mixture = _refined(rays, pose_c, inliers, refine_kind, result,
                                                 options, notes)
+        if options.loss == "auto" and start_c is not None:
+            refinement = _lower_minimum(rays, refinement, start_c, inliers, refine_kind,
+                                        notes)
         pose_c = refinement.pose
         covariance = _view_covariance(refinement.covariance, pose_c.R_2_1, fit1, fit2)
         determined = dict(refinement.determined)
@@ -492,6 +495,34 @@ def _refined(rays: RayPairs, pose_c: Pose, inliers, kind: str, result, options, 
                          if result.residual == "angular" else result.threshold, True)
         inliers, _ = scorer.inliers(refinement.pose)
     return refinement, inliers, mixture
+
+
+#: Above this many final inliers the second start of :func:`_lower_minimum` is skipped: the
+#: cost of a refinement over every row, where local minima of the angular cost are rare.
+SECOND_START_ROWS = 50_000
+
+
+def _lower_minimum(rays: RayPairs, refinement, start_c: Pose, inliers, kind: str, notes):
+    """The refinement of the final inliers from the linear estimate's pose too (canonical
+    frames), kept when it reaches a lower cost: the angular cost has local minima (an x-slit
+    pair at 1 px: RANSAC's pose led to one 1.4 % above the optimum, 2.3x its rotation
+    error). Both are plain least squares on the same rows, so their costs compare.
+
+    Only when every row is an inlier: the linear estimate then saw the same clean data,
+    while with outliers it is a start from contaminated data, and for rays near one plane
+    (push-brooms) a refinement from there can slide into the degenerate valley of poses
+    whose rays all meet far away, at a lower cost and a wrong rotation. Nothing is done
+    above :data:`SECOND_START_ROWS` rows either."""
+    if (not inliers.all() or inliers.sum() > SECOND_START_ROWS
+            or refinement.n_used != inliers.sum() or refinement.residual != kind):
+        return refinement
+    other = refine(rays.subset(inliers), start_c, residual=kind)
+    if not other.cost_after < refinement.cost_after * (1.0 - 1e-9):
+        return refinement
+    notes.append(f"the refinement from the linear estimate reached a lower minimum "
+                 f"(cost {other.cost_after:.6g} against {refinement.cost_after:.6g} from "
+                 f"RANSAC's pose): kept")
+    return other
 
 
 def _note_newly_fixed(determined: dict, start_determined: dict, refinement, notes: list):
