@@ -41,8 +41,10 @@ def classify_command(rays, tol, tol_angle, group, view, full_residuals, output):
     the distance of the rays to its primitive; the JSON gives "class", "n_rays", the
     primitive in the file's frame ("center", "direction", "axis", "slits", "plane_normal",
     "complex"), the canonical frame ("canonical_frame"), a residual per candidate class
-    ("residuals"), the singular values behind the decision and "null_dim". Non-central rays
-    lying in one linear complex have "linear_complex": true.
+    ("residuals"), the singular values behind the decision and "null_dim". A line class
+    that no line can bring within the tolerance (a bound from the rays' moments) gets a few
+    fitting passes only: its residual is that of the lines returned, an upper bound on the
+    best. Non-central rays lying in one linear complex have "linear_complex": true.
 
     \b
     Examples:
