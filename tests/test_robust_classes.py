@@ -284,3 +284,29 @@ def test_threshold_below_every_residual_after_refinement_warns_nothing(tmp_path)
     assert result.exception is None or isinstance(result.exception, SystemExit), \
         repr(result.exception)
     assert result.exit_code == 0, result.output
+
+
+class TestSecondStart:
+    """Without outliers the final inliers are refined from the linear estimate's pose too,
+    and the lower minimum of the angular cost is kept (robust.pipeline._lower_minimum)."""
+
+    def test_a_local_minimum_from_ransacs_start_is_left(self):
+        """An x-slit pair at 1 px: RANSAC's pose led the refinement to a minimum 1.4 % above
+        the optimum, at 2.3x its rotation error; the linear estimate's start reaches it."""
+        sim = simulate("x_slit", n=300, seed=1, noise_deg=float(np.degrees(1.0 / 500.0)))
+        fit1, fit2 = (classes.fit_class(sim.corr.view1, "x_slit"),
+                      classes.fit_class(sim.corr.view2, "x_slit"))
+        lin = est.estimate_linear(sim.corr, fit1, fit2)
+        res = robust.estimate_robust(sim.corr, fit1, fit2, start=lin.pose, seed=1)
+        ml = ml_rotation_error(sim.corr)
+        assert rotation_error_deg(res.pose.R_2_1, sim.truth.R_2_1) < 1.01 * ml
+        assert any("lower minimum" in note for note in res.notes)
+
+    def test_noise_free_costs_at_rounding_tie(self):
+        """Both starts reach the exact pose: costs of ~1e-29 differ by rounding, which is no
+        reason to switch or to say anything (a warning on stderr)."""
+        sim = simulate("axial", n=120, seed=1)
+        out = gencam(sim).to_json()
+        said = out.get("warnings", []) + out.get("notes", [])
+        assert not any("lower minimum" in w for w in said)
+        assert rotation_error_deg(np.asarray(out["R"]), sim.truth.R_2_1) < 1e-8

@@ -517,7 +517,10 @@ def _lower_minimum(rays: RayPairs, refinement, start_c: Pose, inliers, kind: str
             or refinement.n_used != inliers.sum() or refinement.residual != kind):
         return refinement
     other = refine(rays.subset(inliers), start_c, residual=kind)
-    if not other.cost_after < refinement.cost_after * (1.0 - 1e-9):
+    # Lower by more than rounding: 1e-4 of the cost, and more than residuals of 1e-13 rad
+    # a row (noise-free data: both costs ~1e-29, one as good as the other).
+    floor = max(1e-4 * refinement.cost_after, 1e-26 * int(inliers.sum()))
+    if not other.cost_after < refinement.cost_after - floor:
         return refinement
     notes.append(f"the refinement from the linear estimate reached a lower minimum "
                  f"(cost {other.cost_after:.6g} against {refinement.cost_after:.6g} from "
