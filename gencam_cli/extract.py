@@ -348,21 +348,6 @@ def _score(solutions, struct, W, cheirality, unit, cache):
     return head + rest
 
 
-def _angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
-    """The angle (radians) of ``Ra Rb^T`` (:func:`_angles` of one pair)."""
-    return float(_angles(Ra, Rb))
-
-
-def _angles(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
-    """The angles (radians) of ``Ra Rb^T`` for rotations Ra, Rb (..., 3, 3) broadcast
-    together, in closed form: ``|D - D^T|_F = 2 sqrt(2) sin``, ``trace D = 1 + 2 cos`` (full
-    precision near 0 and pi; scipy's Rotation costs ~1 ms a call, and this is called for
-    every pair of candidate solutions)."""
-    D = Ra @ np.swapaxes(Rb, -1, -2)
-    sine = np.linalg.norm(D - np.swapaxes(D, -1, -2), axis=(-2, -1)) / (2.0 * np.sqrt(2.0))
-    return np.arctan2(sine, (np.trace(D, axis1=-2, axis2=-1) - 1.0) / 2.0)
-
-
 def _starts(struct, W, R_init, cheirality=None):
     """The given initial rotations and the grid's distinct minima (best first), to polish.
 
@@ -402,8 +387,8 @@ def _distinct(Rs: np.ndarray, order, chosen: list, limit: int) -> list:
         if len(chosen) >= limit:
             break
         chunk = Rs[order[lo:lo + _DISTINCT_CHUNK]]
-        far_old = np.all(_angles(chunk[:, None], Rs[chosen][None]) > _DISTINCT_START, axis=1)
-        far_new = _angles(chunk[:, None], chunk[None]) > _DISTINCT_START
+        far_old = np.all(rotations.angles(chunk[:, None], Rs[chosen][None]) > _DISTINCT_START, axis=1)
+        far_new = rotations.angles(chunk[:, None], chunk[None]) > _DISTINCT_START
         picked = []
         for a in np.flatnonzero(far_old):
             if len(chosen) + len(picked) >= limit:
@@ -645,14 +630,14 @@ def _polish_starts(struct: _Structure, W: np.ndarray, starts: list, cheirality, 
         order = sorted(range(len(rough)), key=lambda i: (not front_ok[i], rough[i][2]))
         leaders = [rough[i] for i in order[:_N_FULL]
                    if not (rough[i][2] > 10.0 * lead + 1e-8 and not front_ok[i])
-                   and not any(_angle(rough[i][0], S[0]) < 1e-3 for S in solutions)]
+                   and not any(rotations.angle(rough[i][0], S[0]) < 1e-3 for S in solutions)]
         full = _polishes(struct, W, np.stack([S[0] for S in leaders]),
                          np.stack([S[1] for S in leaders])) if leaders else []
         for (R0, _, _, _), (R, y, f, jac) in zip(leaders, full):
             # (A leader near the one polished before it is not kept: as polished one by one.)
-            if any(_angle(R0, S[0]) < 1e-3 for S in solutions):
+            if any(rotations.angle(R0, S[0]) < 1e-3 for S in solutions):
                 continue
-            if not any(_angle(R, S[0]) < _SAME_SOLUTION for S in solutions):
+            if not any(rotations.angle(R, S[0]) < _SAME_SOLUTION for S in solutions):
                 solutions.append((R, y, f, jac))
         solutions.sort(key=lambda S: S[2])
         scored = _score(solutions, struct, W, cheirality, unit, scored_cache)
@@ -670,7 +655,7 @@ def _verdict(solutions: list, scored: list) -> Extraction:
     # Equally good minima that cheirality cannot tell apart leave R ambiguous.
     tie = 2.0 * -neg_f + 1e-10
     rivals = [S for S in scored[1:] if -S[1] <= tie and S[0] >= score - 0.02
-              and _angle(S[2], R) > 1e-3]
+              and rotations.angle(S[2], R) > 1e-3]
     ties = [S for S in scored if -S[1] <= tie]
 
     # R is free along the Jacobian's null directions that turn it (not those that only mix

@@ -83,3 +83,18 @@ def nearest(A: np.ndarray) -> np.ndarray:
     U, _, Vt = np.linalg.svd(A)
     R = U @ Vt
     return -R if np.linalg.det(R) < 0 else R
+
+
+def angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
+    """The angle (radians) of ``Ra Rb^T`` (:func:`angles` of one pair)."""
+    return float(angles(Ra, Rb))
+
+
+def angles(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
+    """The angles (radians) of ``Ra Rb^T`` for rotations Ra, Rb (..., 3, 3) broadcast
+    together, in closed form: ``|D - D^T|_F = 2 sqrt(2) sin``, ``trace D = 1 + 2 cos`` (full
+    precision near 0 and pi; scipy's Rotation costs ~1 ms a call, and extraction compares
+    every pair of candidate solutions)."""
+    D = Ra @ np.swapaxes(Rb, -1, -2)
+    sine = np.linalg.norm(D - np.swapaxes(D, -1, -2), axis=(-2, -1)) / (2.0 * np.sqrt(2.0))
+    return np.arctan2(sine, (np.trace(D, axis1=-2, axis2=-1) - 1.0) / 2.0)

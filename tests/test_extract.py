@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from gencam_cli import classes, essential, extract
+from gencam_cli import classes, essential, extract, rotations
 from gencam_cli.simulate import simulate
 
 
@@ -63,7 +63,7 @@ def test_polish_converges_to_the_exact_pose(name):
         for R0 in offs @ R_true:
             R, y, f, jac = extract._polish(struct, W, R0, y0)
             assert f < 1e-12
-            assert extract._angle(R, R_true) < 1e-9
+            assert rotations.angle(R, R_true) < 1e-9
             assert jac.shape == (W.shape[0] + (W.shape[1] > 1), 3 + (W.shape[1] > 1) * 2)
             np.testing.assert_allclose(np.linalg.norm(y), 1.0, atol=1e-15)
 
@@ -92,7 +92,7 @@ def test_angle_between_rotations_in_closed_form():
         axis = rng.normal(size=3)
         Rb = Rotation.random(random_state=rng).as_matrix()
         Ra = Rotation.from_rotvec(angle * axis / np.linalg.norm(axis)).as_matrix() @ Rb
-        assert abs(extract._angle(Ra, Rb) - angle) < 1e-12 + 1e-9 * angle
+        assert abs(rotations.angle(Ra, Rb) - angle) < 1e-12 + 1e-9 * angle
 
 
 @pytest.mark.parametrize("name", ["non_central", "axial", "x_slit"])
@@ -157,7 +157,7 @@ def test_polish_does_not_walk_along_an_undetermined_rotation():
     sv = np.linalg.svd(jac, compute_uv=False)
     assert sv[-1] < 1e-12 * sv[0]                       # the family is there
     R2, _, f2, _ = extract._polish(struct, W, R1, y1)
-    assert extract._angle(R1, R2) < 1e-10
+    assert rotations.angle(R1, R2) < 1e-10
     assert f2 <= f1 * (1 + 1e-9) + 1e-15
 
 
@@ -199,10 +199,10 @@ def test_distinct_starts_equal_the_greedy_choice_one_pair_at_a_time(chosen):
         for i in order:
             if len(expect) >= limit:
                 break
-            if all(extract._angle(Rs[i], Rs[j]) > extract._DISTINCT_START for j in expect):
+            if all(rotations.angle(Rs[i], Rs[j]) > extract._DISTINCT_START for j in expect):
                 expect.append(i)
         assert extract._distinct(Rs, order, chosen, limit) == expect
     assert len(expect) > len(chosen) + 1
-    angles = extract._angles(Rs[:5, None], Rs[None, :7])
-    np.testing.assert_allclose(angles, [[extract._angle(a, b) for b in Rs[:7]] for a in Rs[:5]],
+    angles = rotations.angles(Rs[:5, None], Rs[None, :7])
+    np.testing.assert_allclose(angles, [[rotations.angle(a, b) for b in Rs[:7]] for a in Rs[:5]],
                                atol=1e-15)

@@ -341,10 +341,7 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
     refinement, covariance, mixture = None, None, None
     if refine_pose:
         refinement, inliers, mixture = _refined(rays, pose_c, inliers, refine_kind, result,
-                                                options, notes)
-        if options.loss == "auto" and start_c is not None:
-            refinement = _lower_minimum(rays, refinement, start_c, inliers, refine_kind,
-                                        notes)
+                                                options, notes, start_c)
         pose_c = refinement.pose
         covariance = _view_covariance(refinement.covariance, pose_c.R_2_1, fit1, fit2)
         determined = dict(refinement.determined)
@@ -465,10 +462,12 @@ def _global_pose(inliers_c: CorrespondenceSet, pose_c, start_c, kind: str, notes
     return solution
 
 
-def _refined(rays: RayPairs, pose_c: Pose, inliers, kind: str, result, options, notes):
+def _refined(rays: RayPairs, pose_c: Pose, inliers, kind: str, result, options, notes,
+             start_c: Pose | None = None):
     """Step 3: the refinement on the inliers, canonical frames: after RANSAC with
     ``loss="auto"`` the mixture likelihood (:func:`.mixture._mixture_refinement`), otherwise
-    the named loss scaled by the residuals' MAD (plain least squares for "auto");
+    the named loss scaled by the residuals' MAD (plain least squares for "auto"); with
+    ``loss="auto"`` also from the linear estimate's pose ``start_c`` (:func:`_lower_minimum`);
     ``(refinement, final inliers, mixture or None)``."""
     mixture = None
     if result is not None and options.loss == "auto":
@@ -494,6 +493,8 @@ def _refined(rays: RayPairs, pose_c: Pose, inliers, kind: str, result, options, 
         scorer = _Scorer(rays, result.residual, math.radians(result.threshold)
                          if result.residual == "angular" else result.threshold, True)
         inliers, _ = scorer.inliers(refinement.pose)
+    if options.loss == "auto" and start_c is not None:
+        refinement = _lower_minimum(rays, refinement, start_c, inliers, kind, notes)
     return refinement, inliers, mixture
 
 
