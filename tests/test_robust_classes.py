@@ -250,13 +250,16 @@ class TestDetermined:
         assert e_moved["t_std_along"] == pytest.approx(e["t_std_along"], rel=1e-9)
 
 
-REAL_FILES = ("02_03_all", "02_03_same", "06_09_all", "08_11_same", "09_13_cross", "11_12_cross")
+#: Every pair of the real rig (all, cross, same): a refinement start that puts every ray
+#: behind its camera fits some of them better than the truth does (04_05_cross, 08_11_cross).
+REAL_FILES = (tuple(sorted(p.stem[len("pair_"):] for p in REAL.glob("pair_*.csv")))
+              if REAL.is_dir() else ("none",))
 
 
 @pytest.mark.skipif(not REAL.is_dir(), reason=f"no real stereo data at {REAL}")
 class TestRealStereo:
-    """Case 8: the files where gencam was up to 7x the optimum (refined from the truth over
-    all rows; the corners have no wrong matches). Every file: bench/bench_real_stereo.py."""
+    """Case 8: gencam was up to 7x the optimum (refined from the truth over all rows; the
+    corners have no wrong matches) on some files; every file is within 1.2x of it."""
 
     @pytest.mark.parametrize("name", REAL_FILES)
     def test_within_the_optimum(self, name):

@@ -16,7 +16,7 @@ from ..blas import single_threaded_blas
 from ..errors import DegenerateError, InputError
 from ..essential import canonical_pose
 from ..plucker import skew
-from ..raypairs import RayPairs, ray_residuals
+from ..raypairs import RayPairs, front_share, ray_residuals
 from ..rays import CorrespondenceSet, Pose, RaySet
 from ..refine import refine
 from ..serialize import mask_json
@@ -512,8 +512,11 @@ def _lower_minimum(rays: RayPairs, refinement, start_c: Pose, inliers, kind: str
     Only when every row is an inlier: the linear estimate then saw the same clean data,
     while with outliers it is a start from contaminated data, and for rays near one plane
     (push-brooms) a refinement from there can slide into the degenerate valley of poses
-    whose rays all meet far away, at a lower cost and a wrong rotation. Nothing is done
-    above :data:`SECOND_START_ROWS` rows either."""
+    whose rays all meet far away, at a lower cost and a wrong rotation. Nor when the other
+    minimum puts fewer of the inliers' rays in front of their cameras: on the real stereo
+    rig's two-camera files the linear start led to poses 77-166 deg off with every ray
+    behind, fitting better than the truth. Nothing is done above :data:`SECOND_START_ROWS`
+    rows either."""
     if (not inliers.all() or inliers.sum() > SECOND_START_ROWS
             or refinement.n_used != inliers.sum() or refinement.residual != kind):
         return refinement
@@ -522,6 +525,11 @@ def _lower_minimum(rays: RayPairs, refinement, start_c: Pose, inliers, kind: str
     # a row (noise-free data: both costs ~1e-29, one as good as the other).
     floor = max(1e-4 * refinement.cost_after, 1e-26 * int(inliers.sum()))
     if not other.cost_after < refinement.cost_after - floor:
+        return refinement
+    fronts = front_share(rays.subset(inliers),
+                         np.stack([refinement.pose.R_2_1, other.pose.R_2_1]),
+                         np.stack([refinement.pose.t_2_1, other.pose.t_2_1]))
+    if fronts[1] < fronts[0]:
         return refinement
     notes.append(f"the refinement from the linear estimate reached a lower minimum "
                  f"(cost {other.cost_after:.6g} against {refinement.cost_after:.6g} from "
