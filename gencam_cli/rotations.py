@@ -4,7 +4,7 @@ aligning two directions, and the nearest rotation to a matrix: what the estimate
 
 Why not scipy's ``Rotation``: importing ``scipy.spatial.transform`` imports all of
 scipy.spatial (k-d trees, Qhull) and scipy.sparse, 0.15-0.4 s of every ``gencam classify`` and
-``gencam estimate`` process, for three closed forms. Each function here is tested against
+``gencam estimate`` process, for a few closed forms. Each function here is tested against
 scipy's to rounding (tests/test_rotations.py); the simulator, the tests and the benchmarks
 use scipy's ``Rotation`` itself.
 """
@@ -53,21 +53,14 @@ def aligning(u: np.ndarray, target: np.ndarray) -> np.ndarray:
     sine, cosine = float(np.linalg.norm(k)), float(u @ target)
     theta = float(np.arctan2(sine, cosine))
     if np.pi - theta >= 1e-3:
-        return _about(k / sine if sine > 0 else k, theta)
+        return exp(theta * (k / sine if sine > 0 else k))
     if sine == 0.0:   # exactly antiparallel: scipy's axis orthogonal to target
         i = int(np.argmin(np.abs(target)))
         k = np.zeros(3)
         k[i - 1], k[i - 2] = target[i - 2], -target[i - 1]
-        return _about(k / np.linalg.norm(k), np.pi)
+        return exp(np.pi * k / np.linalg.norm(k))
     axis = k / sine
-    return _about(-axis, np.pi - theta) @ _about(axis, np.pi)
-
-
-def _about(axis: np.ndarray, angle: float) -> np.ndarray:
-    """The rotation (3, 3) by ``angle`` (radians) about the unit vector ``axis``:
-    ``I + sin(angle) [k]x + (1 - cos(angle)) [k]x^2``."""
-    K = skew(axis)
-    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * (K @ K)
+    return exp((theta - np.pi) * axis) @ exp(np.pi * axis)
 
 
 def about_z(angle: float) -> np.ndarray:
