@@ -205,20 +205,12 @@ def _misfit(Uq: np.ndarray, W: np.ndarray):
     return np.sqrt(np.maximum(vals[:, 0], 0.0)), vecs[:, :, 0]
 
 
-# The structure of the last map extracted from (estimate_linear extracts from up to three
-# candidate spaces of one map: they share its grid bases).
-_LAST_STRUCTURE: tuple = (None, None)
-
-
+@lru_cache(maxsize=1)
 def _structure(emap: EssentialMap) -> _Structure:
-    """The :class:`_Structure` of ``emap``, reused when the previous call had the same map."""
-    global _LAST_STRUCTURE
-    last_map, last = _LAST_STRUCTURE
-    if last_map is emap:
-        return last
-    struct = _Structure(emap)
-    _LAST_STRUCTURE = (emap, struct)
-    return struct
+    """The :class:`_Structure` of ``emap`` (hashed by identity), reused while the calls are
+    of the same map: estimate_linear extracts from up to three candidate spaces of one map,
+    which share its grid bases."""
+    return _Structure(emap)
 
 
 def _polish(struct: _Structure, W: np.ndarray, R0: np.ndarray, y0: np.ndarray,
@@ -387,7 +379,8 @@ def _distinct(Rs: np.ndarray, order, chosen: list, limit: int) -> list:
         if len(chosen) >= limit:
             break
         chunk = Rs[order[lo:lo + _DISTINCT_CHUNK]]
-        far_old = np.all(rotations.angles(chunk[:, None], Rs[chosen][None]) > _DISTINCT_START, axis=1)
+        far_old = np.all(rotations.angles(chunk[:, None], Rs[chosen][None]) > _DISTINCT_START,
+                         axis=1)
         far_new = rotations.angles(chunk[:, None], chunk[None]) > _DISTINCT_START
         picked = []
         for a in np.flatnonzero(far_old):
