@@ -520,14 +520,14 @@ def _lower_minimum(rays: RayPairs, refinement, start_c: Pose, inliers, kind: str
     if (not inliers.all() or inliers.sum() > SECOND_START_ROWS
             or refinement.n_used != inliers.sum() or refinement.residual != kind):
         return refinement
-    other = refine(rays.subset(inliers), start_c, residual=kind)
+    used = rays.subset(inliers)
+    other = refine(used, start_c, residual=kind)
     # Lower by more than rounding: 1e-4 of the cost, and more than residuals of 1e-13 rad
     # a row (noise-free data: both costs ~1e-29, one as good as the other).
     floor = max(1e-4 * refinement.cost_after, 1e-26 * int(inliers.sum()))
     if not other.cost_after < refinement.cost_after - floor:
         return refinement
-    fronts = front_share(rays.subset(inliers),
-                         np.stack([refinement.pose.R_2_1, other.pose.R_2_1]),
+    fronts = front_share(used, np.stack([refinement.pose.R_2_1, other.pose.R_2_1]),
                          np.stack([refinement.pose.t_2_1, other.pose.t_2_1]))
     if fronts[1] < fronts[0]:
         return refinement
