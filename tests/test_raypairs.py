@@ -133,7 +133,9 @@ class TestAngularResidual:
         want = (np.abs(plain) > r_inf) | (parts["sine"] <= raypairs._MIN_SINE)
         assert 0 < want.mean() < 1
         np.testing.assert_array_equal(parts["at_infinity"], want)
-        np.testing.assert_array_equal(r, np.where(want, r_inf, plain))
+        # Elementwise on a subset or on all rows: numpy's vector and scalar loops may round the
+        # arctangent differently in the last bit.
+        np.testing.assert_allclose(r, np.where(want, r_inf, plain), rtol=1e-14, atol=0.0)
 
     def test_unknown_kind_is_a_value_error(self):
         corr, pairs = pairs_of()
