@@ -25,6 +25,7 @@ import numpy as np
 from .. import classes, residuals
 from ..errors import DegenerateError, InputError
 from ..rays import Pose
+from ..stats import f_quantile
 from .linear import (NEAR_GAP, LinearEstimate, _class_label, _degenerate, _fmt, _model_name,
                      estimate_linear)
 
@@ -75,14 +76,12 @@ def nested_test(rms_specific: float, p_specific: int, rms_general: float, p_gene
     RMS at this n (about ``1 / sqrt(2 n)``), not a fixed factor. RMS values below
     :data:`_RMS_FLOOR` tie (noise-free data). Returns the JSON-ready evidence with ``"pass"``.
     """
-    from scipy.special import fdtri
-
     dfn = max(p_general - p_specific, 1)
     dfd = max(n - p_general, 1)
     rss_g = n * max(rms_general, _RMS_FLOOR) ** 2
     rss_s = n * max(rms_specific, _RMS_FLOOR) ** 2
     F = (rss_s - rss_g) / dfn / (rss_g / dfd)
-    critical = float(fdtri(dfn, dfd, 1.0 - alpha))
+    critical = f_quantile(dfn, dfd, 1.0 - alpha)
     return {"F": float(F), "critical": critical, "dof": [dfn, dfd], "alpha": alpha,
             "pass": bool(F <= critical or rms_specific <= _RMS_FLOOR)}
 

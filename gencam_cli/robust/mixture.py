@@ -11,6 +11,7 @@ import numpy as np
 
 from ..raypairs import ray_residuals, residuals_and_depths
 from ..refine import _LOSSES, refine, residual_jacobian
+from ..stats import normal_quantile
 
 #: Without a threshold from the user, the final refinement's window is widened until it
 #: holds at least this many fitted sigmas: the default threshold cuts into the inliers'
@@ -307,9 +308,7 @@ def _outliers_uniform(r_window, sigma: float, half_width: float) -> bool:
     within the window, up to its edge, as an inlier; wrongly accepting them drops a few
     inliers of the tail.)
     """
-    from scipy.special import ndtri
-
-    z_n = -float(ndtri(0.25 / max(len(r_window), 1)))
+    z_n = -normal_quantile(0.25 / max(len(r_window), 1))
     inner = max(OUTLIER_SIGMAS, z_n) * sigma
     if not half_width > 2.0 * inner:
         return True
@@ -417,15 +416,13 @@ def fit_mixture(r: np.ndarray, half_width: float, iterations: int = 30, outlier_
     (otherwise a window of 1.5 sigma would report sigma 26 % too small). ``outlier_odds``
     as in :func:`mixture_loss`.
     """
-    from scipy.special import erf
-
     r = np.asarray(r, dtype=float)
     sigma = max(1.4826 * float(np.median(np.abs(r))), 1e-300)
     g = 0.9 if share is None else float(np.clip(share, 1e-6, 1.0))
     r2 = r * r
     for _ in range(iterations):
         c = half_width / sigma
-        mass = float(erf(c / math.sqrt(2.0)))                   # 2 Phi(c) - 1
+        mass = math.erf(c / math.sqrt(2.0))                   # 2 Phi(c) - 1
         dens_in = g * np.exp(-0.5 * r2 / sigma ** 2) / (sigma * math.sqrt(2 * math.pi)
                                                         * max(mass, 1e-300))
         dens_out = (1.0 - g) / (2.0 * half_width) * np.asarray(outlier_odds, dtype=float)
