@@ -35,6 +35,7 @@ algebraic residual of eq. 5 in the normalised units.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -140,12 +141,26 @@ class EssentialMap:
 
 
 def factor_map(B1: np.ndarray, B2: np.ndarray) -> EssentialMap:
-    """Factor :func:`essential_map` by SVD: its rank, range and null space."""
+    """Factor :func:`essential_map` by SVD: its rank, range and null space.
+
+    One estimate asks for the map of the same class pair many times (each candidate class
+    pair of model selection, each fit of the robust stage), and :mod:`extract` keeps its
+    search grid per map: so equal bases give the same (read-only) map object."""
+    B1, B2 = np.asarray(B1, dtype=float), np.asarray(B2, dtype=float)
+    return _factor_map(B1.tobytes(), B1.shape, B2.tobytes(), B2.shape)
+
+
+@lru_cache(maxsize=32)
+def _factor_map(b1: bytes, shape1: tuple, b2: bytes, shape2: tuple) -> EssentialMap:
+    B1 = np.frombuffer(b1).reshape(shape1)
+    B2 = np.frombuffer(b2).reshape(shape2)
     M = essential_map(B1, B2)
     U, s, Vt = np.linalg.svd(M)
     r = int(np.count_nonzero(s > _MAP_RANK_TOL * s[0]))
-    return EssentialMap(M, U[:, :r], s[:r, None] * Vt[:r], Vt[r:].T, s,
-                        (B2.shape[1], B1.shape[1]))
+    parts = (M, U[:, :r], s[:r, None] * Vt[:r], Vt[r:].T, s)
+    for a in parts:
+        a.flags.writeable = False
+    return EssentialMap(*parts, (B2.shape[1], B1.shape[1]))
 
 
 def map_rank(fit1: ClassFit, fit2: ClassFit) -> int:

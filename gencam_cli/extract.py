@@ -205,11 +205,12 @@ def _misfit(Uq: np.ndarray, W: np.ndarray):
     return np.sqrt(np.maximum(vals[:, 0], 0.0)), vecs[:, :, 0]
 
 
-@lru_cache(maxsize=1)
+@lru_cache(maxsize=8)
 def _structure(emap: EssentialMap) -> _Structure:
-    """The :class:`_Structure` of ``emap`` (hashed by identity), reused while the calls are
-    of the same map: estimate_linear extracts from up to three candidate spaces of one map,
-    which share its grid bases."""
+    """The :class:`_Structure` of ``emap`` (hashed by identity: :func:`essential.factor_map`
+    gives one object per class pair), so that every extraction of a class pair shares its
+    grid bases (1.2 MB each): the candidate spaces of one linear estimate, the candidate
+    class pairs of model selection, the fits of the robust stage, the pairs of a batch."""
     return _Structure(emap)
 
 

@@ -139,9 +139,13 @@ def test_grid_misfit_is_the_misfit_of_the_grid_and_the_structure_is_reused():
         W = W[:, :1]
         f, Y = struct.misfit(extract._grid(), W)
     emap = essential.factor_map(np.eye(6), np.eye(6))
+    # Equal bases (each class pair's fits of every estimate) give one map and one structure.
+    assert essential.factor_map(np.eye(6), np.eye(6)) is emap
     assert extract._structure(emap) is extract._structure(emap)
-    assert extract._structure(essential.factor_map(np.eye(6), np.eye(6))) is not \
-        extract._structure(emap)
+    other = essential.factor_map(np.eye(6)[:, :5], np.eye(6))
+    assert other is not emap and extract._structure(other) is not extract._structure(emap)
+    with pytest.raises(ValueError, match="read-only"):
+        emap.Mw[0, 0] = 1.0                  # shared, so it cannot be changed by one user
 
 
 def test_polish_does_not_walk_along_an_undetermined_rotation():
