@@ -141,6 +141,11 @@ class RayPairs:
                       "o1a2": outer(self.a2, self.o1),
                       "a1o1": np.einsum("ij,ij->i", self.a1, self.o1),
                       "o2a2": np.einsum("ij,ij->i", self.o2, self.a2)}
+            # The seven bilinear coefficient rows of every ray side by side, (9, 7 N): one
+            # product with the poses' vec(R) (H, 9) gives every R-linear term at once.
+            cached["stack"] = np.ascontiguousarray(np.concatenate(
+                [g[:, 0], g[:, 1], g[:, 2], cached["h"], cached["cos"], cached["po2"],
+                 cached["o1a2"]]).T)
             self.__dict__["_tables"] = cached
         return cached
 
@@ -193,16 +198,7 @@ def ray_residuals(rays: RayPairs, R: np.ndarray, t: np.ndarray, kind: str = "ang
         # One pose: the same terms directly, without building the tables (N x 63 floats).
         numerator, cosine, sine, e1, e2 = _one_pose_terms(rays, Rf[0].reshape(3, 3), tf[0])
     else:
-        T = rays.tables()
-        # numerator = a2 . (R b1 - t x R a1) + b2 . R a1 = h + t . g   (eq. 5, minimal.py)
-        g = (T["g"].reshape(n * 3, 9) @ Rf.T).reshape(n, 3, -1)           # (N, 3, H)
-        numerator = (T["h"] @ Rf.T + np.einsum("nmh,hm->nh", g, tf)).T    # (H, N)
-        cosine = Rf @ T["cos"].T                                          # a2 . R a1
-        sine = np.sqrt(np.einsum("nmh,nmh->hn", g, g))                    # |a2 x R a1|
-        # w = R o1 + t - o2; e1 = (R a1) . w, e2 = a2 . w
-        Rt_t = np.einsum("hji,hj->hi", Rf.reshape(-1, 3, 3), tf)          # R^T t
-        e1 = T["a1o1"] + Rt_t @ rays.a1.T - Rf @ T["po2"].T
-        e2 = Rf @ T["o1a2"].T + tf @ rays.a2.T - T["o2a2"]
+        numerator, cosine, sine, e1, e2 = _tabled_terms(rays, Rf, tf)
     # The sine from the cross product, not sqrt(1 - cos^2): that loses digits at small angles.
     sine_exact, sine = sine, np.maximum(sine, _MIN_SINE)
     den = sine * sine
@@ -227,6 +223,35 @@ def ray_residuals(rays: RayPairs, R: np.ndarray, t: np.ndarray, kind: str = "ang
             parts["rho"] = rho
         return r, {k: v.reshape(shape) for k, v in parts.items()}
     return r
+
+
+def _tabled_terms(rays: RayPairs, Rf: np.ndarray, tf: np.ndarray):
+    """:func:`ray_residuals`' bilinear terms of H poses (Rf (H, 9) row-major vec(R), tf (H, 3))
+    from the cached tables (:meth:`RayPairs.tables`), each (H, N): the numerator, cosine,
+    sine, e1 and e2 of :func:`_one_pose_terms`. One product ``Rf @ stack`` (H, 7 N) gives
+    every R-linear term; the rest are row-wise sums of contiguous (H, N) arrays."""
+    T = rays.tables()
+    n = len(rays)
+    Y = (Rf @ T["stack"]).reshape(-1, 7, n)
+    g0, g1, g2 = Y[:, 0], Y[:, 1], Y[:, 2]                            # a2 x R a1, (H, N) each
+    tx, ty, tz = tf[:, 0:1], tf[:, 1:2], tf[:, 2:3]
+    # numerator = a2 . (R b1 - t x R a1) + b2 . R a1 = h + t . g   (eq. 5, minimal.py)
+    numerator = Y[:, 3] + tx * g0
+    numerator += ty * g1
+    numerator += tz * g2
+    sine = g0 * g0
+    sine += g1 * g1
+    sine += g2 * g2
+    np.sqrt(sine, out=sine)                                           # |a2 x R a1|
+    # w = R o1 + t - o2; e1 = (R a1) . w, e2 = a2 . w
+    Rt_t = np.einsum("hji,hj->hi", Rf.reshape(-1, 3, 3), tf)          # R^T t
+    e1 = Rt_t @ rays.a1.T
+    e1 += T["a1o1"]
+    e1 -= Y[:, 5]
+    e2 = tf @ rays.a2.T
+    e2 += Y[:, 6]
+    e2 -= T["o2a2"]
+    return numerator, Y[:, 4], sine, e1, e2
 
 
 def _angular(rays: RayPairs, numerator, sine, sine_exact, cosine, lam1, lam2):

@@ -77,8 +77,11 @@ _SAME_ROTATION_COS = np.cos(np.radians(0.8))
 #: (module docstring); the final inliers are always judged on all rows.
 SCORE_ROWS = 20_000
 
-# Residual evaluations per scoring chunk (hypotheses x correspondences): bounds memory.
-_CHUNK = 1_500_000
+# Residual evaluations per scoring chunk (hypotheses x correspondences): bounds memory and
+# keeps the dozen temporaries of a chunk in cache. 512 hypotheses on 200 rows scored in 23 ms
+# (median) in chunks of 2^15 against 50 ms in one chunk of 1.5e6; 8 on 10,000 rows 25 against
+# 47 ms (one BLAS thread, a busy 2-core machine).
+_CHUNK = 1 << 15
 
 
 def required_iterations(inlier_share: float, confidence: float,
