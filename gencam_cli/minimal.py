@@ -172,8 +172,8 @@ def minimise_eigenvalue(Q_or_C: np.ndarray, R0: np.ndarray, iterations: int = _L
     damping = np.full(S * K, _LM_DAMPING0)
     active = np.arange(S * K)
     eye = np.eye(6 if d == 4 else 5)
+    sub = model      # the active problems' model, gathered again only when some finish
     for _ in range(iterations):
-        sub = model.take(active)
         Ra, ya, ca, da = R[active], y[active], cost[active], damping[active]
         R_new, y_new = _damped_step(sub, Ra, ya, da, eye)
         cost_new = sub.cost(R_new, y_new)
@@ -187,9 +187,11 @@ def minimise_eigenvalue(Q_or_C: np.ndarray, R0: np.ndarray, iterations: int = _L
         # A problem is done when its last step gained almost nothing, its steps keep
         # failing, or its cost is at rounding level.
         done = small | (da > 1e5) | (cost[active] <= 1e-28)
-        active = active[~done]
-        if len(active) == 0:
-            break
+        if done.any():
+            active = active[~done]
+            if len(active) == 0:
+                break
+            sub = sub.take(np.flatnonzero(~done))
     w, V = np.linalg.eigh(model.system(R))
     return R.reshape(S, K, 3, 3), w[:, 0].reshape(S, K), V[:, :, 0].reshape(S, K, d)
 
@@ -214,7 +216,7 @@ def _damped_step(sub, R: np.ndarray, y: np.ndarray, damping: np.ndarray, eye: np
     d = sub.d
     # Free directions of y: t itself (d = 4), the tangent plane of the sphere (d = 3).
     P = np.broadcast_to(np.eye(4)[:, :3], (len(R), 4, 3)) if d == 4 else tangent_basis(y)
-    dr = (_GENERATORS[None] @ R[:, None]).reshape(-1, 3, 9)
+    dr = _rotation_derivatives(R)
     H, grad = sub.normal_equations(R, y, dr, P)
     diag = np.einsum("...ll->...l", H)
     A = H + damping[:, None, None] * (diag[..., None] * eye + 1e-300 * eye)
@@ -226,6 +228,18 @@ def _damped_step(sub, R: np.ndarray, y: np.ndarray, damping: np.ndarray, eye: np
     if d == 3:
         y_new /= np.linalg.norm(y_new, axis=-1, keepdims=True)
     return R_new, y_new
+
+
+def _rotation_derivatives(R: np.ndarray) -> np.ndarray:
+    """``vec([e_l]x R)`` (row-major) for l = 0, 1, 2: R (P, 3, 3) -> (P, 3, 9), the derivative
+    of ``vec(exp([w]x) R)`` in ``w_l`` at 0 (``[e_l]x R`` stacks ``e_l x`` of R's columns:
+    rows (0, -R_2, R_1), (R_2, 0, -R_0), (-R_1, R_0, 0)), by copying rows instead of 3 P
+    products with :data:`_GENERATORS`."""
+    out = np.zeros((len(R), 3, 3, 3))
+    out[:, 0, 1], out[:, 0, 2] = -R[:, 2], R[:, 1]
+    out[:, 1, 0], out[:, 1, 2] = R[:, 2], -R[:, 0]
+    out[:, 2, 0], out[:, 2, 1] = -R[:, 1], R[:, 0]
+    return out.reshape(-1, 3, 9)
 
 
 class _DirectModel:
@@ -251,14 +265,15 @@ class _DirectModel:
 
     def normal_equations(self, R, y, dr, P):
         n, d = self.n, self.d
-        w = self._w(R)                                            # (P, n, d)
-        e = w @ y[..., None]                                      # (P, n, 1)
-        dw = (self.C @ np.swapaxes(dr, -1, -2)).reshape(-1, n, d, 3)
-        J_rot = (np.swapaxes(dw, -1, -2).reshape(-1, 3 * n, d) @ y[..., None]).reshape(
-            -1, n, 3)
-        J = np.concatenate([J_rot, w @ P], axis=-1)               # (P, n, p)
-        Jt = np.swapaxes(J, -1, -2)
-        return Jt @ J, (Jt @ e)[..., 0]
+        # One product gives w_i = C_i r (last column) and its derivatives C_i dr_l.
+        basis = np.concatenate([dr, R.reshape(-1, 1, 9)], axis=1)           # (P, 4, 9)
+        X = (self.C @ np.swapaxes(basis, -1, -2)).reshape(-1, n, d, 4)      # (P, n, d, 4)
+        ej = (y[:, None, None, :] @ X)[:, :, 0]      # (P, n, 4): d e_i / d w_l, then e_i
+        # d e_i / d y along P's columns: (C_i r) P (for d = 4, P picks t's entries).
+        J_y = X[:, :, :3, 3] if d == 4 else X[..., 3] @ P
+        A = np.concatenate([ej[..., :3], J_y, ej[..., 3:]], axis=-1)       # (P, n, p + 1)
+        G = np.swapaxes(A, -1, -2) @ A               # [J e]^T [J e]: H and the gradient
+        return G[:, :-1, :-1], G[:, :-1, -1]
 
 
 class _FormModel:
