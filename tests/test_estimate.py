@@ -513,3 +513,47 @@ def test_estimate_does_not_import_scipy_optimize():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == "[]", out.stdout
+
+
+def test_estimate_from_a_file_imports_no_scipy(tmp_path):
+    """What ``gencam estimate`` runs (read a file, classify, select the model by the F-test,
+    robust stage, refinement) imports no scipy at all: scipy.special alone (the F quantile)
+    cost 0.2-0.3 s of every process, its quantiles are gencam_cli.stats'."""
+    import subprocess
+    import sys
+
+    from gencam_cli import io
+
+    path = str(tmp_path / "rig.h5")
+    io.write_correspondences(path, simulate.simulate("non_central", n=120, seed=2,
+                                                     noise_deg=0.1, outliers=0.2).corr)
+    code = ("import sys\n"
+            "from gencam_cli import io\n"
+            "from gencam_cli.estimate import estimate\n"
+            f"r = estimate(io.read_correspondences({path!r}), robust=None, refine=True)\n"
+            "assert r.selection is not None, 'the noise ladder (and its F-test) did not run'\n"
+            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'scipy'))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]", out.stdout
+
+
+def test_residual_summary_beyond_the_sample_size_is_a_seeded_sample(monkeypatch):
+    """Beyond RESIDUAL_SAMPLE rows the summary is a sample's, and says so; its median angle
+    is the full set's within the sampling scatter of a median (a few times
+    1.25 sigma / sqrt(n))."""
+    from gencam_cli import residuals
+    from gencam_cli.estimate import pipeline
+
+    sim = simulate.simulate("axial", n=2000, seed=5, noise_deg=0.05)
+    monkeypatch.setattr(pipeline, "RESIDUAL_SAMPLE", 500)
+    result = estimate(sim.corr, robust=False, refine=False)
+    summary = result.residuals
+    assert summary["sampled"] and summary["n_sampled"] == 500
+    assert summary["n_correspondences"] == 2000
+    full = residuals.check(sim.corr, result.pose)["angle_deg"]
+    scatter = 1.2533 * full["rms"] / np.sqrt(500)
+    assert abs(summary["angle_deg"]["median"] - full["median"]) < 4 * scatter
+    again = estimate(sim.corr, robust=False, refine=False).residuals
+    np.testing.assert_allclose(again["angle_deg"]["median"], summary["angle_deg"]["median"],
+                               rtol=1e-12)

@@ -27,8 +27,10 @@ from .linear import (NEAR_GAP, PLANAR_TOL, LinearEstimate, _class_label, _eviden
 from .selection import _forced_too_general, _noise_ladder, _refuse_degenerate
 
 #: Beyond this many correspondences the residual summary is computed on a seeded random
-#: sample of this size (``"sampled"`` in the JSON says so; ``gencam check`` gives all).
-RESIDUAL_SAMPLE = 200_000
+#: sample of this size (``"sampled"`` in the JSON says so; ``gencam check`` gives all): its
+#: percentiles then scatter by about ``sqrt(p (1 - p) / n)`` in probability (under 0.05
+#: percentage points at the 99th), while it took 0.17 s of a million-row estimate at 200,000.
+RESIDUAL_SAMPLE = 50_000
 
 
 @dataclass(frozen=True)
