@@ -13,6 +13,7 @@ verdicts model selection and the orchestrator read off a linear estimate.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -354,8 +355,14 @@ def _expected_undetermined(lin: LinearEstimate) -> set:
 
 def _structural(fit1: ClassFit, fit2: ClassFit) -> dict:
     """What an exact reduced matrix of these classes determines (a random pose, no noise)."""
+    return dict(_structural_of(essential.factor_map(fit1.basis, fit2.basis)))
+
+
+@lru_cache(maxsize=16)
+def _structural_of(emap) -> dict:
+    """:func:`_structural` of a class pair's map (one object per pair of bases,
+    :func:`essential.factor_map`): one extraction per pair, not one per question."""
     rng = np.random.default_rng(1)
-    emap = essential.factor_map(fit1.basis, fit2.basis)
     R = rotations.random(1, rng)[0]
     t = rng.normal(size=3)
     w = emap.Mw @ essential.pose_vector(R, t)
