@@ -132,27 +132,39 @@ class RayPairs:
         ``o2a2 = o2 . a2`` (N,). Computed once and cached."""
         cached = self.__dict__.get("_tables")
         if cached is None:
-            def outer(u, v):  # vec(u v^T): coefficient of R[j, k] is u[j] v[k]
-                return (u[:, :, None] * v[:, None, :]).reshape(len(u), 9)
-            g = (plucker.skew(self.a2)[:, :, :, None] * self.a1[:, None, None, :]).reshape(
-                len(self), 3, 9)
-            cached = {"g": g, "h": outer(self.a2, self.b1) + outer(self.b2, self.a1),
-                      "cos": outer(self.a2, self.a1), "po2": outer(self.o2, self.a1),
-                      "o1a2": outer(self.a2, self.o1),
-                      "a1o1": np.einsum("ij,ij->i", self.a1, self.o1),
-                      "o2a2": np.einsum("ij,ij->i", self.o2, self.a2)}
-            # The seven bilinear coefficient rows of every ray side by side, (9, 7 N): one
-            # product with the poses' vec(R) (H, 9) gives every R-linear term at once.
-            cached["stack"] = np.ascontiguousarray(np.concatenate(
-                [g[:, 0], g[:, 1], g[:, 2], cached["h"], cached["cos"], cached["po2"],
-                 cached["o1a2"]]).T)
-            self.__dict__["_tables"] = cached
+            cached = self.__dict__["_tables"] = _bilinear_tables(self)
         return cached
 
     def central(self) -> bool:
         """True when every ray of both views passes through its frame's origin."""
         tol = CENTRAL_TOL * max(self.size(), 1.0)
         return bool(np.all(np.abs(self.b1) <= tol) and np.all(np.abs(self.b2) <= tol))
+
+
+def _bilinear_tables(rays: RayPairs) -> dict:
+    """:meth:`RayPairs.tables`, built in one (9, 7, N) array ``stack``: for each ray the seven
+    coefficient vectors of vec(R) (row-major), g's three rows, h, cos, po2, o1a2, written
+    in place as columns (no per-table temporaries); the named tables are views of it."""
+    n = len(rays)
+    S = np.empty((9, 7, n))
+
+    def outer(k, u, v):  # column k: vec(u v^T), the coefficient of R[j, k] is u[j] v[k]
+        return np.multiply(u.T[:, None, :], v.T[None, :, :], out=S[:, k].reshape(3, 3, n))
+
+    skew2 = plucker.skew(rays.a2)                     # row m of [a2]x gives g_m = (a2 x R a1)_m
+    for m in range(3):
+        outer(m, skew2[:, m, :], rays.a1)
+    outer(3, rays.a2, rays.b1)
+    S[:, 3] += (rays.b2.T[:, None, :] * rays.a1.T[None, :, :]).reshape(9, n)
+    outer(4, rays.a2, rays.a1)
+    outer(5, rays.o2, rays.a1)
+    outer(6, rays.a2, rays.o1)
+    return {"g": S[:, :3].transpose(2, 1, 0), "h": S[:, 3].T, "cos": S[:, 4].T,
+            "po2": S[:, 5].T, "o1a2": S[:, 6].T,
+            "a1o1": np.einsum("ij,ij->i", rays.a1, rays.o1),
+            "o2a2": np.einsum("ij,ij->i", rays.o2, rays.a2),
+            # Every R-linear term of H poses from one product Rf (H, 9) @ stack (9, 7 N).
+            "stack": S.reshape(9, 7 * n)}
 
 
 def _size_of(o1: np.ndarray, o2: np.ndarray) -> float:

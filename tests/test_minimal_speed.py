@@ -1,12 +1,15 @@
-"""The cheaper forms of the eigensolver's Levenberg-Marquardt step (gencam_cli/minimal.py):
-each against the plain computation it replaces, on seeded data."""
+"""The cheaper forms of the robust stage's computations: the eigensolver's Levenberg-Marquardt
+step (gencam_cli/minimal.py), the ray layer's coefficient tables (gencam_cli/raypairs.py) and
+the scoring in chunks (gencam_cli/robust/loop.py), each against the plain computation it
+replaces, on seeded data."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from gencam_cli import minimal, rotations
+from gencam_cli import minimal, raypairs, robust, rotations
+from gencam_cli.simulate import simulate
 
 
 def random_rotations(rng, n):
@@ -105,3 +108,43 @@ def test_problems_finishing_early_keep_their_answers():
     # The exact samples reach the true pose from each of the given starts (the last three,
     # after the essential matrix's two and the identity), about 0.1 rad per axis away.
     assert np.abs(R_all[0::2, -3:] - R_true).max() < 1e-8
+
+
+def test_tables_are_the_outer_products():
+    """The tables written in place into one stacked array equal their definitions (the same
+    single products and one sum: bit for bit), and the stack holds them column by column."""
+    corr = simulate("non_central", n=50, seed=9, noise_deg=0.1, outliers=0.2).corr
+    pairs = raypairs.RayPairs.from_correspondences(corr)
+    T = pairs.tables()
+
+    def outer(u, v):
+        return (u[:, :, None] * v[:, None, :]).reshape(len(u), 9)
+    g = (minimal.skew(pairs.a2)[:, :, :, None] * pairs.a1[:, None, None, :]).reshape(-1, 3, 9)
+    np.testing.assert_array_equal(T["g"], g)
+    np.testing.assert_array_equal(T["h"], outer(pairs.a2, pairs.b1) + outer(pairs.b2, pairs.a1))
+    np.testing.assert_array_equal(T["cos"], outer(pairs.a2, pairs.a1))
+    np.testing.assert_array_equal(T["po2"], outer(pairs.o2, pairs.a1))
+    np.testing.assert_array_equal(T["o1a2"], outer(pairs.a2, pairs.o1))
+    stack = T["stack"].reshape(9, 7, len(pairs))
+    np.testing.assert_array_equal(stack[:, :3], g.transpose(2, 1, 0))
+    np.testing.assert_array_equal(stack[:, 6], outer(pairs.a2, pairs.o1).T)
+
+
+def test_scores_in_chunks_equal_one_chunk(monkeypatch):
+    """MSAC scores and counts of many hypotheses in chunks of a few hypotheses equal those of
+    one chunk (each hypothesis' row sum is the same sum of the same terms)."""
+    corr = simulate("non_central", n=120, seed=10, noise_deg=0.1, outliers=0.3).corr
+    pairs = raypairs.RayPairs.from_correspondences(corr)
+    rng = np.random.default_rng(11)
+    H = 37
+    R = rotations.exp(0.02 * rng.normal(size=(H, 3))) @ corr.truth.R_2_1
+    t = corr.truth.t_2_1 + 0.02 * rng.normal(size=(H, 3))
+    scorer = robust.loop._Scorer(pairs, "angular", np.radians(0.35), True)
+    monkeypatch.setattr(robust.loop, "_CHUNK", 10 ** 9)
+    whole = scorer.scores(R, t)
+    monkeypatch.setattr(robust.loop, "_CHUNK", 5 * len(pairs))   # chunks of 5 hypotheses
+    chunked = scorer.scores(R, t)
+    np.testing.assert_allclose(chunked[0], whole[0], rtol=1e-13)
+    np.testing.assert_array_equal(chunked[1], whole[1])
+    # Hypotheses good and poor (70 % inliers at best): the counts are not all alike.
+    assert whole[1].max() > 0.6 * len(pairs) > whole[1].min()
