@@ -214,8 +214,13 @@ def ray_residuals(rays: RayPairs, R: np.ndarray, t: np.ndarray, kind: str = "ang
     # The sine from the cross product, not sqrt(1 - cos^2): that loses digits at small angles.
     sine_exact, sine = sine, np.maximum(sine, _MIN_SINE)
     den = sine * sine
-    lam1 = (cosine * e2 - e1) / den
-    lam2 = (e2 - cosine * e1) / den
+    # lam1 = (cosine e2 - e1) / den, lam2 = (e2 - cosine e1) / den, in place (the same ops).
+    lam1 = cosine * e2
+    lam1 -= e1
+    lam1 /= den
+    lam2 = cosine * e1
+    np.subtract(e2, lam2, out=lam2)
+    lam2 /= den
     at_infinity = np.zeros(numerator.shape, dtype=bool)
     if kind == "angular":
         r, weight, rho, at_infinity = _angular(rays, numerator, sine, sine_exact, cosine,
@@ -272,9 +277,13 @@ def _angular(rays: RayPairs, numerator, sine, sine_exact, cosine, lam1, lam2):
     the better meeting point."""
     # Only depths in front count (a point behind a ray's origin is moved to it); from a
     # derived point, the distance from the view's viewpoint (RayPairs.q1, q2).
-    rho = np.sqrt(_reach2(lam1, rays.q1) + _reach2(lam2, rays.q2))
-    rho = np.maximum(rho, _MIN_RHO * rays.size())
-    weight = 1.0 / (sine * rho)
+    # (In place: the same operations as sqrt(reach2 + reach2), max, 1 / (sine rho).)
+    rho = _reach2(lam1, rays.q1)
+    rho += _reach2(lam2, rays.q2)
+    np.sqrt(rho, out=rho)
+    np.maximum(rho, _MIN_RHO * rays.size(), out=rho)
+    weight = sine * rho
+    np.divide(1.0, weight, out=weight)
     r = numerator * weight
     # The point at infinity on the bisector: each ray misses it by half their angle. Parallel
     # rays meet only there (their depths are ill-conditioned). The angle is at least its sine,
@@ -364,7 +373,11 @@ def reach(lam, q):
 def _reach2(lam, q):
     """Squared distance from where a ray is observed to its foot at depth ``lam``: the depth
     in front (``max(lam, 0)^2``), or from the viewpoint (``lam^2 + q``) for derived points."""
-    return np.maximum(lam, 0.0) ** 2 if q is None else lam * lam + q
+    if q is not None:
+        return lam * lam + q
+    front = np.maximum(lam, 0.0)
+    front *= front
+    return front
 
 
 #: Depths below this share of the rays' size count as at the origin, not in front.

@@ -170,12 +170,14 @@ class _Scorer:
     def residuals(self, R, t):
         """Absolute residuals (H, N) in the threshold's unit; behind a ray's origin = inf."""
         r, parts = ray_residuals(self.rays, R, t, self.kind, with_parts=True)
-        r = np.abs(r)
+        # In place on the fresh residuals: |r|, the angular unit, inf behind or undefined.
+        np.abs(r, out=r)
         if self.kind == "angular":
-            r = r / math.sqrt(2.0)
+            r /= math.sqrt(2.0)
         if self.cheirality:
-            r = np.where(in_front(parts, self.rays), r, np.inf)
-        return np.where(np.isfinite(r), r, np.inf)
+            np.copyto(r, np.inf, where=~in_front(parts, self.rays))
+        np.copyto(r, np.inf, where=np.isnan(r))
+        return r
 
     def scores(self, R, t):
         """MSAC scores (H,) and inlier counts (H,)."""
@@ -184,7 +186,8 @@ class _Scorer:
         score = np.empty(H)
         count = np.empty(H, dtype=np.int64)
         for i in range(0, H, step):  # chunks of hypotheses, each vectorised over rays
-            r2 = self.residuals(R[i:i + step], t[i:i + step]) ** 2
+            r2 = self.residuals(R[i:i + step], t[i:i + step])
+            r2 *= r2
             score[i:i + step] = np.minimum(r2, self.thr2).sum(axis=1)
             count[i:i + step] = np.count_nonzero(r2 < self.thr2, axis=1)
         return score, count
