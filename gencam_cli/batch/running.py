@@ -5,14 +5,12 @@ with at most ``window`` in flight."""
 from __future__ import annotations
 
 import itertools
-import multiprocessing
 import os
 from collections import deque
 from typing import Callable, Iterable, Iterator
 
 from ..errors import GencamError, InputError
 from .pair import _one_line, process_pair
-from .pool import _pool_records
 
 
 def default_jobs() -> int:
@@ -56,6 +54,8 @@ def _pool_context(task):
     every start method but ``fork``, a script that runs a batch needs the
     ``if __name__ == "__main__":`` guard.
     """
+    import multiprocessing     # here, with the pool: a single pair's run never needs it
+
     if "forkserver" not in multiprocessing.get_all_start_methods():
         return multiprocessing.get_context("spawn")
     context = multiprocessing.get_context("forkserver")
@@ -128,5 +128,7 @@ def iter_records(task: Callable[..., dict], names: Iterable[str], options=None, 
         for func, *args in _calls(task, names, options, None, read):
             yield func(*args)
         return
+    from .pool import _pool_records   # concurrent.futures and multiprocessing: ~25 ms
+
     yield from _pool_records(_calls(task, names, options, None, read), jobs,
                              window or 16 * jobs, _pool_context(task))
