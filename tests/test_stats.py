@@ -32,20 +32,30 @@ def test_f_quantile_is_scipys_fdtri(dfn, dfd, q):
     assert f_quantile(dfn, dfd, q) == pytest.approx(expected, rel=tol)
 
 
-@settings(max_examples=200, deadline=None)
-@given(a=st.floats(0.05, 1e4), b=st.floats(0.05, 1e4), x=st.floats(0.0, 1.0))
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(a=st.floats(0.05, 1e4), b=st.floats(0.05, 1e4),
+       x=st.floats(0.0, 1.0, allow_subnormal=False))
 def test_beta_cdf_is_scipys_betainc(a, b, x):
+    """(Subnormal x carry too few bits for a relative comparison: at x = 5e-324, a = 0.5,
+    b = 0.25 the exact value x^a / (a B(a, b)) is 8.477e-163 and scipy says 8.307e-163.)"""
     tol = 1e-12 + 8 * EPS * _lgamma_scale(a, b)
     assert beta_cdf(x, a, b) == pytest.approx(betainc(a, b, x), rel=tol, abs=1e-300)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)
 @given(dfn=st.integers(1, 40), dfd=st.integers(1, 10**6), q=st.floats(1e-9, 1 - 1e-9))
 def test_f_quantile_inverts_the_cdf(dfn, dfd, q):
-    """The quantile's CDF is q: F's CDF at f is I_x(dfn / 2, dfd / 2), x = dfn f / (dfn f + dfd)."""
+    """The quantile's tail probability is q's, to 1e-9 of the smaller tail: F's CDF at f is
+    I_x(dfn / 2, dfd / 2) with x = dfn f / (dfn f + dfd), its upper tail I_y(dfd / 2,
+    dfn / 2) with y = 1 - x = dfd / (dfn f + dfd) (computed so: 1 - x itself would round
+    to 0 in the far right tail, F near 4e17 for dfn = dfd = 1)."""
     f = f_quantile(dfn, dfd, q)
-    x = dfn * f / (dfn * f + dfd)
-    assert beta_cdf(x, dfn / 2, dfd / 2) == pytest.approx(q, rel=1e-9)
+    if q < 0.5:
+        assert beta_cdf(dfn * f / (dfn * f + dfd), dfn / 2, dfd / 2) == pytest.approx(
+            q, rel=1e-9)
+    else:
+        assert beta_cdf(dfd / (dfn * f + dfd), dfd / 2, dfn / 2) == pytest.approx(
+            1.0 - q, rel=1e-9)
 
 
 @pytest.mark.parametrize("p", [1e-300, 1e-10, 0.25 / 7, 0.5, 0.99])
