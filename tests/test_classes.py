@@ -782,3 +782,29 @@ def test_what_a_caller_does_with_a_classification_does_not_reach_the_next():
     np.testing.assert_array_equal(again.primitives["center"], center)
     assert (again.singular_values >= 0).all()
     assert not np.any(again.fits["central_1d"]["primitives"]["center"] == 97.0)
+
+
+def test_the_candidates_canonical_frames_are_built_when_asked_for(monkeypatch):
+    """classify builds the chosen class's canonical frame only; every other candidate's is
+    built on first access to ``fits``, once, and equals the one built from its primitive;
+    the mapping pickles as a plain dict."""
+    import pickle
+
+    from gencam_cli.classes import canonical, candidates, classification
+    rays, _ = simulate.simulate_rays("non_central", 400, seed=3, model="rig", noise=1e-3)
+    built = []
+    real = canonical.from_primitive
+    monkeypatch.setattr(candidates, "from_primitive",
+                        lambda name, get: built.append(name) or real(name, get))
+    result = classes.classify(rays, 1e-3 * classes.extent(rays))
+    assert built == [result.name]
+    axial = result.fits["axial"]
+    assert built == [result.name, "axial"]
+    assert result.fits["axial"] is axial and built == [result.name, "axial"]
+    assert list(result.fits) == list(result.residuals) and len(result.fits) > 5
+    direct = real("axial", lambda *keys: np.asarray(axial.primitives["axis"][keys[1]], float))
+    np.testing.assert_allclose(axial.R_c_v, direct.R_c_v, rtol=0, atol=1e-15)
+    assert axial.residuals["rms"] == result.residuals["axial"]["rms"]
+    plain = pickle.loads(pickle.dumps(result.fits))
+    assert type(plain) is dict and set(plain) == set(result.fits)
+    assert isinstance(result.fits, classification._LazyFits)

@@ -91,10 +91,16 @@ class _Candidate:
     def class_fit(self) -> ClassFit:
         """The canonical-frame ClassFit of a fitted model-class candidate (ValueError for a
         degenerate row of Table 1, InputError when its primitive has no canonical frame)."""
-        # Copies: a memoized candidate (:func:`_once`) serves every classification of its
-        # rays, and what one caller does with its fit must not reach the next.
-        return from_primitive(self.name, lambda *keys: np.array(functools.reduce(
-            operator.getitem, keys, self.primitives), dtype=float))
+        return _class_fit(self.name, self.primitives)
+
+
+def _class_fit(name: str, primitives: dict) -> ClassFit:
+    """The canonical-frame ClassFit of class ``name`` with ``primitives`` (input frame, as
+    :attr:`_Candidate.primitives`), through :func:`.canonical.from_primitive`."""
+    # Copies: a memoized candidate (:func:`_once`) serves every classification of its
+    # rays, and what one caller does with its fit must not reach the next.
+    return from_primitive(name, lambda *keys: np.array(functools.reduce(
+        operator.getitem, keys, primitives), dtype=float))
 
 
 def _fail(name, reason):

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -19,7 +21,7 @@ from ..errors import DegenerateError, InputError
 from .canonical import (DEGENERATE_CLASSES, LINEAR_COMPLEX, MODEL_CLASSES, ClassFit,
                         _jsonable)
 from .candidates import (_COMPLEX_COUNTS, _FITTERS, CANDIDATES, _accumulate, _Candidate,
-                         _context, _singular_values, _summary, _sv_squares)
+                         _class_fit, _context, _singular_values, _summary, _sv_squares)
 from .frame import _frame, _Frame, _Rays
 from .primitives import _SAMPLE_MARGIN, _Context, _polish_lines
 
@@ -96,10 +98,10 @@ class Classification:
         The chosen class's canonical-frame fit (``classes.linear_complex`` for rays of a
         linear complex, ``non_central()`` otherwise for non-central rays); None for the
         degenerate rows of Table 1, which have no essential matrix.
-    fits : dict
+    fits : Mapping
         Every candidate: name -> ClassFit (model classes) or a dict ``{"primitives",
         "residuals"}`` (degenerate rows, and candidates that could not be fitted, whose
-        residuals say why).
+        residuals say why); a read-only mapping that builds each on first access.
     primitives : dict
         The chosen class's primitive in the input frame.
     singular_values : ndarray, shape (6,)
@@ -129,7 +131,7 @@ class Classification:
 
     name: str
     fit: ClassFit | None
-    fits: dict
+    fits: Mapping
     primitives: dict
     singular_values: np.ndarray
     null_dim: int
@@ -482,22 +484,52 @@ class _Search:
             lever=self.tols.lever)
 
     def _reports(self):
-        """Every candidate's ClassFit (or dict) and residuals as :class:`Classification`
-        reports them: why it could not be fitted, or on how many rays when not all."""
+        """Every candidate's report as :class:`Classification` gives it: the residuals (why it
+        could not be fitted, or on how many rays when not all), and a :class:`_LazyFits` of
+        its ClassFit (or dict), each canonical frame built only when asked for."""
         for name, c in self.cands.items():
             if c.reason is not None:
                 self.summaries[name] = {"fitted": False, "reason": c.reason}
             elif self.n_of[name] < self.fr.n:
                 self.summaries[name] = {**self.summaries[name], "n_rays": self.n_of[name]}
-        fits, residuals = {}, {}
+        makers, residuals = {}, {}
         for name, c in self.cands.items():
             sm = {k: v for k, v in self.summaries[name].items() if k != "rms_equiv"}
             if c.separation is not None:
                 sm["separation"] = c.separation
             sm["tested"] = self.tested[name]
             residuals[name] = sm
-            fits[name] = _fit_or_dict(c, sm)
-        return fits, residuals
+            makers[name] = functools.partial(_fit_or_dict, c.name, c.primitives,
+                                             c.reason is None, sm)
+        return _LazyFits(makers), residuals
+
+
+class _LazyFits(Mapping):
+    """Candidate name -> ClassFit (or dict) of :attr:`Classification.fits`, each made on first
+    access and kept: a canonical frame (:func:`.canonical.from_primitive`) costs about as
+    much as a candidate's fit, and callers use the chosen class's alone (estimate's noise
+    ladder classifies each view 4 times a pair). Read-only; pickles as a plain dict."""
+
+    def __init__(self, makers: dict):
+        self._makers = makers
+        self._made = {}
+
+    def __getitem__(self, name):
+        if name not in self._made:
+            self._made[name] = self._makers[name]()
+        return self._made[name]
+
+    def __iter__(self):
+        return iter(self._makers)
+
+    def __len__(self) -> int:
+        return len(self._makers)
+
+    def __repr__(self) -> str:
+        return repr(dict(self.items()))
+
+    def __reduce__(self):
+        return (dict, (dict(self.items()),))
 
 
 def _polished(fr: _Frame, sample: _Rays, cand: _Candidate, summary: dict, lever_n: float):
@@ -516,12 +548,14 @@ def _polished(fr: _Frame, sample: _Rays, cand: _Candidate, summary: dict, lever_
     return cand, summary
 
 
-def _fit_or_dict(cand: _Candidate, summary: dict):
-    """A ClassFit with residuals for a fitted model class, else a plain dict."""
-    if cand.reason is None and (cand.name in MODEL_CLASSES or cand.name == LINEAR_COMPLEX):
+def _fit_or_dict(name: str, primitives: dict, fitted: bool, summary: dict):
+    """A ClassFit with residuals for a fitted (``fitted``) model class ``name`` of primitive
+    ``primitives`` (input frame), else a plain dict ``{"primitives", "residuals"}``; both
+    with copies of what a memoized candidate shares."""
+    if fitted and (name in MODEL_CLASSES or name == LINEAR_COMPLEX):
         try:
             res = {k: v for k, v in summary.items() if k in ("rms", "max", "units", "parts")}
-            return cand.class_fit().with_residuals(**res)
+            return _class_fit(name, primitives).with_residuals(**res)
         except InputError as e:
             summary = {**summary, "canonical_frame_error": str(e)}
-    return {"primitives": copy.deepcopy(cand.primitives), "residuals": summary}
+    return {"primitives": copy.deepcopy(primitives), "residuals": summary}
