@@ -808,3 +808,38 @@ def test_the_candidates_canonical_frames_are_built_when_asked_for(monkeypatch):
     plain = pickle.loads(pickle.dumps(result.fits))
     assert type(plain) is dict and set(plain) == set(result.fits)
     assert isinstance(result.fits, classification._LazyFits)
+
+
+def test_classifying_again_reuses_the_line_candidates_and_their_passes_over_all_rays(
+        monkeypatch):
+    """At every tolerance a ray set is classified at again, the line candidates (axial,
+    x_slit, x_slit_infinite) of the same line fits, their residual sums over all rays and
+    the chosen class's polished lines are reused, not made again; the answers are those of
+    a fresh classification of a copy of the rays."""
+    from gencam_cli.classes import candidates, classification
+    rays = simulate.simulate("axial", n=classes.FIT_SAMPLE + 4000, noise_deg=0.01,
+                             seed=5).corr.view1
+    made, passes, polished = [], [], []
+    real = candidates._axial_candidate
+    monkeypatch.setattr(candidates, "_axial_candidate",
+                        lambda fr, lines: made.append(1) or real(fr, lines))
+    real_acc = classification._accumulate
+    monkeypatch.setattr(classification, "_accumulate", lambda c, chunks, acc=None: (
+        passes.append(c.name), real_acc(c, chunks, acc))[1])
+    real_polish = classification._polish_lines
+    monkeypatch.setattr(classification, "_polish_lines",
+                        lambda fr, lines: polished.append(1) or real_polish(fr, lines))
+    e = classes.extent(rays)
+    tols = (1e-4 * e, 1e-3 * e, 1e-2 * e)
+    first = [classes.classify(rays, tol) for tol in tols]
+    assert first[-1].name == "axial" and "n_rays" not in first[-1].residuals["axial"]
+    counts = len(made), len(passes), len(polished)
+    assert counts[0] >= 1 and "axial" in passes and counts[2] >= 1
+    again = [classes.classify(rays, tol) for tol in tols]
+    assert (len(made), len(passes), len(polished)) == counts
+    copy = RaySet.from_origins(rays.origins.copy(), rays.directions.copy())
+    for tol, a, b in zip(tols, first, again):
+        fresh = classes.classify(copy, tol)
+        assert a.name == b.name == fresh.name
+        _assert_close_tree(a.to_json(), b.to_json(), rtol=0)
+        _assert_close_tree(b.to_json(), fresh.to_json())

@@ -9,6 +9,7 @@ the iterative fits use and the shared context (:func:`_context`), and returns a
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import operator
 import weakref
@@ -78,8 +79,12 @@ class _Candidate:
     #: candidate with other lines (used to polish them on all rays).
     lines: list | None = None
     rebuild: object = None
-    #: Residual sums already taken (:func:`_accumulate`), by the id of the rays they are of.
+    #: Residual sums already taken (:func:`_accumulate`), by the id of the rays they are of
+    #: (``"all"``: over all rays of its ray set).
     sums: dict = field(default_factory=dict, repr=False, compare=False)
+    #: The candidate with its lines polished on all rays, once made (a memoized candidate
+    #: is chosen again at every tolerance).
+    polished: "_Candidate | None" = field(default=None, repr=False, compare=False)
 
     def sample_sums(self, sample: _Rays) -> dict:
         """:func:`_accumulate` over ``sample``, once (a memoized candidate is summarised again
@@ -137,19 +142,47 @@ def _fit_axial(fr, sample, ctx):
     """The axis: a line touching every ray, started from the null space of the moment
     matrix and refined on the subsample (:func:`_fit_line`); residual: signed distance
     (length)."""
-    # Starting lines: the smallest singular vector (a 1-D null space), and the lines of the
-    # pencil of the two smallest (a 2-D null space: two slits, or the double line of a
-    # parabolic congruence, which the smallest vector alone need not be).
+    probe = ctx.coarse or sample
+    line = _memo(ctx, ("axial start", id(probe)), probe, lambda: _axial_start(ctx, probe))
+    if line is None:
+        return _fail("axial", "the line touching the rays best is at infinity "
+                              "(see axial_infinite)")
+    return _line_candidate(ctx, fr, [_fit_line(sample, ctx, *line)], _axial_candidate)
+
+
+def _axial_start(ctx, probe):
+    """The starting line (p, u) of the axis, or None when every candidate line is at
+    infinity: of the smallest singular vector (a 1-D null space) and the lines of the pencil
+    of the two smallest (a 2-D null space: two slits, or the double line of a parabolic
+    congruence, which the smallest vector alone need not be), the closest to ``probe``'s
+    rays."""
     X, q, E = ctx.pencil
     starts = [plucker.OMEGA @ ctx.V[:, 0], X @ E[:, np.argmin(np.abs(q))]]
     starts += list(_pencil_roots(X, q, E) or ())
     lines = [line for line in map(_as_line, starts) if line is not None]
     if not lines:
-        return _fail("axial", "the line touching the rays best is at infinity "
-                              "(see axial_infinite)")
-    probe = ctx.coarse or sample
-    line = min(lines, key=lambda pu: float(np.mean(_line_signed(probe, *pu) ** 2)))
-    return _axial_candidate(fr, [_fit_line(sample, ctx, *line)])
+        return None
+    return min(lines, key=lambda pu: float(np.mean(_line_signed(probe, *pu) ** 2)))
+
+
+def _memo(ctx, key, rays, make):
+    """``make()``, once per ray set (``ctx.fits``) and key, for what depends only on the ray
+    set and ``rays`` (a subsample of it, kept with the value so that its id in ``key``
+    stays its own): estimate's noise ladder classifies each view at 4 tolerances."""
+    if key not in ctx.fits:
+        ctx.fits[key] = (rays, make())
+    return ctx.fits[key][1]
+
+
+def _line_candidate(ctx, fr: _Frame, lines: list, make, *args):
+    """``make(fr, lines, *args)``, the candidate with these fitted lines [(p, u)] (normalised
+    frame), made once per ray set and lines (:func:`_memo`): the same line fits
+    (:func:`.primitives._fit_line`) come back at every tolerance, and the candidate keeps
+    its residual sums (:meth:`_Candidate.sample_sums`, ``sums["all"]``). It is given ``fr``
+    without its kept chunks, which the memo must not hold beyond the classification."""
+    key = (make.__name__, *(np.concatenate([p, u]).tobytes() for p, u in lines))
+    light = fr if fr.cache is None else dataclasses.replace(fr, cache=None)
+    return _memo(ctx, key, None, lambda: make(light, lines, *args))
 
 
 def _axial_candidate(fr, lines):
@@ -164,14 +197,26 @@ def _fit_x_slit(fr, sample, ctx):
     """The two slits: the two real lines of the pencil of the two smallest singular vectors
     (:func:`_pencil_roots`), each refined (:func:`_fit_line`); residuals: signed distance to
     each (length)."""
-    roots = _pencil_roots(*ctx.pencil)
-    if roots is None:
+    lines = _memo(ctx, ("x_slit start",), None, lambda: _x_slit_starts(ctx))
+    if lines is None:
         return _fail("x_slit", f"the pencil of the two smallest singular vectors has no two "
                                f"real lines ({ctx.pencil_type})")
+    if isinstance(lines, str):
+        return _fail("x_slit", lines)
+    return _line_candidate(ctx, fr, [_fit_line(sample, ctx, *line) for line in lines],
+                           _x_slit_candidate)
+
+
+def _x_slit_starts(ctx):
+    """The starting slits [(p, u), (p, u)]: the pencil's two real lines; None when it has
+    none, or why a slit is missing (a str)."""
+    roots = _pencil_roots(*ctx.pencil)
+    if roots is None:
+        return None
     lines = [_as_line(X) for X in roots]
     if any(line is None for line in lines):
-        return _fail("x_slit", "one slit is at infinity (see x_slit_infinite)")
-    return _x_slit_candidate(fr, [_fit_line(sample, ctx, *line) for line in lines])
+        return "one slit is at infinity (see x_slit_infinite)"
+    return lines
 
 
 def _x_slit_candidate(fr, lines):
@@ -194,16 +239,30 @@ def _fit_x_slit_infinite(fr, sample, ctx):
     """The finite slit (the pencil's root with the larger direction part, refined) and the
     slit at infinity (the plane normal of :func:`_fit_axial_infinite`); residuals: distance
     to the slit (length), angle to the plane (radians)."""
+    start = _memo(ctx, ("x_slit_infinite start",), None,
+                  lambda: _x_slit_infinite_start(fr, ctx))
+    if start is None:
+        return _fail("x_slit_infinite", f"the pencil of the two smallest singular vectors has "
+                                        f"no two real lines ({ctx.pencil_type})")
+    if isinstance(start, str):
+        return _fail("x_slit_infinite", start)
+    line, n = start
+    return _line_candidate(ctx, fr, [_fit_line(sample, ctx, *line)],
+                           _x_slit_infinite_candidate, n)
+
+
+def _x_slit_infinite_start(fr, ctx):
+    """The starting finite slit (p, u) and the unit normal n of the slit at infinity; None
+    when the pencil has no real lines, or why there is no finite slit (a str)."""
     n = _sign_fixed(_direction_axes(fr.M)[1])
     roots = _pencil_roots(*ctx.pencil)
     if roots is None:
-        return _fail("x_slit_infinite", f"the pencil of the two smallest singular vectors has "
-                                        f"no two real lines ({ctx.pencil_type})")
+        return None
     finite = max(roots, key=lambda X: np.linalg.norm(X[:3]) / np.linalg.norm(X))
     line = _as_line(finite)
     if line is None:
-        return _fail("x_slit_infinite", "both slits are at infinity")
-    return _x_slit_infinite_candidate(fr, [_fit_line(sample, ctx, *line)], n)
+        return "both slits are at infinity"
+    return line, n
 
 
 def _x_slit_infinite_candidate(fr, lines, n):

@@ -441,21 +441,31 @@ class _Search:
                      or self.summaries[n]["rms_equiv"] <= _SAMPLE_MARGIN * self.tols.tol)]
         if self.sv is None:   # measured once per ray set, whatever the tolerance
             self.sv = self.ctx.fits.get("singular_values")
-        if not todo and self.sv is not None:
-            return
-        acc = {n: {} for n in todo}
+        # A memoized candidate keeps its sums over all rays (``sums["all"]``) for the next
+        # tolerance its ray set is classified at.
+        new = [n for n in todo if "all" not in self.cands[n].sums]
+        if new or self.sv is None:
+            self._pass_over_all_rays(new)
+        for n in todo:
+            self.summaries[n] = _summary(self.cands[n].sums["all"], self.fr.n, self.fr.s,
+                                         self.lever_n)
+            self.n_of[n] = self.fr.n
+
+    def _pass_over_all_rays(self, names: list):
+        """The residual sums over all rays of the candidates ``names`` (kept as their
+        ``sums["all"]``) and, if not yet measured, the singular values, in one pass."""
+        acc = {n: {} for n in names}
         ss = np.zeros(6)
         for r in self.fr.chunks():
-            for n in todo:
+            for n in names:
                 _accumulate(self.cands[n], [r], acc[n])
             if self.sv is None:
                 ss += _sv_squares(r, self.ctx.V)
         if self.sv is None:
             self.sv = np.sort(np.sqrt(ss / self.fr.n))[::-1]
             self.ctx.fits["singular_values"] = self.sv
-        for n in todo:
-            self.summaries[n] = _summary(acc[n], self.fr.n, self.fr.s, self.lever_n)
-            self.n_of[n] = self.fr.n
+        for n in names:
+            self.cands[n].sums["all"] = acc[n]
 
     def polish_chosen(self):
         """The chosen class's lines on all rays (:func:`_polished`)."""
@@ -541,8 +551,12 @@ def _polished(fr: _Frame, sample: _Rays, cand: _Candidate, summary: dict, lever_
     if not (sample.n < fr.n and cand.lines is not None
             and summary["rms_equiv"] > 1e-13 * fr.s):
         return cand, summary
-    new = cand.rebuild(_polish_lines(fr, cand.lines))
-    new_summary = _summary(_accumulate(new, fr.chunks()), fr.n, fr.s, lever_n)
+    new = cand.polished
+    if new is None:   # kept with the candidate, with its sums over all rays
+        new = cand.rebuild(_polish_lines(fr, cand.lines))
+        new.sums["all"] = _accumulate(new, fr.chunks())
+        cand.polished = new
+    new_summary = _summary(new.sums["all"], fr.n, fr.s, lever_n)
     if new_summary["rms_equiv"] <= summary["rms_equiv"]:
         return new, new_summary
     return cand, summary
