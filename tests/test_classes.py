@@ -843,3 +843,28 @@ def test_classifying_again_reuses_the_line_candidates_and_their_passes_over_all_
         assert a.name == b.name == fresh.name
         _assert_close_tree(a.to_json(), b.to_json(), rtol=0)
         _assert_close_tree(b.to_json(), fresh.to_json())
+
+
+def test_the_line_rows_are_the_signed_distances_and_their_jacobian_in_the_chart():
+    """_line_rows: the residuals are _line_signed's, and the Jacobian is the central finite
+    difference of them along the chart of _chart_step (step 1e-6: error ~1e-10)."""
+    from gencam_cli.classes.frame import _Rays
+    from gencam_cli.classes.primitives import _chart_step, _line_chart, _line_rows, _line_signed
+    rng = np.random.default_rng(12)
+    a = rng.normal(size=(50, 3))
+    a /= np.linalg.norm(a, axis=1)[:, None]
+    b = np.cross(rng.normal(size=(50, 3)), a)
+    rays = _Rays(a, b)
+    u = _unit([0.2, -0.5, 0.8])
+    p = np.cross(u, [0.3, 1.0, -0.4])
+    e1, e2 = _line_chart(u)
+    ok, res, J = _line_rows(a, b, p, u, e1, e2)
+    assert ok.all()
+    np.testing.assert_allclose(res, _line_signed(rays, p, u), rtol=1e-12, atol=1e-14)
+    h = 1e-6
+    for k in range(4):
+        dx = np.zeros(4)
+        dx[k] = h
+        plus, minus = _chart_step(p, u, e1, e2, dx), _chart_step(p, u, e1, e2, -dx)
+        fd = (_line_signed(rays, *plus) - _line_signed(rays, *minus)) / (2 * h)
+        np.testing.assert_allclose(J[:, k], fd, rtol=0, atol=1e-7 * (1 + np.abs(fd).max()))

@@ -144,10 +144,11 @@ def _line_rows(a, b, p, u, e1, e2):
     ``p + x e1 + y e2`` with direction ``unit(u + alpha e1 + beta e2)``. Rays within
     1e3 x ``plucker._PARALLEL_SINE`` of parallel to the line are left out (their distance
     is not the reciprocal product over the sine); returns (mask of the rows kept, r, J)."""
-    # Every term is a product of a or b with a fixed vector: two matrix products.
-    cross = plucker.cross
-    A = a @ np.column_stack([u, e1, e2, cross(u, p), cross(u, e1), cross(u, e2), cross(e1, p),
-                             cross(e2, p)])
+    # Every term is a product of a or b with a fixed vector: two matrix products. The five
+    # fixed cross products u x p, u x e1, u x e2, e1 x p, e2 x p in one call (its overhead,
+    # not its arithmetic, is what a 3-vector costs).
+    C = plucker.cross(np.array([u, u, u, e1, e2]), np.array([p, e1, e2, p, p]))
+    A = a @ np.column_stack([u, e1, e2, *C])
     B = b @ np.column_stack([u, e1, e2])
     cos = A[:, 0]
     sine = _sine(a, u, cos)
