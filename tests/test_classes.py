@@ -868,3 +868,22 @@ def test_the_line_rows_are_the_signed_distances_and_their_jacobian_in_the_chart(
         plus, minus = _chart_step(p, u, e1, e2, dx), _chart_step(p, u, e1, e2, -dx)
         fd = (_line_signed(rays, *plus) - _line_signed(rays, *minus)) / (2 * h)
         np.testing.assert_allclose(J[:, k], fd, rtol=0, atol=1e-7 * (1 + np.abs(fd).max()))
+
+
+def test_a_line_fit_makes_each_lines_chart_once(monkeypatch):
+    """_refine_line retracts each step in the chart its line was evaluated in, made once per
+    line (not again for the step); the fit reaches a line within the noise of the axis."""
+    from gencam_cli.classes import frame, primitives
+    rays = simulate.simulate("axial", n=300, noise_deg=0.05, seed=6).corr.view1
+    fr = frame._frame(rays)
+    charts, rows = [], []
+    real_chart, real_rows = primitives._line_chart, primitives._line_rows
+    monkeypatch.setattr(primitives, "_line_chart", lambda u: charts.append(1) or real_chart(u))
+    monkeypatch.setattr(primitives, "_line_rows",
+                        lambda *args: rows.append(1) or real_rows(*args))
+    sample = fr.rays()
+    p0, u0 = primitives._as_line(plucker.OMEGA @ frame._eigh(fr.M)[1][:, 0])
+    p, u = primitives._refine_line(sample, p0 + 0.01, _unit(u0 + 0.01))
+    assert len(rows) > 2 and len(charts) == len(rows)
+    rms = np.sqrt(np.mean(primitives._line_signed(sample, p, u) ** 2)) * fr.s
+    assert rms < 0.05 * fr.s

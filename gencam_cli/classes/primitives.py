@@ -170,9 +170,18 @@ def _refine_line(r: _Rays, p0, u0, max_passes: int = 400):
     step. Returns (point, unit direction): the best line met, never worse than the start."""
     from .. import lm
 
+    charts = {}
+
+    def chart(u):
+        # Each step is retracted in the chart its line was evaluated in: made once per line.
+        key = np.asarray(u, dtype=float).tobytes()
+        if key not in charts:
+            charts[key] = _line_chart(u)
+        return charts[key]
+
     def evaluate(line):
         p, u = line
-        ok, r_ok, J = _line_rows(r.a, r.b, p, u, *_line_chart(u))
+        ok, r_ok, J = _line_rows(r.a, r.b, p, u, *chart(u))
         r_all = np.empty(r.n)
         r_all[ok] = r_ok
         if not ok.all():   # nearly parallel to the line: plucker.distance (_line_signed)
@@ -183,7 +192,7 @@ def _refine_line(r: _Rays, p0, u0, max_passes: int = 400):
 
     def retract(line, dx):
         p, u = line
-        return _chart_step(p, u, *_line_chart(u), dx)
+        return _chart_step(p, u, *chart(u), dx)
 
     start = evaluate((p0, u0))
     # Nothing to refine at rounding level (noise-free rays and an exact null vector), nor
