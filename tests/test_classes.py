@@ -782,3 +782,108 @@ def test_what_a_caller_does_with_a_classification_does_not_reach_the_next():
     np.testing.assert_array_equal(again.primitives["center"], center)
     assert (again.singular_values >= 0).all()
     assert not np.any(again.fits["central_1d"]["primitives"]["center"] == 97.0)
+
+
+def test_the_candidates_canonical_frames_are_built_when_asked_for(monkeypatch):
+    """classify builds the chosen class's canonical frame only; every other candidate's is
+    built on first access to ``fits``, once, and equals the one built from its primitive;
+    the mapping pickles as a plain dict."""
+    import pickle
+
+    from gencam_cli.classes import canonical, candidates, classification
+    rays, _ = simulate.simulate_rays("non_central", 400, seed=3, model="rig", noise=1e-3)
+    built = []
+    real = canonical.from_primitive
+    monkeypatch.setattr(candidates, "from_primitive",
+                        lambda name, get: built.append(name) or real(name, get))
+    result = classes.classify(rays, 1e-3 * classes.extent(rays))
+    assert built == [result.name]
+    axial = result.fits["axial"]
+    assert built == [result.name, "axial"]
+    assert result.fits["axial"] is axial and built == [result.name, "axial"]
+    assert list(result.fits) == list(result.residuals) and len(result.fits) > 5
+    direct = real("axial", lambda *keys: np.asarray(axial.primitives["axis"][keys[1]], float))
+    np.testing.assert_allclose(axial.R_c_v, direct.R_c_v, rtol=0, atol=1e-15)
+    assert axial.residuals["rms"] == result.residuals["axial"]["rms"]
+    plain = pickle.loads(pickle.dumps(result.fits))
+    assert type(plain) is dict and set(plain) == set(result.fits)
+    assert isinstance(result.fits, classification._LazyFits)
+
+
+def test_classifying_again_reuses_the_line_candidates_and_their_passes_over_all_rays(
+        monkeypatch):
+    """At every tolerance a ray set is classified at again, the line candidates (axial,
+    x_slit, x_slit_infinite) of the same line fits, their residual sums over all rays and
+    the chosen class's polished lines are reused, not made again; the answers are those of
+    a fresh classification of a copy of the rays."""
+    from gencam_cli.classes import candidates, classification
+    rays = simulate.simulate("axial", n=classes.FIT_SAMPLE + 4000, noise_deg=0.01,
+                             seed=5).corr.view1
+    made, passes, polished = [], [], []
+    real = candidates._axial_candidate
+    monkeypatch.setattr(candidates, "_axial_candidate",
+                        lambda fr, lines: made.append(1) or real(fr, lines))
+    real_acc = classification._accumulate
+    monkeypatch.setattr(classification, "_accumulate", lambda c, chunks, acc=None: (
+        passes.append(c.name), real_acc(c, chunks, acc))[1])
+    real_polish = classification._polish_lines
+    monkeypatch.setattr(classification, "_polish_lines",
+                        lambda fr, lines: polished.append(1) or real_polish(fr, lines))
+    e = classes.extent(rays)
+    tols = (1e-4 * e, 1e-3 * e, 1e-2 * e)
+    first = [classes.classify(rays, tol) for tol in tols]
+    assert first[-1].name == "axial" and "n_rays" not in first[-1].residuals["axial"]
+    counts = len(made), len(passes), len(polished)
+    assert counts[0] >= 1 and "axial" in passes and counts[2] >= 1
+    again = [classes.classify(rays, tol) for tol in tols]
+    assert (len(made), len(passes), len(polished)) == counts
+    copy = RaySet.from_origins(rays.origins.copy(), rays.directions.copy())
+    for tol, a, b in zip(tols, first, again):
+        fresh = classes.classify(copy, tol)
+        assert a.name == b.name == fresh.name
+        _assert_close_tree(a.to_json(), b.to_json(), rtol=0)
+        _assert_close_tree(b.to_json(), fresh.to_json())
+
+
+def test_the_line_rows_are_the_signed_distances_and_their_jacobian_in_the_chart():
+    """_line_rows: the residuals are _line_signed's, and the Jacobian is the central finite
+    difference of them along the chart of _chart_step (step 1e-6: error ~1e-10)."""
+    from gencam_cli.classes.frame import _Rays
+    from gencam_cli.classes.primitives import _chart_step, _line_chart, _line_rows, _line_signed
+    rng = np.random.default_rng(12)
+    a = rng.normal(size=(50, 3))
+    a /= np.linalg.norm(a, axis=1)[:, None]
+    b = np.cross(rng.normal(size=(50, 3)), a)
+    rays = _Rays(a, b)
+    u = _unit([0.2, -0.5, 0.8])
+    p = np.cross(u, [0.3, 1.0, -0.4])
+    e1, e2 = _line_chart(u)
+    ok, res, J = _line_rows(a, b, p, u, e1, e2)
+    assert ok.all()
+    np.testing.assert_allclose(res, _line_signed(rays, p, u), rtol=1e-12, atol=1e-14)
+    h = 1e-6
+    for k in range(4):
+        dx = np.zeros(4)
+        dx[k] = h
+        plus, minus = _chart_step(p, u, e1, e2, dx), _chart_step(p, u, e1, e2, -dx)
+        fd = (_line_signed(rays, *plus) - _line_signed(rays, *minus)) / (2 * h)
+        np.testing.assert_allclose(J[:, k], fd, rtol=0, atol=1e-7 * (1 + np.abs(fd).max()))
+
+
+def test_a_line_fit_makes_each_lines_chart_once(monkeypatch):
+    """_refine_line retracts each step in the chart its line was evaluated in, made once per
+    line (not again for the step); the fit reaches a line within the noise of the axis."""
+    from gencam_cli.classes import frame, primitives
+    rays = simulate.simulate("axial", n=300, noise_deg=0.05, seed=6).corr.view1
+    fr = frame._frame(rays)
+    charts, rows = [], []
+    real_chart, real_rows = primitives._line_chart, primitives._line_rows
+    monkeypatch.setattr(primitives, "_line_chart", lambda u: charts.append(1) or real_chart(u))
+    monkeypatch.setattr(primitives, "_line_rows",
+                        lambda *args: rows.append(1) or real_rows(*args))
+    sample = fr.rays()
+    p0, u0 = primitives._as_line(plucker.OMEGA @ frame._eigh(fr.M)[1][:, 0])
+    p, u = primitives._refine_line(sample, p0 + 0.01, _unit(u0 + 0.01))
+    assert len(rows) > 2 and len(charts) == len(rows)
+    rms = np.sqrt(np.mean(primitives._line_signed(sample, p, u) ** 2)) * fr.s
+    assert rms < 0.05 * fr.s

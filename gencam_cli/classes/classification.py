@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -19,7 +21,7 @@ from ..errors import DegenerateError, InputError
 from .canonical import (DEGENERATE_CLASSES, LINEAR_COMPLEX, MODEL_CLASSES, ClassFit,
                         _jsonable)
 from .candidates import (_COMPLEX_COUNTS, _FITTERS, CANDIDATES, _accumulate, _Candidate,
-                         _context, _singular_values, _summary, _sv_squares)
+                         _class_fit, _context, _singular_values, _summary, _sv_squares)
 from .frame import _frame, _Frame, _Rays
 from .primitives import _SAMPLE_MARGIN, _Context, _polish_lines
 
@@ -96,10 +98,10 @@ class Classification:
         The chosen class's canonical-frame fit (``classes.linear_complex`` for rays of a
         linear complex, ``non_central()`` otherwise for non-central rays); None for the
         degenerate rows of Table 1, which have no essential matrix.
-    fits : dict
+    fits : Mapping
         Every candidate: name -> ClassFit (model classes) or a dict ``{"primitives",
         "residuals"}`` (degenerate rows, and candidates that could not be fitted, whose
-        residuals say why).
+        residuals say why); a read-only mapping that builds each on first access.
     primitives : dict
         The chosen class's primitive in the input frame.
     singular_values : ndarray, shape (6,)
@@ -129,7 +131,7 @@ class Classification:
 
     name: str
     fit: ClassFit | None
-    fits: dict
+    fits: Mapping
     primitives: dict
     singular_values: np.ndarray
     null_dim: int
@@ -439,21 +441,31 @@ class _Search:
                      or self.summaries[n]["rms_equiv"] <= _SAMPLE_MARGIN * self.tols.tol)]
         if self.sv is None:   # measured once per ray set, whatever the tolerance
             self.sv = self.ctx.fits.get("singular_values")
-        if not todo and self.sv is not None:
-            return
-        acc = {n: {} for n in todo}
+        # A memoized candidate keeps its sums over all rays (``sums["all"]``) for the next
+        # tolerance its ray set is classified at.
+        new = [n for n in todo if "all" not in self.cands[n].sums]
+        if new or self.sv is None:
+            self._pass_over_all_rays(new)
+        for n in todo:
+            self.summaries[n] = _summary(self.cands[n].sums["all"], self.fr.n, self.fr.s,
+                                         self.lever_n)
+            self.n_of[n] = self.fr.n
+
+    def _pass_over_all_rays(self, names: list):
+        """The residual sums over all rays of the candidates ``names`` (kept as their
+        ``sums["all"]``) and, if not yet measured, the singular values, in one pass."""
+        acc = {n: {} for n in names}
         ss = np.zeros(6)
         for r in self.fr.chunks():
-            for n in todo:
+            for n in names:
                 _accumulate(self.cands[n], [r], acc[n])
             if self.sv is None:
                 ss += _sv_squares(r, self.ctx.V)
         if self.sv is None:
             self.sv = np.sort(np.sqrt(ss / self.fr.n))[::-1]
             self.ctx.fits["singular_values"] = self.sv
-        for n in todo:
-            self.summaries[n] = _summary(acc[n], self.fr.n, self.fr.s, self.lever_n)
-            self.n_of[n] = self.fr.n
+        for n in names:
+            self.cands[n].sums["all"] = acc[n]
 
     def polish_chosen(self):
         """The chosen class's lines on all rays (:func:`_polished`)."""
@@ -482,22 +494,52 @@ class _Search:
             lever=self.tols.lever)
 
     def _reports(self):
-        """Every candidate's ClassFit (or dict) and residuals as :class:`Classification`
-        reports them: why it could not be fitted, or on how many rays when not all."""
+        """Every candidate's report as :class:`Classification` gives it: the residuals (why it
+        could not be fitted, or on how many rays when not all), and a :class:`_LazyFits` of
+        its ClassFit (or dict), each canonical frame built only when asked for."""
         for name, c in self.cands.items():
             if c.reason is not None:
                 self.summaries[name] = {"fitted": False, "reason": c.reason}
             elif self.n_of[name] < self.fr.n:
                 self.summaries[name] = {**self.summaries[name], "n_rays": self.n_of[name]}
-        fits, residuals = {}, {}
+        makers, residuals = {}, {}
         for name, c in self.cands.items():
             sm = {k: v for k, v in self.summaries[name].items() if k != "rms_equiv"}
             if c.separation is not None:
                 sm["separation"] = c.separation
             sm["tested"] = self.tested[name]
             residuals[name] = sm
-            fits[name] = _fit_or_dict(c, sm)
-        return fits, residuals
+            makers[name] = functools.partial(_fit_or_dict, c.name, c.primitives,
+                                             c.reason is None, sm)
+        return _LazyFits(makers), residuals
+
+
+class _LazyFits(Mapping):
+    """Candidate name -> ClassFit (or dict) of :attr:`Classification.fits`, each made on first
+    access and kept: a canonical frame (:func:`.canonical.from_primitive`) costs about as
+    much as a candidate's fit, and callers use the chosen class's alone (estimate's noise
+    ladder classifies each view 4 times a pair). Read-only; pickles as a plain dict."""
+
+    def __init__(self, makers: dict):
+        self._makers = makers
+        self._made = {}
+
+    def __getitem__(self, name):
+        if name not in self._made:
+            self._made[name] = self._makers[name]()
+        return self._made[name]
+
+    def __iter__(self):
+        return iter(self._makers)
+
+    def __len__(self) -> int:
+        return len(self._makers)
+
+    def __repr__(self) -> str:
+        return repr(dict(self.items()))
+
+    def __reduce__(self):
+        return (dict, (dict(self.items()),))
 
 
 def _polished(fr: _Frame, sample: _Rays, cand: _Candidate, summary: dict, lever_n: float):
@@ -509,19 +551,25 @@ def _polished(fr: _Frame, sample: _Rays, cand: _Candidate, summary: dict, lever_
     if not (sample.n < fr.n and cand.lines is not None
             and summary["rms_equiv"] > 1e-13 * fr.s):
         return cand, summary
-    new = cand.rebuild(_polish_lines(fr, cand.lines))
-    new_summary = _summary(_accumulate(new, fr.chunks()), fr.n, fr.s, lever_n)
+    new = cand.polished
+    if new is None:   # kept with the candidate, with its sums over all rays
+        new = cand.rebuild(_polish_lines(fr, cand.lines))
+        new.sums["all"] = _accumulate(new, fr.chunks())
+        cand.polished = new
+    new_summary = _summary(new.sums["all"], fr.n, fr.s, lever_n)
     if new_summary["rms_equiv"] <= summary["rms_equiv"]:
         return new, new_summary
     return cand, summary
 
 
-def _fit_or_dict(cand: _Candidate, summary: dict):
-    """A ClassFit with residuals for a fitted model class, else a plain dict."""
-    if cand.reason is None and (cand.name in MODEL_CLASSES or cand.name == LINEAR_COMPLEX):
+def _fit_or_dict(name: str, primitives: dict, fitted: bool, summary: dict):
+    """A ClassFit with residuals for a fitted (``fitted``) model class ``name`` of primitive
+    ``primitives`` (input frame), else a plain dict ``{"primitives", "residuals"}``; both
+    with copies of what a memoized candidate shares."""
+    if fitted and (name in MODEL_CLASSES or name == LINEAR_COMPLEX):
         try:
             res = {k: v for k, v in summary.items() if k in ("rms", "max", "units", "parts")}
-            return cand.class_fit().with_residuals(**res)
+            return _class_fit(name, primitives).with_residuals(**res)
         except InputError as e:
             summary = {**summary, "canonical_frame_error": str(e)}
-    return {"primitives": copy.deepcopy(cand.primitives), "residuals": summary}
+    return {"primitives": copy.deepcopy(primitives), "residuals": summary}
