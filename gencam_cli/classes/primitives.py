@@ -144,10 +144,11 @@ def _line_rows(a, b, p, u, e1, e2):
     ``p + x e1 + y e2`` with direction ``unit(u + alpha e1 + beta e2)``. Rays within
     1e3 x ``plucker._PARALLEL_SINE`` of parallel to the line are left out (their distance
     is not the reciprocal product over the sine); returns (mask of the rows kept, r, J)."""
-    # Every term is a product of a or b with a fixed vector: two matrix products.
-    cross = plucker.cross
-    A = a @ np.column_stack([u, e1, e2, cross(u, p), cross(u, e1), cross(u, e2), cross(e1, p),
-                             cross(e2, p)])
+    # Every term is a product of a or b with a fixed vector: two matrix products. The five
+    # fixed cross products u x p, u x e1, u x e2, e1 x p, e2 x p in one call (its overhead,
+    # not its arithmetic, is what a 3-vector costs).
+    C = plucker.cross(np.array([u, u, u, e1, e2]), np.array([p, e1, e2, p, p]))
+    A = a @ np.column_stack([u, e1, e2, *C])
     B = b @ np.column_stack([u, e1, e2])
     cos = A[:, 0]
     sine = _sine(a, u, cos)
@@ -169,9 +170,18 @@ def _refine_line(r: _Rays, p0, u0, max_passes: int = 400):
     step. Returns (point, unit direction): the best line met, never worse than the start."""
     from .. import lm
 
+    charts = {}
+
+    def chart(u):
+        # Each step is retracted in the chart its line was evaluated in: made once per line.
+        key = np.asarray(u, dtype=float).tobytes()
+        if key not in charts:
+            charts[key] = _line_chart(u)
+        return charts[key]
+
     def evaluate(line):
         p, u = line
-        ok, r_ok, J = _line_rows(r.a, r.b, p, u, *_line_chart(u))
+        ok, r_ok, J = _line_rows(r.a, r.b, p, u, *chart(u))
         r_all = np.empty(r.n)
         r_all[ok] = r_ok
         if not ok.all():   # nearly parallel to the line: plucker.distance (_line_signed)
@@ -182,7 +192,7 @@ def _refine_line(r: _Rays, p0, u0, max_passes: int = 400):
 
     def retract(line, dx):
         p, u = line
-        return _chart_step(p, u, *_line_chart(u), dx)
+        return _chart_step(p, u, *chart(u), dx)
 
     start = evaluate((p0, u0))
     # Nothing to refine at rounding level (noise-free rays and an exact null vector), nor
