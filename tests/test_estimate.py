@@ -557,3 +557,20 @@ def test_residual_summary_beyond_the_sample_size_is_a_seeded_sample(monkeypatch)
     again = estimate(sim.corr, robust=False, refine=False).residuals
     np.testing.assert_allclose(again["angle_deg"]["median"], summary["angle_deg"]["median"],
                                rtol=1e-12)
+
+
+def test_linear_system_notes_say_which_rows_they_judge():
+    """Wrong matches make the linear system of all rows look nearly degenerate; when the
+    robust stage then rejects them, the note says it judged all rows (so that a sound,
+    determined robust pose does not read as taken from a degenerate system); without
+    wrong matches (nothing rejected) the linear notes stand as they are."""
+    sim = simulate.simulate("non_central", n=300, seed=1, noise_deg=0.1, outliers=0.3)
+    res = estimate(sim.corr, robust=None, refine=True)
+    rejected = int(np.count_nonzero(~np.asarray(res.robust["inlier_mask"], bool)))
+    degenerate = [w for w in res.warnings if "degenerate" in w]
+    assert rejected > 0 and degenerate and all(res.determined.values())
+    assert all(w.startswith(f"linear estimate on all 300 correspondences, {rejected} of "
+                            "which robust estimation then rejected: ") for w in degenerate)
+    linear = estimate(sim.corr, robust=False, refine=False)
+    assert [w for w in linear.warnings if "degenerate" in w] == \
+        [w.split("rejected: ", 1)[1] for w in degenerate]

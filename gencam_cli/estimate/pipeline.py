@@ -199,8 +199,7 @@ def estimate(corr: CorrespondenceSet, options: EstimateOptions | None = None, /,
             return _too_general_result(corr, lin, specific, opts)
     warnings += _planarity_warnings(lin)
     notes, failure = _undetermined_warnings(lin, warnings)
-    warnings += notes
-    result = _result(corr, lin, warnings, opts, selection, rob)
+    result = _result(corr, lin, warnings, opts, selection, rob, linear_notes=notes)
     if opts.strict:
         _raise_if_undetermined(corr, lin, result, failure)
     return result
@@ -328,17 +327,26 @@ def _raise_if_undetermined(corr, lin: LinearEstimate, result: EstimateResult, fa
 
 
 def _result(corr, lin: LinearEstimate, warnings, opts: EstimateOptions, selection=None,
-            rob=None) -> EstimateResult:
+            rob=None, linear_notes=()) -> EstimateResult:
     """The result of ``lin``, with robust estimation and refinement when ``opts`` ask for
     them (``rob``: already run on ``lin``; :func:`robust.from_linear` says None when they do
-    not), and the residuals of its pose (over the inliers when robust estimation ran)."""
-    if rob is None:
-        rob = _robust_stage(corr, lin, opts)
-        if rob is None and _rotation_free(lin):
-            warnings = list(warnings) + [
-                f"{_class_label(lin.fit1, lin.fit2)}: the rotation is not determined by any "
-                "method, so robust estimation and refinement do not apply: the linear "
-                "estimate stands (one member of the solution family)"]
+    not), and the residuals of its pose (over the inliers when robust estimation ran).
+
+    ``linear_notes`` (:func:`_undetermined_warnings`) follow ``warnings``; they judge the
+    linear system of every row, and when the robust stage then rejected rows they say so:
+    wrong matches alone make that system look degenerate (its smallest singular values
+    alike), while the pose and what it determines are the robust stage's."""
+    rob = _robust_stage(corr, lin, opts) if rob is None else rob
+    rejected = 0 if rob is None or rob.ransac is None else int(np.count_nonzero(~rob.inliers))
+    if rejected:
+        linear_notes = [f"linear estimate on all {len(corr)} correspondences, {rejected} of "
+                        f"which robust estimation then rejected: {note}"
+                        for note in linear_notes]
+    warnings = list(warnings) + list(linear_notes)
+    if rob is None and _rotation_free(lin):
+        warnings.append(f"{_class_label(lin.fit1, lin.fit2)}: the rotation is not determined "
+                        "by any method, so robust estimation and refinement do not apply: "
+                        "the linear estimate stands (one member of the solution family)")
     pose, determined, extra = lin.pose, dict(lin.determined), None
     if rob is not None:
         pose, determined = rob.pose, dict(rob.determined)
