@@ -22,6 +22,8 @@ def main(argv: list[str]) -> int:
     for name in names:
         start = time.perf_counter()
         print(f"\n=== {name} ===", flush=True)
+        # Each module's main() reads its own options from sys.argv: not this runner's words.
+        sys.argv = [f"bench.{name}"]
         importlib.import_module(f"bench.{name}").main()
         print(f"({name}: {time.perf_counter() - start:.1f} s)", flush=True)
     return 0
