@@ -237,7 +237,8 @@ def _congruence_evidence(c: classes.Classification, view: int, k: float) -> dict
 
 # --- forced models: more general than the data? ---------------------------------------------
 
-def _forced_too_general(corr, lin0: LinearEstimate, tol, seed: int, inliers=None):
+def _forced_too_general(corr, lin0: LinearEstimate, tol, seed: int, inliers=None,
+                        R_init=None):
     """Whether the forced (or given) classes of ``lin0`` are more general than the rays.
 
     Each view's rays are fitted with every sub-class of its class (:data:`SUBCLASSES`), the
@@ -246,9 +247,13 @@ def _forced_too_general(corr, lin0: LinearEstimate, tol, seed: int, inliers=None
     residual) as well as the best by :func:`nested_test`. With ``tol`` the views are instead
     classified at it and only that classification is a candidate. With ``inliers`` (bool,
     shape (N,): a robust stage's), the candidates, the forced classes included, are
-    estimated and compared on those correspondences only. The forced classes are kept
-    unless a sub-class passes the nested test against the best fit: a model the data
-    determine is never swapped for another.
+    estimated and compared on those correspondences only; with ``R_init`` (that stage's
+    rotation, view frames) each candidate's pose is extracted from its linear
+    estimate starting there, without the rotation search: every candidate is judged by the
+    pose of its model nearest the one the data chose (``estimate_linear(..., search=False)``,
+    ~10x faster; a batch sharing a rig's classes pays this check on every pair). The forced
+    classes are kept unless a sub-class passes the nested test against the best fit: a
+    model the data determine is never swapped for another.
 
     Returns None when the forced classes are kept, else (LinearEstimate of the specific
     classes on all correspondences, selection dict for the JSON, warning).
@@ -256,10 +261,11 @@ def _forced_too_general(corr, lin0: LinearEstimate, tol, seed: int, inliers=None
     fit1, fit2 = lin0.fit1, lin0.fit2
     rng = np.random.default_rng(seed)
     sub = _comparison_sample(corr, inliers, rng)
+    start = {} if R_init is None else {"R_init": R_init, "search": False}
     lin_forced = lin0
-    if sub is not corr:
+    if sub is not corr or start:
         try:
-            lin_forced = estimate_linear(sub, fit1, fit2, seed=seed)
+            lin_forced = estimate_linear(sub, fit1, fit2, seed=seed, **start)
         except (InputError, DegenerateError):
             return None  # too few inliers to compare classes on
     pairs = _candidate_pairs(_classified_views(corr, rng), fit1, fit2, tol, seed)
@@ -269,7 +275,7 @@ def _forced_too_general(corr, lin0: LinearEstimate, tol, seed: int, inliers=None
                                             and b1.dim + b2.dim < fit1.dim + fit2.dim):
             continue
         try:
-            lin = estimate_linear(sub, b1, b2, seed=seed)
+            lin = estimate_linear(sub, b1, b2, seed=seed, **start)
         except (InputError, DegenerateError):
             continue
         cands.append((lin, _rms_angle_deg(sub, lin.pose)))
