@@ -574,3 +574,38 @@ def test_linear_system_notes_say_which_rows_they_judge():
     linear = estimate(sim.corr, robust=False, refine=False)
     assert [w for w in linear.warnings if "degenerate" in w] == \
         [w.split("rejected: ", 1)[1] for w in degenerate]
+
+
+def test_given_classes_the_data_determine_skip_the_subclass_check(monkeypatch):
+    """Given classes (a camera's classification, a batch's --same-rig) whose linear system on
+    the inliers has a clear gap are kept without estimating every sub-class pair (which cost
+    a shared-class batch 0.6 s a pair, four times a classified one); the same classes forced
+    by name still get the check; the pose is the same either way."""
+    from gencam_cli.estimate import selection
+
+    sim = simulate.simulate("non_central", n=200, seed=1, noise_deg=0.11, outliers=0.3)
+    fits = (classes.classify(sim.corr.view1).fit, classes.classify(sim.corr.view2).fit)
+    assert fits[0].name == fits[1].name == "non_central"
+    calls = []
+    real = selection.estimate_linear
+    monkeypatch.setattr(selection, "estimate_linear",
+                        lambda *a, **k: calls.append(a[1].name + "/" + a[2].name) or real(*a, **k))
+    given = estimate(sim.corr, fits=fits, robust=None, refine=True)
+    assert calls == ["non_central/non_central"]      # the forced model on the inliers only
+    calls.clear()
+    forced = estimate(sim.corr, model="non_central", robust=None, refine=True)
+    assert len(calls) > 1                               # every sub-class pair, by name
+    assert given.model == forced.model == {"view1": "non_central", "view2": "non_central"}
+    np.testing.assert_allclose(given.pose.R_2_1, forced.pose.R_2_1, atol=1e-9)
+
+
+@pytest.mark.parametrize("noise_deg", [0.0, 0.05])
+def test_given_classes_more_general_than_the_data_still_give_way(noise_deg):
+    """Given non-central classes on rays of an axial camera: the linear system is (nearly)
+    degenerate on them (section 3), so the sub-classes are tried and axial answers, with the
+    warning that says why."""
+    sim = simulate.simulate("axial", n=300, seed=3, noise_deg=noise_deg, outliers=0.2)
+    res = estimate(sim.corr, fits=(classes.non_central(), classes.non_central()),
+                   robust=None, refine=True)
+    assert res.model == {"view1": "axial", "view2": "axial"}
+    assert any("more general than the data" in w for w in res.warnings)

@@ -195,7 +195,8 @@ def estimate(corr: CorrespondenceSet, options: EstimateOptions | None = None, /,
         inliers = None if rob is None or rob.inliers.all() or not rob.inliers.any() \
             else rob.inliers
         specific = _forced_too_general(corr, lin, opts.tol, opts.seed, inliers,
-                                       None if rob is None else rob.pose.R_2_1)
+                                       None if rob is None else rob.pose.R_2_1,
+                                       given=how == "given")
         if specific is not None:
             return _too_general_result(corr, lin, specific, opts)
     warnings += _planarity_warnings(lin)

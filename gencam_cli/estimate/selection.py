@@ -238,7 +238,7 @@ def _congruence_evidence(c: classes.Classification, view: int, k: float) -> dict
 # --- forced models: more general than the data? ---------------------------------------------
 
 def _forced_too_general(corr, lin0: LinearEstimate, tol, seed: int, inliers=None,
-                        R_init=None):
+                        R_init=None, given: bool = False):
     """Whether the forced (or given) classes of ``lin0`` are more general than the rays.
 
     Each view's rays are fitted with every sub-class of its class (:data:`SUBCLASSES`), the
@@ -255,6 +255,12 @@ def _forced_too_general(corr, lin0: LinearEstimate, tol, seed: int, inliers=None
     classes are kept unless a sub-class passes the nested test against the best fit: a
     model the data determine is never swapped for another.
 
+    ``given`` classes (a classification of the camera: ``--classify1``, a batch's
+    ``--same-rig``) were chosen with the noise in view; the sub-classes are then tried only
+    when this set's linear system for them (on the inliers) is degenerate
+    (:func:`linear._degenerate`: a multi-dimensional or near null space, parts left free),
+    the sign of rays of a sub-class (section 3). A clear gap says the data determine them.
+
     Returns None when the forced classes are kept, else (LinearEstimate of the specific
     classes on all correspondences, selection dict for the JSON, warning).
     """
@@ -268,6 +274,8 @@ def _forced_too_general(corr, lin0: LinearEstimate, tol, seed: int, inliers=None
             lin_forced = estimate_linear(sub, fit1, fit2, seed=seed, **start)
         except (InputError, DegenerateError):
             return None  # too few inliers to compare classes on
+    if given and not _degenerate(lin_forced):
+        return None
     pairs = _candidate_pairs(_classified_views(corr, rng), fit1, fit2, tol, seed)
     cands = [(lin_forced, _rms_angle_deg(sub, lin_forced.pose))]
     for b1, b2 in pairs:
