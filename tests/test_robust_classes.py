@@ -143,6 +143,18 @@ class TestOutliers:
         assert rotation_error_deg(res.pose.R_2_1, sim.truth.R_2_1) < 2.0 * ml
         assert res.to_json()["refine"]["mixture"]["hidden_outliers"] >= 4
 
+    def test_a_wrong_minimum_does_not_take_over_the_starts(self):
+        """An x-slit pair at 50 % outliers (seed 17, a held-out seed of the outlier bench): a
+        wrong minimum 176 deg from the truth explains 47 % of the rows at 2x the noise. When
+        it became the only start besides the identity (ESSENTIAL_STARTS_UNTIL 0.25), no
+        later sample reached the truth, and the answer was 176 deg off, 'determined'. With
+        the direction-only essential rotations kept as starts every RANSAC seed finds it."""
+        sim = simulate("x_slit", n=200, seed=17, noise_deg=BENCH_NOISE_DEG, outliers=0.5)
+        ml = ml_rotation_error(sim.corr, sim.inlier)
+        for seed in (0, 1):
+            res = gencam(sim, seed=seed)
+            assert rotation_error_deg(res.pose.R_2_1, sim.truth.R_2_1) < 1.2 * ml
+
     def test_outlier_share_from_beyond_the_window(self):
         """Outliers spread far wider than the window: their count in the band beyond it
         predicts their count inside, within binomial scatter."""

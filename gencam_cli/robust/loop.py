@@ -64,8 +64,12 @@ PROBE_SIZE = 256
 FULL_SCORES = 8
 
 #: Inlier share of the best hypothesis beyond which non-central samples no longer start from
-#: the direction-only essential matrix's rotations (only from the identity and the best).
-ESSENTIAL_STARTS_UNTIL = 0.25
+#: the direction-only essential matrix's rotations (only from the identity and the best): 1,
+#: so they always do while a row is unexplained. The best hypothesis is a start besides
+#: them, not instead: at 0.25 a wrong minimum that explained 47 % of an x-slit pair's rows
+#: (50 % outliers) was the only start left, no sample reached the truth again, and the
+#: answer was 176 degrees off while saying it was determined.
+ESSENTIAL_STARTS_UNTIL = 1.0
 
 #: Distinct hypotheses kept (and locally optimised at the end).
 POOL_SIZE = 3
