@@ -12,8 +12,8 @@ noise of the optimum), the worst ratio among seeds gencam calls rotation-determi
 seeds off by more than 3x while saying so (the "confident wrong answers", to be 0), and the
 seeds it calls undetermined.
 
-``python -m bench.bench_classes_outliers [--seeds 10] [--n 200]``; ``BENCH_QUICK=1`` runs 3
-seeds.
+``python -m bench.bench_classes_outliers [--seeds 10] [--first-seed 0] [--n 200]``;
+``BENCH_QUICK=1`` runs 3 seeds; ``--first-seed 10`` the held-out seeds 10-19.
 """
 
 from __future__ import annotations
@@ -79,6 +79,8 @@ def trial(pair, share, seed, n):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=3 if os.environ.get("BENCH_QUICK") else 10)
+    parser.add_argument("--first-seed", type=int, default=0,
+                        help="seeds first-seed .. first-seed + seeds - 1 (10: held-out seeds)")
     parser.add_argument("--n", type=int, default=200)
     parser.add_argument("--only", default="", help="run only pairs whose label has this")
     parser.add_argument("--verbose", action="store_true", help="print every seed's errors")
@@ -89,9 +91,10 @@ def main(argv=None):
         if args.only and args.only not in pair[0]:
             continue
         for share in SHARES:
-            out = [trial(pair, share, seed, args.n) for seed in range(args.seeds)]
+            seeds = range(args.first_seed, args.first_seed + args.seeds)
+            out = [trial(pair, share, seed, args.n) for seed in seeds]
             if args.verbose:
-                for seed, o in enumerate(out):
+                for seed, o in zip(seeds, out):
                     print(f"{pair[0]} {share:.0%} seed {seed}: gencam {o[0]:.4f} optimum "
                           f"{o[1]:.4f} determined {o[2]}", flush=True)
             err, ml, det, sec, hyp = (np.array([o[i] for o in out]) for i in range(5))
