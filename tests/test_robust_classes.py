@@ -317,11 +317,24 @@ class TestSecondStart:
         assert rotation_error_deg(res.pose.R_2_1, sim.truth.R_2_1) < 1.01 * ml
         assert any("lower minimum" in note for note in res.notes)
 
+    def test_two_minima_within_the_confidence_region(self):
+        """Central / x-slit at 50 % outliers (bench seed 1): the final inliers are exactly the
+        true ones, but their least squares has two minima 0.6 % apart in cost, and RANSAC's
+        pose led to the higher (0.096 deg off against the optimum's 0.030, with a reported
+        std of 0.047 deg, 'determined'). Restarted from the edges of its confidence region
+        (robust.pipeline._edge_restarts) the refinement reaches the lower one."""
+        sim = simulate("central", "x_slit", n=200, seed=1, noise_deg=BENCH_NOISE_DEG,
+                       outliers=0.5)
+        res = gencam(sim, seed=0)
+        assert np.array_equal(np.asarray(res.robust["inlier_mask"], bool), sim.inlier)
+        ml = ml_rotation_error(sim.corr, sim.inlier)
+        assert rotation_error_deg(res.pose.R_2_1, sim.truth.R_2_1) < 1.05 * ml
+
     def test_noise_free_costs_at_rounding_tie(self):
         """Both starts reach the exact pose: costs of ~1e-29 differ by rounding, which is no
         reason to switch or to say anything (a warning on stderr)."""
         sim = simulate("axial", n=120, seed=1)
         out = gencam(sim).to_json()
         said = out.get("warnings", []) + out.get("notes", [])
-        assert not any("lower minimum" in w for w in said)
+        assert not any("lower minimum" in w for w in said)   # neither start nor restarts
         assert rotation_error_deg(np.asarray(out["R"]), sim.truth.R_2_1) < 1e-8

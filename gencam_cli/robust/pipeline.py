@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .. import minimal
+from .. import minimal, rotations
 from ..blas import single_threaded_blas
 from ..errors import DegenerateError, InputError
 from ..essential import canonical_pose
@@ -495,6 +495,8 @@ def _refined(rays: RayPairs, pose_c: Pose, inliers, kind: str, result, options, 
         inliers, _ = scorer.inliers(refinement.pose)
     if options.loss == "auto" and start_c is not None:
         refinement = _lower_minimum(rays, refinement, start_c, inliers, kind, notes)
+    if options.loss == "auto":
+        refinement = _edge_restarts(rays, refinement, inliers, kind, notes)
     return refinement, inliers, mixture
 
 
@@ -522,19 +524,68 @@ def _lower_minimum(rays: RayPairs, refinement, start_c: Pose, inliers, kind: str
         return refinement
     used = rays.subset(inliers)
     other = refine(used, start_c, residual=kind)
-    # Lower by more than rounding: 1e-4 of the cost, and more than residuals of 1e-13 rad
-    # a row (noise-free data: both costs ~1e-29, one as good as the other).
-    floor = max(1e-4 * refinement.cost_after, 1e-26 * int(inliers.sum()))
-    if not other.cost_after < refinement.cost_after - floor:
-        return refinement
-    fronts = front_share(used, np.stack([refinement.pose.R_2_1, other.pose.R_2_1]),
-                         np.stack([refinement.pose.t_2_1, other.pose.t_2_1]))
-    if fronts[1] < fronts[0]:
+    if not _lower_and_in_front(used, refinement, other):
         return refinement
     notes.append(f"the refinement from the linear estimate reached a lower minimum "
                  f"(cost {other.cost_after:.6g} against {refinement.cost_after:.6g} from "
                  f"RANSAC's pose): kept")
     return other
+
+
+def _lower_and_in_front(used: RayPairs, refinement, other) -> bool:
+    """Whether the refinement ``other`` of the same rows ``used`` reached a lower minimum than
+    ``refinement`` by more than rounding (1e-4 of the cost, and more than residuals of
+    1e-13 rad a row: noise-free data have both costs ~1e-29, one as good as the other)
+    without putting fewer of their rays in front of the cameras."""
+    floor = max(1e-4 * refinement.cost_after, 1e-26 * len(used))
+    if not other.cost_after < refinement.cost_after - floor:
+        return False
+    fronts = front_share(used, np.stack([refinement.pose.R_2_1, other.pose.R_2_1]),
+                         np.stack([refinement.pose.t_2_1, other.pose.t_2_1]))
+    return not fronts[1] < fronts[0]
+
+
+#: Restarts of :func:`_edge_restarts`: this many standard deviations along the least
+#: determined direction of the rotation, both ways.
+EDGE_SIGMAS = 2.0
+
+
+def _edge_restarts(rays: RayPairs, refinement, inliers, kind: str, notes):
+    """The least squares of the final inliers restarted from the edges of its own confidence
+    region, the rotation turned by ``EDGE_SIGMAS`` standard deviations both ways along its
+    least determined direction (the covariance's largest eigenvalue, where the cost is
+    flattest); the lowest minimum is kept (by more than rounding, no fewer rays in front:
+    :func:`_lower_and_in_front`).
+
+    The angular cost can have two minima closer than the precision it reports: on a central
+    / x-slit pair at 50 % outliers whose final inliers were exactly the true ones, RANSAC's
+    pose led to one 0.6 % above the other, 0.096 deg off against the optimum's 0.030 with a
+    reported std of 0.047 deg. (Restarts along all three directions found nothing more on
+    480 seeds of the outlier bench, at three times the cost: ~15 ms a 200-row pair.) Not
+    above :data:`SECOND_START_ROWS` rows or below a minimal sample's, nor when the
+    refinement was not plain least squares on the final inliers or has no finite
+    covariance."""
+    cov = np.asarray(refinement.covariance)[:3, :3]
+    if (not minimal.SAMPLE_SIZE <= inliers.sum() <= SECOND_START_ROWS
+            or refinement.n_used != inliers.sum() or refinement.residual != kind
+            or not np.all(np.isfinite(cov))):
+        return refinement
+    lam, V = np.linalg.eigh(cov)
+    if not lam[-1] > 0.0:
+        return refinement
+    step = EDGE_SIGMAS * math.sqrt(lam[-1]) * V[:, -1]
+    steps = np.stack([step, -step])
+    used = rays.subset(inliers)
+    best = refinement
+    for R in rotations.exp(steps) @ refinement.pose.R_2_1:
+        other = refine(used, Pose(R, refinement.pose.t_2_1), residual=kind)
+        if _lower_and_in_front(used, best, other):
+            best = other
+    if best is not refinement:
+        notes.append(f"restarted within its confidence region, the refinement reached a "
+                     f"lower minimum (cost {best.cost_after:.6g} against "
+                     f"{refinement.cost_after:.6g}): kept")
+    return best
 
 
 def _note_newly_fixed(determined: dict, start_determined: dict, refinement, notes: list):
