@@ -467,8 +467,10 @@ def _refined(rays: RayPairs, pose_c: Pose, inliers, kind: str, result, options, 
     """Step 3: the refinement on the inliers, canonical frames: after RANSAC with
     ``loss="auto"`` the mixture likelihood (:func:`.mixture._mixture_refinement`), otherwise
     the named loss scaled by the residuals' MAD (plain least squares for "auto"); with
-    ``loss="auto"`` also from the linear estimate's pose ``start_c`` (:func:`_lower_minimum`);
-    ``(refinement, final inliers, mixture or None)``."""
+    ``loss="auto"`` also from the linear estimate's pose ``start_c`` (:func:`_lower_minimum`)
+    and from the edges of its confidence region (:func:`_edge_restarts`), when it is plain
+    least squares of the final inliers (:func:`_final_least_squares`); ``(refinement, final
+    inliers, mixture or None)``."""
     mixture = None
     if result is not None and options.loss == "auto":
         # The outliers' uniformity is judged over RANSAC's own window when it measured
@@ -493,21 +495,32 @@ def _refined(rays: RayPairs, pose_c: Pose, inliers, kind: str, result, options, 
         scorer = _Scorer(rays, result.residual, math.radians(result.threshold)
                          if result.residual == "angular" else result.threshold, True)
         inliers, _ = scorer.inliers(refinement.pose)
-    if options.loss == "auto" and start_c is not None:
-        refinement = _lower_minimum(rays, refinement, start_c, inliers, kind, notes)
-    if options.loss == "auto":
-        refinement = _edge_restarts(rays, refinement, inliers, kind, notes)
+    if options.loss == "auto" and _final_least_squares(refinement, inliers, kind):
+        used = rays.subset(inliers)
+        if start_c is not None and inliers.all():
+            refinement = _lower_minimum(used, refinement, start_c, kind, notes)
+        refinement = _edge_restarts(used, refinement, kind, notes)
     return refinement, inliers, mixture
 
 
-#: Above this many final inliers the second start of :func:`_lower_minimum` is skipped: the
-#: cost of a refinement over every row, where local minima of the angular cost are rare.
+#: Above this many final inliers the other starts of :func:`_lower_minimum` and
+#: :func:`_edge_restarts` are skipped: each costs a refinement over every row, where local
+#: minima of the angular cost are rare.
 SECOND_START_ROWS = 50_000
 
 
-def _lower_minimum(rays: RayPairs, refinement, start_c: Pose, inliers, kind: str, notes):
-    """The refinement of the final inliers from the linear estimate's pose too (canonical
-    frames), kept when it reaches a lower cost: the angular cost has local minima (an x-slit
+def _final_least_squares(refinement, inliers, kind: str) -> bool:
+    """Whether ``refinement`` is plain least squares of the final ``inliers`` (bool, (N,)),
+    at most :data:`SECOND_START_ROWS` of them: then a refinement of the same rows from
+    another start (:func:`_lower_minimum`, :func:`_edge_restarts`) has a cost to compare."""
+    n = int(inliers.sum())
+    return n <= SECOND_START_ROWS and refinement.n_used == n and refinement.residual == kind
+
+
+def _lower_minimum(used: RayPairs, refinement, start_c: Pose, kind: str, notes):
+    """The refinement of the final inliers ``used`` (every row: :func:`_refined` asks only
+    then) from the linear estimate's pose too (canonical frames), kept when it reaches a
+    lower cost: the angular cost has local minima (an x-slit
     pair at 1 px: RANSAC's pose led to one 1.4 % above the optimum, 2.3x its rotation
     error). Both are plain least squares on the same rows, so their costs compare.
 
@@ -517,12 +530,7 @@ def _lower_minimum(rays: RayPairs, refinement, start_c: Pose, inliers, kind: str
     whose rays all meet far away, at a lower cost and a wrong rotation. Nor when the other
     minimum puts fewer of the inliers' rays in front of their cameras: on the real stereo
     rig's two-camera files the linear start led to poses 77-166 deg off with every ray
-    behind, fitting better than the truth. Nothing is done above :data:`SECOND_START_ROWS`
-    rows either."""
-    if (not inliers.all() or inliers.sum() > SECOND_START_ROWS
-            or refinement.n_used != inliers.sum() or refinement.residual != kind):
-        return refinement
-    used = rays.subset(inliers)
+    behind, fitting better than the truth."""
     other = refine(used, start_c, residual=kind)
     if not _lower_and_in_front(used, refinement, other):
         return refinement
@@ -550,8 +558,8 @@ def _lower_and_in_front(used: RayPairs, refinement, other) -> bool:
 EDGE_SIGMAS = 2.0
 
 
-def _edge_restarts(rays: RayPairs, refinement, inliers, kind: str, notes):
-    """The least squares of the final inliers restarted from the edges of its own confidence
+def _edge_restarts(used: RayPairs, refinement, kind: str, notes):
+    """The least squares of the final inliers ``used`` restarted from the edges of its own confidence
     region, the rotation turned by ``EDGE_SIGMAS`` standard deviations both ways along its
     least determined direction (the covariance's largest eigenvalue, where the cost is
     flattest); the lowest minimum is kept (by more than rounding, no fewer rays in front:
@@ -562,20 +570,15 @@ def _edge_restarts(rays: RayPairs, refinement, inliers, kind: str, notes):
     pose led to one 0.6 % above the other, 0.096 deg off against the optimum's 0.030 with a
     reported std of 0.047 deg. (Restarts along all three directions found nothing more on
     480 seeds of the outlier bench, at three times the cost: ~15 ms a 200-row pair.) Not
-    above :data:`SECOND_START_ROWS` rows or below a minimal sample's, nor when the
-    refinement was not plain least squares on the final inliers or has no finite
-    covariance."""
+    on fewer rows than a minimal sample, nor without a finite covariance."""
     cov = np.asarray(refinement.covariance)[:3, :3]
-    if (not minimal.SAMPLE_SIZE <= inliers.sum() <= SECOND_START_ROWS
-            or refinement.n_used != inliers.sum() or refinement.residual != kind
-            or not np.all(np.isfinite(cov))):
+    if len(used) < minimal.SAMPLE_SIZE or not np.all(np.isfinite(cov)):
         return refinement
     lam, V = np.linalg.eigh(cov)
     if not lam[-1] > 0.0:
         return refinement
     step = EDGE_SIGMAS * math.sqrt(lam[-1]) * V[:, -1]
     steps = np.stack([step, -step])
-    used = rays.subset(inliers)
     best = refinement
     for R in rotations.exp(steps) @ refinement.pose.R_2_1:
         other = refine(used, Pose(R, refinement.pose.t_2_1), residual=kind)
