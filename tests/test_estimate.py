@@ -571,9 +571,17 @@ def test_linear_system_notes_say_which_rows_they_judge():
     assert rejected > 0 and degenerate and all(res.determined.values())
     assert all(w.startswith(f"linear estimate on all 300 correspondences, {rejected} of "
                             "which robust estimation then rejected: ") for w in degenerate)
+    # The linear estimate that only seeds RANSAC was extracted from the exact null space;
+    # alone, the same system's larger candidate spaces are searched.
+    skipped = res.linear.extraction.evidence["near_spaces_skipped"]
+    assert res.linear.null_dim == 1 and res.linear.rank_deficient and skipped
+    assert any("without searching the larger candidate spaces" in w for w in degenerate)
     linear = estimate(sim.corr, robust=False, refine=False)
-    assert [w for w in linear.warnings if "degenerate" in w] == \
-        [w.split("rejected: ", 1)[1] for w in degenerate]
+    assert "near_spaces_skipped" not in linear.linear.extraction.evidence
+    assert sorted(linear.linear.extraction.evidence["null_dim_tried"]) == \
+        sorted(str(m) for m in [1] + skipped)
+    notes = [w for w in linear.warnings if "degenerate" in w]
+    assert len(notes) == 1 and "candidate space, where it fits the data best" in notes[0]
 
 
 def test_given_classes_the_data_determine_skip_the_subclass_check(monkeypatch):

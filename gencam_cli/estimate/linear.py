@@ -85,6 +85,13 @@ class LinearEstimate:
     E_linear: np.ndarray
     extraction: extract.Extraction
 
+    @property
+    def rank_deficient(self) -> bool:
+        """Whether the system leaves the pose to a nonlinear search: a multi-dimensional
+        solution space (exact, or near and fitting better), or a nearly degenerate system
+        whose larger candidate spaces were not searched (``near_spaces=False``)."""
+        return self.null_dim > 1 or bool(self.extraction.evidence.get("near_spaces_skipped"))
+
     def to_json(self) -> dict:
         k2, k1 = self.E.shape
         names1 = [essential.COORD_NAMES[i] for i in self.fit1.coords]
@@ -131,7 +138,8 @@ def _fmt(values) -> str:
 
 
 def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
-                    R_init=None, seed: int = 0, search: bool = True) -> LinearEstimate:
+                    R_init=None, seed: int = 0, search: bool = True,
+                    near_spaces: bool = True) -> LinearEstimate:
     """The linear estimate of the pose for given classes of the two views.
 
     Parameters
@@ -148,6 +156,13 @@ def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
     search : bool
         With ``R_init``: False skips the rotation grid and polishes from ``R_init`` only
         (for a robust stage re-fitting its hypothesis on inliers: ~10x faster).
+    near_spaces : bool
+        Under noise, also extract from the larger candidate spaces of a nearly degenerate
+        system (:func:`_candidate_dims`). False extracts from the exact null space alone (and
+        a multi-dimensional one's next singular vector) and lists the dimensions left out
+        in ``evidence["near_spaces_skipped"]``: for the start of a robust stage, which
+        estimates again on its inliers (wrong matches alone make the system of every row
+        look nearly degenerate, and each space costs an extraction).
 
     Returns
     -------
@@ -167,11 +182,14 @@ def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
     R_init_n = None
     if R_init is not None:
         R_init_n = fit2.R_c_v @ np.asarray(R_init, float) @ fit1.R_c_v.T
-    dims = _candidate_dims(sol.singular_values, null_exact, emap.rank)
+    exact_dims, near_dims = _candidate_dims(sol.singular_values, null_exact, emap.rank)
+    dims = exact_dims + near_dims if near_spaces else exact_dims
     # A free scale is reported as a unit baseline in file units: 1 / scale normalised.
     null_dim, ext = _best_extraction(emap, sol, dims, cheirality, R_init_n,
                                      unit=1.0 / cond1.scale, search=search)
-    ext.evidence["near_degenerate"] = len(dims) > 1 or null_exact > 1
+    ext.evidence["near_degenerate"] = bool(near_dims) or null_exact > 1
+    if near_dims and not near_spaces:
+        ext.evidence["near_spaces_skipped"] = near_dims
     ext.evidence["null_dim_exact"] = null_exact
     ext.evidence["planarity"] = _planarity(cheirality, ext.R, ext.t)
     determined = dict(ext.determined)
@@ -242,14 +260,15 @@ def _cheirality_sample(corr, fit1, fit2, cond1, cond2, seed: int) -> extract.Che
                               _slack(corr.view2, fit2, cond2))
 
 
-def _candidate_dims(s: np.ndarray, null_exact: int, rank: int) -> list:
-    """The dimensions of the candidate spaces (the last singular vectors of the design matrix,
-    singular values ``s`` descending) the pose is extracted from, the exact null space first.
+def _candidate_dims(s: np.ndarray, null_exact: int, rank: int) -> tuple:
+    """(exact, near): the dimensions of the candidate spaces (the last singular vectors of the
+    design matrix, singular values ``s`` descending) the pose is extracted from, the exact
+    null space first.
 
     The null space's dimension is exact only without noise. Under noise a degenerate
     configuration (a rig whose pairs stay within a camera, a model more general than the
     rays) leaves the next singular values close to the smallest: then the pose is also
-    extracted from the 2- and 3-dimensional candidate spaces (those within ``NEAR_GAP``).
+    extracted from the larger candidate spaces within ``NEAR_GAP`` (``near``).
     """
     dims = [null_exact]
     if null_exact > _NEAR_MAX:
@@ -260,10 +279,9 @@ def _candidate_dims(s: np.ndarray, null_exact: int, rank: int) -> list:
         # the true one is then the next singular vector.
         dims.append(null_exact + 1)
     base = dims[-1]
-    for m in range(base + 1, min(base + 2, rank - 2, _NEAR_MAX + 1) + 1):
-        if s[-m] <= NEAR_GAP * s[-base]:
-            dims.append(m)
-    return dims
+    near = [m for m in range(base + 1, min(base + 2, rank - 2, _NEAR_MAX + 1) + 1)
+            if s[-m] <= NEAR_GAP * s[-base]]
+    return dims, near
 
 
 def _best_extraction(emap, sol, dims, cheirality, R_init_n, unit: float, search: bool):

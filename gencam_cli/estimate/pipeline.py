@@ -182,7 +182,8 @@ def estimate(corr: CorrespondenceSet, options: EstimateOptions | None = None, /,
                         f"{type(options).__name__} (give the other settings as keywords)")
     opts = replace(options or EstimateOptions(), **keywords)
     fit1, fit2, how = _fits_for(corr, opts)
-    lin = estimate_linear(corr, fit1, fit2, seed=opts.seed)
+    lin = estimate_linear(corr, fit1, fit2, seed=opts.seed,
+                          near_spaces=not _ransac_follows(corr, fit1, fit2, opts))
     selection, warnings, rob = None, [], None
     if how == "classified" and opts.tol is None:
         lin, selection, warnings = _classified_selection(corr, lin, opts.seed)
@@ -226,6 +227,19 @@ def _fits_for(corr, opts: EstimateOptions):
         out.append(c.fit)
     how = "forced" if any(names) else "classified"
     return out[0], out[1], how
+
+
+def _ransac_follows(corr, fit1, fit2, opts: EstimateOptions) -> bool:
+    """Whether the robust stage will run RANSAC (:func:`robust.ransac_runs`; never for two
+    central_infinite views, :func:`_robust_stage`). The linear estimate of every row then
+    only seeds it, and is extracted from its exact null space alone: wrong matches make the
+    system look nearly degenerate, and searching its larger candidate spaces was the largest
+    cost of a 200-row pair. (Its rank deficiency still calls the nonlinear solve when RANSAC
+    finds no good hypothesis: :attr:`LinearEstimate.rank_deficient`.)"""
+    if fit1.name == fit2.name == "central_infinite":
+        return False
+    n_min = essential.factor_map(fit1.basis, fit2.basis).n_min
+    return robust.ransac_runs(opts.robust, len(corr), n_min)
 
 
 def _classified_selection(corr, lin: LinearEstimate, seed: int):
@@ -284,7 +298,8 @@ def _undetermined_warnings(lin: LinearEstimate, warnings: list):
     near) solution space and of parts of the pose the data leave free beyond what the classes
     do; ``failure`` is the message a ``strict`` estimate raises (None when nothing the classes
     could determine is free), naming its cause among ``warnings`` (a homography, a plane)."""
-    if all(lin.determined.values()) and lin.null_dim <= 1:
+    skipped = lin.extraction.evidence.get("near_spaces_skipped")
+    if all(lin.determined.values()) and lin.null_dim <= 1 and not skipped:
         return [], None
     notes = []
     undetermined = [k for k, v in lin.determined.items() if not v]
@@ -302,6 +317,13 @@ def _undetermined_warnings(lin: LinearEstimate, warnings: list):
                      f"taken from that {lin.null_dim}-dimensional candidate space, where "
                      f"it fits the data best" + ("" if not undetermined
                                                  else "; the data do not fix the pose"))
+    elif skipped:
+        k = skipped[-1]
+        notes.append(f"the linear system is nearly degenerate (its {k} smallest singular "
+                     f"values {_fmt(lin.singular_values[-k:])} are within a factor "
+                     f"{NEAR_GAP:g}; exact null space of dimension {exact}): robust "
+                     f"estimation started from its exact null space, without searching the "
+                     f"larger candidate spaces")
     if not undetermined or _expected_undetermined(lin) == set(undetermined):
         return notes, None
     msg = (f"the data do not determine the {', '.join(undetermined)} of the pose "

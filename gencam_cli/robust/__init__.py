@@ -25,7 +25,7 @@ from .pipeline import (AUTO_ROBUST_FACTOR, AUTO_ROBUST_MIN, DEPTH_BOUNDS, DETERM
                        GOOD_SHARE, PLANE_PARALLEL_CLASSES, PLANE_PARALLEL_DEG, RobustEstimate,
                        canonical_pose, directions_near_plane, estimate_robust,
                        found_good_hypothesis, from_linear, hypothesis_choice,
-                       precision_verdict, to_canonical, view_pose)
+                       precision_verdict, ransac_runs, to_canonical, view_pose)
 
 __all__ = [
     "AMBIGUITY_RATIO", "AUTO_ROBUST_FACTOR", "AUTO_ROBUST_MIN", "DEFAULT_THRESHOLD_DEG",
@@ -36,6 +36,7 @@ __all__ = [
     "RansacResult", "RobustEstimate", "SCORE_ROWS", "STUDENTIZED_LIMIT", "UNIFORM_TEST_MIN",
     "WINDOW_SIGMAS", "canonical_pose", "directions_near_plane", "estimate_robust",
     "fit_mixture", "found_good_hypothesis", "from_linear", "global_starts",
-    "hypothesis_choice", "mixture_loss", "precision_verdict", "ransac", "required_iterations",
+    "hypothesis_choice", "mixture_loss", "precision_verdict", "ransac", "ransac_runs",
+    "required_iterations",
     "solve_global", "to_canonical", "view_pose",
 ]

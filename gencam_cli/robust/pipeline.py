@@ -639,6 +639,15 @@ AUTO_ROBUST_FACTOR = 2
 AUTO_ROBUST_MIN = 3 * minimal.SAMPLE_SIZE
 
 
+def ransac_runs(robust: bool | None, n: int, n_min: int) -> bool:
+    """Whether :func:`from_linear` runs RANSAC on ``n`` correspondences of classes whose
+    linear minimum is ``n_min``: as ``robust`` says, or for None when ``n`` is at least
+    ``AUTO_ROBUST_FACTOR`` times ``n_min`` and at least ``AUTO_ROBUST_MIN``."""
+    if robust is None:
+        return n >= max(AUTO_ROBUST_FACTOR * n_min, AUTO_ROBUST_MIN)
+    return bool(robust)
+
+
 def from_linear(corr: CorrespondenceSet, linear: LinearEstimate, robust: bool | None = None,
                 refine: bool = True, seed: int = 0, confidence: float = 0.999,
                 max_iterations: int = 10_000, threshold: float | None = None,
@@ -655,8 +664,8 @@ def from_linear(corr: CorrespondenceSet, linear: LinearEstimate, robust: bool | 
     linear : estimate.LinearEstimate
         Read (duck typing, any object with these attributes does): ``fit1``, ``fit2`` (the
         views' classes.ClassFit), ``pose`` (the starting Pose, view frames), ``determined``
-        (dict), ``n_min`` (the linear minimum of correspondences, int) and ``null_dim`` (the
-        linear system's null-space dimension, int).
+        (dict), ``n_min`` (the linear minimum of correspondences, int) and
+        ``rank_deficient`` (bool: the linear system leaves the pose to a nonlinear search).
     robust : bool, optional
         Default: when ``len(corr)`` is at least ``AUTO_ROBUST_FACTOR`` times the linear
         minimum and at least ``AUTO_ROBUST_MIN``.
@@ -673,8 +682,7 @@ def from_linear(corr: CorrespondenceSet, linear: LinearEstimate, robust: bool | 
         None for ``robust=False, refine=False`` (the plain linear estimate stands).
     """
     n = len(corr)
-    if robust is None:
-        robust = n >= max(AUTO_ROBUST_FACTOR * linear.n_min, AUTO_ROBUST_MIN)
+    robust = ransac_runs(robust, n, linear.n_min)
     if not robust and not refine:
         if threshold is not None or threshold_deg is not None:
             raise InputError("a threshold needs robust estimation (--robust)")
@@ -687,4 +695,4 @@ def from_linear(corr: CorrespondenceSet, linear: LinearEstimate, robust: bool | 
                            refine_pose=refine, seed=seed, confidence=confidence,
                            max_iterations=max_iterations, threshold=threshold,
                            threshold_deg=threshold_deg, bounds=bounds,
-                           rank_deficient=linear.null_dim > 1 and n >= minimal.SAMPLE_SIZE)
+                           rank_deficient=linear.rank_deficient and n >= minimal.SAMPLE_SIZE)
