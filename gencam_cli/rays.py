@@ -110,9 +110,13 @@ class RaySet:
                       _camera(camera, len(self)), self.viewpoint)
 
     def transformed(self, R_b_a, t_b_a) -> "RaySet":
-        """The same rays expressed in frame b, given ``X_b = R_b_a @ X_a + t_b_a``."""
+        """The same rays expressed in frame b, given ``X_b = R_b_a @ X_a + t_b_a``: these rays
+        themselves for the identity (a non-central class's canonical frame; moving a million
+        rays by it took 0.3 s of a default estimate)."""
         R_b_a = np.asarray(R_b_a, dtype=float)
         t_b_a = np.asarray(t_b_a, dtype=float)
+        if np.array_equal(R_b_a, np.eye(3)) and not t_b_a.any():
+            return self
         viewpoint = None if self.viewpoint is None else self.viewpoint @ R_b_a.T + t_b_a
         return RaySet(self.origins @ R_b_a.T + t_b_a, self.directions @ R_b_a.T,
                       plucker.transform(self.plucker, R_b_a, t_b_a), self.camera, viewpoint)

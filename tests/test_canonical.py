@@ -4,8 +4,9 @@ random view frames, land in the class's subspace once moved to its canonical fra
 import numpy as np
 import pytest
 
-from gencam_cli import classes, plucker
+from gencam_cli import classes, plucker, robust
 from gencam_cli.errors import InputError
+from gencam_cli.simulate import simulate
 
 
 def _in_subspace(fit, lines_v):
@@ -141,3 +142,21 @@ def test_classify_does_not_import_scipy():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_identity_frame_keeps_the_rays_themselves():
+    """A non-central class's canonical frame is the identity: the robust stage's move into it
+    keeps the rays themselves (moving a million rays by it cost 0.3 s and 190 MB), and any
+    other frame still moves them (against the transform written out)."""
+    sim = simulate("non_central", n=50, seed=3)
+    rays = sim.corr.view1
+    assert rays.transformed(np.eye(3), np.zeros(3)) is rays
+    fit = classes.non_central()
+    corr_c = robust.to_canonical(sim.corr, fit, fit)
+    assert corr_c.view1 is sim.corr.view1 and corr_c.view2 is sim.corr.view2
+    R = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    t = np.array([0.0, 0.0, 1e-300])   # tiny but not zero: a move
+    moved = rays.transformed(R, t)
+    assert moved is not rays
+    np.testing.assert_allclose(moved.origins, rays.origins @ R.T + t, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(moved.directions, rays.directions @ R.T, rtol=0, atol=1e-15)
