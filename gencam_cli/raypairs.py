@@ -169,7 +169,10 @@ def _bilinear_tables(rays: RayPairs) -> dict:
 
 def _size_of(o1: np.ndarray, o2: np.ndarray) -> float:
     """:meth:`RayPairs.size` of the rays observed at ``o1``, ``o2`` (N, 3)."""
-    s = float(np.sqrt(np.mean(np.concatenate([o1, o2]) ** 2) * 3.0))
+    # The sums of squares without the (2N, 3) copy and its square: each RayPairs of a
+    # million rows asks once (17 times in a default estimate), 29 against 4 ms a call.
+    total = float(np.einsum("ij,ij->", o1, o1) + np.einsum("ij,ij->", o2, o2))
+    s = float(np.sqrt(total / max(len(o1) + len(o2), 1)))
     return s if s > 0 else 1.0
 
 

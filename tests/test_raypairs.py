@@ -231,3 +231,18 @@ class TestBlocks:
         np.testing.assert_allclose(
             J, refine.residual_jacobian(whole, corr.truth.R_2_1, corr.truth.t_2_1)[1],
             rtol=1e-12, atol=1e-12)
+
+
+def test_size_is_the_rms_distance_of_the_origins():
+    """RayPairs.size: the RMS distance of both views' origins from their frames' origins
+    (sums of squares, no copy of the rows), 1 when every origin is at its frame's origin."""
+    rng = np.random.default_rng(5)
+    o1, o2 = rng.normal(size=(300, 3)), 3.0 * rng.normal(size=(200, 3))
+    rms = np.sqrt(np.mean(np.sum(np.concatenate([o1, o2]) ** 2, axis=1)))
+    assert raypairs._size_of(o1, o2) == pytest.approx(rms, rel=1e-13)
+    assert raypairs._size_of(np.zeros((4, 3)), np.zeros((4, 3))) == 1.0
+    sim = simulate.simulate("non_central", n=50, seed=2)
+    pairs = raypairs.RayPairs.from_correspondences(sim.corr)
+    expected = np.sqrt(np.mean(np.sum(np.concatenate([sim.corr.view1.origins,
+                                                       sim.corr.view2.origins]) ** 2, axis=1)))
+    assert pairs.size() == pytest.approx(expected, rel=1e-13)
