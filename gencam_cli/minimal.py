@@ -498,8 +498,9 @@ class GeneralizedEigensolver:
     def __init__(self, pairs, R_starts=None):
         self.central = pairs.central()
         self.scale = 1.0 if self.central else pairs.size()
-        self.L1 = np.concatenate([pairs.a1, pairs.b1 / self.scale], axis=1)
-        self.L2 = np.concatenate([pairs.a2, pairs.b2 / self.scale], axis=1)
+        # The lines are made per sample (its 8 rows), not for all N rows at once: a copy of
+        # a million rows is most of what RANSAC's set-up cost.
+        self.pairs, self.n = pairs, len(pairs)
         self.R_starts = None if R_starts is None else np.asarray(
             R_starts, dtype=float).reshape(-1, 3, 3)
 
@@ -519,6 +520,9 @@ class GeneralizedEigensolver:
         starts = self.R_starts
         if R_hint is not None:
             starts = R_hint[None] if starts is None else np.concatenate([starts, R_hint[None]])
-        R, t, lam = solve(self.L1[sample], self.L2[sample], starts, central=self.central,
-                          best_only=False, essential_starts=essential_starts)
+        p = self.pairs
+        L1 = np.concatenate([p.a1[sample], p.b1[sample] / self.scale], axis=-1)
+        L2 = np.concatenate([p.a2[sample], p.b2[sample] / self.scale], axis=-1)
+        R, t, lam = solve(L1, L2, starts, central=self.central, best_only=False,
+                          essential_starts=essential_starts)
         return Candidates(R, t * self.scale, lam)

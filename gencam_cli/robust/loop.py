@@ -329,7 +329,7 @@ def lo_ransac(solver, scorer: "_Scorer", probe: "_Scorer", options: LoopOptions,
     Parameters
     ----------
     solver
-        ``sample_size`` (int), ``L1`` (N rows to sample from) and ``solve(sample (S, m),
+        ``sample_size`` (int), ``n`` (the N rows to sample from) and ``solve(sample (S, m),
         R_hint, essential_starts) -> minimal.Candidates`` (:class:`minimal.GeneralizedEigensolver`).
     scorer, probe : _Scorer
         MSAC scores of hypotheses on the scored rows, and on the probe rows.
@@ -342,7 +342,7 @@ def lo_ransac(solver, scorer: "_Scorer", probe: "_Scorer", options: LoopOptions,
     (pool, drawn, lo_runs)
         ``pool``: up to :data:`POOL_SIZE` entries ``(score, count, pose)``, best first.
     """
-    m, n = solver.sample_size, len(solver.L1)
+    m, n = solver.sample_size, solver.n
     n_scored = len(scorer.rays)
     pool, best_count, drawn, lo_runs, needed = [], 0, 0, 0, math.inf
     while drawn < min(needed, options.max_iterations):
