@@ -559,6 +559,28 @@ def test_residual_summary_beyond_the_sample_size_is_a_seeded_sample(monkeypatch)
                                rtol=1e-12)
 
 
+def test_residual_summary_of_inliers_samples_among_them(monkeypatch):
+    """After robust estimation the summary is of the inliers; beyond RESIDUAL_SAMPLE of them
+    it is a seeded sample drawn among their indices, the same rows as a sample of the
+    inliers' own subset (nothing outside the inliers, nothing copied first)."""
+    from gencam_cli import residuals
+    from gencam_cli.estimate import pipeline
+
+    sim = simulate.simulate("non_central", n=400, seed=4, noise_deg=0.05, outliers=0.3)
+    monkeypatch.setattr(pipeline, "RESIDUAL_SAMPLE", 100)
+    res = estimate(sim.corr, robust=True, refine=True)
+    inl = np.asarray(res.robust["inlier_mask"], bool)
+    summary = res.residuals
+    assert summary["on"] == "inliers" and summary["sampled"]
+    assert summary["n_correspondences"] == int(inl.sum()) and summary["n_sampled"] == 100
+    inliers = sim.corr.subset(inl)
+    pick = np.sort(np.random.default_rng(0).choice(len(inliers), 100, replace=False))
+    expected = residuals.check(inliers.subset(pick), res.pose, determined=res.determined)
+    for key in ("rms", "median", "p90", "max"):   # the same rows: equal to rounding
+        np.testing.assert_allclose(summary["angle_deg"][key], expected["angle_deg"][key],
+                                   rtol=1e-12)
+
+
 def test_linear_system_notes_say_which_rows_they_judge():
     """Wrong matches make the linear system of all rows look nearly degenerate; when the
     robust stage then rejects them, the note says it judged all rows (so that a sound,

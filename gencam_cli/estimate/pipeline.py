@@ -371,31 +371,34 @@ def _result(corr, lin: LinearEstimate, warnings, opts: EstimateOptions, selectio
         warnings.append(f"{_class_label(lin.fit1, lin.fit2)}: the rotation is not determined "
                         "by any method, so robust estimation and refinement do not apply: "
                         "the linear estimate stands (one member of the solution family)")
-    pose, determined, extra = lin.pose, dict(lin.determined), None
+    pose, determined, extra, rows = lin.pose, dict(lin.determined), None, None
     if rob is not None:
         pose, determined = rob.pose, dict(rob.determined)
         extra = {**rob.to_json(), "essential_matrix": _essential_of(pose, lin).tolist()}
         warnings = list(warnings) + list(rob.notes)
         if rob.inliers.any() and not rob.inliers.all():
-            corr = corr.subset(rob.inliers)
-    res = _residual_summary(corr, pose, determined)
+            rows = np.flatnonzero(rob.inliers)
+    res = _residual_summary(corr, pose, determined, rows)
     if rob is not None and rob.ransac is not None:
         res = {**res, "on": "inliers"}
     model = {"view1": _model_name(lin.fit1), "view2": _model_name(lin.fit2)}
     return EstimateResult(pose, determined, model, lin, res, list(warnings), selection, extra)
 
 
-def _residual_summary(corr, pose: Pose, determined: dict) -> dict:
-    """:func:`residuals.check` of ``pose`` on ``corr``, on a seeded sample of
-    :data:`RESIDUAL_SAMPLE` correspondences beyond that many (the JSON says so)."""
-    sample = corr
-    if len(corr) > RESIDUAL_SAMPLE:
-        idx = np.sort(np.random.default_rng(0).choice(len(corr), RESIDUAL_SAMPLE, replace=False))
-        sample = corr.subset(idx)
-    res = residuals.check(sample, pose, determined=determined)
-    if sample is not corr:
-        res = {**res, "sampled": True, "n_sampled": RESIDUAL_SAMPLE,
-               "n_correspondences": len(corr)}
+def _residual_summary(corr, pose: Pose, determined: dict, rows=None) -> dict:
+    """:func:`residuals.check` of ``pose`` on the correspondences ``rows`` (indices into
+    ``corr``; all without), on a seeded sample of :data:`RESIDUAL_SAMPLE` of them beyond
+    that many (the JSON says so). The sample is drawn among the indices: a million-row
+    estimate's inliers are not copied to be sampled."""
+    n = len(corr) if rows is None else len(rows)
+    idx = rows
+    if n > RESIDUAL_SAMPLE:
+        pick = np.sort(np.random.default_rng(0).choice(n, RESIDUAL_SAMPLE, replace=False))
+        idx = pick if rows is None else rows[pick]
+    res = residuals.check(corr if idx is None else corr.subset(idx), pose,
+                          determined=determined)
+    if n > RESIDUAL_SAMPLE:
+        res = {**res, "sampled": True, "n_sampled": RESIDUAL_SAMPLE, "n_correspondences": n}
     return res
 
 
