@@ -67,9 +67,6 @@ _LM_RTOL = 1e-10
 # 9 x 9 quadratic forms, whose cost does not grow with the number of rays.
 _DIRECT_MAX_RAYS = 48
 
-# The generators of rotations: d(exp([w]x) R)/dw_l at w = 0 is [e_l]x R.
-_GENERATORS = skew(np.eye(3))
-
 
 def constraint_coefficients(L1: np.ndarray, L2: np.ndarray) -> np.ndarray:
     """The matrices ``C_i`` with ``[g_i; h_i] = C_i @ vec(R)`` (eq. 5, module docstring).
@@ -234,7 +231,7 @@ def _rotation_derivatives(R: np.ndarray) -> np.ndarray:
     """``vec([e_l]x R)`` (row-major) for l = 0, 1, 2: R (P, 3, 3) -> (P, 3, 9), the derivative
     of ``vec(exp([w]x) R)`` in ``w_l`` at 0 (``[e_l]x R`` stacks ``e_l x`` of R's columns:
     rows (0, -R_2, R_1), (R_2, 0, -R_0), (-R_1, R_0, 0)), by copying rows instead of 3 P
-    products with :data:`_GENERATORS`."""
+    products with the generators ``[e_l]x``."""
     out = np.zeros((len(R), 3, 3, 3))
     out[:, 0, 1], out[:, 0, 2] = -R[:, 2], R[:, 1]
     out[:, 1, 0], out[:, 1, 2] = R[:, 2], -R[:, 0]

@@ -37,7 +37,8 @@ def test_rotation_derivatives_are_the_generators_times_R():
     rng = np.random.default_rng(5)
     R = random_rotations(rng, 7)
     fast = minimal._rotation_derivatives(R)
-    plain = (minimal._GENERATORS[None] @ R[:, None]).reshape(-1, 3, 9)
+    generators = minimal.skew(np.eye(3))          # [e_l]x, l = 0, 1, 2
+    plain = (generators[None] @ R[:, None]).reshape(-1, 3, 9)
     np.testing.assert_array_equal(fast, plain)
     h = 1e-6
     for l in range(3):
