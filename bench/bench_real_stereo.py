@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from bench._util import print_table
-from bench.peers import FOCAL_PX, THRESHOLD_PX, poselib_problem, rotation_error_deg
+from bench import poselib_process
+from bench.peers import rotation_error_deg, views
 from gencam_cli import estimate as est
 from gencam_cli import io
 from gencam_cli import refine as rf
@@ -32,10 +33,7 @@ DEFAULT_DIR = Path(__file__).resolve().parent.parent / ".." / "shared" / "data" 
 
 
 def run_poselib(poselib, corr):
-    problem = poselib_problem(poselib, corr)
-    pose, _ = poselib.estimate_generalized_relative_pose(
-        *problem, {"max_epipolar_error": THRESHOLD_PX / FOCAL_PX, "seed": 0}, {})
-    return np.asarray(pose.R)
+    return poselib_process.estimate(poselib, *views(corr), seed=0)[0]
 
 
 def main(argv=None):

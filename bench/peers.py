@@ -28,12 +28,12 @@ import time
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from bench import poselib_process
 from bench._util import print_table, run_process
+from bench.poselib_process import FOCAL_PX, THRESHOLD_PX
 from gencam_cli import classes, io, robust
 from gencam_cli.simulate import simulate
 
-FOCAL_PX = 500.0
-THRESHOLD_PX = 3.05            # = robust.DEFAULT_THRESHOLD_DEG at 500 px
 QUICK = bool(os.environ.get("BENCH_QUICK"))
 TRIALS = 2 if QUICK else 5
 
@@ -46,59 +46,15 @@ def translation_error(t, t_true) -> float:
     return float(np.linalg.norm(t - t_true) / np.linalg.norm(t_true))
 
 
-def rig_cameras(rays):
-    """Per camera id: (R_k, t_k) with ``x_cam = R_k X_view + t_k``, from the rays' common
-    origin (the centre) and mean direction (the optical axis)."""
-    cams = {}
-    for k in np.unique(rays.camera):
-        sel = rays.camera == k
-        center = rays.origins[sel].mean(axis=0)
-        d = rays.directions[sel] / np.linalg.norm(rays.directions[sel], axis=1, keepdims=True)
-        z = d.mean(axis=0)
-        z /= np.linalg.norm(z)
-        x = np.cross([0.0, 1.0, 0.0], z)
-        x /= np.linalg.norm(x)
-        R_k = np.stack([x, np.cross(z, x), z])
-        cams[int(k)] = (R_k, -R_k @ center)
-    return cams
-
-
-def poselib_problem(poselib, corr):
-    """PoseLib's matches, extrinsics and cameras from a rig's correspondence set."""
-    cams1, cams2 = rig_cameras(corr.view1), rig_cameras(corr.view2)
-    ids1, ids2 = sorted(cams1), sorted(cams2)
-
-    def points(rays, cams, sel, k):
-        d = rays.directions[sel] @ cams[k][0].T
-        return d[:, :2] / d[:, 2:3]
-
-    matches = []
-    for i, k1 in enumerate(ids1):
-        for j, k2 in enumerate(ids2):
-            sel = (corr.view1.camera == k1) & (corr.view2.camera == k2)
-            if not sel.any():
-                continue
-            m = poselib.PairwiseMatches()
-            m.cam_id1, m.cam_id2 = i, j
-            m.x1 = points(corr.view1, cams1, sel, k1)
-            m.x2 = points(corr.view2, cams2, sel, k2)
-            matches.append(m)
-    camera = {"model": "PINHOLE", "width": 2, "height": 2, "params": [1.0, 1.0, 0.0, 0.0]}
-
-    def ext(cams, ids):
-        out = []
-        for k in ids:
-            p = poselib.CameraPose()
-            p.R, p.t = cams[k][0], cams[k][1]
-            out.append(p)
-        return out
-
-    return matches, ext(cams1, ids1), [camera] * len(ids1), ext(cams2, ids2), \
-        [camera] * len(ids2)
+def views(corr) -> tuple[dict, dict]:
+    """The two views of ``corr`` as the arrays :func:`bench.poselib_process.problem` reads."""
+    return tuple({"origins": v.origins, "directions": v.directions, "camera": v.camera}
+                 for v in (corr.view1, corr.view2))
 
 
 def run_poselib(poselib, corr, seed):
-    problem = poselib_problem(poselib, corr)
+    """PoseLib's call alone (the problem built before the clock starts): (R, t, seconds)."""
+    problem = poselib_process.problem(poselib, *views(corr))
     opt = {"max_epipolar_error": THRESHOLD_PX / FOCAL_PX, "seed": seed}
     start = time.perf_counter()
     pose, info = poselib.estimate_generalized_relative_pose(*problem, opt, {})
@@ -116,14 +72,17 @@ def run_gencam(corr, seed):
     return res.pose.R_2_1, res.pose.t_2_1, time.perf_counter() - start
 
 
-def run_gencam_process(corr, tmp):
-    """The default ``gencam estimate`` as users run it, a whole process on an HDF5 file of
-    the same correspondences: (R, t, wall seconds, CPU seconds)."""
+def run_processes(corr, tmp, seed):
+    """The default ``gencam estimate`` as users run it, and a PoseLib script
+    (:mod:`bench.poselib_process`), each a whole process on one HDF5 file of the same
+    correspondences: ((R, t, wall seconds, CPU seconds) of gencam, PoseLib's wall seconds)."""
     path = os.path.join(tmp, "pair.h5")
     io.write_correspondences(path, corr)
     wall, cpu, _, out = run_process([sys.executable, "-m", "gencam_cli", "estimate", path])
     result = json.loads(out)
-    return np.asarray(result["R"]), np.asarray(result["t"]), wall, cpu
+    peer_wall, _, _, _ = run_process([sys.executable, "-m", "bench.poselib_process", path,
+                                      str(seed)])
+    return (np.asarray(result["R"]), np.asarray(result["t"]), wall, cpu), peer_wall
 
 
 def main():
@@ -147,15 +106,16 @@ def main():
                 stats[name].append((rotation_error_deg(R, truth.R_2_1),
                                     translation_error(t, truth.t_2_1), seconds))
             with tempfile.TemporaryDirectory() as tmp:
-                R, t, wall, cpu = run_gencam_process(sim.corr, tmp)
-            stats["process"].append((rotation_error_deg(R, truth.R_2_1), wall, cpu))
+                (R, t, wall, cpu), peer_wall = run_processes(sim.corr, tmp, trial)
+            stats["process"].append((rotation_error_deg(R, truth.R_2_1), wall, cpu,
+                                     peer_wall))
         g = np.median(np.array(stats["gencam"]), axis=0)
         p = np.median(np.array(stats["poselib"]), axis=0)
         w = np.median(np.array(stats["process"]), axis=0)
         rows.append([f"4-pinhole rig, N = {n:,}", g[0], p[0], g[0] / p[0], g[1], p[1],
                      g[1] / p[1], g[2], p[2], g[2] / p[2]])
         process_rows.append([f"4-pinhole rig, N = {n:,}", w[0], p[0], w[1], w[2], p[2],
-                             w[1] / p[2]])
+                             w[1] / p[2], w[3], w[1] / w[3]])
     # Fully non-central rays: one camera per ray.
     sim = simulate("non_central", model1="ellipsoid_mirror", n=1_000, seed=600,
                    noise_deg=math.degrees(1.0 / FOCAL_PX), outliers=0.3)
@@ -170,9 +130,12 @@ def main():
                  "PoseLib t rel", "ratio", "gencam s", "PoseLib s", "ratio"], rows)
     print_table(f"the default `gencam estimate FILE.h5` as users run it (whole process: "
                 f"start-up, reading, classification, robust, refinement, JSON) against "
-                f"PoseLib's call, median of {TRIALS} trials",
+                f"PoseLib's call, and against a PoseLib script on the same file "
+                f"(bench/poselib_process.py, whole process: start-up, h5py, the call), "
+                f"median of {TRIALS} trials",
                 ["data", "gencam rot deg", "PoseLib rot deg", "gencam wall s", "gencam cpu s",
-                 "PoseLib s", "wall ratio"], process_rows)
+                 "PoseLib call s", "ratio to call", "PoseLib process s",
+                 "ratio to process"], process_rows)
 
 
 if __name__ == "__main__":
