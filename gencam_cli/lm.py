@@ -100,9 +100,12 @@ def minimize(start: Factor, evaluate: Callable[[Any], Factor],
         # |g| is the length of the Gauss-Newton step in the metric of J^T J (Rp dx = -g).
         if np.linalg.norm(g) <= STEP_SIGMAS * r_norm / math.sqrt(max(dof, 1)):
             return cur, passes, 1
-        # min |Rp dx + g|^2 + lam |diag(scale) dx|^2, as one stacked least-squares problem.
-        M = np.vstack([Rp, math.sqrt(lam) * np.diag(scale)])
-        dx = np.linalg.lstsq(M, np.concatenate([-g, np.zeros(p)]), rcond=None)[0]
+        # min |Rp dx + g|^2 + lam |diag(scale) dx|^2, as one stacked least-squares problem
+        # in the scaled unknowns z = scale dx: its columns are then of unit length whatever
+        # the units (lstsq's cut-off is relative to the largest singular value, so columns
+        # 1e30 apart, t in file units of 1e-15 against radians, would lose the small ones).
+        M = np.vstack([Rp / scale, math.sqrt(lam) * np.eye(p)])
+        dx = np.linalg.lstsq(M, np.concatenate([-g, np.zeros(p)]), rcond=None)[0] / scale
         predicted = 0.5 * (g @ g - np.sum((Rp @ dx + g) ** 2))
         trial = evaluate(retract(cur.state, dx))
         passes += 1

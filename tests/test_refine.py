@@ -185,19 +185,25 @@ class TestRefine:
         assert ref.singular_values[-1] < rf.NULL_TOL * ref.singular_values[0]
         assert not ref.determined["translation"]
 
-    def test_units_scale_t_and_its_deviation_only(self):
-        """Metres -> millimetres multiplies t and std(t) by 1000, leaves the rotation."""
+    @pytest.mark.parametrize("k", [1e3, 1e-30, 1e15])
+    def test_units_scale_t_and_its_deviation_only(self, k):
+        """Metres -> millimetres (or units 1e-30 or 1e15 times the file's) multiplies t and
+        std(t) by k, leaves the rotation. At 1e-30 and 1e15 the Jacobian's t columns are
+        1e30 times its rotation columns' (or 1e-15 times): the step was once solved in
+        unscaled unknowns, whose least squares cut the small columns off, and stopped at a
+        higher cost."""
         sim = simulate("non_central", n=150, seed=15, noise_deg=0.1)
         corr = sim.corr
         mm = CorrespondenceSet(
-            type(corr.view1).from_origins(corr.view1.origins * 1000, corr.view1.directions),
-            type(corr.view2).from_origins(corr.view2.origins * 1000, corr.view2.directions))
+            type(corr.view1).from_origins(corr.view1.origins * k, corr.view1.directions),
+            type(corr.view2).from_origins(corr.view2.origins * k, corr.view2.directions))
         start = sim.truth
         a = rf.refine(corr, start)
-        b = rf.refine(mm, Pose(start.R_2_1, start.t_2_1 * 1000))
+        b = rf.refine(mm, Pose(start.R_2_1, start.t_2_1 * k))
         assert rotation_error_deg(a.pose.R_2_1, b.pose.R_2_1) < 1e-8
-        np.testing.assert_allclose(b.pose.t_2_1, 1000 * a.pose.t_2_1, rtol=1e-7)
-        np.testing.assert_allclose(b.std_t, 1000 * a.std_t, rtol=1e-5)
+        np.testing.assert_allclose(b.pose.t_2_1, k * a.pose.t_2_1, rtol=1e-7)
+        np.testing.assert_allclose(b.cost_after, a.cost_after, rtol=1e-9)
+        np.testing.assert_allclose(b.std_t, k * a.std_t, rtol=1e-5)
         np.testing.assert_allclose(b.std_rotation_deg, a.std_rotation_deg, rtol=1e-5)
 
     def test_covariance_predicts_the_spread(self):
