@@ -137,7 +137,7 @@ class RayPairs:
 
     def central(self) -> bool:
         """True when every ray of both views passes through its frame's origin."""
-        tol = CENTRAL_TOL * max(self.size(), 1.0)
+        tol = CENTRAL_TOL * self.size()
         return bool(np.all(np.abs(self.b1) <= tol) and np.all(np.abs(self.b2) <= tol))
 
 
