@@ -289,12 +289,7 @@ def conditioning(fit1: ClassFit, fit2: ClassFit, lines1_v: np.ndarray, lines2_v:
         p_c = fit.R_c_v @ _nearest_from_moments(G, n) + fit.t_c_v
         delta = T @ (T.T @ p_c) if T.shape[1] else np.zeros(3)
         M = plucker.line_motion(fit.R_c_v, fit.t_c_v - delta)
-        Gn = M @ G @ M.T
-        q = np.trace(Gn[3:, 3:]) / n
-        # Rays through one point (central rays under a more general model) have distances
-        # from it at the rounding level of the coordinates: no length to scale by.
-        ref = np.trace(G[3:, 3:]) / n + p_c @ p_c
-        sq.append(q if q > 1e-20 * ref else 0.0)
+        sq.append(_spread(fit, L, G, M, p_c))
         deltas.append(delta)
         motions.append(M)
     nonzero = [q for q in sq if q > 0]
@@ -309,6 +304,32 @@ def conditioning(fit1: ClassFit, fit2: ClassFit, lines1_v: np.ndarray, lines2_v:
         out.append(Conditioning(fit.R_c_v, fit.t_c_v, delta, scale, basis, tuple(fit.coords),
                                 fit.basis, S[:, None] * M))
     return out[0], out[1]
+
+
+#: Below this share of its reference the spread read off the moved moments is rounding: the
+#: moments of rays far from the frame origin cancel to ~1e-16 of it (:func:`_spread`).
+_MOMENT_ROUNDING = 1e-10
+
+
+def _spread(fit: ClassFit, lines_v: np.ndarray, G: np.ndarray, M: np.ndarray, p_c) -> float:
+    """The mean squared distance of a view's rays from its normalised frame's origin, or 0
+    where the rays give no length to scale by: a central view (its rays pass through the
+    centre; what is left is noise), and rays through one point under a more general model
+    (their distances from it at the rounding level of the coordinates).
+
+    Read off the moved moments ``M G M^T`` (``G`` of the unit lines, view frame); where that
+    is near its rounding, which grows with the distance of the rays from the frame origin
+    (1e15 file units away, the moments cancel to 1e-16 of 1e30), the lines are moved
+    themselves (one pass, exact to the rounding of the coordinates)."""
+    if fit.name == "central":
+        return 0.0
+    n = len(lines_v)
+    q = np.trace((M @ G @ M.T)[3:, 3:]) / n
+    ref = np.trace(G[3:, 3:]) / n + p_c @ p_c
+    if q <= _MOMENT_ROUNDING * ref:
+        moved = unit_lines(lines_v) @ M[3:].T
+        q = float(np.einsum("ij,ij->", moved, moved)) / n
+    return q if q > 1e-20 * ref else 0.0
 
 
 def similarity_pose(R_n, t_n, fit1: ClassFit, cond1: Conditioning, fit2: ClassFit,

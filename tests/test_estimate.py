@@ -145,6 +145,35 @@ def test_units_scale_t_and_nothing_else(cls):
     np.testing.assert_allclose(mm.pose.t_2_1, 1000.0 * base.pose.t_2_1, rtol=1e-7)
 
 
+@pytest.mark.parametrize("cls, k", [("non_central", 1e-20), ("non_central", 1e15),
+                                    ("axial", 1e-20), ("x_slit", 1e15), ("central", 1e-20),
+                                    ("central", 1e12)])
+def test_default_pipeline_is_covariant_under_extreme_units(cls, k):
+    """The robust estimate and refinement in units 1e-20 or 1e15 times the file's: the same
+    rotation and verdict, t scaled (for central views its direction between the centres).
+    Each failed once: rays below 1e-12 units were taken for central ones (an absolute
+    tolerance), Levenberg-Marquardt's step lost the rotation's columns of a Jacobian whose
+    t columns were 1e30 times larger, and the precision of central views 1e10 units from the
+    frame origin cancelled to noise."""
+    # Without wrong matches: every residual is far inside the inlier threshold, so that no
+    # row sits on its edge, where the last bits that any change of units moves decide.
+    sim = simulate.simulate(cls, n=200, seed=4, noise_deg=0.05)
+    base = estimate(sim.corr, robust=None, refine=True)
+    assert "refine" in base.robust   # the JSON parts the robust stage added
+    moved = estimate(_scaled(sim.corr, k), robust=None, refine=True)
+    assert moved.determined == base.determined
+    np.testing.assert_allclose(moved.pose.R_2_1, base.pose.R_2_1, atol=1e-8)
+    if cls != "central":
+        np.testing.assert_allclose(moved.pose.t_2_1 / k, base.pose.t_2_1, rtol=1e-7)
+    else:
+        tc0, tc1 = (essential.canonical_pose(e.pose.R_2_1, e.pose.t_2_1, e.linear.fit1,
+                                             e.linear.fit2)[1] for e in (base, moved))
+        # t in the view frames is the centres' offset plus the unit baseline: 1e12 units from
+        # the frame origin it carries the baseline to a few of its own ulps only.
+        ulp = np.spacing(np.abs(moved.pose.t_2_1).max())
+        np.testing.assert_allclose(tc1, tc0, atol=1e-7 + 4.0 * ulp)
+
+
 # Each class twice (it was 8 examples over the 3 classes drawn at random: 480 s of the suite
 # on a loaded machine, each example two forced-model estimates with their sub-class checks).
 @pytest.mark.parametrize("cls", ("non_central", "axial", "central"))

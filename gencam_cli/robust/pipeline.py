@@ -218,7 +218,7 @@ DETERMINED_BOUNDS = {"rotation_std_deg": 1.0, "t_std_relative": 0.2}
 
 
 def precision_verdict(determined: dict, covariance, pose: Pose, bounds: dict | None = None,
-                      c1=None, c2=None):
+                      c1=None, c2=None, R_out=None):
     """What the data determine *to a usable precision*: the algebra's verdict (the refined
     Jacobian's null space) and the refined covariance within ``bounds``.
 
@@ -240,6 +240,13 @@ def precision_verdict(determined: dict, covariance, pose: Pose, bounds: dict | N
         Overrides of :data:`DETERMINED_BOUNDS` (None values keep the default).
     c1, c2 : ndarray, shape (3,), optional
         The centroids in view 1's and view 2's frames (default the frames' origins).
+    R_out : ndarray, shape (3, 3), optional
+        The rotation from view 2's frame of ``pose`` to the frame the evidence is reported in
+        (the rotation std about its axes, the displacement); default the identity. The
+        verdict is the same in every frame, but its arithmetic is not: frames far from the
+        rays (coordinates of 1e10) make ``[R c1]x`` cancel against the covariance's
+        coupling of w and t, so :func:`estimate_robust` judges in the canonical frames and
+        reports in the view frames.
 
     Returns
     -------
@@ -250,11 +257,13 @@ def precision_verdict(determined: dict, covariance, pose: Pose, bounds: dict | N
     cov = np.asarray(covariance, dtype=float)
     c1 = np.zeros(3) if c1 is None else np.asarray(c1, dtype=float)
     c2 = np.zeros(3) if c2 is None else np.asarray(c2, dtype=float)
-    rot_std = float(np.degrees(np.sqrt(max(np.max(np.diag(cov)[:3]), 0.0))))
+    R_out = np.eye(3) if R_out is None else np.asarray(R_out, dtype=float)
+    cov_w = R_out @ cov[:3, :3] @ R_out.T
+    rot_std = float(np.degrees(np.sqrt(max(np.max(np.diag(cov_w)), 0.0))))
     Rc1 = pose.R_2_1 @ c1
-    d = Rc1 + pose.t_2_1 - c2
     J = np.hstack([-skew(Rc1), np.eye(3)])         # d(d) / d(w, t)
-    C_d = J @ cov @ J.T
+    d = R_out @ (Rc1 + pose.t_2_1 - c2)
+    C_d = R_out @ (J @ cov @ J.T) @ R_out.T
     d_norm = float(np.linalg.norm(d))
     u = d / d_norm if d_norm > 0 else np.zeros(3)
     along = float(np.sqrt(max(u @ C_d @ u, 0.0)))
@@ -353,8 +362,8 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
     pose = view_pose(pose_c.R_2_1, pose_c.t_2_1, fit1, fit2)
     precision = None
     if covariance is not None:
-        determined, precision = _judged_precision(corr, inliers, determined, covariance, pose,
-                                                  refinement, bounds, notes)
+        determined, precision = _judged_precision(corr, inliers, determined, refinement,
+                                                  fit1, fit2, bounds, notes)
     return RobustEstimate(pose, determined, inliers, result, refinement, covariance,
                           global_solution, mixture, notes, precision, hypotheses)
 
@@ -604,14 +613,18 @@ def _note_newly_fixed(determined: dict, start_determined: dict, refinement, note
                      f"{refinement.singular_values[0]:.3g})")
 
 
-def _judged_precision(corr, inliers, determined, covariance, pose, refinement, bounds, notes):
+def _judged_precision(corr, inliers, determined, refinement, fit1, fit2, bounds, notes):
     """Step 4: :func:`precision_verdict` with the centroids of the final inliers' origins (of
-    every row when the refined pose keeps none: a threshold below every residual), and a
-    note on what the data fix only loosely; ``(determined, precision)``."""
+    every row when the refined pose keeps none: a threshold below every residual), judged in
+    the canonical frames of the refinement (near the rays, whatever the files' origins) and
+    reported in the view frames, and a note on what the data fix only loosely;
+    ``(determined, precision)``."""
     rows = inliers if np.any(inliers) else slice(None)
+    c1, c2 = (fit.R_c_v @ np.mean(view.origins[rows], axis=0) + fit.t_c_v
+              for fit, view in ((fit1, corr.view1), (fit2, corr.view2)))
     determined, precision = precision_verdict(
-        determined, covariance, pose, bounds, np.mean(corr.view1.origins[rows], axis=0),
-        np.mean(corr.view2.origins[rows], axis=0))
+        determined, refinement.covariance, refinement.pose, bounds, c1, c2,
+        R_out=fit2.R_c_v.T)
     loose = [k for k in ("rotation", "translation", "scale")
              if refinement.determined.get(k) and not determined[k]]
     if loose:
