@@ -429,6 +429,33 @@ def test_an_honest_forced_model_is_left_untouched(cls):
     assert rotation_error_deg(result.pose.R_2_1, sim.truth.R_2_1) < 1.0
 
 
+def test_rays_forced_central_that_miss_one_point_are_said_so():
+    """An axial camera forced central (found by a QA pass): through the fitted centre the
+    noise-free rays fit only a pose 0.6 deg off, with 40 of 200 rows rejected and a small
+    std. The rays as given fit that far better (F test), the answer says so with the
+    evidence, and ``strict`` refuses it."""
+    sim = simulate.simulate("axial", n=200, seed=35)
+    result = estimate(sim.corr, model="central", robust=None, refine=True)
+    misfit = result.robust["refine"]["central_misfit"]
+    assert misfit["F"] > misfit["critical"] and misfit["rms_angle_deg_as_given"] < 1e-9
+    assert any("do not pass through one point" in w for w in result.warnings)
+    with pytest.raises(DegenerateError, match="do not pass through one point") as info:
+        estimate(sim.corr, model="central", robust=None, refine=True, strict=True)
+    assert info.value.evidence["central_misfit"]["dof"] == misfit["dof"]
+
+
+@pytest.mark.parametrize("noise", [0.0, 1e-3])
+def test_central_rays_forced_central_fit_their_centre(noise):
+    """Rays of a central camera, exact or with 1 mm of noise on their origins (which makes
+    the rays' extent the noise itself), fit through their centre as well as given: no
+    misfit, whatever the class is called."""
+    sim = simulate.simulate("central", n=200, seed=36, noise=noise, noise_deg=0.05)
+    for model in ("central", None):
+        result = estimate(sim.corr, model=model, robust=None, refine=True)
+        assert "central_misfit" not in result.robust["refine"]
+        assert not any("one point" in w for w in result.warnings)
+
+
 # --- issue 10, point 6: two central views and a candidate space of dimension >= 2 ----------
 
 @pytest.mark.parametrize("dim", [2, 3])

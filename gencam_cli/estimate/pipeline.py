@@ -204,8 +204,20 @@ def estimate(corr: CorrespondenceSet, options: EstimateOptions | None = None, /,
     notes, failure = _undetermined_warnings(lin, warnings)
     result = _result(corr, lin, warnings, opts, selection, rob, linear_notes=notes)
     if opts.strict:
+        _raise_if_misfit(corr, result)
         _raise_if_undetermined(corr, lin, result, failure)
     return result
+
+
+def _raise_if_misfit(corr, result: EstimateResult):
+    """``strict``: raise :class:`DegenerateError` when a central view's rays do not pass
+    through one point (:func:`robust.central_misfit`), with the evidence and the result."""
+    misfit = (result.robust or {}).get("refine", {}).get("central_misfit")
+    if misfit:
+        where = f"{corr.name}: " if corr.name else ""
+        note = next((w for w in result.warnings if "do not pass through one point" in w), "")
+        raise DegenerateError(where + (note or "the central model does not fit the rays"),
+                              evidence={"central_misfit": misfit}, result=result.to_json())
 
 
 def _fits_for(corr, opts: EstimateOptions):

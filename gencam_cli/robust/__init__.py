@@ -6,7 +6,9 @@
 - :mod:`.mixture`: the final refinement on a Gaussian-plus-uniform likelihood fitted by EM,
   hidden outliers, the outliers' uniformity test and depth odds;
 - :mod:`.pipeline`: ``estimate_robust`` / ``from_linear`` behind ``estimate(robust=...)``,
-  canonical frames, thresholds, the precision verdict.
+  canonical frames, thresholds;
+- :mod:`.precision`: the precision verdict (``determined`` within bounds) and the check of
+  central views' rays against their centre.
 
 Every public name is importable from ``gencam_cli.robust`` as before the split. Module
 constants are read where they are defined: patch ``robust.loop.SCORE_ROWS``, not
@@ -21,21 +23,22 @@ from .loop import (DEFAULT_THRESHOLD_DEG, ESSENTIAL_STARTS_UNTIL, FULL_SCORES, L
 from .mixture import (DEPTH_MIN_OUTLIERS, LEVERAGE_LIMIT, OUTLIER_SIGMAS,
                       REFINE_ROWS, STUDENTIZED_LIMIT, UNIFORM_TEST_MIN, WINDOW_SIGMAS,
                       _outliers_uniform, fit_mixture, mixture_loss)
-from .pipeline import (AUTO_ROBUST_FACTOR, AUTO_ROBUST_MIN, DEPTH_BOUNDS, DETERMINED_BOUNDS,
-                       GOOD_SHARE, PLANE_PARALLEL_CLASSES, PLANE_PARALLEL_DEG, RobustEstimate,
+from .pipeline import (AUTO_ROBUST_FACTOR, AUTO_ROBUST_MIN, DEPTH_BOUNDS, GOOD_SHARE,
+                       PLANE_PARALLEL_CLASSES, PLANE_PARALLEL_DEG, RobustEstimate,
                        canonical_pose, directions_near_plane, estimate_robust,
-                       found_good_hypothesis, from_linear, hypothesis_choice,
-                       precision_verdict, ransac_runs, to_canonical, view_pose)
+                       found_good_hypothesis, from_linear, hypothesis_choice, ransac_runs,
+                       to_canonical, view_pose)
+from .precision import DETERMINED_BOUNDS, MISFIT_ALPHA, central_misfit, precision_verdict
 
 __all__ = [
     "AMBIGUITY_RATIO", "AUTO_ROBUST_FACTOR", "AUTO_ROBUST_MIN", "DEFAULT_THRESHOLD_DEG",
     "DEPTH_BOUNDS", "DEPTH_MIN_OUTLIERS", "DETERMINED_BOUNDS", "ESSENTIAL_STARTS_UNTIL",
     "FULL_SCORES", "GLOBAL_CANDIDATES", "GLOBAL_SEARCH_ROWS", "GOOD_SHARE",
-    "GlobalSolution", "LEVERAGE_LIMIT", "LO_MAX_RAYS", "OUTLIER_SIGMAS",
+    "GlobalSolution", "LEVERAGE_LIMIT", "LO_MAX_RAYS", "MISFIT_ALPHA", "OUTLIER_SIGMAS",
     "PLANE_PARALLEL_CLASSES", "PLANE_PARALLEL_DEG", "POOL_SIZE", "PROBE_SIZE", "REFINE_ROWS",
     "RansacResult", "RobustEstimate", "SCORE_ROWS", "STUDENTIZED_LIMIT", "UNIFORM_TEST_MIN",
-    "WINDOW_SIGMAS", "canonical_pose", "directions_near_plane", "estimate_robust",
-    "fit_mixture", "found_good_hypothesis", "from_linear", "global_starts",
+    "WINDOW_SIGMAS", "canonical_pose", "central_misfit", "directions_near_plane",
+    "estimate_robust", "fit_mixture", "found_good_hypothesis", "from_linear", "global_starts",
     "hypothesis_choice", "mixture_loss", "precision_verdict", "ransac", "ransac_runs",
     "required_iterations",
     "solve_global", "to_canonical", "view_pose",

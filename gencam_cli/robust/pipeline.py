@@ -23,6 +23,7 @@ from ..serialize import mask_json
 from .global_solve import GlobalSolution, solve_global
 from .loop import DEFAULT_THRESHOLD_DEG, RansacResult, _Scorer, ransac, required_iterations
 from .mixture import _mixture_refinement
+from .precision import central_misfit, judged_precision, misfit_note
 
 if TYPE_CHECKING:
     from ..estimate import LinearEstimate
@@ -118,6 +119,13 @@ class RobustEstimate:
         ``{"inlier_share", "sigma", "half_width"}`` of the final refinement's likelihood
         (``loss="auto"`` after RANSAC).
     notes : list of str
+    precision : dict or None
+        The precision verdict's evidence (:func:`.precision.precision_verdict`).
+    hypotheses : dict or None
+        Which minimal solver RANSAC used, and why (:func:`hypothesis_choice`).
+    misfit : dict or None
+        Central views whose rays do not pass through one point
+        (:func:`.precision.central_misfit`).
     """
 
     pose: Pose
@@ -131,6 +139,7 @@ class RobustEstimate:
     notes: list
     precision: dict | None = None
     hypotheses: dict | None = None
+    misfit: dict | None = None
 
     def to_json(self, with_mask: bool = True) -> dict:
         out = {"n_inliers": int(self.inliers.sum()), "n_correspondences": len(self.inliers)}
@@ -151,6 +160,8 @@ class RobustEstimate:
                 ref["mixture"] = dict(self.mixture)
             if self.precision is not None:
                 ref["precision"] = dict(self.precision)
+            if self.misfit is not None:
+                ref["central_misfit"] = dict(self.misfit)
             out["refine"] = ref
         if self.global_solution is not None:
             out["nonlinear_solve"] = self.global_solution.to_json()
@@ -208,81 +219,6 @@ def hypothesis_choice(fit1, fit2, inlier_share: float, confidence: float) -> dic
     return {"solver": solver, "inlier_share": share,
             "samples_needed": {"generalized_eigensolver_8": eig,
                                f"reduced_linear_{n_min}": lin}}
-
-
-#: Default precision a part of the pose needs to count as determined (README, "determined"):
-#: the largest rotation standard deviation about any axis (degrees), and the standard
-#: deviation of t along t (the scale) and across it (the direction of the translation) as a
-#: share of |t|. ``gencam estimate --max-rotation-std-deg / --max-t-std`` change them.
-DETERMINED_BOUNDS = {"rotation_std_deg": 1.0, "t_std_relative": 0.2}
-
-
-def precision_verdict(determined: dict, covariance, pose: Pose, bounds: dict | None = None,
-                      c1=None, c2=None, R_out=None):
-    """What the data determine *to a usable precision*: the algebra's verdict (the refined
-    Jacobian's null space) and the refined covariance within ``bounds``.
-
-    The translation is judged by the camera's displacement ``d = R c1 + t - c2`` (``c1``,
-    ``c2``: the centroids of each view's ray origins, e.g. the centres of two pinholes; d is
-    then the baseline between them), which unlike t does not depend on where the files put
-    their frames: its standard deviation across d (the direction) and along d (the scale),
-    as a share of |d|.
-
-    Parameters
-    ----------
-    determined : dict
-        ``{"rotation", "translation", "scale"}`` from the algebra.
-    covariance : ndarray, shape (6, 6)
-        Of ``(w, t)`` with ``R_true = exp([w]x) R`` (radians, file units), view frames.
-    pose : Pose
-        The estimate, view frames.
-    bounds : dict, optional
-        Overrides of :data:`DETERMINED_BOUNDS` (None values keep the default).
-    c1, c2 : ndarray, shape (3,), optional
-        The centroids in view 1's and view 2's frames (default the frames' origins).
-    R_out : ndarray, shape (3, 3), optional
-        The rotation from view 2's frame of ``pose`` to the frame the evidence is reported in
-        (the rotation std about its axes, the displacement); default the identity. The
-        verdict is the same in every frame, but its arithmetic is not: frames far from the
-        rays (coordinates of 1e10) make ``[R c1]x`` cancel against the covariance's
-        coupling of w and t, so :func:`estimate_robust` judges in the canonical frames and
-        reports in the view frames.
-
-    Returns
-    -------
-    (dict, dict)
-        The verdict, and the evidence for the JSON (standard deviations and bounds).
-    """
-    b = {**DETERMINED_BOUNDS, **{k: v for k, v in (bounds or {}).items() if v is not None}}
-    cov = np.asarray(covariance, dtype=float)
-    c1 = np.zeros(3) if c1 is None else np.asarray(c1, dtype=float)
-    c2 = np.zeros(3) if c2 is None else np.asarray(c2, dtype=float)
-    R_out = np.eye(3) if R_out is None else np.asarray(R_out, dtype=float)
-    cov_w = R_out @ cov[:3, :3] @ R_out.T
-    rot_std = float(np.degrees(np.sqrt(max(np.max(np.diag(cov_w)), 0.0))))
-    Rc1 = pose.R_2_1 @ c1
-    J = np.hstack([-skew(Rc1), np.eye(3)])         # d(d) / d(w, t)
-    d = R_out @ (Rc1 + pose.t_2_1 - c2)
-    C_d = R_out @ (J @ cov @ J.T) @ R_out.T
-    d_norm = float(np.linalg.norm(d))
-    u = d / d_norm if d_norm > 0 else np.zeros(3)
-    along = float(np.sqrt(max(u @ C_d @ u, 0.0)))
-    across = float(np.sqrt(max(np.trace(C_d) - u @ C_d @ u, 0.0)))
-    limit = b["t_std_relative"] * d_norm
-    finite = bool(np.all(np.isfinite(cov)))
-    out = dict(determined)
-    out["rotation"] = bool(determined.get("rotation") and finite
-                           and rot_std <= b["rotation_std_deg"])
-    out["translation"] = bool(determined.get("translation") and finite and across <= limit)
-    out["scale"] = bool(determined.get("scale") and finite and along <= limit)
-    evidence = {"rotation_std_deg": rot_std, "displacement": d.tolist(),
-                "displacement_norm": d_norm, "t_std_along": along, "t_std_across": across,
-                "bounds": b, "algebra": dict(determined),
-                "note": "determined: fixed by the algebra and within the bounds: the largest "
-                        "rotation std about any axis; the std of the displacement "
-                        "d = R c1 + t - c2 of the ray origins' centroids across d "
-                        "(translation) and along d (scale), as a share of |d|"}
-    return out, evidence
 
 
 @single_threaded_blas
@@ -362,10 +298,13 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
     pose = view_pose(pose_c.R_2_1, pose_c.t_2_1, fit1, fit2)
     precision = None
     if covariance is not None:
-        determined, precision = _judged_precision(corr, inliers, determined, refinement,
-                                                  fit1, fit2, bounds, notes)
+        determined, precision = judged_precision(corr, inliers, determined, refinement,
+                                                 fit1, fit2, bounds, notes)
+    misfit = central_misfit(corr, rays, (fit1, fit2), inliers, refinement, seed)
+    if misfit is not None:
+        notes.append(misfit_note(misfit, (fit1, fit2)))
     return RobustEstimate(pose, determined, inliers, result, refinement, covariance,
-                          global_solution, mixture, notes, precision, hypotheses)
+                          global_solution, mixture, notes, precision, hypotheses, misfit)
 
 
 @dataclass(frozen=True)
@@ -611,31 +550,6 @@ def _note_newly_fixed(determined: dict, start_determined: dict, refinement, note
                      f"{refinement.null_space_dim}, smallest singular value "
                      f"{refinement.singular_values[-1]:.3g} of "
                      f"{refinement.singular_values[0]:.3g})")
-
-
-def _judged_precision(corr, inliers, determined, refinement, fit1, fit2, bounds, notes):
-    """Step 4: :func:`precision_verdict` with the centroids of the final inliers' origins (of
-    every row when the refined pose keeps none: a threshold below every residual), judged in
-    the canonical frames of the refinement (near the rays, whatever the files' origins) and
-    reported in the view frames, and a note on what the data fix only loosely;
-    ``(determined, precision)``."""
-    rows = inliers if np.any(inliers) else slice(None)
-    c1, c2 = (fit.R_c_v @ np.mean(view.origins[rows], axis=0) + fit.t_c_v
-              for fit, view in ((fit1, corr.view1), (fit2, corr.view2)))
-    determined, precision = precision_verdict(
-        determined, refinement.covariance, refinement.pose, bounds, c1, c2,
-        R_out=fit2.R_c_v.T)
-    loose = [k for k in ("rotation", "translation", "scale")
-             if refinement.determined.get(k) and not determined[k]]
-    if loose:
-        notes.append(f"the data fix the {', '.join(loose)} only loosely (rotation std "
-                     f"{precision['rotation_std_deg']:.3g} deg, t std "
-                     f"{precision['t_std_along']:.3g} along and "
-                     f"{precision['t_std_across']:.3g} across the displacement "
-                     f"of {precision['displacement_norm']:.3g}; bounds "
-                     f"{precision['bounds']['rotation_std_deg']:g} deg and "
-                     f"{precision['bounds']['t_std_relative']:.0%} of it): not determined")
-    return determined, precision
 
 
 def _loss_scale(rays, pose, kind) -> float:

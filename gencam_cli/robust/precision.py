@@ -1,0 +1,186 @@
+"""What the data determine, and whether the model fits: the precision verdict of the refined
+pose (``determined`` within bounds), and the check that central views' rays, projected
+through their centres for the refinement (:func:`.pipeline.to_canonical`), fit as well as
+the rays given.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..plucker import skew
+from ..raypairs import RayPairs, ray_residuals
+from ..rays import CorrespondenceSet, Pose
+from ..refine import refine
+from ..stats import f_quantile
+
+
+#: Default precision a part of the pose needs to count as determined (README, "determined"):
+#: the largest rotation standard deviation about any axis (degrees), and the standard
+#: deviation of t along t (the scale) and across it (the direction of the translation) as a
+#: share of |t|. ``gencam estimate --max-rotation-std-deg / --max-t-std`` change them.
+DETERMINED_BOUNDS = {"rotation_std_deg": 1.0, "t_std_relative": 0.2}
+
+
+def precision_verdict(determined: dict, covariance, pose: Pose, bounds: dict | None = None,
+                      c1=None, c2=None, R_out=None):
+    """What the data determine *to a usable precision*: the algebra's verdict (the refined
+    Jacobian's null space) and the refined covariance within ``bounds``.
+
+    The translation is judged by the camera's displacement ``d = R c1 + t - c2`` (``c1``,
+    ``c2``: the centroids of each view's ray origins, e.g. the centres of two pinholes; d is
+    then the baseline between them), which unlike t does not depend on where the files put
+    their frames: its standard deviation across d (the direction) and along d (the scale),
+    as a share of |d|.
+
+    Parameters
+    ----------
+    determined : dict
+        ``{"rotation", "translation", "scale"}`` from the algebra.
+    covariance : ndarray, shape (6, 6)
+        Of ``(w, t)`` with ``R_true = exp([w]x) R`` (radians, file units), view frames.
+    pose : Pose
+        The estimate, view frames.
+    bounds : dict, optional
+        Overrides of :data:`DETERMINED_BOUNDS` (None values keep the default).
+    c1, c2 : ndarray, shape (3,), optional
+        The centroids in view 1's and view 2's frames (default the frames' origins).
+    R_out : ndarray, shape (3, 3), optional
+        The rotation from view 2's frame of ``pose`` to the frame the evidence is reported in
+        (the rotation std about its axes, the displacement); default the identity. The
+        verdict is the same in every frame, but its arithmetic is not: frames far from the
+        rays (coordinates of 1e10) make ``[R c1]x`` cancel against the covariance's
+        coupling of w and t, so :func:`estimate_robust` judges in the canonical frames and
+        reports in the view frames.
+
+    Returns
+    -------
+    (dict, dict)
+        The verdict, and the evidence for the JSON (standard deviations and bounds).
+    """
+    b = {**DETERMINED_BOUNDS, **{k: v for k, v in (bounds or {}).items() if v is not None}}
+    cov = np.asarray(covariance, dtype=float)
+    c1 = np.zeros(3) if c1 is None else np.asarray(c1, dtype=float)
+    c2 = np.zeros(3) if c2 is None else np.asarray(c2, dtype=float)
+    R_out = np.eye(3) if R_out is None else np.asarray(R_out, dtype=float)
+    cov_w = R_out @ cov[:3, :3] @ R_out.T
+    rot_std = float(np.degrees(np.sqrt(max(np.max(np.diag(cov_w)), 0.0))))
+    Rc1 = pose.R_2_1 @ c1
+    J = np.hstack([-skew(Rc1), np.eye(3)])         # d(d) / d(w, t)
+    d = R_out @ (Rc1 + pose.t_2_1 - c2)
+    C_d = R_out @ (J @ cov @ J.T) @ R_out.T
+    d_norm = float(np.linalg.norm(d))
+    u = d / d_norm if d_norm > 0 else np.zeros(3)
+    along = float(np.sqrt(max(u @ C_d @ u, 0.0)))
+    across = float(np.sqrt(max(np.trace(C_d) - u @ C_d @ u, 0.0)))
+    limit = b["t_std_relative"] * d_norm
+    finite = bool(np.all(np.isfinite(cov)))
+    out = dict(determined)
+    out["rotation"] = bool(determined.get("rotation") and finite
+                           and rot_std <= b["rotation_std_deg"])
+    out["translation"] = bool(determined.get("translation") and finite and across <= limit)
+    out["scale"] = bool(determined.get("scale") and finite and along <= limit)
+    evidence = {"rotation_std_deg": rot_std, "displacement": d.tolist(),
+                "displacement_norm": d_norm, "t_std_along": along, "t_std_across": across,
+                "bounds": b, "algebra": dict(determined),
+                "note": "determined: fixed by the algebra and within the bounds: the largest "
+                        "rotation std about any axis; the std of the displacement "
+                        "d = R c1 + t - c2 of the ray origins' centroids across d "
+                        "(translation) and along d (scale), as a share of |d|"}
+    return out, evidence
+
+
+def judged_precision(corr, inliers, determined, refinement, fit1, fit2, bounds, notes):
+    """Step 4: :func:`precision_verdict` with the centroids of the final inliers' origins (of
+    every row when the refined pose keeps none: a threshold below every residual), judged in
+    the canonical frames of the refinement (near the rays, whatever the files' origins) and
+    reported in the view frames, and a note on what the data fix only loosely;
+    ``(determined, precision)``."""
+    rows = inliers if np.any(inliers) else slice(None)
+    c1, c2 = (fit.R_c_v @ np.mean(view.origins[rows], axis=0) + fit.t_c_v
+              for fit, view in ((fit1, corr.view1), (fit2, corr.view2)))
+    determined, precision = precision_verdict(
+        determined, refinement.covariance, refinement.pose, bounds, c1, c2,
+        R_out=fit2.R_c_v.T)
+    loose = [k for k in ("rotation", "translation", "scale")
+             if refinement.determined.get(k) and not determined[k]]
+    if loose:
+        notes.append(f"the data fix the {', '.join(loose)} only loosely (rotation std "
+                     f"{precision['rotation_std_deg']:.3g} deg, t std "
+                     f"{precision['t_std_along']:.3g} along and "
+                     f"{precision['t_std_across']:.3g} across the displacement "
+                     f"of {precision['displacement_norm']:.3g}; bounds "
+                     f"{precision['bounds']['rotation_std_deg']:g} deg and "
+                     f"{precision['bounds']['t_std_relative']:.0%} of it): not determined")
+    return determined, precision
+
+
+#: Significance of :func:`central_misfit`'s test: central rays fitting this much worse than
+#: the rays as given would be this unlikely under the noise alone.
+MISFIT_ALPHA = 1e-3
+#: Final inliers the test compares at most (a seeded sample beyond).
+MISFIT_ROWS = 20_000
+#: RMS angular residual (radians) at or below which a fit is exact: noise-free rays.
+_EXACT_RMS = 1e-10
+
+
+def central_misfit(corr: CorrespondenceSet, rays: RayPairs, fits, inliers, refinement,
+                   seed: int = 0) -> dict | None:
+    """Whether the central views of ``fits`` contradict their rays: evidence (JSON-ready)
+    when the final ``inliers`` fit significantly worse through the centres than as given.
+
+    A central class projects its view's rays through the centre (``b = 0``): that is the
+    model, and with two central views it fixes the scale. Rays that do not pass through one
+    point (an axial camera forced central, ``--model central``) then fit only a wrong pose:
+    0.6 deg off on noise-free axial rays, with 40 of their 200 rows rejected and a small
+    reported std. Refined from the same pose on the same rows, the rays as given (moved
+    rigidly into the canonical frames) reach the residuals of the general model; the ratio
+    of the two residual sums is tested against the F quantile of (m, m - p) degrees of
+    freedom at :data:`MISFIT_ALPHA`, m rows, p the general refinement's unknowns.
+
+    ``rays``: the canonical, projected rays the refinement used; ``corr``: the view
+    frames. None when no view is central, the fit is exact or the rays as given fit no
+    better.
+    """
+    fit1, fit2 = fits
+    if "central" not in (fit1.name, fit2.name) or refinement is None \
+            or refinement.residual != "angular":
+        return None
+    idx = np.flatnonzero(inliers)
+    if len(idx) > MISFIT_ROWS:
+        idx = np.sort(np.random.default_rng(seed).choice(idx, MISFIT_ROWS, replace=False))
+    if len(idx) <= 6:
+        return None
+    pose = refinement.pose
+    r = ray_residuals(rays.subset(idx), pose.R_2_1, pose.t_2_1, "angular")
+    rss_central = float(r @ r)
+    m = len(idx)
+    if math.sqrt(rss_central / m) <= _EXACT_RMS:
+        return None
+    given = RayPairs.from_correspondences(CorrespondenceSet(
+        corr.view1.subset(idx).transformed(fit1.R_c_v, fit1.t_c_v),
+        corr.view2.subset(idx).transformed(fit2.R_c_v, fit2.t_c_v)))
+    general = refine(given, pose, residual="angular")
+    rss_given = 2.0 * general.cost_after
+    p = 5 if general.scale_fixed else 6
+    critical = f_quantile(m, m - p, 1.0 - MISFIT_ALPHA)
+    ratio = rss_central / max(rss_given, 1e-300)
+    if not ratio > critical:
+        return None
+    return {"rms_angle_deg_central": math.degrees(math.sqrt(rss_central / m / 2.0)),
+            "rms_angle_deg_as_given": math.degrees(math.sqrt(rss_given / m / 2.0)),
+            "F": ratio, "critical": critical, "dof": [m, m - p], "alpha": MISFIT_ALPHA,
+            "rows": m}
+
+
+def misfit_note(misfit: dict, fits) -> str:
+    """The warning of :func:`central_misfit`'s evidence."""
+    views = " and ".join(f"view {k}" for k, f in zip((1, 2), fits) if f.name == "central")
+    return (f"the rays of {views} do not pass through one point: through the fitted "
+            f"centre they fit with an RMS angle of {misfit['rms_angle_deg_central']:.3g} deg "
+            f"against {misfit['rms_angle_deg_as_given']:.3g} as given (F = "
+            f"{misfit['F']:.3g} beyond {misfit['critical']:.3g} of F{tuple(misfit['dof'])} at "
+            f"{misfit['alpha']:g}): the central model does not fit them and its pose is biased "
+            f"(classify the rays, or leave --model out)")
