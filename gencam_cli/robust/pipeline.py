@@ -296,13 +296,8 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
     if refinement is not None:
         _note_newly_fixed(determined, start_determined, refinement, notes)
     pose = view_pose(pose_c.R_2_1, pose_c.t_2_1, fit1, fit2)
-    precision = None
-    if covariance is not None:
-        determined, precision = judged_precision(corr, inliers, determined, refinement,
-                                                 fit1, fit2, bounds, notes)
-    misfit = central_misfit(corr, rays, (fit1, fit2), inliers, refinement, seed)
-    if misfit is not None:
-        notes.append(misfit_note(misfit, (fit1, fit2)))
+    determined, precision, misfit = _verdicts(corr, rays, inliers, determined, refinement,
+                                              (fit1, fit2), options, notes)
     return RobustEstimate(pose, determined, inliers, result, refinement, covariance,
                           global_solution, mixture, notes, precision, hypotheses, misfit)
 
@@ -334,6 +329,22 @@ class RobustOptions:
     threshold_deg: float | None = None
     loss: str = "auto"
     bounds: dict | None = None
+
+
+def _verdicts(corr, rays: RayPairs, inliers, determined: dict, refinement, fits, options,
+              notes: list):
+    """Step 4, what the refined pose is worth: ``(determined, precision, misfit)``, the
+    precision verdict (:func:`.precision.judged_precision`) and the check of central views'
+    rays against their centre (:func:`.precision.central_misfit`, noted); None for what
+    was not refined."""
+    if refinement is None:
+        return determined, None, None
+    determined, precision = judged_precision(corr, inliers, determined, refinement, *fits,
+                                             options.bounds, notes)
+    misfit = central_misfit(corr, rays, fits, inliers, refinement, options.seed)
+    if misfit is not None:
+        notes.append(misfit_note(misfit, fits))
+    return determined, precision, misfit
 
 
 def _robust_possible(robust: bool, names: set, notes: list) -> bool:
