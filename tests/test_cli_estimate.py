@@ -2,6 +2,7 @@
 files, exit codes and one-line errors."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -133,3 +134,21 @@ def test_bad_classify_file_and_conflicting_options_exit_2(tmp_path, axial_h5):
 def test_missing_file_exit_2(tmp_path):
     result = run(tmp_path / "nope.h5")
     assert result.exit_code == 2 and "nope.h5" in result.stderr
+
+
+@pytest.mark.parametrize("name, args, says", [
+    ("central_planar.csv", [], "the data do not determine"),
+    ("central_1d_exact.csv", ["--model", "central"], "the data do not determine"),
+    ("central_exact.csv", ["--model", "non_central"], "model non_central is more general"),
+])
+def test_strict_errors_name_the_file_once(name, args, says, monkeypatch):
+    """A --strict failure's stderr line starts with the input, as every other error does, even
+    when the estimator's message does not carry it (and without doubling it when it does)."""
+    monkeypatch.chdir(Path(__file__).resolve().parents[1])
+    path = f"sample_data/{name}"
+    result = run(path, *args, "--strict")
+    assert result.exit_code == 1
+    line = result.stderr.strip().splitlines()[-1]
+    assert line.startswith(f"gencam: error: {path}: {says}"), line
+    assert line.count(path) == 1, line
+    assert json.loads(result.stdout)["input"] == path

@@ -136,7 +136,7 @@ def estimate_command(correspondences, model, model1, model2, classify1, classify
         # record prints it (and exit 1), not only said on stderr.
         write_json({"input": corr.name, **(e.result or {}), "error": str(e),
                     "evidence": e.evidence}, output)
-        fail(str(e), e.exit_code)
+        fail(_named(corr.name, str(e)), e.exit_code)
     for message in result.warnings:
         warn(f"{corr.name}: {message}" if corr.name else message)
     out = {"input": corr.name, **result.to_json()}
@@ -153,6 +153,14 @@ def estimate_command(correspondences, model, model1, model2, classify1, classify
                       inliers_out)
         out["inliers_out"] = inliers_out
     write_json(out, output)
+
+
+def _named(name: str, message: str) -> str:
+    """``message`` beginning with the input's name, as every error line does (some of the
+    estimator's messages already carry it; those are left as they are)."""
+    if not name or message.startswith(f"{name}: "):
+        return message
+    return f"{name}: {message}"
 
 
 def _fits(estimate_mod, io, classify1, classify2):
