@@ -359,6 +359,44 @@ def test_an_output_in_a_missing_folder_fails_before_the_work(tmp_path, pair):
     one_line_error(result, str(target), "No such file or directory")
 
 
+@pytest.mark.parametrize("command, flag", [("check", "--per-ray"),
+                                           ("estimate", "--inliers-out")])
+def test_two_outputs_naming_one_file_fail_before_the_work(tmp_path, pair, command, flag):
+    """The later write would replace the earlier one: refused up front, nothing written; the
+    same file under another spelling or through a symlink too; /dev/null may take both."""
+    pose = ["--pose", "truth"] if command == "check" else []
+    same = tmp_path / "same.json"
+    one_line_error(run(command, pair, *pose, flag, same, "-o", same), str(same), "-o", flag,
+                   "same file")
+    (tmp_path / "link.json").symlink_to(same)
+    one_line_error(run(command, pair, *pose, flag, tmp_path / "link.json", "-o",
+                       tmp_path / "." / "same.json"), "same file")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link.json"]
+    result = run(command, pair, *pose, flag, "/dev/null", "-o", "/dev/null")
+    assert result.exit_code == 0, result.stderr
+
+
+def test_an_output_that_is_an_input_fails_before_the_work(tmp_path, pair):
+    """Neither the data, nor their truth, nor a pose or classify file read are overwritten by
+    the result."""
+    data = tmp_path / "v.csv"
+    data.write_text(pair.read_text())
+    truth = tmp_path / "v.truth.json"
+    truth.write_text((pair.parent / "pair.truth.json").read_text())
+    kept = {p: p.read_text() for p in (data, truth)}
+    one_line_error(run("estimate", data, "-o", data), f"{data}: -o would overwrite an input",
+                   "CORR")
+    one_line_error(run("classify", data, "-o", data), "RAYS")
+    one_line_error(run("check", data, "--pose", "truth", "--per-ray", data, "-o", "-"),
+                   "--per-ray would overwrite")
+    one_line_error(run("estimate", data, "-o", truth), "the truth of CORR")
+    pose = tmp_path / "pose.json"
+    pose.write_text(truth.read_text())
+    one_line_error(run("check", data, "--pose", pose, "-o", pose), "--pose")
+    assert {p: p.read_text() for p in (data, truth)} == kept
+    assert run("estimate", data, "-o", tmp_path / "out.json").exit_code == 0
+
+
 def test_a_threshold_below_every_residual_is_an_answer_not_a_crash(tmp_path):
     """Found by the fuzzer: --threshold 1e-300 left no inlier and _mixture_refinement raised
     ValueError (max of an empty array)."""

@@ -298,3 +298,17 @@ def test_rig_frame_change_and_units_move_the_rays_accordingly(tmp_path):
     mm = pixels.view_rays(rig_with((np.eye(3), np.zeros(3)), 1000.0), str(px))
     assert np.abs(mm.origins - 1000 * a.origins).max() < 1e-9
     assert np.array_equal(mm.directions, a.directions)
+
+
+def test_rays_and_summary_in_one_file_or_over_the_pixels_fail_before_the_work(tmp_path):
+    """-o and --json naming one file would lose the rays; -o over PIXELS would replace the
+    data: both refused up front, nothing written."""
+    out = tmp_path / "out.h5"
+    one_line_error(run(FISHEYE / "camchain.yaml", FISHEYE / "matches.csv", "-o", out,
+                       "--json", out), f"{out}: -o and --json name the same file")
+    pixels_copy = tmp_path / "matches.csv"
+    pixels_copy.write_text((FISHEYE / "matches.csv").read_text())
+    one_line_error(run(FISHEYE / "camchain.yaml", pixels_copy, "-o", pixels_copy),
+                   "-o would overwrite an input (PIXELS")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["matches.csv"]
+    assert pixels_copy.read_text() == (FISHEYE / "matches.csv").read_text()

@@ -95,9 +95,17 @@ class Command(click.Command):
             raise OneLineUsageError(e.format_message(), ctx) from None
 
 
-# The options naming files a command writes: checked before the work starts, so that a
-# result is never computed only to be lost (and a read-only file never overwritten).
-_OUTPUT_OPTIONS = ("output", "per_ray", "inliers_out")
+# The options naming files a command writes (parameter -> its flag in messages): checked
+# before the work starts, so that a result is never computed only to be lost (and a read-only
+# file never overwritten), nor written over another output or over an input.
+_OUTPUT_OPTIONS = {"output": "-o", "per_ray": "--per-ray", "inliers_out": "--inliers-out",
+                   "json_out": "--json"}
+# The parameters naming files a command reads, and those of them whose CSV files bring the
+# NAME.truth.json beside them (io.truth_path), read too.
+_INPUT_OPTIONS = {"correspondences": "CORR", "rays": "RAYS", "classify1": "--classify1",
+                  "classify2": "--classify2", "pose_path": "--pose",
+                  "calibration": "CALIBRATION", "matches": "PIXELS", "rig_file": "--rig"}
+_TRUTH_BESIDE = ("correspondences", "matches")
 
 
 def write_text_atomic(text: str, path: str) -> None:
@@ -129,6 +137,27 @@ def warn(message: str) -> None:
     click.echo(f"gencam: warning: {message}", err=True)
 
 
+def _check_paths(io, kwargs: dict) -> None:
+    """The InputError that a command's outputs would meet (:func:`gencam_cli.io.check_output`),
+    or that two of them, or one and an input, are the same file
+    (:func:`gencam_cli.io.check_distinct`), before any work is done."""
+    outputs = [(flag, kwargs[key]) for key, flag in _OUTPUT_OPTIONS.items()
+               if kwargs.get(key) is not None]
+    for _, path in outputs:
+        io.check_output(io.split_path(path)[0])
+    inputs = []
+    for key, label in _INPUT_OPTIONS.items():
+        paths = kwargs.get(key)
+        for path in (paths,) if isinstance(paths, str) else paths or ():
+            if key == "pose_path" and path == "truth":
+                continue
+            inputs.append((f"{label} {path}", path))
+            file = io.split_path(path)[0]
+            if key in _TRUTH_BESIDE and path != "-" and not io.is_hdf5(file):
+                inputs.append((f"the truth of {label} {path}", io.truth_path(file)))
+    io.check_distinct(outputs, inputs)
+
+
 def handle_errors(func):
     """Turn the library's errors into the contract's one-line messages and exit codes.
 
@@ -141,9 +170,7 @@ def handle_errors(func):
         from .. import io
 
         try:
-            for key in _OUTPUT_OPTIONS:
-                if kwargs.get(key) is not None:
-                    io.check_output(io.split_path(kwargs[key])[0])
+            _check_paths(io, kwargs)
             return func(*args, **kwargs)
         except KeyboardInterrupt:
             fail("interrupted", EXIT_INTERRUPTED)

@@ -50,7 +50,7 @@ Modules
 ``hdf5_reader``  ray and correspondence groups of HDF5 files
 ``json_reader``  text and JSON files, poses, the range of JSON numbers
 ``readers``      :func:`read_rays`, :func:`read_correspondences`, :func:`correspondence_groups`
-``atomic``       :func:`check_output`, :func:`atomic_path`
+``atomic``       :func:`check_output`, :func:`check_distinct`, :func:`atomic_path`
 ``writers``      :func:`write_rays`, :func:`write_correspondences`,
                  :func:`write_correspondence_groups`
 """
@@ -58,7 +58,7 @@ Modules
 from __future__ import annotations
 
 from ..errors import InputError
-from .atomic import atomic_path, check_output
+from .atomic import atomic_path, check_distinct, check_output
 from .csv_reader import CsvFile
 from .json_reader import check_json_range, pose_from_json, read_json, read_pose, read_text
 from .paths import HDF5_SUFFIXES, is_hdf5, is_hdf5_path, split_path, truth_path
@@ -68,7 +68,7 @@ from .writers import CSV_FLOAT, write_correspondence_groups, write_correspondenc
 
 __all__ = [
     "CSV_FLOAT", "HDF5_SUFFIXES", "MAX_ABS", "MIN_DIRECTION", "PLUCKER_TOL", "ROTATION_TOL",
-    "CsvFile", "InputError", "atomic_path", "check_json_range", "check_output",
+    "CsvFile", "InputError", "atomic_path", "check_distinct", "check_json_range", "check_output",
     "correspondence_groups", "is_hdf5", "is_hdf5_path", "pose_from_json", "read_correspondences",
     "read_json", "read_pose", "read_rays", "read_text", "split_path", "truth_path",
     "write_correspondence_groups", "write_correspondences", "write_rays",

@@ -1,5 +1,6 @@
-"""Output paths: what writing a path would meet (:func:`check_output`) and atomic replacement
-of a file (:func:`atomic_path`); devices and FIFOs are written as streams."""
+"""Output paths: what writing a path would meet (:func:`check_output`), outputs that would
+overwrite each other or an input (:func:`check_distinct`), and atomic replacement of a file
+(:func:`atomic_path`); devices and FIFOs are written as streams."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import stat
 import tempfile
 
 from ..errors import InputError
+from .paths import split_path
 
 
 def _output_kind(path: str) -> tuple[str, str]:
@@ -53,6 +55,53 @@ def check_output(path: str) -> None:
         raise InputError(f"{path}: cannot write: the file is read-only; not overwriting it")
     if not os.access(directory, os.W_OK | os.X_OK):
         raise InputError(f"{path}: cannot write: Permission denied (folder {directory})")
+
+
+def _file_key(path: str) -> tuple:
+    """What identifies the file at ``path``: its device and inode when it exists (hard links,
+    symlinks and other spellings of one file agree), else its normalised real path."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return ("path", os.path.normcase(os.path.realpath(path)))
+    return ("inode", st.st_dev, st.st_ino)
+
+
+def check_distinct(outputs: list[tuple[str, str]], inputs: list[tuple[str, str]]) -> None:
+    """Raise an InputError, before any work is done, when two outputs are one file or an
+    output is one of the inputs: the later write would silently replace the earlier, or the
+    result the data it came from.
+
+    Parameters
+    ----------
+    outputs, inputs : list of (label, path)
+        ``label`` names the option or argument in the message (``-o``, ``CORR``, ...);
+        ``path`` is a file, ``file.h5:/group`` or ``-`` (standard input or output, never a
+        file here). Devices and FIFOs (``/dev/null``) are streams and may be given many
+        times; inputs that do not exist are left to their readers. An output naming an HDF5
+        group replaces that group only: it meets another path of the same file only when
+        that one names the same group, or (an output) the whole file.
+    """
+    seen = []                                            # (file key, group, label, path)
+    for label, path in outputs:
+        file, group = split_path(path)
+        if path == "-" or _output_kind(file)[1] == "stream":
+            continue
+        key = _file_key(file)
+        for other_key, other_group, other, _ in seen:
+            if other_key == key and (None in (group, other_group) or group == other_group):
+                raise InputError(f"{path}: {other} and {label} name the same file; give each "
+                                 f"output its own")
+        seen.append((key, group, label, path))
+    for in_label, in_path in inputs:
+        file, group = split_path(in_path)
+        if in_path == "-" or not os.path.isfile(file):
+            continue
+        key = _file_key(file)
+        for out_key, out_group, label, path in seen:
+            if out_key == key and out_group in (None, group):
+                raise InputError(f"{path}: {label} would overwrite an input ({in_label}); "
+                                 f"give the output another name")
 
 
 @contextlib.contextmanager
