@@ -420,6 +420,10 @@ def test_written_files_follow_the_umask_not_mkstemp(tmp_path):
     (ORIGIN_HEADER + GOOD_ROW + "# c\n\n0,0,abc,0,0,1\n",
      r"line 5, column oz: cannot read 'abc' as a number"),
     (ORIGIN_HEADER + GOOD_ROW + "0,0,0,0,,1\n", r"line 3, column dy: cannot read '' as"),
+    # Python's float() takes these, numpy's reader does not: the diagnosis must agree with it.
+    (ORIGIN_HEADER + GOOD_ROW + "1_000,0,0,0,0,1\n",
+     r"line 3, column ox: cannot read '1_000' as a number$"),
+    (ORIGIN_HEADER + "0,0,0,0,0,\u0661\n", r"line 2, column dz: cannot read '\u0661' as"),
     (ORIGIN_HEADER + "0,0,0,0,1\n", r"line 2: 5 fields, the header has 6"),
     (ORIGIN_HEADER + "0,0,0,0,1,1,1\n", r"line 2: 7 fields, the header has 6"),
     (ORIGIN_HEADER + GOOD_ROW + "#\n0,0,nan,0,0,1\n", r"line 4, column oz: NaN or infinite"),

@@ -212,8 +212,14 @@ class CsvFile:
 
 
 def _is_number(cell: str) -> bool:
+    """Whether numpy's reader (:meth:`CsvFile.load`) takes ``cell`` as a float: what Python's
+    float() takes, less the digit separators ('1_000') and non-ASCII digits ('١٢') that only
+    Python accepts (surrounding whitespace, of any kind, both accept)."""
+    text = cell.strip()
+    if "_" in text or not text.isascii():
+        return False
     try:
-        float(cell)
+        float(text)
     except ValueError:
         return False
     return True
