@@ -67,6 +67,19 @@ def test_correspondences_give_view_1_unless_view_2(tmp_path):
     assert ok_json(run(csv, "--view", "2"))["class"] == "x_slit"
 
 
+def test_two_different_groups_are_a_usage_error_the_same_one_twice_is_not(tmp_path):
+    """RAYS naming one group and an absolute --group another: exit 2, rather than --group
+    silently winning; the same group (however spelt) and a relative --group still read."""
+    h5 = tmp_path / "two.h5"
+    io.write_correspondences(str(h5), simulate("central", n=40, seed=6).corr, group="seq0/p0")
+    io.write_correspondences(str(h5), simulate("axial", n=40, seed=7).corr, group="seq1/p1")
+    one_line_error(run(f"{h5}:/seq0/p0", "--group", "/seq1/p1"), f"{h5}: two groups given",
+                   "/seq0/p0", "--group /seq1/p1")
+    assert ok_json(run(f"{h5}:/seq0/p0", "--group", "/seq0/p0/"))["class"] == "central"
+    assert ok_json(run(f"{h5}:/seq1", "--group", "p1"))["class"] == "axial"
+    assert ok_json(run(h5, "--group", "/seq1/p1"))["class"] == "axial"
+
+
 def test_tol_decides_on_noisy_rays(tmp_path):
     rays, _ = simulate_rays("central", 300, seed=5, noise=1e-3)
     path = tmp_path / "noisy.csv"

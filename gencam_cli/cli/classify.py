@@ -24,7 +24,8 @@ from ._common import (ANGLE_RAD, DISTANCE, Command, handle_errors, json_output_o
                    "infinity, directions of 1-D classes). Default: --tol / max(extent, "
                    "100 x --tol).")
 @click.option("--group", default=None, metavar="G",
-              help="HDF5 group holding the ray set or correspondence set.")
+              help="HDF5 group holding the ray set or correspondence set (relative to the "
+                   "group RAYS names, if any; an absolute G must then be that group).")
 @click.option("--view", type=click.IntRange(1, 2), default=None, metavar="1|2",
               help="Of a correspondence set, which view's rays to classify (default 1).")
 @click.option("--full-residuals", is_flag=True,
@@ -55,6 +56,7 @@ def classify_command(rays, tol, tol_angle, group, view, full_residuals, output):
     from .. import classes, io
 
     where = "<stdin>" if rays == "-" else rays
+    _check_group(io, rays, group)
     ray_set = io.read_rays(rays, group=group, view=view)
     try:
         result = classes.classify(ray_set, tol=tol, tol_angle=tol_angle,
@@ -65,6 +67,18 @@ def classify_command(rays, tol, tol_angle, group, view, full_residuals, output):
     write_json(out, output)
     if sys.stderr.isatty():
         _print_table(out)
+
+
+def _check_group(io, rays: str, group: str | None) -> None:
+    """An absolute --group beside a RAYS that names another group is two answers to one
+    question: a usage error, rather than one of them silently winning (the same group twice,
+    however spelt, is fine; a relative --group is read inside the group of RAYS)."""
+    if group is None or not group.startswith("/"):
+        return
+    file, named = io.split_path(rays)
+    if named is not None and named != io.split_path(file, group)[1]:
+        raise InputError(f"{file}: two groups given: {named} (in {rays}) and --group {group}; "
+                         f"give one")
 
 
 def _print_table(out: dict) -> None:
