@@ -184,3 +184,14 @@ def test_simulate_into_a_group_of_a_file_that_is_not_hdf5(tmp_path):
 def test_binary_standard_input(pose_file, command):
     result = run(READERS[command]("-", pose_file), input=b"\xff\xfe\x00\x81 not text")
     assert_one_line_error(result, "<stdin>: not text (UTF-8)")
+
+
+@pytest.mark.parametrize("args, words", [
+    (["bogus"], ("No such command 'bogus'", "--help')")),
+    (["--bogus", "estimate"], ("No such option '--bogus'", "--help')")),
+])
+def test_unknown_command_or_top_level_option_is_one_line(args, words):
+    """The group's own usage errors are one line, as the commands' are; no arguments at all
+    still shows the help."""
+    assert_one_line_error(run(args), *words)
+    assert "Commands:" in run([]).output

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 
 import click
 
 from .. import __version__
+from ._common import OneLineUsageError
 
 # Each command lives in its own module, imported only when that command runs (so `gencam
 # check` does not pay for scipy.spatial, which only the simulator and the estimator need).
@@ -20,6 +22,18 @@ COMMANDS = {
 
 
 class _LazyGroup(click.Group):
+    """The ``gencam`` group: commands imported when they run, and usage errors of its own (an
+    unknown command or option) one line, as the commands' are (:class:`~._common.Command`);
+    no arguments at all still shows the help."""
+
+    def parse_args(self, ctx, args):
+        with _one_line_usage(ctx):
+            return super().parse_args(ctx, args)
+
+    def resolve_command(self, ctx, args):
+        with _one_line_usage(ctx):
+            return super().resolve_command(ctx, args)
+
     def list_commands(self, ctx):
         return list(COMMANDS)
 
@@ -28,6 +42,17 @@ class _LazyGroup(click.Group):
             return None
         module, attr = COMMANDS[name]
         return getattr(importlib.import_module(f"{__name__}.{module}"), attr)
+
+
+@contextlib.contextmanager
+def _one_line_usage(ctx):
+    """Click's usage errors inside the block raised as :class:`OneLineUsageError`."""
+    try:
+        yield
+    except (OneLineUsageError, click.exceptions.NoArgsIsHelpError):
+        raise
+    except click.UsageError as e:
+        raise OneLineUsageError(e.format_message(), ctx) from None
 
 
 @click.group(cls=_LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
