@@ -312,3 +312,11 @@ def test_rays_and_summary_in_one_file_or_over_the_pixels_fail_before_the_work(tm
                    "-o would overwrite an input (PIXELS")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["matches.csv"]
     assert pixels_copy.read_text() == (FISHEYE / "matches.csv").read_text()
+
+
+def test_usage_errors_are_one_line():
+    """rays's usage errors (a missing argument, an unknown option) are one line, as the other
+    commands' are."""
+    one_line_error(run(), "Missing argument 'CALIBRATION'", "--help')")
+    one_line_error(run(FISHEYE / "camchain.yaml", FISHEYE / "matches.csv", "--bogus"),
+                   "No such option '--bogus'")

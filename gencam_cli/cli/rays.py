@@ -7,7 +7,7 @@ import os
 import click
 
 from ..errors import InputError
-from ._common import handle_errors, write_json
+from ._common import Command, handle_errors, write_json
 
 # Keys of a classify result kept in the summary: the class and where its primitive is.
 _CLASSIFY_KEYS = ("class", "n_rays", "linear_complex", "center", "direction", "axis", "slits",
@@ -72,7 +72,7 @@ def _correspondences(rig, pixel_file, matches, frames, combine, table):
     return corr, used
 
 
-@click.command("rays")
+@click.command("rays", cls=Command)
 @click.argument("calibration", metavar="CALIBRATION")
 @click.argument("matches", metavar="PIXELS")
 @click.option("--rays", "single_view", is_flag=True,
