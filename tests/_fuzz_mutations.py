@@ -434,8 +434,8 @@ def h5_truth(rng, base, target, command):
         else:
             f.create_dataset("truth/R", data=values[how][0])
             f.create_dataset("truth/t", data=values[how][1])
-    # classify reads rays only: a broken truth is not its input.
-    return Mutant(f"truth: {how}", VALID if command == "classify" else BAD)
+    # Readers check the whole set: classify refuses a broken truth as estimate and check do.
+    return Mutant(f"truth: {how}", BAD)
 
 
 H5_MUTATIONS = [h5_bytes, h5_bytes, h5_bytes, h5_values, h5_values, h5_zero_direction,

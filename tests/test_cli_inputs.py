@@ -165,13 +165,33 @@ def test_a_corrupt_hdf5_group_visit_is_one_line(tmp_path):
     assert found                                        # the corruption was seen
 
 
+@pytest.mark.parametrize("group", [None, "/seq/p0"])
+def test_a_broken_hdf5_truth_is_the_same_error_for_every_command(tmp_path, group):
+    """Readers check the whole file: classify refuses a set whose truth is broken, as estimate
+    does, with the same line, spelt file.h5:/truth at the root as in a group."""
+    path = tmp_path / "t.h5"
+    target = str(path) if group is None else f"{path}:{group}"
+    io.write_correspondences(target, simulate("central", n=30, seed=9).corr)
+    with h5py.File(path, "a") as f:
+        truth = f[(group or "") + "/truth"]
+        del truth["R"]
+        truth["R"] = np.eye(2)
+    where = f"{path}:{group or ''}/truth"
+    lines = set()
+    for args in (["estimate", target], ["classify", target], ["classify", target, "--view", "2"]):
+        result = run(*args)
+        one_line_error(result, f"{where}: R must have shape (3, 3), got (2, 2)")
+        lines.add(result.stderr)
+    assert len(lines) == 1
+
+
 def test_an_hdf5_dataset_that_declares_more_than_it_stores(tmp_path):
     """A dimension of 1e10 rows (bit-flipped, or never written) is refused before reading."""
     path = tmp_path / "big.h5"
     with h5py.File(path, "w") as f:
         for key in ("origins", "directions"):
             f.create_dataset(key, shape=(10**10, 3), chunks=(1000, 3), dtype="f8")
-    one_line_error(run("classify", path), "big.h5/origins: declares 10000000000 rows",
+    one_line_error(run("classify", path), "big.h5:/origins: declares 10000000000 rows",
                    "never written, truncated or corrupt")
 
 

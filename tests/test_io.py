@@ -632,6 +632,24 @@ def test_bad_hdf5(tmp_path, build, group, message):
     assert "\n" not in str(info.value)
 
 
+def test_datasets_of_the_root_are_spelt_file_colon_path(tmp_path):
+    """A dataset or group in the root is named file.h5:/name, as one in a group is
+    file.h5:/group/name."""
+    def root_pair(f, R):
+        good_view(f.create_group("view1"))
+        good_view(f.create_group("view2"))
+        f["truth/R"], f["truth/t"] = R, np.zeros(3)
+
+    path = h5(tmp_path, lambda f: root_pair(f, np.eye(2)))
+    with pytest.raises(InputError, match=r"bad.h5:/truth: R must have shape \(3, 3\)"):
+        gio.read_correspondences(path)
+    with pytest.raises(InputError, match=r"bad.h5:/truth: R must have shape \(3, 3\)"):
+        gio.read_rays(path)                              # the whole set is checked
+    path = h5(tmp_path, lambda f: (good_view(f), f.__setitem__("camera", [0, 1, 2])))
+    with pytest.raises(InputError, match=r"bad.h5:/camera: 3 rows, the rays have 4"):
+        gio.read_rays(path)
+
+
 def test_bad_hdf5_ray_set(tmp_path):
     path = h5(tmp_path, lambda f: f.create_group("g").create_dataset("x", data=[1]))
     with pytest.raises(InputError, match=r"bad.h5:/g: holds neither a ray set"):

@@ -57,38 +57,46 @@ def _h5_group(f: h5py.File, file: str, group: str | None) -> h5py.Group:
     return obj
 
 
-def _h5_numbers(g: h5py.Group, key: str, where: str) -> h5py.Dataset:
+def _h5_numbers(g: h5py.Group, key: str, file: str) -> h5py.Dataset:
     """Dataset ``key`` of ``g`` (not yet read), checked to hold numbers."""
     obj = g.get(key)
     if obj is None:
-        raise InputError(f"{where}: no dataset {key}")
+        raise InputError(f"{_h5_location(g, file)}: no dataset {key}")
     if not isinstance(obj, h5py.Dataset):
-        raise InputError(f"{where}/{key}: is a group, not a dataset")
+        raise InputError(f"{_h5_child(g, file, key)}: is a group, not a dataset")
     if obj.dtype.kind not in "fiu":
-        raise InputError(f"{where}/{key}: holds {obj.dtype}, not numbers")
+        raise InputError(f"{_h5_child(g, file, key)}: holds {obj.dtype}, not numbers")
     return obj
 
 
-def _h5_dataset(g: h5py.Group, key: str, ncols: int | None, where: str) -> np.ndarray:
+def _h5_dataset(g: h5py.Group, key: str, ncols: int | None, file: str) -> np.ndarray:
     """Dataset ``key`` of ``g``, checked to be numeric with shape (N, ncols) or (N,)."""
-    obj = _h5_numbers(g, key, where)
+    obj = _h5_numbers(g, key, file)
+    where = _h5_child(g, file, key)
     want = "(N,)" if ncols is None else f"(N, {ncols})"
     if obj.ndim != (1 if ncols is None else 2) or (ncols is not None and obj.shape[1] != ncols):
-        raise InputError(f"{where}/{key}: expected shape {want}, got {obj.shape}")
+        raise InputError(f"{where}: expected shape {want}, got {obj.shape}")
     declared = obj.size * obj.dtype.itemsize
     stored = obj.id.get_storage_size()
     if declared > _H5_SMALL and declared > _H5_MAX_RATIO * stored:
-        raise InputError(f"{where}/{key}: declares {obj.shape[0]} rows ({declared:.3g} bytes) "
+        raise InputError(f"{where}: declares {obj.shape[0]} rows ({declared:.3g} bytes) "
                          f"but stores {stored} bytes: never written, truncated or corrupt")
     try:
         return obj[()]
     except MemoryError:
-        raise InputError(f"{where}/{key}: {obj.shape[0]} rows ({declared:.3g} bytes) do not "
+        raise InputError(f"{where}: {obj.shape[0]} rows ({declared:.3g} bytes) do not "
                          f"fit in memory") from None
 
 
 def _h5_location(group: h5py.Group, file: str) -> str:
+    """``file`` for the root, else ``file:/group``: where a set is, in messages."""
     return file if group.name == "/" else f"{file}:{group.name}"
+
+
+def _h5_child(group: h5py.Group, file: str, key: str) -> str:
+    """``file:/group/key``, ``file:/key`` in the root: a dataset or subgroup in messages,
+    spelt as every HDF5 path is (the file, a colon, the absolute path)."""
+    return f"{file}:{group.name.rstrip('/')}/{key}"
 
 
 def _h5_rays(g: h5py.Group, file: str) -> RaySet:
@@ -99,12 +107,12 @@ def _h5_rays(g: h5py.Group, file: str) -> RaySet:
         raise InputError(f"{where}: holds both plucker and origins/directions; keep one form")
     if has["plucker"]:
         form = "plucker"
-        blocks = [_h5_dataset(g, "plucker", 6, where)]
+        blocks = [_h5_dataset(g, "plucker", 6, file)]
         datasets = ["plucker"] * 6
         columns = list(range(6))
     elif has["origins"] and has["directions"]:
         form = "origins"
-        blocks = [_h5_dataset(g, "origins", 3, where), _h5_dataset(g, "directions", 3, where)]
+        blocks = [_h5_dataset(g, "origins", 3, file), _h5_dataset(g, "directions", 3, file)]
         if len(blocks[0]) != len(blocks[1]):
             raise InputError(f"{where}: origins has {len(blocks[0])} rows, directions has "
                              f"{len(blocks[1])}")
@@ -119,19 +127,20 @@ def _h5_rays(g: h5py.Group, file: str) -> RaySet:
     blocks = [b.astype(np.float64, copy=False) for b in blocks]
     n = len(blocks[0])
     if n == 0:
-        raise InputError(f"{where}/{datasets[0]}: no rays (0 rows)")
+        raise InputError(f"{_h5_child(g, file, datasets[0])}: no rays (0 rows)")
     camera = None
     if has["camera"]:
-        camera = _h5_dataset(g, "camera", None, where)
+        camera = _h5_dataset(g, "camera", None, file)
         if len(camera) != n:
-            raise InputError(f"{where}/camera: {len(camera)} rows, the rays have {n}")
+            raise InputError(f"{_h5_child(g, file, 'camera')}: {len(camera)} rows, the rays "
+                             f"have {n}")
 
     def at(row, column):
         if column is None:
             return f"{where}: row {row}"
         if column == 6:
-            return f"{where}/camera: row {row}"
-        return f"{where}/{datasets[column]}: row {row}, column {columns[column]}"
+            return f"{_h5_child(g, file, 'camera')}: row {row}"
+        return f"{_h5_child(g, file, datasets[column])}: row {row}, column {columns[column]}"
 
     return _rays_from_values(blocks, form, camera, at)
 
@@ -156,18 +165,22 @@ def _h5_views(g: h5py.Group, file: str) -> tuple[RaySet, RaySet]:
     return view1, view2
 
 
+def _h5_truth(g: h5py.Group, file: str):
+    """The Pose of the ``truth`` group of a correspondence group, checked, or None."""
+    if "truth" not in g:
+        return None
+    t = g["truth"]
+    if not isinstance(t, h5py.Group):
+        raise InputError(f"{_h5_child(g, file, 'truth')}: is a dataset, not a group holding R "
+                         f"and t")
+    R = _h5_numbers(t, "R", file)[()]
+    tt = _h5_numbers(t, "t", file)[()]
+    return _checked_pose(R, tt, _h5_location(t, file))
+
+
 def _h5_correspondences(g: h5py.Group, file: str) -> CorrespondenceSet:
-    where = _h5_location(g, file)
     view1, view2 = _h5_views(g, file)
-    truth = None
-    if "truth" in g:
-        t = g["truth"]
-        if not isinstance(t, h5py.Group):
-            raise InputError(f"{where}/truth: is a dataset, not a group holding R and t")
-        R = _h5_numbers(t, "R", f"{where}/truth")[()]
-        tt = _h5_numbers(t, "t", f"{where}/truth")[()]
-        truth = _checked_pose(R, tt, f"{where}/truth")
-    return CorrespondenceSet(view1, view2, truth, where)
+    return CorrespondenceSet(view1, view2, _h5_truth(g, file), _h5_location(g, file))
 
 
 def _h5_hint(f: h5py.File) -> str:
@@ -199,7 +212,7 @@ def _correspondence_groups(f: h5py.File) -> list[str]:
 
 def _read_h5_rays(file: str, group: str | None, view: int | None) -> RaySet:
     """The ray set of ``file`` at ``group``: a ray set's group, or view ``view`` (default 1)
-    of a correspondence set's group, whose two views are both read and checked."""
+    of a correspondence set's group, whose two views and truth are all read and checked."""
     with _open_h5(file) as f:
         g = _h5_group(f, file, group)
         if any(k in g for k in ("origins", "directions", "plucker")):
@@ -208,8 +221,10 @@ def _read_h5_rays(file: str, group: str | None, view: int | None) -> RaySet:
                                  f"correspondences; there is no view 2")
             return _h5_rays(g, file)
         if "view1" in g or "view2" in g:
-            # Both views are read and checked: a set whose other view is broken is broken.
+            # Both views and the truth are read and checked: a set whose other view or truth
+            # is broken is broken (and estimate would refuse it).
             corr = _h5_views(g, file)
+            _h5_truth(g, file)
             return corr[0] if view in (None, 1) else corr[1]
         raise InputError(f"{_h5_location(g, file)}: holds neither a ray set (origins and "
                          f"directions, or plucker) nor a correspondence set (view1, view2)"
