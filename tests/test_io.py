@@ -444,6 +444,10 @@ def test_written_files_follow_the_umask_not_mkstemp(tmp_path):
     (ORIGIN_HEADER + "0,0,0,0,0,1\n0,0,0,1e-200,0,0\n0,0,0,0,0,0\n",
      r"line 3: direction too short"),
     ("ox,oy,oz,dx,dy,dz,camera\n0,0,0,0,0,1,1.5\n", r"line 2, column camera: camera number"),
+    # An integer too large for float64 to hold exactly is out of range, not "not an integer".
+    ("ox,oy,oz,dx,dy,dz,camera\n0,0,0,0,0,1,0\n0,0,0,0,0,1,99999999999999999999999\n",
+     r"line 3, column camera: camera number 1e\+23 is out of range: camera numbers must be "
+     r"below 2\*\*53 = 9007199254740992 in magnitude"),
 ])
 def test_bad_csv_rays(tmp_path, text, message):
     """Each error at its row (the flat checks of the all-good case only decide that there is
@@ -610,6 +614,10 @@ def corr_file(f, n1=4, n2=4):
      r"bad.h5:/p/view1/camera: expected shape \(N,\), got \(4, 1\)"),
     (lambda f: (corr_file(f), f["p/view1"].__setitem__("camera", [0, 1, 2.5, 3])), "/p",
      r"bad.h5:/p/view1/camera: row 2: camera number 2.5 is not an integer"),
+    (lambda f: (corr_file(f), f["p/view1"].__setitem__(
+        "camera", np.array([0, 2**63, 1, 2], dtype=np.uint64))), "/p",
+     r"bad.h5:/p/view1/camera: row 1: camera number 9223372036854775808 is out of range of a "
+     r"64-bit signed integer"),
     (lambda f: (corr_file(f), f["p"].__setitem__("truth", [1.0])), "/p",
      r"bad.h5:/p/truth: is a dataset, not a group holding R and t"),
     (lambda f: (corr_file(f), f.create_group("p/truth").__setitem__("R", np.eye(3))), "/p",

@@ -176,14 +176,24 @@ def _rays_from_lines(lines: np.ndarray, at, zero_checked: bool = False) -> RaySe
 
 
 def _camera_numbers(camera, at) -> np.ndarray:
-    """Camera numbers (N,) as int64; floats must be integers below 2**53 (InputError at the
-    first that is not, in column 6 of ``at``)."""
+    """Camera numbers (N,) as int64; floats must be integers below 2**53 in magnitude, the
+    largest that float64 (every CSV value) holds exactly, and unsigned integers must fit in
+    int64 (InputError at the first that does not, in column 6 of ``at``)."""
     camera = np.asarray(camera)
     if camera.dtype.kind == "f":
-        i = _first(~(np.isfinite(camera) & (camera == np.round(camera))
-                     & (np.abs(camera) < 2.0**53)))
+        integral = np.isfinite(camera) & (camera == np.round(camera))
+        i = _first(~(integral & (np.abs(camera) < 2.0**53)))
+        if i is not None and integral[i]:
+            raise InputError(f"{at(i, 6)}: camera number {float(camera[i]):.3g} is out of "
+                             f"range: camera numbers must be below 2**53 = {2**53} in "
+                             f"magnitude, the integers a float64 holds exactly")
         if i is not None:
             raise InputError(f"{at(i, 6)}: camera number {float(camera[i])!r} is not an integer")
+    if camera.dtype.kind == "u":
+        i = _first(camera > np.iinfo(np.int64).max)
+        if i is not None:
+            raise InputError(f"{at(i, 6)}: camera number {int(camera[i])} is out of range of "
+                             f"a 64-bit signed integer")
     return camera.astype(np.int64)
 
 
