@@ -207,3 +207,17 @@ class TestBadInput:
 
     def test_negative_limit(self, files):
         one_line_error(run(files["h5"], "--pose", "truth", "--max-angle", -1), "--max-angle")
+
+    def test_a_failed_estimate_on_stdin_says_so(self, tmp_path):
+        """The record of an estimate that failed has no R and t but its "error": check says
+        that the estimate failed, and why, rather than that the JSON lacks a key."""
+        sim = simulate("central_1d", n=30, seed=12)
+        path = tmp_path / "line.csv"
+        io.write_correspondences(str(path), sim.corr)
+        estimate = CliRunner().invoke(main, ["estimate", str(path)])
+        assert estimate.exit_code != 0 and "R" not in json.loads(estimate.stdout)
+        error = json.loads(estimate.stdout)["error"]
+        one_line_error(run(path, "--pose", "-", input=estimate.stdout),
+                       f"<stdin>: no pose: its estimate failed ({error})")
+        pose = bad_pose(tmp_path, estimate.stdout, name="failed.json")
+        one_line_error(run(path, "--pose", pose), "failed.json: no pose: its estimate failed")

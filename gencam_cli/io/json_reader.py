@@ -114,6 +114,9 @@ def read_pose(path: str) -> Pose:
 def pose_from_json(obj: dict, where: str) -> Pose:
     """The Pose of a JSON object already read (e.g. by :func:`read_json`), checked as
     :func:`read_pose` checks it; ``where`` names its source in messages."""
+    if ("R" not in obj or "t" not in obj) and "error" in obj:
+        # An estimate that failed (exit 1 or 2) still prints its record, with the reason.
+        raise InputError(f"{where}: no pose: its estimate failed ({_one_line(obj['error'])})")
     for key in ("R", "t"):
         if key not in obj:
             raise InputError(f"{where}: no key {key!r} (a pose needs \"R\" and \"t\")")
