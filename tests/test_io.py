@@ -710,7 +710,8 @@ R_OK = np.eye(3).tolist()
 @pytest.mark.parametrize("doc, message", [
     ({"t": [0, 0, 0]}, r"no key 'R' \(a pose needs \"R\" and \"t\"\)"),
     ({"R": R_OK}, r"no key 't'"),
-    ({"R": R_OK, "t": None}, r"t is null: a pose needs a translation"),
+    ({"R": R_OK, "t": None}, r"t is null: a pose needs a translation \(an estimate whose scale "
+                             r"is undetermined still gives one, that of a unit baseline\)"),
     ({"R": None, "t": [0, 0, 0]}, r"R is null"),
     ({"R": R_OK, "t": [0, 0]}, r"t must have shape \(3,\), got \(2,\)"),
     ({"R": [[1, 0, 0], [0, 1, 0]], "t": [0, 0, 0]}, r"R must have shape \(3, 3\), got \(2, 3\)"),

@@ -98,9 +98,10 @@ def check_json_range(obj, where: str, path: str = "") -> None:
 def read_pose(path: str) -> Pose:
     """Read a POSE.json: any JSON object with ``"R"`` (3 x 3, row-major) and ``"t"`` (3).
 
-    An ``estimate`` result is one: when its scale is undetermined its ``t`` is a unit vector,
-    which is still a definite value, so ``t`` must be present and numeric (null, which is how
-    JSON output spells NaN, is rejected rather than guessed).
+    An ``estimate`` result is one: when its scale is undetermined its ``t`` is the member of
+    the family whose baseline (between the two centres) has unit length, which is still a
+    definite value, so ``t`` must be present and numeric (null, which is how JSON output
+    spells NaN, is rejected rather than guessed).
 
     Raises
     ------
@@ -122,7 +123,7 @@ def pose_from_json(obj: dict, where: str) -> Pose:
             raise InputError(f"{where}: no key {key!r} (a pose needs \"R\" and \"t\")")
     if obj["t"] is None:
         raise InputError(f"{where}: t is null: a pose needs a translation (an estimate whose "
-                         f"scale is undetermined still gives a unit t)")
+                         f"scale is undetermined still gives one, that of a unit baseline)")
     R = _json_numbers(obj["R"], (3, 3), "R", where)
     t = _json_numbers(obj["t"], (3,), "t", where)
     return _checked_pose(R, t, where)
