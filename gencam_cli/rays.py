@@ -185,7 +185,8 @@ def _camera(camera, n: int):
 class Pose:
     """Relative pose of view 2 with respect to view 1: ``X_2 = R_2_1 @ X_1 + t_2_1``.
 
-    ``t_2_1`` is in file units, or a unit vector when its scale is undetermined.
+    ``t_2_1`` is in file units; when its scale is undetermined, the member of its family whose
+    baseline between the centres has unit length.
     """
 
     R_2_1: np.ndarray

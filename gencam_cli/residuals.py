@@ -84,9 +84,9 @@ PERCENTILES = (90, 99)
 _CHUNK_ROWS = 8192
 
 _UNDETERMINED_SCALE_NOTE = (
-    "the pose's scale is undetermined (t is a unit vector): the distance residual is "
-    "meaningless and reported as null, the algebraic residual is in units of |t|; judge with "
-    "the angular residual")
+    "the pose's scale is undetermined (t is the member of its family whose baseline between "
+    "the centres has unit length): the distance residual is meaningless and reported as "
+    "null, the algebraic residual is in units of |t|; judge with the angular residual")
 
 
 @dataclass(frozen=True, eq=False)
@@ -258,8 +258,8 @@ def check(corr: CorrespondenceSet, pose: Pose | str, max_rms=None, max_distance=
     corr : CorrespondenceSet
         N >= 1 correspondences.
     pose : Pose or "truth"
-        ``X_2 = R_2_1 @ X_1 + t_2_1``, t in file units (or a unit vector, see
-        ``determined``); ``"truth"`` checks the set's own ``corr.truth``.
+        ``X_2 = R_2_1 @ X_1 + t_2_1``, t in file units (or, see ``determined``, the member
+        of its family with a unit baseline); ``"truth"`` checks the set's own ``corr.truth``.
     max_rms : float, optional
         Limit on the RMS of the distance residual, file units.
     max_distance : float, optional
@@ -385,7 +385,8 @@ def _checked_request(corr: CorrespondenceSet, pose, determined, limits_given: di
                                     or limits_given["max_distance"] is not None):
         raise InputError(
             f"{where}a distance limit (max-rms, max-distance) cannot be judged: the pose's scale "
-            "is undetermined (\"determined\": {\"scale\": false}, t is a unit vector); "
+            "is undetermined (\"determined\": {\"scale\": false}: t only has a unit "
+            "baseline); "
             "use an angular limit (max-angle) instead")
     return pose, determined
 
