@@ -456,6 +456,17 @@ def test_central_rays_forced_central_fit_their_centre(noise):
         assert not any("one point" in w for w in result.warnings)
 
 
+def test_system_gap_of_the_data_classes_and_of_a_too_general_model():
+    """The gap that lets given classes stand without extracting a pose: clear for the
+    data's own classes, absent for a model more general than the rays (section 3)."""
+    from gencam_cli.estimate.linear import system_gap
+
+    sim = simulate.simulate("axial", n=120, seed=37, noise_deg=0.02)
+    axial = [classes.fit_class(v, "axial") for v in (sim.corr.view1, sim.corr.view2)]
+    assert system_gap(sim.corr, *axial)
+    assert not system_gap(sim.corr, classes.non_central(), classes.non_central())
+
+
 # --- issue 10, point 6: two central views and a candidate space of dimension >= 2 ----------
 
 @pytest.mark.parametrize("dim", [2, 3])
@@ -665,7 +676,8 @@ def test_linear_system_notes_say_which_rows_they_judge():
 def test_given_classes_the_data_determine_skip_the_subclass_check(monkeypatch):
     """Given classes (a camera's classification, a batch's --same-rig) whose linear system on
     the inliers has a clear gap are kept without estimating every sub-class pair (which cost
-    a shared-class batch 0.6 s a pair, four times a classified one); the same classes forced
+    a shared-class batch 0.6 s a pair, four times a classified one), nor even their own
+    (the system's singular values say it; 0.84-0.99x a pair, paired); the same classes forced
     by name still get the check; the pose is the same either way."""
     from gencam_cli.estimate import selection
 
@@ -677,7 +689,7 @@ def test_given_classes_the_data_determine_skip_the_subclass_check(monkeypatch):
     monkeypatch.setattr(selection, "estimate_linear",
                         lambda *a, **k: calls.append(a[1].name + "/" + a[2].name) or real(*a, **k))
     given = estimate(sim.corr, fits=fits, robust=None, refine=True)
-    assert calls == ["non_central/non_central"]      # the forced model on the inliers only
+    assert calls == []      # the system's gap on the inliers alone: no pose extracted
     calls.clear()
     forced = estimate(sim.corr, model="non_central", robust=None, refine=True)
     assert len(calls) > 1                               # every sub-class pair, by name

@@ -173,10 +173,7 @@ def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
     InputError
         Fewer correspondences than the classes need.
     """
-    _check_count(corr, fit1, fit2)
-    cond1, cond2 = essential.conditioning(fit1, fit2, corr.view1.plucker, corr.view2.plucker)
-    emap = essential.factor_map(cond1.basis, cond2.basis)
-    sol = essential.solve_rays(corr.view1.plucker, corr.view2.plucker, cond1, cond2, emap)
+    cond1, cond2, emap, sol = _system(corr, fit1, fit2)
     rel, null_exact = _null_dim_exact(sol.singular_values, sol.floor)
     cheirality = _cheirality_sample(corr, fit1, fit2, cond1, cond2, seed)
     R_init_n = None
@@ -203,6 +200,29 @@ def estimate_linear(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit,
                                       fit2, cond2)
     return LinearEstimate(pose, determined, fit1, fit2, len(corr), emap.n_min,
                           emap.rank, null_dim, rel, E, E_lin, ext)
+
+
+def _system(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit):
+    """(cond1, cond2, emap, solution): the normalised frames, the essential map of the classes
+    and the solved design matrix of ``corr`` (:func:`essential.solve_rays`); InputError for
+    fewer correspondences than the classes need."""
+    _check_count(corr, fit1, fit2)
+    cond1, cond2 = essential.conditioning(fit1, fit2, corr.view1.plucker, corr.view2.plucker)
+    emap = essential.factor_map(cond1.basis, cond2.basis)
+    return cond1, cond2, emap, essential.solve_rays(corr.view1.plucker, corr.view2.plucker,
+                                                    cond1, cond2, emap)
+
+
+def system_gap(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit) -> bool:
+    """Whether the linear system of these classes on ``corr`` has a clear gap: an exact null
+    space of dimension 1 and no singular value within ``NEAR_GAP`` of its smallest, the
+    sign that the data determine the classes (section 3: rays of a sub-class leave a
+    multi-dimensional, or under noise nearly multi-dimensional, solution space). The system
+    alone, without extracting a pose: what :func:`_degenerate` reads off it."""
+    _, _, emap, sol = _system(corr, fit1, fit2)
+    _, null_exact = _null_dim_exact(sol.singular_values, sol.floor)
+    _, near = _candidate_dims(sol.singular_values, null_exact, emap.rank)
+    return null_exact == 1 and not near
 
 
 def _check_count(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit) -> None:

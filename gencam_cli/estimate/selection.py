@@ -27,7 +27,7 @@ from ..errors import DegenerateError, InputError
 from ..rays import Pose
 from ..stats import f_quantile
 from .linear import (NEAR_GAP, LinearEstimate, _class_label, _degenerate, _fmt, _model_name,
-                     estimate_linear)
+                     estimate_linear, system_gap)
 
 #: Tolerances, relative to each view's extent, at which the views are classified again when
 #: the noise-free default leaves one non-central (or the system nearly degenerate): measured
@@ -267,6 +267,13 @@ def _forced_too_general(corr, lin0: LinearEstimate, tol, seed: int, inliers=None
     fit1, fit2 = lin0.fit1, lin0.fit2
     rng = np.random.default_rng(seed)
     sub = _comparison_sample(corr, inliers, rng)
+    if given:
+        try:
+            if system_gap(sub, fit1, fit2):
+                return None   # the system alone says so: no pose to extract (a batch's
+                #               every pair asks)
+        except InputError:
+            return None  # too few inliers to compare classes on
     start = {} if R_init is None else {"R_init": R_init, "search": False}
     lin_forced = lin0
     if sub is not corr or start:
