@@ -1,5 +1,15 @@
 """What the CLI test modules share."""
 
+import signal
+
+
+def sigint_default():
+    """``preexec_fn`` of a child that a test interrupts: SIGINT back to its default action. A
+    shell starts background jobs (``make test &``, nohup) with SIGINT ignored, children
+    inherit that, and Python then never installs its KeyboardInterrupt handler: the child
+    would finish as if never interrupted."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
 
 def one_line_error(result, *words):
     """A CliRunner result is the contract's bad-input answer: exit 2, one stderr line holding

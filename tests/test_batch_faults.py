@@ -23,6 +23,7 @@ from pathlib import Path
 
 import h5py
 import pytest
+from _cli import sigint_default
 
 from gencam_cli import batch, io
 from gencam_cli.simulate import simulate
@@ -110,7 +111,7 @@ def test_killed_batch_leaves_no_worker_and_resumes_to_one_record_each(tmp_path, 
     out = tmp_path / "out.jsonl"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
     child = subprocess.Popen([sys.executable, str(script), str(out)], cwd=tmp_path, env=env,
-                             stderr=subprocess.PIPE)
+                             stderr=subprocess.PIPE, preexec_fn=sigint_default)
     try:
         assert _wait_for(lambda: len(_lines(out)) >= 6, timeout=60), \
             f"the batch wrote no records: {child.stderr.read().decode() if child.poll() else ''}"

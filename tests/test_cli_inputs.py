@@ -16,7 +16,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from _cli import one_line_error
+from _cli import one_line_error, sigint_default
 from click.testing import CliRunner
 
 from gencam_cli import io
@@ -279,7 +279,7 @@ def test_sigint_exits_130_with_one_line(tmp_path):
     """A command blocked on its input, interrupted: exit 130 (128 + SIGINT), one line."""
     proc = subprocess.Popen([sys.executable, "-m", "gencam_cli", "estimate", "-"],
                             stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=sigint_default)
     try:
         _wait_until_blocked(proc.pid)
         proc.send_signal(signal.SIGINT)
