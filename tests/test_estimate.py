@@ -444,6 +444,23 @@ def test_rays_forced_central_that_miss_one_point_are_said_so():
     assert info.value.evidence["central_misfit"]["dof"] == misfit["dof"]
 
 
+def test_a_forced_model_is_not_swapped_for_a_central_one_its_rays_miss():
+    """A noise-free rig forced axial (found by a QA pass): the linear estimates of axial and
+    central fit about as badly, and the forced model was swapped for central, 1.07 deg off,
+    "more general than the data". Under central the rays miss one point, so the forced
+    model is kept, and gives the exact pose."""
+    from pathlib import Path
+
+    from gencam_cli import io
+
+    corr = io.read_correspondences(str(Path(__file__).resolve().parent.parent / "sample_data"
+                                       / "non_central_exact.csv"))
+    result = estimate(corr, model="axial", robust=None, refine=True)
+    assert result.model == {"view1": "axial", "view2": "axial"}
+    assert any("the forced model is kept" in w for w in result.warnings)
+    assert rotation_error_deg(result.pose.R_2_1, corr.truth.R_2_1) < 1e-8
+
+
 @pytest.mark.parametrize("noise", [0.0, 1e-3])
 def test_central_rays_forced_central_fit_their_centre(noise):
     """Rays of a central camera, exact or with 1 mm of noise on their origins (which makes

@@ -199,7 +199,10 @@ def estimate(corr: CorrespondenceSet, options: EstimateOptions | None = None, /,
                                        None if rob is None else rob.pose.R_2_1,
                                        given=how == "given")
         if specific is not None:
-            return _too_general_result(corr, lin, specific, opts)
+            swapped = _too_general_result(corr, lin, specific, opts)
+            if swapped is not None:
+                return swapped
+            warnings.append(_refused_swap_message(lin, specific))
     warnings += _planarity_warnings(lin)
     notes, failure = _undetermined_warnings(lin, warnings)
     result = _result(corr, lin, warnings, opts, selection, rob, linear_notes=notes)
@@ -270,15 +273,31 @@ def _classified_selection(corr, lin: LinearEstimate, seed: int):
 def _too_general_result(corr, lin0: LinearEstimate, specific, opts: EstimateOptions):
     """The result with the specific classes ``specific`` (:func:`_forced_too_general`'s
     (LinearEstimate, selection, message)) found for the forced classes of ``lin0``; with
-    ``strict`` a :class:`DegenerateError` carrying it."""
+    ``strict`` a :class:`DegenerateError` carrying it. None when those classes make a view
+    central whose rays then miss one point (:func:`robust.central_misfit`): the linear
+    estimates they were compared by fitted no better than the forced one, which is kept
+    (an axial model forced on a noise-free rig was swapped for central, 1.07 deg off,
+    where the forced model gives the exact pose)."""
     lin, selection, msg = specific
     result = _result(corr, lin, [msg], opts, selection)
+    if (result.robust or {}).get("refine", {}).get("central_misfit"):
+        return None
     if opts.strict:
         where = f"{corr.name}: " if corr.name else ""
         raise DegenerateError(where + msg, evidence={**_evidence(lin0),
                                                      "model_selection": selection},
                               result=result.to_json())
     return result
+
+
+def _refused_swap_message(lin0: LinearEstimate, specific) -> str:
+    """The warning of a sub-class that :func:`_too_general_result` did not take."""
+    lin = specific[0]
+    forced, other = _class_label(lin0.fit1, lin0.fit2), _class_label(lin.fit1, lin.fit2)
+    return (f"model {forced} looked more general than the data ({other}'s linear estimate "
+            f"fits as well), but under {other} the rays of a central view do not pass through "
+            f"one point (refined, they fit far worse through the centre than as given): the "
+            f"forced model is kept")
 
 
 def _planarity_warnings(lin: LinearEstimate) -> list:
