@@ -223,9 +223,8 @@ def _read_h5_rays(file: str, group: str | None, view: int | None) -> RaySet:
         if "view1" in g or "view2" in g:
             # Both views and the truth are read and checked: a set whose other view or truth
             # is broken is broken (and estimate would refuse it).
-            corr = _h5_views(g, file)
-            _h5_truth(g, file)
-            return corr[0] if view in (None, 1) else corr[1]
+            corr = _h5_correspondences(g, file)
+            return corr.view1 if view in (None, 1) else corr.view2
         raise InputError(f"{_h5_location(g, file)}: holds neither a ray set (origins and "
                          f"directions, or plucker) nor a correspondence set (view1, view2)"
                          f"{_h5_hint(f)}")
