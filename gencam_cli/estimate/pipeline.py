@@ -207,19 +207,23 @@ def estimate(corr: CorrespondenceSet, options: EstimateOptions | None = None, /,
     notes, failure = _undetermined_warnings(lin, warnings)
     result = _result(corr, lin, warnings, opts, selection, rob, linear_notes=notes)
     if opts.strict:
-        _raise_if_misfit(corr, result)
+        _raise_if_misfit(corr, lin, result)
         _raise_if_undetermined(corr, lin, result, failure)
     return result
 
 
-def _raise_if_misfit(corr, result: EstimateResult):
+def _central_misfit(result: EstimateResult) -> dict | None:
+    """The evidence of :func:`robust.central_misfit` in ``result``, or None."""
+    return (result.robust or {}).get("refine", {}).get("central_misfit")
+
+
+def _raise_if_misfit(corr, lin: LinearEstimate, result: EstimateResult):
     """``strict``: raise :class:`DegenerateError` when a central view's rays do not pass
     through one point (:func:`robust.central_misfit`), with the evidence and the result."""
-    misfit = (result.robust or {}).get("refine", {}).get("central_misfit")
+    misfit = _central_misfit(result)
     if misfit:
         where = f"{corr.name}: " if corr.name else ""
-        note = next((w for w in result.warnings if "do not pass through one point" in w), "")
-        raise DegenerateError(where + (note or "the central model does not fit the rays"),
+        raise DegenerateError(where + robust.misfit_note(misfit, (lin.fit1, lin.fit2)),
                               evidence={"central_misfit": misfit}, result=result.to_json())
 
 
@@ -280,7 +284,7 @@ def _too_general_result(corr, lin0: LinearEstimate, specific, opts: EstimateOpti
     where the forced model gives the exact pose)."""
     lin, selection, msg = specific
     result = _result(corr, lin, [msg], opts, selection)
-    if (result.robust or {}).get("refine", {}).get("central_misfit"):
+    if _central_misfit(result):
         return None
     if opts.strict:
         where = f"{corr.name}: " if corr.name else ""

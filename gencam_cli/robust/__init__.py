@@ -28,7 +28,8 @@ from .pipeline import (AUTO_ROBUST_FACTOR, AUTO_ROBUST_MIN, DEPTH_BOUNDS, GOOD_S
                        canonical_pose, directions_near_plane, estimate_robust,
                        found_good_hypothesis, from_linear, hypothesis_choice, ransac_runs,
                        to_canonical, view_pose)
-from .precision import DETERMINED_BOUNDS, MISFIT_ALPHA, central_misfit, precision_verdict
+from .precision import (DETERMINED_BOUNDS, MISFIT_ALPHA, central_misfit, misfit_note,
+                        precision_verdict)
 
 __all__ = [
     "AMBIGUITY_RATIO", "AUTO_ROBUST_FACTOR", "AUTO_ROBUST_MIN", "DEFAULT_THRESHOLD_DEG",
@@ -39,7 +40,7 @@ __all__ = [
     "RansacResult", "RobustEstimate", "SCORE_ROWS", "STUDENTIZED_LIMIT", "UNIFORM_TEST_MIN",
     "WINDOW_SIGMAS", "canonical_pose", "central_misfit", "directions_near_plane",
     "estimate_robust", "fit_mixture", "found_good_hypothesis", "from_linear", "global_starts",
-    "hypothesis_choice", "mixture_loss", "precision_verdict", "ransac", "ransac_runs",
-    "required_iterations",
+    "hypothesis_choice", "misfit_note", "mixture_loss", "precision_verdict", "ransac",
+    "ransac_runs", "required_iterations",
     "solve_global", "to_canonical", "view_pose",
 ]
