@@ -71,6 +71,12 @@ FULL_SCORES = 8
 #: answer was 176 degrees off while saying it was determined.
 ESSENTIAL_STARTS_UNTIL = 1.0
 
+#: Samples of the first batch. The stopping rule needs ~12 samples at 10 % wrong matches and
+#: ~120 at 30 %: a first batch of ``batch_size`` (128) solved ten times the samples a pair with
+#: few wrong matches needs, two thirds of a 200-row batch pair's time. Later batches draw what
+#: the rule still needs (:func:`_batch_count`).
+FIRST_BATCH = 16
+
 #: Distinct hypotheses kept (and locally optimised at the end).
 POOL_SIZE = 3
 
@@ -219,7 +225,7 @@ class LoopOptions:
     max_iterations : int
         Upper bound on samples drawn.
     batch_size : int
-        Samples solved and scored per batch.
+        Most samples solved and scored per batch (:func:`_batch_count`).
     local_optimization : bool
         Run LO on each new best and on the pool's runners-up at the end.
     """
@@ -346,7 +352,7 @@ def lo_ransac(solver, scorer: "_Scorer", probe: "_Scorer", options: LoopOptions,
     n_scored = len(scorer.rays)
     pool, best_count, drawn, lo_runs, needed = [], 0, 0, 0, math.inf
     while drawn < min(needed, options.max_iterations):
-        count = int(min(options.batch_size, options.max_iterations - drawn))
+        count = _batch_count(drawn, needed, options)
         # Once a hypothesis explains a good share (ESSENTIAL_STARTS_UNTIL), it is a better
         # start for non-central samples than the direction-only essential matrix's guesses.
         R, t, _ = solver.solve(_draw_samples(rng, n, count, m),
@@ -371,6 +377,15 @@ def lo_ransac(solver, scorer: "_Scorer", probe: "_Scorer", options: LoopOptions,
         lo_runs += len(pool) - 1
         pool.sort(key=lambda e: e[0])
     return pool, drawn, lo_runs
+
+
+def _batch_count(drawn: int, needed: float, options: LoopOptions) -> int:
+    """Samples in the next batch: :data:`FIRST_BATCH` first, then what the stopping rule
+    still needs (``needed - drawn``, at least :data:`FIRST_BATCH`), at most
+    ``options.batch_size`` and ``max_iterations - drawn``."""
+    count = FIRST_BATCH if drawn == 0 else max(FIRST_BATCH, math.ceil(needed - drawn)) \
+        if math.isfinite(needed) else options.batch_size
+    return int(min(count, options.batch_size, options.max_iterations - drawn))
 
 
 def _pool_batch(pool, scorer, R, t, local_optimization: bool, m: int, rng):
