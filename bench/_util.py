@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import time
 import tracemalloc
 
@@ -39,10 +40,12 @@ def print_table(title: str, columns: list[str], rows: list[list]) -> None:
 
 def run_process(args: list[str]) -> tuple[float, float, float, str]:
     """Run a command to its end: (wall seconds, CPU seconds (user + system), peak RSS MiB,
-    standard output). The whole process: start-up, imports, reading, writing."""
+    standard output). The whole process: start-up, imports, reading, writing; the
+    package's bytecode compiled beforehand (:func:`compile_bytecode`)."""
     import os
     import subprocess
 
+    compile_bytecode()
     start = time.perf_counter()
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     out = proc.stdout.read()
@@ -50,6 +53,21 @@ def run_process(args: list[str]) -> tuple[float, float, float, str]:
     proc.returncode = os.waitstatus_to_exitcode(status)
     wall = time.perf_counter() - start
     return wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024.0, out
+
+
+@functools.cache
+def compile_bytecode() -> None:
+    """Write the bytecode (.pyc) of gencam_cli and of bench (the PoseLib script), as
+    installing a package does: an editable install writes none, and where
+    PYTHONDONTWRITEBYTECODE is set (this workplace's machines) no run writes it either, so
+    every whole-process time would hold compiling the sources again (0.15 s of an
+    estimate). Imports neither package (the bench processes' peak RSS stays their own)."""
+    import compileall
+    import importlib.util
+
+    for package in ("gencam_cli", "bench"):
+        for folder in importlib.util.find_spec(package).submodule_search_locations:
+            compileall.compile_dir(folder, quiet=1)
 
 
 def min_median(values) -> str:

@@ -20,7 +20,7 @@ import time
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from bench._util import measure, print_table
+from bench._util import compile_bytecode, measure, print_table
 from gencam_cli import io, simulate
 from gencam_cli.estimate import estimate_linear, fit_from_json
 from gencam_cli.rays import CorrespondenceSet, RaySet
@@ -69,7 +69,8 @@ def library_table():
 
 
 def _run_measured(argv):
-    """Wall time and peak RSS (MiB) of one child process."""
+    """Wall time and peak RSS (MiB) of one child process (bytecode compiled beforehand)."""
+    compile_bytecode()
     start = time.perf_counter()
     proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     _, _, usage = os.wait4(proc.pid, 0)
