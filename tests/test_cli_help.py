@@ -40,3 +40,20 @@ def test_option_range_is_io_max_abs():
 
     assert _common._MAX_ABS == io.MAX_ABS
     assert _common.DISTANCE.max == io.MAX_ABS
+
+
+@pytest.mark.parametrize("command", [["estimate", "central.csv"], ["classify", "rays/central.csv"],
+                                     ["estimate", "-"]])
+def test_csv_runs_import_no_h5py(command, tmp_path):
+    """Reading and writing CSV and JSON imports no h5py (47 ms of a process): the file's kind
+    is told by the HDF5 signature (io.paths), the HDF5 reader and writer import it."""
+    from pathlib import Path
+
+    data = Path(__file__).resolve().parent.parent / "sample_data"
+    args = [str(data / a) if a.endswith(".csv") else a for a in command]
+    stdin = (data / "central.csv").read_text() if args[-1] == "-" else None
+    out = subprocess.run([sys.executable, "-c", _PROBE.format(heavy=("h5py",)), *args,
+                          "-o", str(tmp_path / "out.json")], input=stdin,
+                         capture_output=True, text=True, check=True).stdout
+    assert out.splitlines()[-1] == "imported:"
+    assert (tmp_path / "out.json").stat().st_size > 0

@@ -308,6 +308,27 @@ def test_hdf5_truth_group(tmp_path):
     assert_same_bits(back.truth.t_2_1, corr.truth.t_2_1)
 
 
+@pytest.mark.parametrize("user_block", [0, 512, 4096])
+def test_hdf5_told_by_its_signature_after_any_user_block(tmp_path, user_block):
+    """The file's kind is read off the HDF5 signature, at 0 or after a user block (io.paths,
+    without importing h5py), as h5py.is_hdf5 reads it; whatever the file's name."""
+    corr = random_corr(np.random.default_rng(11))
+    plain = str(tmp_path / "plain.h5")
+    gio.write_correspondences(plain, corr)
+    path = str(tmp_path / "pairs.dat")
+    with h5py.File(plain) as src, h5py.File(path, "w", userblock_size=user_block) as f:
+        for key in src:
+            src.copy(key, f)
+    with open(path, "r+b") as f:     # a user block holds anything, text included
+        f.write(b"ox,oy,oz,dx,dy,dz\n" if user_block else b"")
+    assert h5py.is_hdf5(path) and gio.is_hdf5(path)
+    assert_same_bits(gio.read_correspondences(path).view1.plucker, corr.view1.plucker)
+    csv = str(tmp_path / "pairs.csv")
+    gio.write_correspondences(csv, corr)
+    for other in (csv, str(tmp_path / "pairs.truth.json")):
+        assert not h5py.is_hdf5(other) and not gio.is_hdf5(other)
+
+
 # --------------------------------------------------------------------------------------------
 # HDF5 groups
 

@@ -8,8 +8,6 @@ import posixpath
 import re
 import sys
 
-import h5py
-
 from ..errors import InputError
 
 #: Suffixes that make :func:`~gencam_cli.io.write_rays` /
@@ -17,6 +15,12 @@ from ..errors import InputError
 HDF5_SUFFIXES = (".h5", ".hdf5")
 
 _STDIN_NAME = "<stdin>"
+
+#: The format signature of HDF5 and where it may start: at 0, or after a user block of 512,
+#: 1024, 2048, ... bytes (the HDF5 File Format Specification, section 2.1, "Format Signature
+#: and Version Number"; what H5Fis_accessible searches).
+_HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+_HDF5_FIRST_USER_BLOCK = 512
 
 
 def is_hdf5_path(path: str) -> bool:
@@ -91,7 +95,22 @@ def truth_path(csv_path: str) -> str:
 def is_hdf5(path: str) -> bool:
     """True when ``path`` (``file`` or ``file:/group``) is an existing HDF5 file (by signature)."""
     file, _ = split_path(path)
-    return file != "-" and os.path.isfile(file) and h5py.is_hdf5(file)
+    return file != "-" and os.path.isfile(file) and _has_hdf5_signature(file)
+
+
+def _has_hdf5_signature(file: str) -> bool:
+    """Whether the readable file ``file`` holds the HDF5 signature where the format puts it
+    (:data:`_HDF5_SIGNATURE`): what ``h5py.is_hdf5`` answers, without importing h5py
+    (47 ms of every process) to tell a CSV file from an HDF5 one."""
+    size = os.path.getsize(file)
+    with open(file, "rb") as f:
+        offset = 0
+        while offset + len(_HDF5_SIGNATURE) <= size:
+            f.seek(offset)
+            if f.read(len(_HDF5_SIGNATURE)) == _HDF5_SIGNATURE:
+                return True
+            offset = max(2 * offset, _HDF5_FIRST_USER_BLOCK)
+    return False
 
 
 def _input_kind(file: str, group: str | None) -> str:
@@ -110,7 +129,7 @@ def _input_kind(file: str, group: str | None) -> str:
             f.read(1)
     except OSError as e:
         raise InputError(f"{file}: cannot read: {e.strerror or e}") from None
-    if h5py.is_hdf5(file):
+    if _has_hdf5_signature(file):
         return "hdf5"
     if file.lower().endswith(HDF5_SUFFIXES):
         raise InputError(f"{file}: not an HDF5 file (no HDF5 signature)")

@@ -1,12 +1,12 @@
 """The public readers: a ray set, a correspondence set, the correspondence groups of an HDF5
-file, from CSV (a file or ``-``) or HDF5, whichever the file is."""
+file, from CSV (a file or ``-``) or HDF5, whichever the file is. The HDF5 reader (and h5py,
+47 ms to import) is imported only to read HDF5."""
 
 from __future__ import annotations
 
 from ..errors import InputError
 from ..rays import CorrespondenceSet, RaySet
 from .csv_reader import _read_csv_correspondences, _read_csv_rays
-from .hdf5_reader import _read_h5_correspondences, _read_h5_groups, _read_h5_rays
 from .paths import _display, _input_kind, split_path
 
 
@@ -38,6 +38,7 @@ def read_rays(path: str, group: str | None = None, view: int | None = None) -> R
     file, group = split_path(path, group)
     if _input_kind(file, group) == "csv":
         return _read_csv_rays(file, view)
+    from .hdf5_reader import _read_h5_rays
     return _read_h5_rays(file, group, view)
 
 
@@ -66,6 +67,7 @@ def read_correspondences(path: str, group: str | None = None) -> CorrespondenceS
     file, group = split_path(path, group)
     if _input_kind(file, group) == "csv":
         return _read_csv_correspondences(file)
+    from .hdf5_reader import _read_h5_correspondences
     return _read_h5_correspondences(file, group)
 
 
@@ -87,4 +89,5 @@ def correspondence_groups(path: str) -> list[str]:
     if _input_kind(file, group) != "hdf5":
         raise InputError(f"{_display(file)}: not an HDF5 file: only HDF5 holds several "
                          f"correspondence sets")
+    from .hdf5_reader import _read_h5_groups
     return _read_h5_groups(file)

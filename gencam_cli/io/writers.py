@@ -9,13 +9,12 @@ import os
 import posixpath
 import sys
 
-import h5py
 import numpy as np
 
 from ..errors import InputError
 from ..rays import CorrespondenceSet, RaySet
 from .atomic import atomic_path
-from .paths import _display, is_hdf5_path, split_path, truth_path
+from .paths import _display, is_hdf5, is_hdf5_path, split_path, truth_path
 from .values import _FORM_COLUMNS, _FORMS
 
 #: CSV float format: 17 significant digits round-trip every float64 exactly.
@@ -110,8 +109,10 @@ def _h5_write_groups(file: str, groups: list[str | None]):
     other groups (the file is copied beside itself, the groups replaced, and the copy renamed
     over it).
     """
+    import h5py   # here, not at the top: a CSV run does not import it (47 ms)
+
     keep = None not in groups and os.path.exists(file)
-    if keep and not h5py.is_hdf5(file):
+    if keep and not is_hdf5(file):
         raise InputError(f"{file}: exists and is not HDF5; not writing group "
                          f"{', '.join(groups)} into it")
     with atomic_path(file, copy_existing=keep) as tmp:
