@@ -101,15 +101,19 @@ def is_hdf5(path: str) -> bool:
 def _has_hdf5_signature(file: str) -> bool:
     """Whether the readable file ``file`` holds the HDF5 signature where the format puts it
     (:data:`_HDF5_SIGNATURE`): what ``h5py.is_hdf5`` answers, without importing h5py
-    (47 ms of every process) to tell a CSV file from an HDF5 one."""
-    size = os.path.getsize(file)
-    with open(file, "rb") as f:
-        offset = 0
-        while offset + len(_HDF5_SIGNATURE) <= size:
-            f.seek(offset)
-            if f.read(len(_HDF5_SIGNATURE)) == _HDF5_SIGNATURE:
-                return True
-            offset = max(2 * offset, _HDF5_FIRST_USER_BLOCK)
+    (47 ms of every process) to tell a CSV file from an HDF5 one. False for a file that
+    cannot be read (the reader then says why)."""
+    try:
+        size = os.path.getsize(file)
+        with open(file, "rb") as f:
+            offset = 0
+            while offset + len(_HDF5_SIGNATURE) <= size:
+                f.seek(offset)
+                if f.read(len(_HDF5_SIGNATURE)) == _HDF5_SIGNATURE:
+                    return True
+                offset = max(2 * offset, _HDF5_FIRST_USER_BLOCK)
+    except OSError:
+        return False
     return False
 
 

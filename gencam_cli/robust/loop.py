@@ -2,10 +2,12 @@
 
 Algorithm
 ---------
-Hypotheses come in batches: ``batch_size`` random 8-ray samples (:data:`minimal.SAMPLE_SIZE`)
-are solved at once by :func:`minimal.solve` (batched numpy, no Python loop over samples or
-rays), every candidate pose is scored on every correspondence at once with the MSAC score
-``sum_i min(r_i^2, threshold^2)`` (lower is better), and the best is kept. Each time the best
+Hypotheses come in batches of random 8-ray samples (:data:`minimal.SAMPLE_SIZE`): first
+:data:`FIRST_BATCH`, then as many as the stopping rule below still needs, at most
+``batch_size``; a batch is solved at once by :func:`minimal.solve` (batched numpy, no Python
+loop over samples or rays), every candidate pose is scored on every correspondence at once
+with the MSAC score ``sum_i min(r_i^2, threshold^2)`` (lower is better), and the best is
+kept. Each time the best
 improves, local optimisation (LO) refines it by a few Gauss-Newton steps of
 :func:`refine.refine` on (up to ``LO_MAX_RAYS`` of) its inliers and re-scores, twice. Sampling
 stops when ``k >= log(1 - confidence) / log(1 - w^8)`` samples have been drawn, w being the
