@@ -95,25 +95,26 @@ def truth_path(csv_path: str) -> str:
 def is_hdf5(path: str) -> bool:
     """True when ``path`` (``file`` or ``file:/group``) is an existing HDF5 file (by signature)."""
     file, _ = split_path(path)
-    return file != "-" and os.path.isfile(file) and _has_hdf5_signature(file)
-
-
-def _has_hdf5_signature(file: str) -> bool:
-    """Whether the readable file ``file`` holds the HDF5 signature where the format puts it
-    (:data:`_HDF5_SIGNATURE`): what ``h5py.is_hdf5`` answers, without importing h5py
-    (47 ms of every process) to tell a CSV file from an HDF5 one. False for a file that
-    cannot be read (the reader then says why)."""
-    try:
-        size = os.path.getsize(file)
-        with open(file, "rb") as f:
-            offset = 0
-            while offset + len(_HDF5_SIGNATURE) <= size:
-                f.seek(offset)
-                if f.read(len(_HDF5_SIGNATURE)) == _HDF5_SIGNATURE:
-                    return True
-                offset = max(2 * offset, _HDF5_FIRST_USER_BLOCK)
-    except OSError:
+    if file == "-" or not os.path.isfile(file):
         return False
+    try:
+        with open(file, "rb") as f:
+            return _has_hdf5_signature(f)
+    except OSError:      # unreadable: not HDF5 as far as anyone can tell (the reader says why)
+        return False
+
+
+def _has_hdf5_signature(f) -> bool:
+    """Whether the open binary file ``f`` holds the HDF5 signature where the format puts it
+    (:data:`_HDF5_SIGNATURE`): what ``h5py.is_hdf5`` answers, without importing h5py
+    (47 ms of every process) to tell a CSV file from an HDF5 one."""
+    size = os.fstat(f.fileno()).st_size
+    offset = 0
+    while offset + len(_HDF5_SIGNATURE) <= size:
+        f.seek(offset)
+        if f.read(len(_HDF5_SIGNATURE)) == _HDF5_SIGNATURE:
+            return True
+        offset = max(2 * offset, _HDF5_FIRST_USER_BLOCK)
     return False
 
 
@@ -131,9 +132,10 @@ def _input_kind(file: str, group: str | None) -> str:
     try:
         with open(file, "rb") as f:
             f.read(1)
+            hdf5 = _has_hdf5_signature(f)
     except OSError as e:
         raise InputError(f"{file}: cannot read: {e.strerror or e}") from None
-    if _has_hdf5_signature(file):
+    if hdf5:
         return "hdf5"
     if file.lower().endswith(HDF5_SUFFIXES):
         raise InputError(f"{file}: not an HDF5 file (no HDF5 signature)")

@@ -7,11 +7,10 @@ Hypotheses come in batches of random 8-ray samples (:data:`minimal.SAMPLE_SIZE`)
 ``batch_size``; a batch is solved at once by :func:`minimal.solve` (batched numpy, no Python
 loop over samples or rays), every candidate pose is scored on every correspondence at once
 with the MSAC score ``sum_i min(r_i^2, threshold^2)`` (lower is better), and the best is
-kept. Each time the best
-improves, local optimisation (LO) refines it by a few Gauss-Newton steps of
-:func:`refine.refine` on (up to ``LO_MAX_RAYS`` of) its inliers and re-scores, twice. Sampling
-stops when ``k >= log(1 - confidence) / log(1 - w^8)`` samples have been drawn, w being the
-best inlier share so far (the chance of having missed an all-inlier sample is below
+kept. Each time the best improves, local optimisation (LO) refines it by a few Gauss-Newton
+steps of :func:`refine.refine` on (up to ``LO_MAX_RAYS`` of) its inliers and re-scores, twice.
+Sampling stops when ``k >= log(1 - confidence) / log(1 - w^8)`` samples have been drawn, w
+being the best inlier share so far (the chance of having missed an all-inlier sample is below
 ``1 - confidence``), or at ``max_iterations``.
 
 Residual and threshold: ``threshold`` (file units) bounds the ray-to-ray distance after
@@ -385,8 +384,12 @@ def _batch_count(drawn: int, needed: float, options: LoopOptions) -> int:
     """Samples in the next batch: :data:`FIRST_BATCH` first, then what the stopping rule
     still needs (``needed - drawn``, at least :data:`FIRST_BATCH`), at most
     ``options.batch_size`` and ``max_iterations - drawn``."""
-    count = FIRST_BATCH if drawn == 0 else max(FIRST_BATCH, math.ceil(needed - drawn)) \
-        if math.isfinite(needed) else options.batch_size
+    if drawn == 0:
+        count = FIRST_BATCH
+    elif math.isfinite(needed):
+        count = max(FIRST_BATCH, math.ceil(needed - drawn))
+    else:
+        count = options.batch_size
     return int(min(count, options.batch_size, options.max_iterations - drawn))
 
 
