@@ -406,6 +406,23 @@ def test_noisy_rays_under_a_too_general_forced_model_strict_is_degenerate(data, 
     assert rotation_error_deg(np.array(chosen["R"]), sim.truth.R_2_1) < 1.0
 
 
+@pytest.mark.parametrize("data", ("axial", "non_central"))
+def test_a_forced_model_is_judged_on_a_sample_of_many_rays(data):
+    """Beyond twice the coarse sample of the line fits, the sub-classes of a forced
+    non_central model are fitted on it first, then polished in a few passes over the rest
+    (``primitives._POLISH_PASSES``), and compared on a sample of the rows: axial rays are
+    still found too specific for it, and a rig's non-central rays keep it."""
+    from gencam_cli.classes import primitives
+
+    n = 3 * primitives._COARSE_SAMPLE
+    sim = simulate.simulate(data, n=n, seed=37, noise=1e-3, noise_deg=0.057)
+    result = estimate(sim.corr, model="non_central")
+    swapped = any("more general than the data" in w for w in result.warnings)
+    assert swapped == (data == "axial")
+    assert result.model == {"view1": data, "view2": data}
+    assert rotation_error_deg(result.pose.R_2_1, sim.truth.R_2_1) < 0.1
+
+
 def test_push_broom_rays_forced_axial_robust_and_refined():
     # The reported case, through the robust stage and refinement as `gencam estimate` runs it.
     sim = simulate.simulate("x_slit_infinite", n=300, seed=33, noise=1e-3, noise_deg=0.057)

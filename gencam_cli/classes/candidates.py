@@ -538,13 +538,12 @@ def _context(fr: _Frame, seed: int, tol_n: float = np.inf, lever_n: float = 1.0,
              pencil_thresh: float = 1e-12, rays=None):
     """What several fitters share (:class:`.primitives._Context`: the moment matrix's
     eigenvectors, its pencil and the pencil's type at ``pencil_thresh``, the tolerance and
-    the lever in normalised units, the coarse subsample when there is a tolerance, the line
-    fits) and the seeded subsample of :data:`FIT_SAMPLE` rays for the iterative fits, from
-    :func:`_draws` (of ``rays``, once per ray set). Returns (context, sample)."""
+    the lever in normalised units, the coarse subsample, the line fits) and the seeded
+    subsample of :data:`FIT_SAMPLE` rays for the iterative fits, from :func:`_draws` (of
+    ``rays``, once per ray set). Returns (context, sample)."""
     d = _draws(fr, seed, rays)
-    coarse = d.coarse if np.isfinite(tol_n) else None
     return _Context(d.V, d.pencil, _pencil_type(d.pencil[1], pencil_thresh), tol_n, lever_n,
-                    coarse, d.line_fits, d.line_floor, d.fits), d.sample
+                    d.coarse, d.line_fits, d.line_floor, d.fits), d.sample
 
 
 def _singular_values(V, chunks, n):

@@ -220,6 +220,15 @@ def _chart_step(p, u, e1, e2, dx):
 #: the optimum on a 4-pinhole rig, where the full fit takes ~40 passes; far above it where
 #: the full fit travels far, e.g. an x_slit of noisy axial rays collapsing onto the axis).
 _FLOOR_PASSES = 6
+#: Passes on the whole subsample after the coarse stage of a fit without a tolerance
+#: (``fit_class``: a forced or given class, the sub-classes a forced model is checked
+#: against). From the coarse optimum, a line the rays touch converges in 3-4 passes. A line
+#: they touch along a family (central rays: any line through the centre) or do not touch (a
+#: rig's rays fitted with an axis) crawls for ~80 passes of 20,000 rays, 0.1 s a fit; these
+#: passes end within 0.25 % of that optimum's RMS for the family (5 seeds of each class),
+#: within 10 % where no line comes near the rays (RMS 0.18 of the extent against noise of
+#: 0.001: a class rejected either way). The fit is an upper bound of the optimum.
+_POLISH_PASSES = 8
 #: Rejected by the floor only when it exceeds the tolerance by this factor (the floor is a
 #: true lower bound; the factor keeps the decision clear of the rounding of both sides).
 _FLOOR_MARGIN = 2.0
@@ -307,10 +316,11 @@ class _Context:
 
 def _fit_line(sample: _Rays, ctx: _Context, p0, u0):
     """A line touching the rays: least squares on a coarse sample, then on the whole sample
-    unless the coarse fit is already far outside the tolerance. When no line can come
-    within the tolerance (``ctx.lines_ruled_out``), only :data:`_FLOOR_PASSES` passes on
-    the coarse sample (the sample without one). Returns (point closest to the origin, unit
-    direction), normalised frame."""
+    unless the coarse fit is already far outside the tolerance (without a tolerance, at most
+    :data:`_POLISH_PASSES` passes there). When no line can come within the tolerance
+    (``ctx.lines_ruled_out``), only :data:`_FLOOR_PASSES` passes on the coarse sample (the
+    sample without one). Returns (point closest to the origin, unit direction), normalised
+    frame."""
     coarse = ctx.coarse
     if ctx.lines_ruled_out:
         return _refined(coarse or sample, ctx, p0, u0, _FLOOR_PASSES)
@@ -319,6 +329,8 @@ def _fit_line(sample: _Rays, ctx: _Context, p0, u0):
         rc = _line_signed(coarse, p0, u0)
         if np.sqrt(np.mean(rc * rc)) > _SAMPLE_MARGIN * ctx.tol_n:
             return p0, u0
+        if not np.isfinite(ctx.tol_n):
+            return _refined(sample, ctx, p0, u0, _POLISH_PASSES)
     return _refined(sample, ctx, p0, u0)
 
 
