@@ -283,6 +283,10 @@ def _forced_too_general(corr, lin0: LinearEstimate, tol, seed: int, inliers=None
             return None  # too few inliers to compare classes on
     if given and not _degenerate(lin_forced):
         return None
+    if not start and not _degenerate(lin_forced):
+        # The forced model fixes the pose: the candidates start from it, as from a robust
+        # stage's (a sub-class that fits as well has its optimum there).
+        start = {"R_init": lin_forced.pose.R_2_1, "search": False}
     pairs = _candidate_pairs(_classified_views(corr, rng), fit1, fit2, tol, seed)
     cands = [(lin_forced, _rms_angle_deg(sub, lin_forced.pose))]
     for b1, b2 in pairs:
