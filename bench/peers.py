@@ -10,7 +10,11 @@ with focal 1, so thresholds are in units of 1 / focal: 1 px at 500 px = 0.002).
 
 Both get the same inlier threshold (about 3 px) and the same seeded scenes (4-pinhole rig,
 1 px noise, 30 % outliers), and both errors are measured against the truth; the table gives
-the medians over trials and the ratios gencam / PoseLib. Fully non-central rays (one camera
+the medians over trials and the ratios gencam / PoseLib. Five trials say little about
+accuracy (one wrong match kept moves a median by 1.5x), so a last table runs more seeded rigs
+through gencam's default pipeline (what ``gencam estimate`` runs) and PoseLib's call, and
+counts, for each, the seeds beyond 1.2x the maximum-likelihood optimum (the refinement from
+the truth on the true inliers, as in :mod:`bench.bench_classes_outliers`). Fully non-central rays (one camera
 per ray, e.g. a pinhole behind an ellipsoidal mirror) are beyond PoseLib's generalized
 sampler, which needs several correspondences per camera pair (with one camera per ray it
 never returns): that row has gencam alone.
@@ -31,11 +35,15 @@ from scipy.spatial.transform import Rotation
 from bench import poselib_process
 from bench._util import print_table, run_process
 from bench.poselib_process import FOCAL_PX, THRESHOLD_PX
+from bench.bench_classes_outliers import ml_optimum
 from gencam_cli import classes, io, robust
+from gencam_cli import estimate as est
 from gencam_cli.simulate import simulate
 
 QUICK = bool(os.environ.get("BENCH_QUICK"))
 TRIALS = 2 if QUICK else 5
+#: Seeded rigs of the accuracy table, per N (first seed 500, as the trials).
+ACCURACY_SEEDS = {1_000: 5, 10_000: 2} if QUICK else {1_000: 30, 10_000: 10}
 
 
 def rotation_error_deg(R, R_true) -> float:
@@ -85,6 +93,32 @@ def run_processes(corr, tmp, seed):
     return (np.asarray(result["R"]), np.asarray(result["t"]), wall, cpu), peer_wall
 
 
+def rig(n, seed):
+    """The seeded scene of every table: a 4-pinhole rig, 1 px noise, 30 % wrong matches."""
+    return simulate("non_central", n=n, seed=seed, noise_deg=math.degrees(1.0 / FOCAL_PX),
+                    outliers=0.3, options1={"n_cameras": 4})
+
+
+def accuracy_rows(poselib) -> list:
+    """Per N of :data:`ACCURACY_SEEDS`: rotation errors (deg) of gencam's default pipeline
+    and of PoseLib's call over the seeds, against the ML optimum of each seed."""
+    rows = []
+    for n, count in ACCURACY_SEEDS.items():
+        err = []
+        for seed in range(500, 500 + count):
+            sim = rig(n, seed)
+            res = est.estimate(sim.corr, robust=None, refine=True)  # `gencam estimate`
+            R_p, _, _ = run_poselib(poselib, sim.corr, seed)
+            err.append((rotation_error_deg(res.pose.R_2_1, sim.truth.R_2_1),
+                        rotation_error_deg(R_p, sim.truth.R_2_1), ml_optimum(sim)))
+        g, p, ml = np.array(err).T
+        rows.append([f"4-pinhole rig, N = {n:,}", str(count), float(np.median(g)),
+                     float(np.median(p)), float(np.median(ml)), str(int((g > 1.2 * ml).sum())),
+                     str(int((p > 1.2 * ml).sum())), float((g / ml).max()),
+                     float((p / ml).max()), str(int((g < p).sum()))])
+    return rows
+
+
 def main():
     try:
         import poselib
@@ -96,9 +130,7 @@ def main():
     for n in sizes:
         stats = {"gencam": [], "poselib": [], "process": []}
         for trial in range(TRIALS):
-            sim = simulate("non_central", n=n, seed=500 + trial,
-                           noise_deg=math.degrees(1.0 / FOCAL_PX), outliers=0.3,
-                           options1={"n_cameras": 4})
+            sim = rig(n, 500 + trial)
             truth = sim.truth
             for name, run in (("gencam", lambda c, s: run_gencam(c, s)),
                               ("poselib", lambda c, s: run_poselib(poselib, c, s))):
@@ -136,6 +168,13 @@ def main():
                 ["data", "gencam rot deg", "PoseLib rot deg", "gencam wall s", "gencam cpu s",
                  "PoseLib call s", "ratio to call", "PoseLib process s",
                  "ratio to process"], process_rows)
+    print_table("rotation error (deg) over many seeded rigs (seeds from 500; 1 px, 30 % "
+                "outliers): gencam's default pipeline (robust + refine, as `gencam estimate`) "
+                "and PoseLib's call against the ML optimum (refined from the truth on the "
+                "true inliers)",
+                ["data", "seeds", "gencam median", "PoseLib median", "optimum median",
+                 "gencam > 1.2x opt.", "PoseLib > 1.2x opt.", "gencam worst x opt.",
+                 "PoseLib worst x opt.", "gencam closer"], accuracy_rows(poselib))
 
 
 if __name__ == "__main__":
