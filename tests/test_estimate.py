@@ -423,6 +423,32 @@ def test_a_forced_model_is_judged_on_a_sample_of_many_rays(data):
     assert rotation_error_deg(result.pose.R_2_1, sim.truth.R_2_1) < 0.1
 
 
+@pytest.mark.parametrize("data,model,seed", [
+    ("central", "non_central", 0), ("central", "axial", 1), ("non_central", "non_central", 1),
+    ("axial", "axial", 0), ("x_slit", "x_slit", 2)])
+def test_a_determined_forced_model_judges_its_sub_classes_from_its_pose(data, model, seed,
+                                                                        monkeypatch):
+    """When the forced model's system fixes the pose, its sub-classes are extracted from it
+    without the rotation search: the verdict (swapped or kept) and the pose are those of the
+    search. These seeds take that path (their forced systems are not degenerate); central
+    rays forced more general are swapped, the others kept."""
+    from gencam_cli.estimate import selection
+
+    sim = simulate.simulate(data, n=300, seed=seed, noise=1e-3, noise_deg=0.057)
+    assert not selection._degenerate(estimate_linear(
+        sim.corr, *(classes.non_central() if model == "non_central" else
+                    classes.fit_class(v, model) for v in (sim.corr.view1, sim.corr.view2))))
+    fast = estimate(sim.corr, model=model)
+    real = selection.estimate_linear
+    monkeypatch.setattr(selection, "estimate_linear",
+                        lambda *a, R_init=None, search=True, **k: real(*a, **k))
+    searched = estimate(sim.corr, model=model)
+    assert fast.model == searched.model
+    assert any("more general" in w for w in fast.warnings) == (data == "central")
+    assert rotation_error_deg(fast.pose.R_2_1, searched.pose.R_2_1) < 1e-9
+    np.testing.assert_allclose(fast.pose.t_2_1, searched.pose.t_2_1, atol=1e-9)
+
+
 def test_push_broom_rays_forced_axial_robust_and_refined():
     # The reported case, through the robust stage and refinement as `gencam estimate` runs it.
     sim = simulate.simulate("x_slit_infinite", n=300, seed=33, noise=1e-3, noise_deg=0.057)
