@@ -251,9 +251,11 @@ def _forced_too_general(corr, lin0: LinearEstimate, tol, seed: int, inliers=None
     rotation, view frames) each candidate's pose is extracted from its linear
     estimate starting there, without the rotation search: every candidate is judged by the
     pose of its model nearest the one the data chose (``estimate_linear(..., search=False)``,
-    ~10x faster; a batch sharing a rig's classes pays this check on every pair). The forced
-    classes are kept unless a sub-class passes the nested test against the best fit: a
-    model the data determine is never swapped for another.
+    ~10x faster; a batch sharing a rig's classes pays this check on every pair); without a
+    robust stage, from the forced model's own pose when its system fixes it (not
+    :func:`linear._degenerate`), else with the search. The forced classes are kept unless a
+    sub-class passes the nested test against the best fit: a model the data determine is
+    never swapped for another.
 
     ``given`` classes (a classification of the camera: ``--classify1``, a batch's
     ``--same-rig``) were chosen with the noise in view; the sub-classes are then tried only
