@@ -17,6 +17,7 @@ from gencam_cli import classes, io, plucker, raypairs, robust
 from gencam_cli import estimate as est
 from gencam_cli import refine as rf
 from gencam_cli.cli import main
+from gencam_cli.errors import DegenerateError
 from gencam_cli.rays import Pose
 from gencam_cli.simulate import simulate
 
@@ -233,6 +234,58 @@ class TestDetermined:
         sim = simulate("non_central", n=200, seed=5, noise_deg=HALF_PIXEL_DEG, outliers=0.3)
         res = gencam(sim)
         assert res.determined == {"rotation": True, "translation": True, "scale": True}
+
+    def test_unrefined_linear_pose_pulled_by_wrong_matches_is_not_determined(self):
+        """``--no-robust --no-refine`` on an axial camera with 30 % wrong matches: the linear
+        pose is several degrees off. Its precision, taken at the pose from its own residuals,
+        is several degrees too: the rotation is not determined (it was, by the algebra
+        alone), with the evidence, and ``--strict`` raises."""
+        sim = simulate("axial", n=300, seed=408, noise=1e-3, noise_deg=HALF_PIXEL_DEG,
+                       outliers=0.3)
+        res = est.estimate(sim.corr)                    # the library default: linear only
+        error = rotation_error_deg(res.pose.R_2_1, sim.truth.R_2_1)
+        precision = res.to_json()["precision"]
+        assert error > 1.0
+        assert precision["algebra"]["rotation"] is True
+        assert precision["rotation_std_deg"] > 1.0
+        assert res.determined["rotation"] is False
+        assert any("at the unrefined pose" in w and "only loosely" in w for w in res.warnings)
+        with pytest.raises(DegenerateError) as failed:
+            est.estimate(sim.corr, strict=True)
+        assert failed.value.result["determined"]["rotation"] is False
+
+    def test_unrefined_pose_of_clean_rows_stays_determined(self):
+        """Without wrong matches (and after RANSAC's rejection of them), the unrefined pose's
+        precision is that of the noise: determined, with deviations that shrink as the noise
+        does (noise-free: rounding)."""
+        noisy = simulate("non_central", n=300, seed=5, noise_deg=HALF_PIXEL_DEG)
+        exact = simulate("non_central", n=300, seed=5)
+        p_noisy = est.estimate(noisy.corr).to_json()
+        p_exact = est.estimate(exact.corr).to_json()
+        assert p_noisy["determined"] == p_exact["determined"] == {
+            "rotation": True, "translation": True, "scale": True}
+        assert 1e-4 < p_noisy["precision"]["rotation_std_deg"] < 0.1
+        assert p_exact["precision"]["rotation_std_deg"] < 1e-9
+        with pytest.raises(DegenerateError, match="required precision"):   # bounds apply
+            est.estimate(noisy.corr, strict=True, max_rotation_std_deg=1e-6)
+        wrong = simulate("non_central", n=300, seed=5, noise_deg=HALF_PIXEL_DEG, outliers=0.3)
+        robust_only = est.estimate(wrong.corr, robust=True, refine=False)
+        assert robust_only.determined["rotation"] is True
+        assert robust_only.to_json()["precision"]["rotation_std_deg"] < 0.1
+
+    def test_unrefined_precision_of_a_sample_matches_all_rows(self, monkeypatch):
+        """Beyond ``UNREFINED_ROWS`` inliers the deviations come from a seeded sample scaled
+        to every row: within the sampling scatter of the whole set's."""
+        sim = simulate("non_central", n=4000, seed=7, noise_deg=HALF_PIXEL_DEG)
+        lin = est.estimate(sim.corr).linear
+        det = dict(lin.determined)
+        _, whole, _ = robust.unrefined_precision(sim.corr, lin.fit1, lin.fit2, lin.pose, det)
+        monkeypatch.setattr(robust.pipeline, "UNREFINED_ROWS", 1000)
+        _, sample, _ = robust.unrefined_precision(sim.corr, lin.fit1, lin.fit2, lin.pose, det)
+        assert sample["rows"] == 1000 and whole["rows"] == 4000
+        # 1,000 rows estimate sigma and the information to ~5 %: 25 % is far outside.
+        assert sample["rotation_std_deg"] == pytest.approx(whole["rotation_std_deg"], rel=0.25)
+        assert sample["t_std_along"] == pytest.approx(whole["t_std_along"], rel=0.25)
 
     def test_verdict_units_and_frames(self):
         """Metres -> millimetres scales t and its deviations alike: same verdict; a rigid

@@ -93,8 +93,11 @@ class EstimateOptions:
         return dict(robust=self.robust, refine=self.refine, seed=self.seed,
                     confidence=self.confidence, max_iterations=self.max_iterations,
                     threshold=self.threshold, threshold_deg=self.threshold_deg,
-                    bounds={"rotation_std_deg": self.max_rotation_std_deg,
-                            "t_std_relative": self.max_t_std})
+                    bounds=self.bounds())
+
+    def bounds(self) -> dict:
+        """The precision bounds of ``determined`` (:func:`robust.precision_verdict`)."""
+        return {"rotation_std_deg": self.max_rotation_std_deg, "t_std_relative": self.max_t_std}
 
 
 @dataclass(frozen=True, eq=False)
@@ -122,6 +125,9 @@ class EstimateResult:
         ``n_inliers``, ``inlier_mask``, ``robust``, ``refine``, ...) when they ran; the pose,
         ``determined`` and the essential matrix are then theirs, the residuals are over the
         inliers.
+    precision : dict or None
+        Without robust estimation and refinement, what the linear pose is worth as it is
+        (:func:`robust.unrefined_precision`: the standard deviations, the bounds).
     """
 
     pose: Pose
@@ -132,6 +138,7 @@ class EstimateResult:
     warnings: list = field(default_factory=list)
     selection: dict | None = None
     robust: dict | None = None
+    precision: dict | None = None
 
     def to_json(self) -> dict:
         out = {**self.pose.to_json(), "model": dict(self.model),
@@ -143,6 +150,8 @@ class EstimateResult:
             extra = dict(self.robust)
             out["essential"] = {**out["essential"], "matrix": extra.pop("essential_matrix")}
             out.update(extra)
+        if self.precision is not None:
+            out["precision"] = dict(self.precision)
         if self.residuals is not None:
             out["residuals"] = self.residuals
         out["warnings"] = list(self.warnings)
@@ -371,18 +380,20 @@ def _undetermined_warnings(lin: LinearEstimate, warnings: list):
 def _raise_if_undetermined(corr, lin: LinearEstimate, result: EstimateResult, failure):
     """``strict``: raise :class:`DegenerateError` when the pose leaves free a part the classes
     can determine: ``failure`` (the linear system's verdict) unless robust estimation or
-    refinement fixed it, or the refined precision (outside the bounds)."""
+    refinement fixed it, or the precision (refined, or of the pose unrefined) outside the
+    bounds."""
     loose = _loose(lin, result.determined)
-    if failure is not None and (result.robust is None or loose):
-        raise DegenerateError(failure, evidence=_evidence(lin), result=result.to_json())
-    if loose and result.robust is not None:
+    out = result.to_json()
+    precision = out.get("refine", {}).get("precision", out.get("precision"))
+    if failure is not None and (precision is None or loose):
+        raise DegenerateError(failure, evidence=_evidence(lin), result=out)
+    if loose:
         where = f"{corr.name}: " if corr.name else ""
-        precision = result.robust.get("refine", {}).get("precision")
         raise DegenerateError(f"{where}the data do not determine the {', '.join(sorted(loose))} "
                               f"of the pose to the required precision (model "
                               f"{_class_label(lin.fit1, lin.fit2)})",
                               evidence={**_evidence(lin), "precision": precision},
-                              result=result.to_json())
+                              result=out)
 
 
 def _result(corr, lin: LinearEstimate, warnings, opts: EstimateOptions, selection=None,
@@ -406,7 +417,12 @@ def _result(corr, lin: LinearEstimate, warnings, opts: EstimateOptions, selectio
         warnings.append(f"{_class_label(lin.fit1, lin.fit2)}: the rotation is not determined "
                         "by any method, so robust estimation and refinement do not apply: "
                         "the linear estimate stands (one member of the solution family)")
-    pose, determined, extra, rows = lin.pose, dict(lin.determined), None, None
+    pose, determined, extra, rows, precision = lin.pose, dict(lin.determined), None, None, None
+    if rob is None and not _rotation_free(lin):
+        determined, precision, notes = robust.unrefined_precision(
+            corr, lin.fit1, lin.fit2, lin.pose, determined, bounds=opts.bounds(),
+            seed=opts.seed)
+        warnings += notes
     if rob is not None:
         pose, determined = rob.pose, dict(rob.determined)
         extra = {**rob.to_json(), "essential_matrix": _essential_of(pose, lin).tolist()}
@@ -417,7 +433,8 @@ def _result(corr, lin: LinearEstimate, warnings, opts: EstimateOptions, selectio
     if rob is not None and rob.ransac is not None:
         res = {**res, "on": "inliers"}
     model = {"view1": _model_name(lin.fit1), "view2": _model_name(lin.fit2)}
-    return EstimateResult(pose, determined, model, lin, res, list(warnings), selection, extra)
+    return EstimateResult(pose, determined, model, lin, res, list(warnings), selection, extra,
+                          precision)
 
 
 def _residual_summary(corr, pose: Pose, determined: dict, rows=None) -> dict:

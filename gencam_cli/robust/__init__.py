@@ -27,7 +27,7 @@ from .pipeline import (AUTO_ROBUST_FACTOR, AUTO_ROBUST_MIN, DEPTH_BOUNDS, GOOD_S
                        PLANE_PARALLEL_CLASSES, PLANE_PARALLEL_DEG, RobustEstimate,
                        canonical_pose, directions_near_plane, estimate_robust,
                        found_good_hypothesis, from_linear, hypothesis_choice, ransac_runs,
-                       to_canonical, view_pose)
+                       to_canonical, unrefined_precision, view_pose)
 from .precision import (DETERMINED_BOUNDS, MISFIT_ALPHA, central_misfit, misfit_note,
                         precision_verdict)
 
@@ -42,5 +42,5 @@ __all__ = [
     "estimate_robust", "fit_mixture", "found_good_hypothesis", "from_linear", "global_starts",
     "hypothesis_choice", "misfit_note", "mixture_loss", "precision_verdict", "ransac",
     "ransac_runs", "required_iterations",
-    "solve_global", "to_canonical", "view_pose",
+    "solve_global", "to_canonical", "unrefined_precision", "view_pose",
 ]

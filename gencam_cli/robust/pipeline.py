@@ -6,7 +6,7 @@ the mixture refinement (:mod:`.mixture`), and what the result determines to a us
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -163,6 +163,8 @@ class RobustEstimate:
             if self.misfit is not None:
                 ref["central_misfit"] = dict(self.misfit)
             out["refine"] = ref
+        elif self.precision is not None:
+            out["precision"] = dict(self.precision)
         if self.global_solution is not None:
             out["nonlinear_solve"] = self.global_solution.to_json()
         if with_mask:   # a list of 0/1 up to 10,000 rows, the outliers' indices above
@@ -297,7 +299,7 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
         _note_newly_fixed(determined, start_determined, refinement, notes)
     pose = view_pose(pose_c.R_2_1, pose_c.t_2_1, fit1, fit2)
     determined, precision, misfit = _verdicts(corr, rays, inliers, determined, refinement,
-                                              (fit1, fit2), options, notes)
+                                              (fit1, fit2), options, notes, pose)
     return RobustEstimate(pose, determined, inliers, result, refinement, covariance,
                           global_solution, mixture, notes, precision, hypotheses, misfit)
 
@@ -332,19 +334,58 @@ class RobustOptions:
 
 
 def _verdicts(corr, rays: RayPairs, inliers, determined: dict, refinement, fits, options,
-              notes: list):
+              notes: list, pose: Pose):
     """Step 4, what the refined pose is worth: ``(determined, precision, misfit)``, the
     precision verdict (:func:`.precision.judged_precision`) and the check of central views'
-    rays against their centre (:func:`.precision.central_misfit`, noted); None for what
-    was not refined."""
+    rays against their centre (:func:`.precision.central_misfit`, noted); without a
+    refinement the precision of ``pose`` (view frames) as it is (:func:`unrefined_precision`)
+    and no misfit check."""
     if refinement is None:
-        return determined, None, None
+        determined, precision, more = unrefined_precision(
+            corr, *fits, pose, determined, inliers, options.bounds, options.seed)
+        notes.extend(more)
+        return determined, precision, None
     determined, precision = judged_precision(corr, inliers, determined, refinement, *fits,
                                              options.bounds, notes)
     misfit = central_misfit(corr, rays, fits, inliers, refinement, options.seed)
     if misfit is not None:
         notes.append(misfit_note(misfit, fits))
     return determined, precision, misfit
+
+
+#: Inliers the precision of an unrefined pose is taken on at most (a seeded sample beyond;
+#: the covariance is then scaled to all of them).
+UNREFINED_ROWS = 20_000
+
+
+def unrefined_precision(corr: CorrespondenceSet, fit1, fit2, pose: Pose, determined: dict,
+                        inliers=None, bounds: dict | None = None, seed: int = 0):
+    """What a pose that was not refined (``--no-refine``) is worth: the covariance of the
+    refinement's least squares taken at ``pose`` without moving it, judged as a refined
+    pose's is (:func:`.precision.judged_precision`, the algebra being ``determined`` and the
+    Jacobian's null space there). Its sigma comes from the pose's own residuals, so a pose
+    pulled by wrong matches, or far from the optimum, gets a large one; what the linear
+    estimator's bias adds to a small one is not seen. Beyond :data:`UNREFINED_ROWS` inliers
+    (bool, shape (N,); all rows without), a seeded sample of them, its covariance scaled by
+    the sample's share. Returns ``(determined, precision, notes)``; view frames."""
+    rows = np.flatnonzero(inliers) if inliers is not None else np.arange(len(corr))
+    if len(rows) > UNREFINED_ROWS:
+        rows = np.sort(np.random.default_rng(seed).choice(rows, UNREFINED_ROWS, replace=False))
+    share = len(rows) / (len(corr) if inliers is None else max(int(np.sum(inliers)), 1))
+    rays = RayPairs.from_correspondences(to_canonical(corr.subset(rows), fit1, fit2))
+    kind = "distance" if fit1.name == fit2.name == "central_infinite" else "angular"
+    at_pose = refine(rays, Pose(*canonical_pose(pose.R_2_1, pose.t_2_1, fit1, fit2)),
+                     residual=kind, max_nfev=1)
+    algebra = {k: bool(v and at_pose.determined.get(k, True)) for k, v in determined.items()}
+    at_pose = replace(at_pose, covariance=at_pose.covariance * share, determined=algebra)
+    notes = []
+    verdict, precision = judged_precision(corr, inliers, algebra, at_pose, fit1, fit2, bounds,
+                                          notes)
+    precision = {**precision, "at": "the unrefined pose (covariance of the least squares "
+                                    "there, sigma from its residuals)",
+                 "sigma": at_pose.sigma, "rows": len(rows)}
+    return verdict, precision, [n.replace("the data fix", "at the unrefined pose, the data "
+                                          "fix") for n in notes]
 
 
 def _robust_possible(robust: bool, names: set, notes: list) -> bool:

@@ -93,12 +93,14 @@ def precision_verdict(determined: dict, covariance, pose: Pose, bounds: dict | N
 
 
 def judged_precision(corr, inliers, determined, refinement, fit1, fit2, bounds, notes):
-    """Step 4: :func:`precision_verdict` with the centroids of the final inliers' origins (of
-    every row when the refined pose keeps none: a threshold below every residual), judged in
+    """Step 4: :func:`precision_verdict` with the centroids of the final inliers' origins (bool,
+    shape (N,), or None; of every row when the refined pose keeps none: a threshold below
+    every residual), judged in
     the canonical frames of the refinement (near the rays, whatever the files' origins) and
     reported in the view frames, and a note on what the data fix only loosely;
     ``(determined, precision)``."""
-    rows = inliers if np.any(inliers) else slice(None)
+    rows = inliers if inliers is not None and np.any(inliers) and not np.all(inliers) \
+        else slice(None)                    # (every row: no copy of a million origins)
     c1, c2 = (fit.R_c_v @ np.mean(view.origins[rows], axis=0) + fit.t_c_v
               for fit, view in ((fit1, corr.view1), (fit2, corr.view2)))
     determined, precision = precision_verdict(
