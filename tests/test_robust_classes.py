@@ -273,6 +273,22 @@ class TestDetermined:
         assert robust_only.determined["rotation"] is True
         assert robust_only.to_json()["precision"]["rotation_std_deg"] < 0.1
 
+    def test_unrefined_precision_unavailable_keeps_the_algebra(self):
+        """Two central views and a pose whose canonical t is 0: no least squares on the
+        sphere |t| = |t0| exists there, so the algebra's verdict stands, and the precision
+        and a note say why (an answer, not an input error)."""
+        from gencam_cli.essential import canonical_pose
+
+        sim = simulate("central", n=50, seed=1)
+        fits = [classes.classify(v, None).fit for v in (sim.corr.view1, sim.corr.view2)]
+        R_c, _ = canonical_pose(sim.truth.R_2_1, np.zeros(3), *fits)
+        pose = robust.view_pose(R_c, np.zeros(3), *fits)
+        algebra = {"rotation": True, "translation": True, "scale": False}
+        det, precision, notes = robust.unrefined_precision(sim.corr, *fits, pose, algebra)
+        assert det == algebra
+        assert "starting t is zero" in precision["unavailable"]
+        assert notes and "not assessed" in notes[0]
+
     def test_unrefined_precision_of_a_sample_matches_all_rows(self, monkeypatch):
         """Beyond ``UNREFINED_ROWS`` inliers the deviations come from a seeded sample scaled
         to every row: within the sampling scatter of the whole set's."""

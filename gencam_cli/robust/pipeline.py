@@ -367,15 +367,22 @@ def unrefined_precision(corr: CorrespondenceSet, fit1, fit2, pose: Pose, determi
     pulled by wrong matches, or far from the optimum, gets a large one; what the linear
     estimator's bias adds to a small one is not seen. Beyond :data:`UNREFINED_ROWS` inliers
     (bool, shape (N,); all rows without), a seeded sample of them, its covariance scaled by
-    the sample's share. Returns ``(determined, precision, notes)``; view frames."""
+    the sample's share. Returns ``(determined, precision, notes)``; view frames. Where no
+    least squares can be posed at ``pose`` (:func:`refine.refine` refuses it), the algebra's
+    verdict stands and the precision says why."""
     rows = np.flatnonzero(inliers) if inliers is not None else np.arange(len(corr))
     if len(rows) > UNREFINED_ROWS:
         rows = np.sort(np.random.default_rng(seed).choice(rows, UNREFINED_ROWS, replace=False))
     share = len(rows) / (len(corr) if inliers is None else max(int(np.sum(inliers)), 1))
     rays = RayPairs.from_correspondences(to_canonical(corr.subset(rows), fit1, fit2))
     kind = "distance" if fit1.name == fit2.name == "central_infinite" else "angular"
-    at_pose = refine(rays, Pose(*canonical_pose(pose.R_2_1, pose.t_2_1, fit1, fit2)),
-                     residual=kind, max_nfev=1)
+    try:
+        at_pose = refine(rays, Pose(*canonical_pose(pose.R_2_1, pose.t_2_1, fit1, fit2)),
+                         residual=kind, max_nfev=1)
+    except InputError as e:   # no least squares at this pose (t = 0 on the sphere, ...)
+        return dict(determined), {"at": "the unrefined pose", "unavailable": str(e)}, [
+            f"the precision of the unrefined pose was not assessed ({e}): what is "
+            f"determined is the algebra's verdict alone"]
     algebra = {k: bool(v and at_pose.determined.get(k, True)) for k, v in determined.items()}
     at_pose = replace(at_pose, covariance=at_pose.covariance * share, determined=algebra)
     notes = []
