@@ -102,7 +102,7 @@ class RobustEstimate:
         ``X_2 = R_2_1 X_1 + t_2_1``, view frames, file units.
     determined : dict
         ``{"rotation", "translation", "scale"}`` from the refined Jacobian's null space (or
-        the caller's linear verdict when nothing was refined).
+        the caller's linear verdict when nothing was refined), within the precision bounds.
     inliers : ndarray of bool, shape (N,)
         The correspondences used (all of them without ``robust``).
     ransac : RansacResult or None
@@ -120,7 +120,8 @@ class RobustEstimate:
         (``loss="auto"`` after RANSAC).
     notes : list of str
     precision : dict or None
-        The precision verdict's evidence (:func:`.precision.precision_verdict`).
+        The precision verdict's evidence (:func:`.precision.precision_verdict`; of the pose
+        as it is when nothing was refined, :func:`unrefined_precision`).
     hypotheses : dict or None
         Which minimal solver RANSAC used, and why (:func:`hypothesis_choice`).
     misfit : dict or None
