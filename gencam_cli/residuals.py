@@ -84,9 +84,10 @@ PERCENTILES = (90, 99)
 _CHUNK_ROWS = 8192
 
 _UNDETERMINED_SCALE_NOTE = (
-    "the pose's scale is undetermined (t is the member of its family whose baseline between "
-    "the centres has unit length): the distance residual is meaningless and reported as "
-    "null, the algebraic residual is in units of |t|; judge with the angular residual")
+    "the pose's scale is undetermined (free: t is then the member of its family whose "
+    "baseline between the centres has unit length; or fixed only loosely, see the estimate's "
+    "precision): the distance residual, which depends on it, is reported as null, the "
+    "algebraic residual is in units of |t|; judge with the angular residual")
 
 
 @dataclass(frozen=True, eq=False)
@@ -242,8 +243,9 @@ def _notes(determined: dict) -> list[str]:
     notes = [] if determined["scale"] else [_UNDETERMINED_SCALE_NOTE]
     for part in ("rotation", "translation"):
         if not determined[part]:
-            notes.append(f"the pose's {part} is undetermined: it is one member of a family of "
-                         f"poses that fit the data equally")
+            notes.append(f"the pose's {part} is undetermined: one member of a family of "
+                         f"poses that fit the data equally, or fixed only loosely (see the "
+                         f"estimate's precision)")
     return notes
 
 
