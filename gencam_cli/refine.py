@@ -205,6 +205,10 @@ class Refinement:
         Passes over the rows (residuals and Jacobian at one pose each).
     status : int
         :func:`lm.minimize`'s status (> 0 converged; 0 out of passes).
+    step : ndarray, shape (6,)
+        The Gauss-Newton step ``(w [rad], t)`` from ``pose`` towards the least-squares optimum
+        (0 on fixed directions): about 0 at a converged solution; from a pose that was not
+        refined (``max_nfev=1``), how far the data's optimum lies, to first order.
     """
 
     pose: Pose
@@ -224,6 +228,7 @@ class Refinement:
     determined: dict
     nfev: int
     status: int
+    step: np.ndarray | None = None
 
     def to_json(self) -> dict:
         unit = "deg" if self.residual == "angular" else "file units"
@@ -403,6 +408,12 @@ def _refinement(start: lm.Factor, end: lm.Factor, m: int, residual: str, fix_sca
     else:
         cov = cov_local
     std = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    # In scaled unknowns, as lm.minimize steps (radians against file units of any size).
+    scale = np.linalg.norm(end.factor[:p, :p], axis=0)
+    scale = np.where(scale > 0, scale, 1.0)
+    step = np.linalg.lstsq(end.factor[:p, :p] / scale, -end.factor[:p, p], rcond=None)[0] / scale
+    if fix_scale:
+        step = T @ step
     return Refinement(
         pose=Pose(R, t_end), residual=residual,
         cost_before=start.cost, cost_after=end.cost,
@@ -411,7 +422,7 @@ def _refinement(start: lm.Factor, end: lm.Factor, m: int, residual: str, fix_sca
         scale_fixed=fix_scale, covariance=cov,
         std_rotation_deg=np.degrees(std[:3]), std_t=std[3:], sigma=float(np.sqrt(sigma2)),
         singular_values=evidence["singular_values"], null_space_dim=evidence["null_space_dim"],
-        determined=evidence["determined"], nfev=nfev, status=status)
+        determined=evidence["determined"], nfev=nfev, status=status, step=step)
 
 
 # Robust losses rho(z) of z = (r / s)^2 and their derivatives, as scipy.optimize names them.

@@ -373,3 +373,30 @@ class TestMixtureRows:
         want = mixture._hidden_outliers(rays, sim.truth, mask, "angular", sigma / 3)
         assert len(want) > 0
         np.testing.assert_array_equal(got, want)
+
+
+def test_step_points_to_the_optimum():
+    """``Refinement.step``: about 0 at a converged solution; from a perturbed pose of
+    noise-free rays, the Gauss-Newton step, which undoes the perturbation but for a second
+    order remainder (what the precision of an unrefined pose adds to its covariance)."""
+    from gencam_cli import rotations
+    from gencam_cli.rays import Pose
+    from gencam_cli.simulate import simulate
+
+    sim = simulate("non_central", n=200, seed=3)
+    done = rf.refine(sim.corr, sim.truth, max_nfev=50)
+    assert np.linalg.norm(done.step) < 1e-9
+    left = []
+    for size in (0.1, 0.01):
+        w, dt = size * np.array([2e-3, -1e-3, 1.5e-3]), size * np.array([1e-3, 0.0, -2e-3])
+        off = Pose(rotations.exp(w) @ sim.truth.R_2_1, sim.truth.t_2_1 + dt)
+        at_off = rf.refine(sim.corr, off, max_nfev=1)
+        np.testing.assert_allclose(at_off.pose.R_2_1, off.R_2_1, atol=1e-12)   # not moved
+        R = rotations.exp(at_off.step[:3]) @ off.R_2_1
+        t = off.t_2_1 + at_off.step[3:]
+        left.append((Rotation.from_matrix(R @ sim.truth.R_2_1.T).magnitude()
+                     / np.linalg.norm(w), np.linalg.norm(t - sim.truth.t_2_1)
+                     / np.linalg.norm(dt)))
+    assert max(left[0]) < 0.1                       # most of the way back
+    # The share left shrinks with the perturbation (second order: 10x here, 5x asked).
+    assert left[1][0] < 0.2 * left[0][0] and left[1][1] < 0.2 * left[0][1]

@@ -350,6 +350,22 @@ class TestRealStereo:
         ml = ml_rotation_error(corr)
         assert err <= 1.2 * ml, (err, ml)
 
+    @pytest.mark.parametrize("name", REAL_FILES)
+    def test_linear_rotation_determined_only_where_it_is_near(self, name):
+        """The plain linear estimate (no robust stage, no refinement) of the real pairs: the
+        locally central and planar subsets leave its system rank-deficient (rank 12), and it
+        was off by up to 58 deg while calling the rotation determined. Judged by its mean
+        squared error (covariance plus the step to the data's optimum), a rotation it calls
+        determined is within 2x the error scale it reports and within the 1 deg bound."""
+        corr = io.read_correspondences(str(REAL / f"pair_{name}.csv"))
+        res = est.estimate(corr)
+        err = rotation_error_deg(res.pose.R_2_1, corr.truth.R_2_1)
+        scale = res.to_json()["precision"]["rotation_std_deg"]
+        if res.determined["rotation"]:
+            assert err <= max(2.0 * scale, 0.05) and err < 1.0, (err, scale)
+        else:
+            assert scale > 1.0
+
 
 
 def test_threshold_below_every_residual_after_refinement_warns_nothing(tmp_path):

@@ -361,16 +361,19 @@ UNREFINED_ROWS = 20_000
 
 def unrefined_precision(corr: CorrespondenceSet, fit1, fit2, pose: Pose, determined: dict,
                         inliers=None, bounds: dict | None = None, seed: int = 0):
-    """What a pose that was not refined (``--no-refine``) is worth: the covariance of the
-    refinement's least squares taken at ``pose`` without moving it, judged as a refined
-    pose's is (:func:`.precision.judged_precision`, the algebra being ``determined`` and the
-    Jacobian's null space there). Its sigma comes from the pose's own residuals, so a pose
-    pulled by wrong matches, or far from the optimum, gets a large one; what the linear
-    estimator's bias adds to a small one is not seen. Beyond :data:`UNREFINED_ROWS` inliers
-    (bool, shape (N,); all rows without), a seeded sample of them, its covariance scaled by
-    the sample's share. Returns ``(determined, precision, notes)``; view frames. Where no
-    least squares can be posed at ``pose`` (:func:`refine.refine` refuses it), the algebra's
-    verdict stands and the precision says why."""
+    """What a pose that was not refined (``--no-refine``) is worth, judged as a refined pose's
+    is (:func:`.precision.judged_precision`, the algebra being ``determined`` and the
+    Jacobian's null space there) on its mean squared error: the covariance of the
+    refinement's least squares taken at ``pose`` without moving it, plus the outer product
+    of the Gauss-Newton step from ``pose`` to that least squares' optimum
+    (:attr:`refine.Refinement.step`: the pose is not at it, and the step says how far, to
+    first order). Its sigma comes from the pose's own residuals, so a pose pulled by wrong
+    matches gets a large one; a linear estimate off the data's optimum (its algebraic
+    error's bias) gets a large step. Beyond :data:`UNREFINED_ROWS` inliers (bool, shape
+    (N,); all rows without), a seeded sample of them, its covariance scaled by the sample's
+    share. Returns ``(determined, precision, notes)``; view frames. Where no least squares
+    can be posed at ``pose`` (:func:`refine.refine` refuses it), the algebra's verdict
+    stands and the precision says why."""
     rows = np.flatnonzero(inliers) if inliers is not None else np.arange(len(corr))
     if len(rows) > UNREFINED_ROWS:
         rows = np.sort(np.random.default_rng(seed).choice(rows, UNREFINED_ROWS, replace=False))
@@ -385,12 +388,17 @@ def unrefined_precision(corr: CorrespondenceSet, fit1, fit2, pose: Pose, determi
             f"the precision of the unrefined pose was not assessed ({e}): what is "
             f"determined is the algebra's verdict alone"]
     algebra = {k: bool(v and at_pose.determined.get(k, True)) for k, v in determined.items()}
-    at_pose = replace(at_pose, covariance=at_pose.covariance * share, determined=algebra)
+    step = at_pose.step
+    at_pose = replace(at_pose, covariance=at_pose.covariance * share + np.outer(step, step),
+                      determined=algebra)
     notes = []
     verdict, precision = judged_precision(corr, inliers, algebra, at_pose, fit1, fit2, bounds,
                                           notes)
-    precision = {**precision, "at": "the unrefined pose (covariance of the least squares "
-                                    "there, sigma from its residuals)",
+    precision = {**precision, "at": "the unrefined pose: the covariance of the least squares "
+                                    "there (sigma from its residuals) plus the outer product "
+                                    "of the Gauss-Newton step to its optimum",
+                 "step_to_optimum": {"rotation_deg": float(np.degrees(np.linalg.norm(step[:3]))),
+                                     "t": float(np.linalg.norm(fit2.R_c_v.T @ step[3:]))},
                  "sigma": at_pose.sigma, "rows": len(rows)}
     return verdict, precision, [n.replace("the data fix", "at the unrefined pose, the data "
                                           "fix") for n in notes]
