@@ -253,6 +253,14 @@ class TestDetermined:
         with pytest.raises(DegenerateError) as failed:
             est.estimate(sim.corr, strict=True)
         assert failed.value.result["determined"]["rotation"] is False
+        # RANSAC's pose, unrefined, is judged on its inliers: everything determined there,
+        # although the linear system of every row (wrong matches included) left t free.
+        assert res.linear.determined["translation"] is False
+        robust_only = est.estimate(sim.corr, robust=True, refine=False)
+        assert robust_only.determined == {"rotation": True, "translation": True,
+                                          "scale": True}
+        assert rotation_error_deg(robust_only.pose.R_2_1, sim.truth.R_2_1) < 0.2
+        assert any("judged on its" in w for w in robust_only.warnings)
 
     def test_unrefined_pose_of_clean_rows_stays_determined(self):
         """Without wrong matches (and after RANSAC's rejection of them), the unrefined pose's

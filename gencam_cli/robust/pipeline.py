@@ -284,8 +284,12 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
         raise InputError("no starting pose: give a linear estimate or use robust")
     if not np.any(inliers):
         _no_consensus(corr.name, len(corr), options)
-    determined = dict(start_determined) if start_determined else {
-        "rotation": True, "translation": True, "scale": not rays.central()}
+    structural = {"rotation": True, "translation": True, "scale": not rays.central()}
+    # Unrefined, RANSAC's pose is judged on its inliers (their Jacobian and precision,
+    # :func:`unrefined_precision`), not by the linear system of every row, which wrong
+    # matches alone make look degenerate.
+    determined = dict(start_determined) if start_determined and result is None \
+        else structural
     refinement, covariance, mixture = None, None, None
     if refine_pose:
         refinement, inliers, mixture = _refined(rays, pose_c, inliers, refine_kind, result,
@@ -301,6 +305,13 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
     pose = view_pose(pose_c.R_2_1, pose_c.t_2_1, fit1, fit2)
     determined, precision, misfit = _verdicts(corr, rays, inliers, determined, refinement,
                                               (fit1, fit2), options, notes, pose)
+    if refinement is None and result is not None:
+        fixed = [k for k, v in determined.items()
+                 if start_determined and v and not start_determined.get(k, True)]
+        if fixed:
+            notes.append(f"robust estimation's pose, judged on its {int(inliers.sum())} "
+                         f"inliers, determines the {', '.join(fixed)} that the linear "
+                         f"estimate of every row did not")
     return RobustEstimate(pose, determined, inliers, result, refinement, covariance,
                           global_solution, mixture, notes, precision, hypotheses, misfit)
 
