@@ -383,17 +383,17 @@ def _raise_if_undetermined(corr, lin: LinearEstimate, result: EstimateResult, fa
     refinement fixed it, or the precision (refined, or of the pose unrefined) outside the
     bounds."""
     loose = _loose(lin, result.determined)
-    out = result.to_json()
-    precision = out.get("refine", {}).get("precision", out.get("precision"))
+    rob = result.robust or {}
+    precision = rob.get("refine", {}).get("precision", rob.get("precision", result.precision))
     if failure is not None and (precision is None or loose):
-        raise DegenerateError(failure, evidence=_evidence(lin), result=out)
+        raise DegenerateError(failure, evidence=_evidence(lin), result=result.to_json())
     if loose:
         where = f"{corr.name}: " if corr.name else ""
         raise DegenerateError(f"{where}the data do not determine the {', '.join(sorted(loose))} "
                               f"of the pose to the required precision (model "
                               f"{_class_label(lin.fit1, lin.fit2)})",
                               evidence={**_evidence(lin), "precision": precision},
-                              result=out)
+                              result=result.to_json())
 
 
 def _result(corr, lin: LinearEstimate, warnings, opts: EstimateOptions, selection=None,

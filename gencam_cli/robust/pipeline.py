@@ -306,8 +306,7 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
     determined, precision, misfit = _verdicts(corr, rays, inliers, determined, refinement,
                                               (fit1, fit2), options, notes, pose)
     if refinement is None and result is not None:
-        fixed = [k for k, v in determined.items()
-                 if start_determined and v and not start_determined.get(k, True)]
+        fixed = _newly_fixed(determined, start_determined)
         if fixed:
             notes.append(f"robust estimation's pose, judged on its {int(inliers.sum())} "
                          f"inliers, determines the {', '.join(fixed)} that the linear "
@@ -354,7 +353,7 @@ def _verdicts(corr, rays: RayPairs, inliers, determined: dict, refinement, fits,
     and no misfit check."""
     if refinement is None:
         determined, precision, more = unrefined_precision(
-            corr, *fits, pose, determined, inliers, options.bounds, options.seed)
+            corr, *fits, pose, determined, inliers, options.bounds, options.seed, rays)
         notes.extend(more)
         return determined, precision, None
     determined, precision = judged_precision(corr, inliers, determined, refinement, *fits,
@@ -371,7 +370,8 @@ UNREFINED_ROWS = 20_000
 
 
 def unrefined_precision(corr: CorrespondenceSet, fit1, fit2, pose: Pose, determined: dict,
-                        inliers=None, bounds: dict | None = None, seed: int = 0):
+                        inliers=None, bounds: dict | None = None, seed: int = 0,
+                        rays: RayPairs | None = None):
     """What a pose that was not refined (``--no-refine``) is worth, judged as a refined pose's
     is (:func:`.precision.judged_precision`, the algebra being ``determined`` and the
     Jacobian's null space there) on its mean squared error: the covariance of the
@@ -382,14 +382,17 @@ def unrefined_precision(corr: CorrespondenceSet, fit1, fit2, pose: Pose, determi
     matches gets a large one; a linear estimate off the data's optimum (its algebraic
     error's bias) gets a large step. Beyond :data:`UNREFINED_ROWS` inliers (bool, shape
     (N,); all rows without), a seeded sample of them, its covariance scaled by the sample's
-    share. Returns ``(determined, precision, notes)``; view frames. Where no least squares
-    can be posed at ``pose`` (:func:`refine.refine` refuses it), the algebra's verdict
-    stands and the precision says why."""
+    share. ``rays``: every row in the canonical frames, when the caller has them. Returns
+    ``(determined, precision, notes)``; view frames. Where no least squares can be posed at
+    ``pose`` (:func:`refine.refine` refuses it), the algebra's verdict stands and the
+    precision says why."""
     rows = np.flatnonzero(inliers) if inliers is not None else np.arange(len(corr))
-    if len(rows) > UNREFINED_ROWS:
+    total = len(rows)
+    if total > UNREFINED_ROWS:
         rows = np.sort(np.random.default_rng(seed).choice(rows, UNREFINED_ROWS, replace=False))
-    share = len(rows) / (len(corr) if inliers is None else max(int(np.sum(inliers)), 1))
-    rays = RayPairs.from_correspondences(to_canonical(corr.subset(rows), fit1, fit2))
+    share = len(rows) / max(total, 1)
+    rays = (rays.subset(rows) if rays is not None else
+            RayPairs.from_correspondences(to_canonical(corr.subset(rows), fit1, fit2)))
     kind = "distance" if fit1.name == fit2.name == "central_infinite" else "angular"
     try:
         at_pose = refine(rays, Pose(*canonical_pose(pose.R_2_1, pose.t_2_1, fit1, fit2)),
@@ -404,15 +407,14 @@ def unrefined_precision(corr: CorrespondenceSet, fit1, fit2, pose: Pose, determi
                       determined=algebra)
     notes = []
     verdict, precision = judged_precision(corr, inliers, algebra, at_pose, fit1, fit2, bounds,
-                                          notes)
+                                          notes, where="at the unrefined pose, ")
     precision = {**precision, "at": "the unrefined pose: the covariance of the least squares "
                                     "there (sigma from its residuals) plus the outer product "
                                     "of the Gauss-Newton step to its optimum",
                  "step_to_optimum": {"rotation_deg": float(np.degrees(np.linalg.norm(step[:3]))),
                                      "t": float(np.linalg.norm(fit2.R_c_v.T @ step[3:]))},
                  "sigma": at_pose.sigma, "rows": len(rows)}
-    return verdict, precision, [n.replace("the data fix", "at the unrefined pose, the data "
-                                          "fix") for n in notes]
+    return verdict, precision, notes
 
 
 def _robust_possible(robust: bool, names: set, notes: list) -> bool:
@@ -618,11 +620,16 @@ def _edge_restarts(used: RayPairs, refinement, kind: str, notes):
     return best
 
 
+def _newly_fixed(determined: dict, start_determined: dict | None) -> list:
+    """The parts ``determined`` fixes that the linear estimate (``start_determined``, if
+    given) did not."""
+    return [k for k, v in determined.items()
+            if start_determined and v and not start_determined.get(k, True)]
+
+
 def _note_newly_fixed(determined: dict, start_determined: dict, refinement, notes: list):
-    """Say what the refinement determines that the linear estimate (``start_determined``,
-    if given) did not."""
-    fixed = [k for k, v in determined.items()
-             if start_determined and v and not start_determined.get(k, True)]
+    """Say what the refinement determines that the linear estimate did not."""
+    fixed = _newly_fixed(determined, start_determined)
     if fixed:
         notes.append(f"the refined estimate determines the {', '.join(fixed)} that the "
                      f"linear estimate did not (refined Jacobian: null space of dimension "

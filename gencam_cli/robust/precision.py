@@ -92,13 +92,14 @@ def precision_verdict(determined: dict, covariance, pose: Pose, bounds: dict | N
     return out, evidence
 
 
-def judged_precision(corr, inliers, determined, refinement, fit1, fit2, bounds, notes):
+def judged_precision(corr, inliers, determined, refinement, fit1, fit2, bounds, notes,
+                     where: str = ""):
     """Step 4: :func:`precision_verdict` with the centroids of the final inliers' origins (bool,
     shape (N,), or None; of every row when the refined pose keeps none: a threshold below
     every residual), judged in
     the canonical frames of the refinement (near the rays, whatever the files' origins) and
-    reported in the view frames, and a note on what the data fix only loosely;
-    ``(determined, precision)``."""
+    reported in the view frames, and a note on what the data fix only loosely (``where``
+    begins it, e.g. "at the unrefined pose, "); ``(determined, precision)``."""
     rows = inliers if inliers is not None and np.any(inliers) and not np.all(inliers) \
         else slice(None)                    # (every row: no copy of a million origins)
     c1, c2 = (fit.R_c_v @ np.mean(view.origins[rows], axis=0) + fit.t_c_v
@@ -109,7 +110,7 @@ def judged_precision(corr, inliers, determined, refinement, fit1, fit2, bounds, 
     loose = [k for k in ("rotation", "translation", "scale")
              if refinement.determined.get(k) and not determined[k]]
     if loose:
-        notes.append(f"the data fix the {', '.join(loose)} only loosely (rotation std "
+        notes.append(f"{where}the data fix the {', '.join(loose)} only loosely (rotation std "
                      f"{precision['rotation_std_deg']:.3g} deg, t std "
                      f"{precision['t_std_along']:.3g} along and "
                      f"{precision['t_std_across']:.3g} across the displacement "
