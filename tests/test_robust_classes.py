@@ -304,7 +304,7 @@ class TestDetermined:
         lin = est.estimate(sim.corr).linear
         det = dict(lin.determined)
         _, whole, _ = robust.unrefined_precision(sim.corr, lin.fit1, lin.fit2, lin.pose, det)
-        monkeypatch.setattr(robust.pipeline, "UNREFINED_ROWS", 1000)
+        monkeypatch.setattr(robust.precision, "UNREFINED_ROWS", 1000)
         _, sample, _ = robust.unrefined_precision(sim.corr, lin.fit1, lin.fit2, lin.pose, det)
         assert sample["rows"] == 1000 and whole["rows"] == 4000
         # 1,000 rows estimate sigma and the information to ~5 %: 25 % is far outside.

@@ -6,9 +6,10 @@
 - :mod:`.mixture`: the final refinement on a Gaussian-plus-uniform likelihood fitted by EM,
   hidden outliers, the outliers' uniformity test and depth odds;
 - :mod:`.pipeline`: ``estimate_robust`` / ``from_linear`` behind ``estimate(robust=...)``,
-  canonical frames, thresholds;
-- :mod:`.precision`: the precision verdict (``determined`` within bounds) and the check of
-  central views' rays against their centre.
+  thresholds;
+- :mod:`.frames`: the canonical frames the work is done in;
+- :mod:`.precision`: the precision verdict (``determined`` within bounds; also of a pose
+  that was not refined) and the check of central views' rays against their centre.
 
 Every public name is importable from ``gencam_cli.robust`` as before the split. Module
 constants are read where they are defined: patch ``robust.loop.SCORE_ROWS``, not
@@ -26,10 +27,10 @@ from .mixture import (DEPTH_MIN_OUTLIERS, LEVERAGE_LIMIT, OUTLIER_SIGMAS,
 from .pipeline import (AUTO_ROBUST_FACTOR, AUTO_ROBUST_MIN, DEPTH_BOUNDS, GOOD_SHARE,
                        PLANE_PARALLEL_CLASSES, PLANE_PARALLEL_DEG, RobustEstimate,
                        canonical_pose, directions_near_plane, estimate_robust,
-                       found_good_hypothesis, from_linear, hypothesis_choice, ransac_runs,
-                       to_canonical, unrefined_precision, view_pose)
+                       found_good_hypothesis, from_linear, hypothesis_choice, ransac_runs)
+from .frames import to_canonical, view_pose
 from .precision import (DETERMINED_BOUNDS, MISFIT_ALPHA, central_misfit, misfit_note,
-                        precision_verdict)
+                        precision_verdict, unrefined_precision)
 
 __all__ = [
     "AMBIGUITY_RATIO", "AUTO_ROBUST_FACTOR", "AUTO_ROBUST_MIN", "DEFAULT_THRESHOLD_DEG",

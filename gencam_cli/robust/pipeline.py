@@ -1,4 +1,4 @@
-"""The robust pipeline behind ``estimate(robust=..., refine=...)``: canonical frames, RANSAC
+"""The robust pipeline behind ``estimate(robust=..., refine=...)``: RANSAC
 (:mod:`.loop`), the global solve when the linear system is rank-deficient (:mod:`.global_solve`),
 the mixture refinement (:mod:`.mixture`), and what the result determines to a usable precision.
 """
@@ -6,7 +6,7 @@ the mixture refinement (:mod:`.mixture`), and what the result determines to a us
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -17,53 +17,17 @@ from ..errors import DegenerateError, InputError
 from ..essential import canonical_pose
 from ..plucker import skew
 from ..raypairs import RayPairs, front_share, ray_residuals
-from ..rays import CorrespondenceSet, Pose, RaySet
+from ..rays import CorrespondenceSet, Pose
 from ..refine import refine
 from ..serialize import mask_json
 from .global_solve import GlobalSolution, solve_global
 from .loop import DEFAULT_THRESHOLD_DEG, RansacResult, _Scorer, ransac, required_iterations
 from .mixture import _mixture_refinement
-from .precision import central_misfit, judged_precision, misfit_note
+from .frames import to_canonical, view_pose
+from .precision import central_misfit, judged_precision, misfit_note, unrefined_precision
 
 if TYPE_CHECKING:
     from ..estimate import LinearEstimate
-
-def to_canonical(corr: CorrespondenceSet, fit1, fit2) -> CorrespondenceSet:
-    """The correspondences in the canonical frames of two fitted classes.
-
-    Rays of a central view are projected onto its class (through the centre: ``b = 0``), so
-    that both views central means every moment is exactly 0 and the scale is fixed on the
-    sphere; other views keep their rays and origins, moved rigidly.
-
-    Parameters
-    ----------
-    corr : CorrespondenceSet
-        View frames.
-    fit1, fit2 : classes.ClassFit
-        The classes of view 1 and view 2 (``R_c_v, t_c_v``: ``X_c = R_c_v X_v + t_c_v``).
-    """
-    views = []
-    for rays, fit in ((corr.view1, fit1), (corr.view2, fit2)):
-        moved = rays.transformed(fit.R_c_v, fit.t_c_v)
-        if fit.name == "central":
-            L = moved.plucker.copy()
-            L[:, 3:] = 0.0
-            moved = RaySet.from_plucker(L, rays.camera, derived=False)  # the centre
-        views.append(moved)
-    truth = None
-    if corr.truth is not None:
-        truth = Pose(*canonical_pose(corr.truth.R_2_1, corr.truth.t_2_1, fit1, fit2))
-    return CorrespondenceSet(views[0], views[1], truth, corr.name)
-
-
-
-def view_pose(R_c, t_c, fit1, fit2) -> Pose:
-    """The view-frame pose ``X_2 = R X_1 + t`` from the canonical one (inverse of
-    :func:`canonical_pose`): ``R = R2^T R_c R1``, ``t = R2^T (t_c + R_c t1 - t2)``."""
-    R = fit2.R_c_v.T @ R_c @ fit1.R_c_v
-    return Pose(R, fit2.R_c_v.T @ (t_c + R_c @ fit1.t_c_v - fit2.t_c_v))
-
-
 
 #: Classes whose rays are all nearly parallel to one plane or to one direction: the angular
 #: error has a degenerate valley there (a huge translation makes every pair meet far away at
@@ -284,12 +248,9 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
         raise InputError("no starting pose: give a linear estimate or use robust")
     if not np.any(inliers):
         _no_consensus(corr.name, len(corr), options)
-    structural = {"rotation": True, "translation": True, "scale": not rays.central()}
-    # Unrefined, RANSAC's pose is judged on its inliers (their Jacobian and precision,
-    # :func:`unrefined_precision`), not by the linear system of every row, which wrong
-    # matches alone make look degenerate.
-    determined = dict(start_determined) if start_determined and result is None \
-        else structural
+    # After RANSAC its inliers decide, not the linear system of every row (see _verdicts).
+    determined = dict(start_determined) if start_determined and result is None else {
+        "rotation": True, "translation": True, "scale": not rays.central()}
     refinement, covariance, mixture = None, None, None
     if refine_pose:
         refinement, inliers, mixture = _refined(rays, pose_c, inliers, refine_kind, result,
@@ -303,14 +264,9 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
     if refinement is not None:
         _note_newly_fixed(determined, start_determined, refinement, notes)
     pose = view_pose(pose_c.R_2_1, pose_c.t_2_1, fit1, fit2)
-    determined, precision, misfit = _verdicts(corr, rays, inliers, determined, refinement,
-                                              (fit1, fit2), options, notes, pose)
-    if refinement is None and result is not None:
-        fixed = _newly_fixed(determined, start_determined)
-        if fixed:
-            notes.append(f"robust estimation's pose, judged on its {int(inliers.sum())} "
-                         f"inliers, determines the {', '.join(fixed)} that the linear "
-                         f"estimate of every row did not")
+    determined, precision, misfit = _verdicts(
+        corr, rays, inliers, determined, refinement, (fit1, fit2), options, notes, pose,
+        start_determined if result is not None else None)
     return RobustEstimate(pose, determined, inliers, result, refinement, covariance,
                           global_solution, mixture, notes, precision, hypotheses, misfit)
 
@@ -345,16 +301,23 @@ class RobustOptions:
 
 
 def _verdicts(corr, rays: RayPairs, inliers, determined: dict, refinement, fits, options,
-              notes: list, pose: Pose):
+              notes: list, pose: Pose, linear_determined: dict | None = None):
     """Step 4, what the refined pose is worth: ``(determined, precision, misfit)``, the
     precision verdict (:func:`.precision.judged_precision`) and the check of central views'
     rays against their centre (:func:`.precision.central_misfit`, noted); without a
-    refinement the precision of ``pose`` (view frames) as it is (:func:`unrefined_precision`)
-    and no misfit check."""
+    refinement the precision of ``pose`` (view frames) as it is
+    (:func:`.precision.unrefined_precision`), noting what it fixes that the linear
+    estimate of every row (``linear_determined``, after RANSAC) did not, which wrong
+    matches alone make look degenerate; and no misfit check."""
     if refinement is None:
         determined, precision, more = unrefined_precision(
             corr, *fits, pose, determined, inliers, options.bounds, options.seed, rays)
         notes.extend(more)
+        fixed = _newly_fixed(determined, linear_determined)
+        if fixed:
+            notes.append(f"robust estimation's pose, judged on its {int(inliers.sum())} "
+                         f"inliers, determines the {', '.join(fixed)} that the linear "
+                         f"estimate of every row did not")
         return determined, precision, None
     determined, precision = judged_precision(corr, inliers, determined, refinement, *fits,
                                              options.bounds, notes)
@@ -362,59 +325,6 @@ def _verdicts(corr, rays: RayPairs, inliers, determined: dict, refinement, fits,
     if misfit is not None:
         notes.append(misfit_note(misfit, fits))
     return determined, precision, misfit
-
-
-#: Inliers the precision of an unrefined pose is taken on at most (a seeded sample beyond;
-#: the covariance is then scaled to all of them).
-UNREFINED_ROWS = 20_000
-
-
-def unrefined_precision(corr: CorrespondenceSet, fit1, fit2, pose: Pose, determined: dict,
-                        inliers=None, bounds: dict | None = None, seed: int = 0,
-                        rays: RayPairs | None = None):
-    """What a pose that was not refined (``--no-refine``) is worth, judged as a refined pose's
-    is (:func:`.precision.judged_precision`, the algebra being ``determined`` and the
-    Jacobian's null space there) on its mean squared error: the covariance of the
-    refinement's least squares taken at ``pose`` without moving it, plus the outer product
-    of the Gauss-Newton step from ``pose`` to that least squares' optimum
-    (:attr:`refine.Refinement.step`: the pose is not at it, and the step says how far, to
-    first order). Its sigma comes from the pose's own residuals, so a pose pulled by wrong
-    matches gets a large one; a linear estimate off the data's optimum (its algebraic
-    error's bias) gets a large step. Beyond :data:`UNREFINED_ROWS` inliers (bool, shape
-    (N,); all rows without), a seeded sample of them, its covariance scaled by the sample's
-    share. ``rays``: every row in the canonical frames, when the caller has them. Returns
-    ``(determined, precision, notes)``; view frames. Where no least squares can be posed at
-    ``pose`` (:func:`refine.refine` refuses it), the algebra's verdict stands and the
-    precision says why."""
-    rows = np.flatnonzero(inliers) if inliers is not None else np.arange(len(corr))
-    total = len(rows)
-    if total > UNREFINED_ROWS:
-        rows = np.sort(np.random.default_rng(seed).choice(rows, UNREFINED_ROWS, replace=False))
-    share = len(rows) / max(total, 1)
-    rays = (rays.subset(rows) if rays is not None else
-            RayPairs.from_correspondences(to_canonical(corr.subset(rows), fit1, fit2)))
-    kind = "distance" if fit1.name == fit2.name == "central_infinite" else "angular"
-    try:
-        at_pose = refine(rays, Pose(*canonical_pose(pose.R_2_1, pose.t_2_1, fit1, fit2)),
-                         residual=kind, max_nfev=1)
-    except InputError as e:   # no least squares at this pose (t = 0 on the sphere, ...)
-        return dict(determined), {"at": "the unrefined pose", "unavailable": str(e)}, [
-            f"the precision of the unrefined pose was not assessed ({e}): what is "
-            f"determined is the algebra's verdict alone"]
-    algebra = {k: bool(v and at_pose.determined.get(k, True)) for k, v in determined.items()}
-    step = at_pose.step
-    at_pose = replace(at_pose, covariance=at_pose.covariance * share + np.outer(step, step),
-                      determined=algebra)
-    notes = []
-    verdict, precision = judged_precision(corr, inliers, algebra, at_pose, fit1, fit2, bounds,
-                                          notes, where="at the unrefined pose, ")
-    precision = {**precision, "at": "the unrefined pose: the covariance of the least squares "
-                                    "there (sigma from its residuals) plus the outer product "
-                                    "of the Gauss-Newton step to its optimum",
-                 "step_to_optimum": {"rotation_deg": float(np.degrees(np.linalg.norm(step[:3]))),
-                                     "t": float(np.linalg.norm(fit2.R_c_v.T @ step[3:]))},
-                 "sigma": at_pose.sigma, "rows": len(rows)}
-    return verdict, precision, notes
 
 
 def _robust_possible(robust: bool, names: set, notes: list) -> bool:

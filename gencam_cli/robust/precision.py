@@ -1,20 +1,25 @@
 """What the data determine, and whether the model fits: the precision verdict of the refined
-pose (``determined`` within bounds), and the check that central views' rays, projected
-through their centres for the refinement (:func:`.pipeline.to_canonical`), fit as well as
+pose (``determined`` within bounds), the same of a pose that was not refined
+(:func:`unrefined_precision`), and the check that central views' rays, projected
+through their centres for the refinement (:func:`.frames.to_canonical`), fit as well as
 the rays given.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
+from ..errors import InputError
+from ..essential import canonical_pose
 from ..plucker import skew
 from ..raypairs import RayPairs, ray_residuals
 from ..rays import CorrespondenceSet, Pose
 from ..refine import refine
 from ..stats import f_quantile
+from .frames import to_canonical
 
 
 #: Default precision a part of the pose needs to count as determined (README, "determined"):
@@ -118,6 +123,59 @@ def judged_precision(corr, inliers, determined, refinement, fit1, fit2, bounds, 
                      f"{precision['bounds']['rotation_std_deg']:g} deg and "
                      f"{precision['bounds']['t_std_relative']:.0%} of it): not determined")
     return determined, precision
+
+
+#: Inliers the precision of an unrefined pose is taken on at most (a seeded sample beyond;
+#: the covariance is then scaled to all of them).
+UNREFINED_ROWS = 20_000
+
+
+def unrefined_precision(corr: CorrespondenceSet, fit1, fit2, pose: Pose, determined: dict,
+                        inliers=None, bounds: dict | None = None, seed: int = 0,
+                        rays: RayPairs | None = None):
+    """What a pose that was not refined (``--no-refine``) is worth, judged as a refined pose's
+    is (:func:`.precision.judged_precision`, the algebra being ``determined`` and the
+    Jacobian's null space there) on its mean squared error: the covariance of the
+    refinement's least squares taken at ``pose`` without moving it, plus the outer product
+    of the Gauss-Newton step from ``pose`` to that least squares' optimum
+    (:attr:`refine.Refinement.step`: the pose is not at it, and the step says how far, to
+    first order). Its sigma comes from the pose's own residuals, so a pose pulled by wrong
+    matches gets a large one; a linear estimate off the data's optimum (its algebraic
+    error's bias) gets a large step. Beyond :data:`UNREFINED_ROWS` inliers (bool, shape
+    (N,); all rows without), a seeded sample of them, its covariance scaled by the sample's
+    share. ``rays``: every row in the canonical frames, when the caller has them. Returns
+    ``(determined, precision, notes)``; view frames. Where no least squares can be posed at
+    ``pose`` (:func:`refine.refine` refuses it), the algebra's verdict stands and the
+    precision says why."""
+    rows = np.flatnonzero(inliers) if inliers is not None else np.arange(len(corr))
+    total = len(rows)
+    if total > UNREFINED_ROWS:
+        rows = np.sort(np.random.default_rng(seed).choice(rows, UNREFINED_ROWS, replace=False))
+    share = len(rows) / max(total, 1)
+    rays = (rays.subset(rows) if rays is not None else
+            RayPairs.from_correspondences(to_canonical(corr.subset(rows), fit1, fit2)))
+    kind = "distance" if fit1.name == fit2.name == "central_infinite" else "angular"
+    try:
+        at_pose = refine(rays, Pose(*canonical_pose(pose.R_2_1, pose.t_2_1, fit1, fit2)),
+                         residual=kind, max_nfev=1)
+    except InputError as e:   # no least squares at this pose (t = 0 on the sphere, ...)
+        return dict(determined), {"at": "the unrefined pose", "unavailable": str(e)}, [
+            f"the precision of the unrefined pose was not assessed ({e}): what is "
+            f"determined is the algebra's verdict alone"]
+    algebra = {k: bool(v and at_pose.determined.get(k, True)) for k, v in determined.items()}
+    step = at_pose.step
+    at_pose = replace(at_pose, covariance=at_pose.covariance * share + np.outer(step, step),
+                      determined=algebra)
+    notes = []
+    verdict, precision = judged_precision(corr, inliers, algebra, at_pose, fit1, fit2, bounds,
+                                          notes, where="at the unrefined pose, ")
+    precision = {**precision, "at": "the unrefined pose: the covariance of the least squares "
+                                    "there (sigma from its residuals) plus the outer product "
+                                    "of the Gauss-Newton step to its optimum",
+                 "step_to_optimum": {"rotation_deg": float(np.degrees(np.linalg.norm(step[:3]))),
+                                     "t": float(np.linalg.norm(fit2.R_c_v.T @ step[3:]))},
+                 "sigma": at_pose.sigma, "rows": len(rows)}
+    return verdict, precision, notes
 
 
 #: Significance of :func:`central_misfit`'s test: central rays fitting this much worse than
