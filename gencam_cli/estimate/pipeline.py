@@ -24,7 +24,8 @@ from ..rays import CorrespondenceSet, Pose
 from .linear import (NEAR_GAP, PLANAR_TOL, LinearEstimate, _class_label, _evidence,
                      _expected_undetermined, _fmt, _loose, _model_name, _rotation_free,
                      estimate_linear)
-from .selection import _forced_too_general, _noise_ladder, _refuse_degenerate
+from .selection import (_forced_too_general, _noise_ladder, _refuse_degenerate,
+                        centres_fit_as_well, centres_note, scattered_centres)
 
 #: Beyond this many correspondences the residual summary is computed on a seeded random
 #: sample of this size (``"sampled"`` in the JSON says so; ``gencam check`` gives all): its
@@ -212,13 +213,41 @@ def estimate(corr: CorrespondenceSet, options: EstimateOptions | None = None, /,
             if swapped is not None:
                 return swapped
             warnings.append(_refused_swap_message(lin, specific))
+    ladder_notes = list(warnings)
     warnings += _planarity_warnings(lin)
     notes, failure = _undetermined_warnings(lin, warnings)
+    rob = _robust_stage(corr, lin, opts) if rob is None else rob
     result = _result(corr, lin, warnings, opts, selection, rob, linear_notes=notes)
+    if how == "classified" and opts.tol is None and scattered_centres(lin, result.determined):
+        result, lin, failure = _centred(corr, lin, rob, ladder_notes, opts, selection,
+                                        (result, lin, failure))
     if opts.strict:
         _raise_if_misfit(corr, lin, result)
         _raise_if_undetermined(corr, lin, result, failure)
     return result
+
+
+def _centred(corr, lin: LinearEstimate, rob, ladder_notes, opts: EstimateOptions, selection,
+             as_classified: tuple) -> tuple:
+    """``(result, LinearEstimate, failure)`` with both views central when the rays through
+    their centres fit as well (:func:`selection.centres_fit_as_well`, on the robust stage's
+    inliers), else ``as_classified`` (the same triple), its selection then carrying the
+    test's evidence."""
+    rows = None if rob is None or rob.inliers.all() or not rob.inliers.any() \
+        else np.flatnonzero(rob.inliers)
+    fits, evidence = centres_fit_as_well(corr, lin.pose if rob is None else rob.pose, rows,
+                                         opts.seed)
+    if evidence is None:
+        return as_classified
+    selection = {**(selection or {}), "centres": evidence}
+    if not evidence["nested_test"]["pass"]:
+        return (replace(as_classified[0], selection=selection),) + as_classified[1:]
+    central = estimate_linear(corr, *fits, seed=opts.seed,
+                              near_spaces=not _ransac_follows(corr, *fits, opts))
+    warnings = ladder_notes + [centres_note(lin, evidence)] + _planarity_warnings(central)
+    notes, failure = _undetermined_warnings(central, warnings)
+    return _result(corr, central, warnings, opts, selection, linear_notes=notes), central, \
+        failure
 
 
 def _central_misfit(result: EstimateResult) -> dict | None:

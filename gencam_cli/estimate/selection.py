@@ -24,7 +24,10 @@ import numpy as np
 
 from .. import classes, residuals
 from ..errors import DegenerateError, InputError
+from ..essential import canonical_pose
 from ..rays import Pose
+from ..refine import refine
+from ..robust.frames import to_canonical, view_pose
 from ..stats import f_quantile
 from .linear import (NEAR_GAP, LinearEstimate, _class_label, _degenerate, _fmt, _model_name,
                      estimate_linear, system_gap)
@@ -233,6 +236,104 @@ def _congruence_evidence(c: classes.Classification, view: int, k: float) -> dict
     return {"view": view, "type": c.pencil, "tolerance_relative": k, "null_dim": c.null_dim,
             "singular_values": c.singular_values.tolist(),
             "form_eigenvalues": c.pencil_form.tolist()}
+
+
+# --- rays of a centre, scattered ----------------------------------------------------------
+
+#: Rows beyond this many robust standard deviations (1.4826 x the median absolute angular
+#: residual) of the general fit are left out of :func:`centres_fit_as_well`'s test: its
+#: Gaussian rows (angles within ~5 sigma) stay, the tails of a robust stage's window go.
+_CENTRES_TRIM_SIGMAS = 3.0
+#: The share of rows that must stay: more beyond says wrong matches among them (without a
+#: robust stage, or one that failed), which would inflate both sums alike and pass any test.
+_CENTRES_MIN_KEPT = 0.9
+
+
+def scattered_centres(lin: LinearEstimate, determined: dict) -> bool:
+    """Whether :func:`centres_fit_as_well` should be asked of a classified estimate: its
+    classes are central or non-central only (nothing between was found at any tolerance),
+    one at least non-central, and its pose leaves the scale undetermined.
+
+    The ladder's tolerances are relative to a view's extent, which for rays of one centre
+    is the scatter of their origins: a pinhole calibrated as a general camera, its origins
+    within noise of the centre, is non-central at every rung. The non-central fit then
+    takes the scatter for parallax and drifts to where it no longer matters (|t| ~ 1e10,
+    translation and scale undetermined), where rays through the centres would fix the
+    translation's direction."""
+    names = {lin.fit1.name, lin.fit2.name}
+    return "non_central" in names and names <= {"central", "non_central"} \
+        and not determined.get("scale", True)
+
+
+def centres_fit_as_well(corr, pose: Pose, rows=None, seed: int = 0):
+    """Both views as central cameras, each through the point nearest its rays: ``(fits,
+    evidence)``, ``evidence["nested_test"]["pass"]`` when the rays through those centres
+    fit the correspondences (``rows``: their indices, e.g. the inliers; all by default) as
+    well as the rays as given.
+
+    Both are refined to their maximum-likelihood poses (:func:`refine.refine`, angular):
+    the rays through the centres (:func:`robust.frames.to_canonical`) from their linear
+    estimate with the scale fixed (5 unknowns), the rays as given with it free (6) from
+    ``pose`` and from the centres' pose, the better kept, on up to ``_LADDER_SAMPLE`` rows within :data:`_CENTRES_TRIM_SIGMAS` of the
+    general fit, and weighed by :func:`nested_test`; it fails when fewer than
+    :data:`_CENTRES_MIN_KEPT` of the rows stay (``"rows_clean"`` false). Linear estimates cannot decide this:
+    where the rays are nearly central the non-central system is nearly degenerate, and any
+    centre looks better than its pose (an elliptic congruence's rays, 0.6 from any point,
+    fitted at 0.57 deg through centres against 4.7 for the 17-point pose; refined, 0.04).
+    ``(None, None)`` when the rays admit no central estimate. JSON-ready evidence.
+    """
+    rng = np.random.default_rng(seed)
+    sub = _comparison_sample(corr, None if rows is None else _mask(rows, len(corr)), rng)
+    try:
+        fits = [classes.fit_class(v, "central", seed) for v in (sub.view1, sub.view2)]
+        central = estimate_linear(sub, *fits, seed=seed)
+    except (InputError, DegenerateError):
+        return None, None
+    general = refine(sub, pose)
+    a = np.abs(residuals.residuals(sub, general.pose).angle_deg)
+    a[~np.isfinite(a)] = np.inf
+    keep = a <= _CENTRES_TRIM_SIGMAS * 1.4826 * np.median(a)
+    sub = sub.subset(keep)
+    through = to_canonical(sub, *fits)
+    start = Pose(*canonical_pose(central.pose.R_2_1, central.pose.t_2_1, *fits))
+    central = refine(through, start, fix_scale=True)
+    rms_central = _rms_angle_deg(through, central.pose)
+    # The rays as given from both poses: from a poor one the non-central fit can slide to
+    # where the offsets no longer matter (|t| -> inf) and match the centres' fit there.
+    rms_general = min(_rms_angle_deg(sub, refine(sub, p).pose) for p in (
+        general.pose, view_pose(central.pose.R_2_1, central.pose.t_2_1, *fits)))
+    m = int(keep.sum())
+    test = nested_test(rms_central, 5, rms_general, 6, m)
+    clean = m >= _CENTRES_MIN_KEPT * len(keep)
+    return fits, {"rms_angle_deg_through_centres": rms_central,
+                  "rms_angle_deg_as_given": rms_general, "rows": m,
+                  "rows_trimmed": len(keep) - m, "rows_clean": bool(clean),
+                  "rms_distance": [f.residuals["rms"] for f in fits],
+                  "nested_test": {**test, "pass": test["pass"] and bool(clean)}}
+
+
+def _mask(rows, n: int) -> np.ndarray:
+    """Boolean mask (n,) of the row indices ``rows``."""
+    mask = np.zeros(n, dtype=bool)
+    mask[rows] = True
+    return mask
+
+
+def centres_note(lin: LinearEstimate, evidence: dict) -> str:
+    """The note of an estimate made central by :func:`centres_fit_as_well` instead of the
+    classes of ``lin``."""
+    d1, d2 = evidence["rms_distance"]
+    test = evidence["nested_test"]
+    return (f"the rays are {_class_label(lin.fit1, lin.fit2)} at every tolerance of their "
+            f"extent, and the pose then leaves the scale undetermined; but each view's rays "
+            f"pass within an RMS distance of {d1:.3g} and {d2:.3g} of a centre (the "
+            f"scatter of their origins), and through the centres they fit as well as given "
+            f"(refined: RMS angular residual {evidence['rms_angle_deg_through_centres']:.3g} "
+            f"deg against {evidence['rms_angle_deg_as_given']:.3g} on "
+            f"{evidence['rows']} correspondences, F = {test['F']:.3g} within "
+            f"{test['critical']:.3g} of F{tuple(test['dof'])} at {test['alpha']:g}): "
+            f"estimated as central cameras, the translation's direction determined, its "
+            f"scale not (--model or --classify1 decide instead)")
 
 
 # --- forced models: more general than the data? ---------------------------------------------
