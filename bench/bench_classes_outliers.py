@@ -10,9 +10,12 @@ Columns: the median rotation errors (degrees) of gencam and of the optimum, the 
 seeds within 1.2x the optimum (or within 0.002 deg of it, below which both are rounding and
 noise of the optimum), the worst ratio among seeds gencam calls rotation-determined, the
 seeds off by more than 3x while saying so (the "confident wrong answers", to be 0), and the
-seeds it calls undetermined.
+seeds it calls undetermined. The last line also counts the confident wrong answers whose pose,
+refined on the true inliers, reaches a lower cost than the optimum: there the data's least
+squares has a lower minimum farther from the truth, which no estimator can tell from it.
 
-``python -m bench.bench_classes_outliers [--seeds 10] [--first-seed 0] [--n 200]``;
+``python -m bench.bench_classes_outliers [--seeds 10] [--first-seed 0] [--n 200]
+[--noise 0.001]`` (``--noise``: a displacement of every ray too, in file units);
 ``BENCH_QUICK=1`` runs 3 seeds; ``--first-seed 10`` the held-out seeds 10-19.
 """
 
@@ -64,16 +67,33 @@ def ml_optimum(sim) -> float:
     return rotation_error_deg(ref.pose.R_2_1, sim.truth.R_2_1)
 
 
-def trial(pair, share, seed, n):
+def at_data_optimum(sim, pose) -> bool:
+    """Whether ``pose`` sits at another minimum of the true inliers' least squares, no higher
+    than the optimum's: refined there it stays (moves by under a tenth of its distance to
+    the optimum) at a cost no higher than the refinement from the truth. That least squares
+    can have two minima, and the one nearer the truth need not be the lower (an estimator
+    that does not know the truth can only find the lower)."""
+    corr = sim.corr.subset(np.flatnonzero(sim.inlier))
+    optimum = rf.refine(corr, sim.truth, residual="angular")
+    here = rf.refine(corr, pose, residual="angular")
+    gap = rotation_error_deg(pose.R_2_1, optimum.pose.R_2_1)
+    moved = rotation_error_deg(pose.R_2_1, here.pose.R_2_1)
+    return moved < 0.1 * gap and here.cost_after <= optimum.cost_after * (1 + 1e-9)
+
+
+def trial(pair, share, seed, n, noise=0.0):
+    """One seeded scene of ``pair`` (``noise``: each ray's displacement, file units, besides
+    the directions' :data:`NOISE_DEG`): (error, optimum, determined, seconds, hypotheses)."""
     _, c1, c2, m1, m2, o1, o2 = pair
-    sim = simulate(c1, c2, n=n, noise_deg=NOISE_DEG, outliers=share, seed=seed, model1=m1,
-                   model2=m2, options1=o1, options2=o2)
+    sim = simulate(c1, c2, n=n, noise=noise, noise_deg=NOISE_DEG, outliers=share, seed=seed,
+                   model1=m1, model2=m2, options1=o1, options2=o2)
     start = time.perf_counter()
     res = est.estimate(sim.corr, robust=None, refine=True, seed=0)
     seconds = time.perf_counter() - start
     err = rotation_error_deg(res.pose.R_2_1, sim.truth.R_2_1)
     hyp = (res.robust or {}).get("robust", {}).get("hypotheses", "-")
-    return err, ml_optimum(sim), bool(res.determined["rotation"]), seconds, hyp
+    return (err, ml_optimum(sim), bool(res.determined["rotation"]), seconds, hyp,
+            at_data_optimum(sim, res.pose))
 
 
 def main(argv=None):
@@ -83,24 +103,28 @@ def main(argv=None):
                         help="seeds first-seed .. first-seed + seeds - 1 (10: held-out seeds)")
     parser.add_argument("--n", type=int, default=200)
     parser.add_argument("--only", default="", help="run only pairs whose label has this")
+    parser.add_argument("--noise", type=float, default=0.0,
+                        help="also move each ray by this (file units): a calibration's "
+                             "position noise, which makes a pinhole's origins scatter")
     parser.add_argument("--verbose", action="store_true", help="print every seed's errors")
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore")
-    rows, bad_total, good_total, total = [], 0, 0, 0
+    rows, bad_total, good_total, total, wrong_lower = [], 0, 0, 0, 0
     for pair in PAIRS:
         if args.only and args.only not in pair[0]:
             continue
         for share in SHARES:
             seeds = range(args.first_seed, args.first_seed + args.seeds)
-            out = [trial(pair, share, seed, args.n) for seed in seeds]
+            out = [trial(pair, share, seed, args.n, args.noise) for seed in seeds]
             if args.verbose:
                 for seed, o in zip(seeds, out):
                     print(f"{pair[0]} {share:.0%} seed {seed}: gencam {o[0]:.4f} optimum "
-                          f"{o[1]:.4f} determined {o[2]}", flush=True)
-            err, ml, det, sec, hyp = (np.array([o[i] for o in out]) for i in range(5))
+                          f"{o[1]:.4f} determined {o[2]} lower minimum {o[5]}", flush=True)
+            err, ml, det, sec, hyp, lower = (np.array([o[i] for o in out]) for i in range(6))
             ratio = err / np.maximum(ml, 1e-12)
             good = (ratio <= 1.2) | (err <= ml + FLOOR_DEG)
             wrong = det & (ratio > 3.0) & (err > ml + FLOOR_DEG)
+            wrong_lower += int((wrong & lower).sum())
             worst = float(ratio[det].max()) if det.any() else float("nan")
             rows.append([pair[0], f"{share:.0%}", float(np.median(err)), float(np.median(ml)),
                          f"{good.mean():.0%}", worst, str(int(wrong.sum())),
@@ -109,11 +133,14 @@ def main(argv=None):
             bad_total += int(wrong.sum())
             good_total += int(good.sum())
             total += len(out)
-    print_table(f"Rotation error (deg), N = {args.n}, {NOISE_DEG} deg noise, "
+    position = f" and {args.noise:g} in position" if args.noise else ""
+    print_table(f"Rotation error (deg), N = {args.n}, {NOISE_DEG} deg noise{position}, "
                 f"{args.seeds} seeds: gencam (robust + refine) against the ML optimum",
                 ["pair", "outliers", "gencam", "optimum", "<= 1.2x", "worst ratio (det.)",
                  "> 3x det.", "undet.", "s", "hypotheses"], rows)
-    print(f"within 1.2x: {good_total}/{total}; off by > 3x while determined: {bad_total}")
+    print(f"within 1.2x: {good_total}/{total}; off by > 3x while determined: {bad_total}, "
+          f"of which at a least-squares minimum of the true inliers no higher than the "
+          f"optimum's (the data's own optimum, not the estimator's miss): {wrong_lower}")
 
 
 if __name__ == "__main__":
