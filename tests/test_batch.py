@@ -600,14 +600,13 @@ class TestEstimateMany:
                 np.testing.assert_allclose(r["R"], sim.corr.truth.R_2_1, atol=1e-6)
                 np.testing.assert_allclose(r["t"], sim.corr.truth.t_2_1, atol=1e-6)
 
-    @pytest.mark.xfail(strict=True, reason=(
-        "open (issue 10): the F-test of model selection compares RMS angles of the classes' "
-        "linear estimates; on 100 noisy rays of an axial rig the axial estimate's RMS is 11 % "
-        "above the non-central one (F = 19 > 11.6) in two of three pairs, so the single "
-        "estimate says non_central and --same-rig's forced classes are re-chosen per pair"))
     def test_same_rig_chooses_classes_as_a_single_estimate_does(self, tmp_path):
         """Noisy rays: the shared classes are those a single estimate's model selection picks
-        (not the noise-free default classification, which calls noisy rays non-central)."""
+        (not the noise-free default classification, which calls noisy rays non-central).
+        The F-test on the classes' linear poses said non_central for two of these three
+        pairs (the axial estimate's RMS 11 % above the non-central one, F = 19 > 11.6): the
+        refined pose fits the rays as given whatever their class, so the axis the rays fit
+        within 1e-2 of their extent is kept."""
         from gencam_cli import io
         from gencam_cli.simulate import simulate
 

@@ -307,6 +307,46 @@ def test_noisy_rays_get_their_class_not_the_noise_free_non_central(cls):
     assert forced.model["view1"] == "non_central" and forced.selection is None
 
 
+def test_refined_selection_keeps_the_class_the_rays_fit_whatever_the_linear_rms():
+    """Refined, the pose fits the rays as given whatever they are called: the class is the
+    one their geometry fits within the ladder's tolerance, not the one whose linear
+    estimator happened to do better. 100 noisy rays of an axial rig (1 mm on the origins):
+    the nested test on the linear poses rejected the axis in two of these three sets."""
+    sim = simulate.simulate("axial", n=300, noise=1e-3, seed=5)
+    rules = []
+    for k in range(3):
+        corr = sim.corr.subset(slice(100 * k, 100 * k + 100))
+        refined = estimate(corr, robust=None, refine=True)
+        assert refined.model == {"view1": "axial", "view2": "axial"}
+        assert refined.selection["rule"] == "most_specific"
+        assert all(refined.determined.values())
+        linear = estimate(corr)
+        assert linear.selection["rule"] == "nested_test"
+        chosen = next(c for c in linear.selection["candidates"]
+                      if c["model"] == linear.model)
+        assert chosen["nested_test"]["pass"]
+        rules.append(linear.model["view1"])
+    assert rules.count("non_central") == 2     # the linear estimators' verdict
+
+
+def test_refined_selection_still_tests_two_central_views():
+    """Two central views fix the scale (5 unknowns against 6): a nested model, which the
+    refined rule still tests; every other rung is kept by specificity alone."""
+    from types import SimpleNamespace
+
+    from gencam_cli.estimate.selection import _refined_choice
+
+    def cand(k, name):
+        fit = SimpleNamespace(name=name)
+        return (k, SimpleNamespace(fit1=fit, fit2=fit), 1.0)
+
+    passed, failed = {"pass": True}, {"pass": False}
+    cands = [cand(0.0, "non_central"), cand(1e-3, "axial"), cand(1e-2, "central")]
+    assert _refined_choice(cands, [passed, failed, failed]) is cands[1]
+    assert _refined_choice(cands, [passed, failed, passed]) is cands[2]
+    assert _refined_choice(cands[:2], [failed, failed]) is cands[1]
+
+
 def test_noisy_rays_of_one_line_are_degenerate():
     sim = simulate.simulate("single_ray", n=100, seed=22, noise_deg=0.05)
     with pytest.raises(DegenerateError, match="degenerate class"):

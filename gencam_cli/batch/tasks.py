@@ -25,11 +25,12 @@ def estimate_pair(corr, shared_from=None, **options) -> dict:
 
 
 def shared_fits(names: Sequence[str], tol: float | None = None, n_pairs: int = 3,
-                read: Callable | None = None):
+                read: Callable | None = None, refine: bool = True):
     """Classify each camera of a one-rig batch once, from its first pairs.
 
     Each of the first ``n_pairs`` readable pairs chooses its views' classes as a single
-    ``estimate`` does (classifying its rays, with the model selection of noisy rays); the
+    ``estimate`` does (classifying its rays, with the model selection of noisy rays, which
+    depends on whether the pose is then refined: ``refine``, as the batch's estimates); the
     classes most of them chose are then fitted to the rays of those pairs together. Every
     pair of a batch recorded by one rig has view 1's rays in that rig's frame, and view 2's
     too (the rig, moved), so the pooled rays fix each primitive better than any one pair, and
@@ -59,7 +60,7 @@ def shared_fits(names: Sequence[str], tol: float | None = None, n_pairs: int = 3
     for name in names:
         try:
             corr = read(name)
-            lin = estimate(corr, tol=tol).linear
+            lin = estimate(corr, tol=tol, refine=refine).linear
         except GencamError as e:
             first_error = first_error or e
             continue

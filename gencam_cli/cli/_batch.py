@@ -100,7 +100,8 @@ def estimate_many(names, output, many: BatchOptions, same_rig: bool = False,
                 options.get(k) for k in ("model", "model1", "model2")):
             raise click.UsageError("--same-rig classifies the rig itself: give it without "
                                    "--model/--model1/--model2/--classify1/--classify2")
-        fits, used = batch.shared_fits(names, options.get("tol"))
+        fits, used = batch.shared_fits(names, options.get("tol"),
+                                       refine=options.get("refine", True))
         click.echo(f"gencam: classes shared by the batch: view 1 {fits[0].name}, view 2 "
                    f"{fits[1].name} (from {', '.join(used)})", err=True)
         options = {**options, "fits": fits, "shared_from": used}

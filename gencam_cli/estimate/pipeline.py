@@ -196,7 +196,7 @@ def estimate(corr: CorrespondenceSet, options: EstimateOptions | None = None, /,
                           near_spaces=not _ransac_follows(corr, fit1, fit2, opts))
     selection, warnings, rob = None, [], None
     if how == "classified" and opts.tol is None:
-        lin, selection, warnings = _classified_selection(corr, lin, opts.seed)
+        lin, selection, warnings = _classified_selection(corr, lin, opts.seed, opts.refine)
     elif how != "classified":
         # Section 3: a class's estimator on rays of a sub-class has a multi-dimensional
         # solution space, exact without noise, only near under noise (where the exact null
@@ -299,15 +299,16 @@ def _ransac_follows(corr, fit1, fit2, opts: EstimateOptions) -> bool:
     return robust.ransac_runs(opts.robust, len(corr), n_min)
 
 
-def _classified_selection(corr, lin: LinearEstimate, seed: int):
+def _classified_selection(corr, lin: LinearEstimate, seed: int, refined: bool = False):
     """(lin, selection, warnings) for views classified at the noise-free default tolerance:
-    the noise ladder (:func:`selection._noise_ladder`) when a view is non-central or the
+    the noise ladder (:func:`selection._noise_ladder`; ``refined``: the pose will be refined)
+    when a view is non-central or the
     system is degenerate for these classes; otherwise the estimate stands once neither view
     is a degenerate class at the ladder's loosest tolerance (else :class:`DegenerateError`)."""
     if ("non_central" in (lin.fit1.name, lin.fit2.name)
             or lin.extraction.evidence.get("near_degenerate")
             or _loose(lin, lin.determined)):
-        return _noise_ladder(corr, lin, seed)
+        return _noise_ladder(corr, lin, seed, refined)
     _refuse_degenerate(corr, seed)
     return lin, None, []
 

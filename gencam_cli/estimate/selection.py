@@ -126,12 +126,15 @@ def _pair_json(lin: LinearEstimate) -> dict:
 
 # --- classified views: the noise ladder ------------------------------------------------------
 
-def _noise_ladder(corr, lin0: LinearEstimate, seed: int):
+def _noise_ladder(corr, lin0: LinearEstimate, seed: int, refined: bool = False):
     """Model selection for rays that may be noisy: classify both views at the tolerances of
     :data:`LADDER`, estimate with each new pair of classes, and keep the most specific pair
     whose estimate fits (RMS angular residual, scale-free) as well as the best by
     :func:`nested_test` (the sampling scatter at this N, not a fixed factor). Rays that are a
     degenerate class of Table 1 within 1e-2 of their extent raise :class:`DegenerateError`.
+
+    ``refined``: the pose will be refined on the rays as given (:func:`_refined_choice`):
+    the most specific pair is kept unless it is two central views that fail the test.
 
     Rays that form an elliptic linear congruence at some tolerance are reported
     (``selection["congruence"]`` and a warning): the 17-point system is degenerate on them.
@@ -145,16 +148,23 @@ def _noise_ladder(corr, lin0: LinearEstimate, seed: int):
     cands, congruence = _ladder_candidates(corr, lin0, _classified_views(corr, rng), sub,
                                            seed)
     (k, lin, rms), tests = _select(cands, len(sub), lambda c: -c[0])
-    selection = {"tolerance_relative": k, "rms_angle_deg": rms, "candidates": [
+    rule = "nested_test"
+    if refined:
+        (k, lin, rms), rule = _refined_choice(cands, tests), "most_specific"
+    selection = {"tolerance_relative": k, "rms_angle_deg": rms, "rule": rule, "candidates": [
         {"model": _pair_json(c[1]), "tolerance_relative": c[0], "rms_angle_deg": c[2],
          "unknowns": c[1].unknowns, "nested_test": test} for c, test in zip(cands, tests)]}
     notes = []
     if lin is not lin0:
+        why = (f"whose estimate fits as well (RMS angular residual {rms:.3g} deg, against "
+               f"{cands[0][2]:.3g})" if rule == "nested_test" else
+               "the most specific class they fit (the refined pose fits the rays as given "
+               f"whatever their class; linear RMS angular residual {rms:.3g} deg, against "
+               f"{cands[0][2]:.3g})")
         notes.append(
             f"the rays are {_class_label(lin0.fit1, lin0.fit2)} at the noise-free default "
             f"tolerance but {_class_label(lin.fit1, lin.fit2)} within {k:g} of their extent, "
-            f"whose estimate fits as well (RMS angular residual {rms:.3g} deg, against "
-            f"{cands[0][2]:.3g}): estimated with it (--tol or --classify1 decide instead)")
+            f"{why}: estimated with it (--tol or --classify1 decide instead)")
     if congruence is not None and "non_central" in _pair_json(lin).values():
         selection["congruence"] = congruence
         notes.append(_congruence_note(congruence, lin.extraction.misfit))
@@ -165,6 +175,27 @@ def _noise_ladder(corr, lin0: LinearEstimate, seed: int):
             lin = replace(lin, determined={"rotation": False, "translation": False,
                                            "scale": False})
     return lin, selection, notes
+
+
+def _refined_choice(cands, tests) -> tuple:
+    """The rung of :func:`_noise_ladder` when the pose will be refined: the most specific
+    (loosest tolerance), unless both its views are central and it fails
+    :func:`nested_test`, then the next.
+
+    The nested test compares the RMS angles of the candidates' linear poses. Where the
+    classes leave the pose its 6 unknowns, the refinement then fits the same rays as given
+    for every candidate, so that comparison measures only how well each linear estimator
+    does: on 100 noisy rays of an axial rig the axial estimate was 11 % above the
+    non-central one (F = 19) in two pairs of three, the single estimate said non_central,
+    and a batch's shared classes differed from it. Refined from each linear pose instead,
+    the fits differ only by the local minimum reached (on a noisy push-broom, one 87 deg
+    off had the lowest cost, 111 of its 300 rays behind the cameras): no test of fits
+    separates them.
+    Two central views fix the scale (5 unknowns): that stays a nested model, tested."""
+    def central(c):
+        return c[1].fit1.name == c[1].fit2.name == "central"
+    return max((c for c, t in zip(cands, tests) if t["pass"] or not central(c)),
+               key=lambda c: c[0])
 
 
 def _ladder_candidates(corr, lin0: LinearEstimate, views, sub, seed: int):
