@@ -7,9 +7,10 @@ undetermined; the rays through the centres fix its direction
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 from scipy.spatial.transform import Rotation
 
-from gencam_cli import io, simulate
+from gencam_cli import essential, io, simulate
 from gencam_cli.estimate import estimate
 from gencam_cli.rays import CorrespondenceSet, RaySet
 
@@ -99,3 +100,40 @@ def test_wrong_matches_among_the_rows_refuse_the_test():
     evidence = result.selection["centres"]
     assert not evidence["rows_clean"] and not evidence["nested_test"]["pass"]
     assert evidence["rows_trimmed"] > 0.1 * len(sim.corr)
+
+
+def _canonical_t(result):
+    """The pose's t in the canonical frames of its central views: the unit baseline."""
+    return essential.canonical_pose(result.pose.R_2_1, result.pose.t_2_1, result.linear.fit1,
+                                    result.linear.fit2)[1]
+
+
+@pytest.mark.parametrize("k", [1e-3, 1e3])
+def test_units_change_no_part_of_the_central_answer(k):
+    """Metres to millimetres (and back): the scatter scales with the rays, the verdict and
+    the rotation stay, and the unit baseline between the centres stays."""
+    sim, _, _ = scattered(0, 1e-3)
+    scaled = CorrespondenceSet(RaySet.from_origins(sim.corr.view1.origins * k,
+                                                   sim.corr.view1.directions),
+                               RaySet.from_origins(sim.corr.view2.origins * k,
+                                                   sim.corr.view2.directions))
+    base, moved = (estimate(c, robust=None, refine=True) for c in (sim.corr, scaled))
+    assert moved.model == base.model == CENTRAL and moved.determined == base.determined
+    np.testing.assert_allclose(moved.pose.R_2_1, base.pose.R_2_1, atol=1e-8)
+    np.testing.assert_allclose(_canonical_t(moved), _canonical_t(base), atol=1e-7)
+
+
+@settings(max_examples=3, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_a_rigid_change_of_view_2_moves_the_central_answer_with_it(seed):
+    rng = np.random.default_rng(seed)
+    sim, _, _ = scattered(seed % 50, 1e-3)
+    Rb = Rotation.random(random_state=rng).as_matrix()
+    tb = rng.normal(size=3) * 5
+    moved = CorrespondenceSet(sim.corr.view1, sim.corr.view2.transformed(Rb, tb))
+    base, new = (estimate(c, robust=None, refine=True) for c in (sim.corr, moved))
+    assert new.model == base.model == CENTRAL and new.determined == base.determined
+    # X_2' = Rb X_2 + tb: R' = Rb R, and the baseline turns with view 2's canonical frame.
+    np.testing.assert_allclose(new.pose.R_2_1, Rb @ base.pose.R_2_1, atol=1e-8)
+    Rc = new.linear.fit2.R_c_v @ Rb @ base.linear.fit2.R_c_v.T
+    np.testing.assert_allclose(_canonical_t(new), Rc @ _canonical_t(base), atol=1e-7)

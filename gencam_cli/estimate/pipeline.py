@@ -233,10 +233,10 @@ def _centred(corr, lin: LinearEstimate, rob, ladder_notes, opts: EstimateOptions
     their centres fit as well (:func:`selection.centres_fit_as_well`, on the robust stage's
     inliers), else ``as_classified`` (the same triple), its selection then carrying the
     test's evidence."""
-    rows = None if rob is None or rob.inliers.all() or not rob.inliers.any() \
-        else np.flatnonzero(rob.inliers)
-    fits, evidence = centres_fit_as_well(corr, lin.pose if rob is None else rob.pose, rows,
-                                         opts.seed)
+    inliers = None if rob is None or rob.inliers.all() or not rob.inliers.any() \
+        else rob.inliers
+    fits, evidence = centres_fit_as_well(corr, lin.pose if rob is None else rob.pose,
+                                         inliers, opts.seed)
     if evidence is None:
         return as_classified
     selection = {**(selection or {}), "centres": evidence}

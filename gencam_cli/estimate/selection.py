@@ -296,44 +296,47 @@ def scattered_centres(lin: LinearEstimate, determined: dict) -> bool:
         and not determined.get("scale", True)
 
 
-def centres_fit_as_well(corr, pose: Pose, rows=None, seed: int = 0):
+def centres_fit_as_well(corr, pose: Pose, inliers=None, seed: int = 0):
     """Both views as central cameras, each through the point nearest its rays: ``(fits,
     evidence)``, ``evidence["nested_test"]["pass"]`` when the rays through those centres
-    fit the correspondences (``rows``: their indices, e.g. the inliers; all by default) as
-    well as the rays as given.
+    fit the correspondences (``inliers``: bool (N,), e.g. the robust stage's; all by
+    default) as well as the rays as given.
 
     Both are refined to their maximum-likelihood poses (:func:`refine.refine`, angular):
     the rays through the centres (:func:`robust.frames.to_canonical`) from their linear
     estimate with the scale fixed (5 unknowns), the rays as given with it free (6) from
-    ``pose`` and from the centres' pose, the better kept, on up to ``_LADDER_SAMPLE`` rows within :data:`_CENTRES_TRIM_SIGMAS` of the
-    general fit, and weighed by :func:`nested_test`; it fails when fewer than
-    :data:`_CENTRES_MIN_KEPT` of the rows stay (``"rows_clean"`` false). Linear estimates cannot decide this:
-    where the rays are nearly central the non-central system is nearly degenerate, and any
-    centre looks better than its pose (an elliptic congruence's rays, 0.6 from any point,
-    fitted at 0.57 deg through centres against 4.7 for the 17-point pose; refined, 0.04).
-    ``(None, None)`` when the rays admit no central estimate. JSON-ready evidence.
+    ``pose`` and from the centres' pose, the better kept, on up to ``_LADDER_SAMPLE`` rows
+    within :data:`_CENTRES_TRIM_SIGMAS` of the general fit, and weighed by
+    :func:`nested_test`; it fails when fewer than :data:`_CENTRES_MIN_KEPT` of the rows
+    stay (``"rows_clean"`` false). Linear estimates cannot decide this: where the rays are
+    nearly central the non-central system is nearly degenerate, and any centre looks better
+    than its pose (an elliptic congruence's rays, 0.6 from any point, fitted at 0.57 deg
+    through centres against 4.7 for the 17-point pose; refined, 0.04).
+    ``(None, None)`` when the rays admit no central estimate, or too few rows stay to
+    compare. JSON-ready evidence.
     """
-    rng = np.random.default_rng(seed)
-    sub = _comparison_sample(corr, None if rows is None else _mask(rows, len(corr)), rng)
+    sub = _comparison_sample(corr, inliers, np.random.default_rng(seed))
     try:
         fits = [classes.fit_class(v, "central", seed) for v in (sub.view1, sub.view2)]
         central = estimate_linear(sub, *fits, seed=seed)
+        general = refine(sub, pose)
+        a = np.abs(residuals.residuals(sub, general.pose).angle_deg)
+        a[~np.isfinite(a)] = np.inf
+        keep = a <= _CENTRES_TRIM_SIGMAS * 1.4826 * np.median(a)
+        m = int(keep.sum())
+        if m < 2 * central.n_min:
+            return None, None
+        sub = sub.subset(keep)
+        through = to_canonical(sub, *fits)
+        start = Pose(*canonical_pose(central.pose.R_2_1, central.pose.t_2_1, *fits))
+        central = refine(through, start, fix_scale=True)
+        # The rays as given from both poses: from a poor one the non-central fit can slide
+        # to where the offsets no longer matter (|t| -> inf) and match the centres' there.
+        rms_general = min(_rms_angle_deg(sub, refine(sub, p).pose) for p in (
+            general.pose, view_pose(central.pose.R_2_1, central.pose.t_2_1, *fits)))
     except (InputError, DegenerateError):
         return None, None
-    general = refine(sub, pose)
-    a = np.abs(residuals.residuals(sub, general.pose).angle_deg)
-    a[~np.isfinite(a)] = np.inf
-    keep = a <= _CENTRES_TRIM_SIGMAS * 1.4826 * np.median(a)
-    sub = sub.subset(keep)
-    through = to_canonical(sub, *fits)
-    start = Pose(*canonical_pose(central.pose.R_2_1, central.pose.t_2_1, *fits))
-    central = refine(through, start, fix_scale=True)
     rms_central = _rms_angle_deg(through, central.pose)
-    # The rays as given from both poses: from a poor one the non-central fit can slide to
-    # where the offsets no longer matter (|t| -> inf) and match the centres' fit there.
-    rms_general = min(_rms_angle_deg(sub, refine(sub, p).pose) for p in (
-        general.pose, view_pose(central.pose.R_2_1, central.pose.t_2_1, *fits)))
-    m = int(keep.sum())
     test = nested_test(rms_central, 5, rms_general, 6, m)
     clean = m >= _CENTRES_MIN_KEPT * len(keep)
     return fits, {"rms_angle_deg_through_centres": rms_central,
@@ -341,13 +344,6 @@ def centres_fit_as_well(corr, pose: Pose, rows=None, seed: int = 0):
                   "rows_trimmed": len(keep) - m, "rows_clean": bool(clean),
                   "rms_distance": [f.residuals["rms"] for f in fits],
                   "nested_test": {**test, "pass": test["pass"] and bool(clean)}}
-
-
-def _mask(rows, n: int) -> np.ndarray:
-    """Boolean mask (n,) of the row indices ``rows``."""
-    mask = np.zeros(n, dtype=bool)
-    mask[rows] = True
-    return mask
 
 
 def centres_note(lin: LinearEstimate, evidence: dict) -> str:
