@@ -301,10 +301,10 @@ def _ransac_follows(corr, fit1, fit2, opts: EstimateOptions) -> bool:
 
 def _classified_selection(corr, lin: LinearEstimate, seed: int, refined: bool = False):
     """(lin, selection, warnings) for views classified at the noise-free default tolerance:
-    the noise ladder (:func:`selection._noise_ladder`; ``refined``: the pose will be refined)
-    when a view is non-central or the
-    system is degenerate for these classes; otherwise the estimate stands once neither view
-    is a degenerate class at the ladder's loosest tolerance (else :class:`DegenerateError`)."""
+    the noise ladder (:func:`selection._noise_ladder`; ``refined``: the pose will be
+    refined) when a view is non-central or the system is degenerate for these classes;
+    otherwise the estimate stands once neither view is a degenerate class at the ladder's
+    loosest tolerance (else :class:`DegenerateError`)."""
     if ("non_central" in (lin.fit1.name, lin.fit2.name)
             or lin.extraction.evidence.get("near_degenerate")
             or _loose(lin, lin.determined)):

@@ -282,8 +282,8 @@ _CENTRES_MIN_KEPT = 0.9
 
 def scattered_centres(lin: LinearEstimate, determined: dict) -> bool:
     """Whether :func:`centres_fit_as_well` should be asked of a classified estimate: its
-    classes are central or non-central only (nothing between was found at any tolerance),
-    one at least non-central, and its pose leaves the scale undetermined.
+    classes are central or non-central only, one at least non-central, and its pose leaves
+    the scale undetermined.
 
     The ladder's tolerances are relative to a view's extent, which for rays of one centre
     is the scatter of their origins: a pinhole calibrated as a general camera, its origins
@@ -351,8 +351,8 @@ def centres_note(lin: LinearEstimate, evidence: dict) -> str:
     classes of ``lin``."""
     d1, d2 = evidence["rms_distance"]
     test = evidence["nested_test"]
-    return (f"the rays are {_class_label(lin.fit1, lin.fit2)} at every tolerance of their "
-            f"extent, and the pose then leaves the scale undetermined; but each view's rays "
+    return (f"the rays were classified {_class_label(lin.fit1, lin.fit2)}, whose pose "
+            f"leaves the scale undetermined; but each view's rays "
             f"pass within an RMS distance of {d1:.3g} and {d2:.3g} of a centre (the "
             f"scatter of their origins), and through the centres they fit as well as given "
             f"(refined: RMS angular residual {evidence['rms_angle_deg_through_centres']:.3g} "
