@@ -232,8 +232,12 @@ def _check_count(corr: CorrespondenceSet, fit1: ClassFit, fit2: ClassFit) -> Non
     n = len(corr)
     if n < n_min:
         where = f"{corr.name}: " if corr.name else ""
+        # Noisy rays of a more specific camera (a pinhole calibrated as a general camera)
+        # are non-central at the default tolerance: say how to ask for fewer.
+        hint = ("; a more specific class needs fewer (--model, or --tol to classify the rays "
+                "more loosely)" if "non_central" in (fit1.name, fit2.name) else "")
         raise InputError(f"{where}model {_class_label(fit1, fit2)} needs at least "
-                         f"{n_min} correspondences, got {n}")
+                         f"{n_min} correspondences, got {n}{hint}")
 
 
 def _null_dim_exact(s: np.ndarray, floor: float):
