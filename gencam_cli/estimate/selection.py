@@ -272,7 +272,7 @@ def _congruence_evidence(c: classes.Classification, view: int, k: float) -> dict
 # --- rays of a centre, scattered ----------------------------------------------------------
 
 #: Rows beyond this many robust standard deviations (1.4826 x the median absolute angular
-#: residual) of the general fit are left out of :func:`centres_fit_as_well`'s test: its
+#: residual) of the pose asked about are left out of :func:`centres_fit_as_well`'s test: its
 #: Gaussian rows (angles within ~5 sigma) stay, the tails of a robust stage's window go.
 _CENTRES_TRIM_SIGMAS = 3.0
 #: The share of rows that must stay: more beyond says wrong matches among them (without a
@@ -306,7 +306,7 @@ def centres_fit_as_well(corr, pose: Pose, inliers=None, seed: int = 0):
     the rays through the centres (:func:`robust.frames.to_canonical`) from their linear
     estimate with the scale fixed (5 unknowns), the rays as given with it free (6) from
     ``pose`` and from the centres' pose, the better kept, on up to ``_LADDER_SAMPLE`` rows
-    within :data:`_CENTRES_TRIM_SIGMAS` of the general fit, and weighed by
+    within :data:`_CENTRES_TRIM_SIGMAS` of ``pose``'s residuals, and weighed by
     :func:`nested_test`; it fails when fewer than :data:`_CENTRES_MIN_KEPT` of the rows
     stay (``"rows_clean"`` false). Linear estimates cannot decide this: where the rays are
     nearly central the non-central system is nearly degenerate, and any centre looks better
@@ -316,34 +316,41 @@ def centres_fit_as_well(corr, pose: Pose, inliers=None, seed: int = 0):
     compare. JSON-ready evidence.
     """
     sub = _comparison_sample(corr, inliers, np.random.default_rng(seed))
+    a = np.abs(residuals.residuals(sub, pose).angle_deg)
+    a[~np.isfinite(a)] = np.inf
+    keep = a <= _CENTRES_TRIM_SIGMAS * 1.4826 * np.median(a)
+    m = int(keep.sum())
     try:
         fits = [classes.fit_class(v, "central", seed) for v in (sub.view1, sub.view2)]
+        if m < _CENTRES_MIN_KEPT * len(keep):
+            return fits, _unclean(fits, m, len(keep))
+        sub = sub.subset(keep)
         central = estimate_linear(sub, *fits, seed=seed)
-        general = refine(sub, pose)
-        a = np.abs(residuals.residuals(sub, general.pose).angle_deg)
-        a[~np.isfinite(a)] = np.inf
-        keep = a <= _CENTRES_TRIM_SIGMAS * 1.4826 * np.median(a)
-        m = int(keep.sum())
         if m < 2 * central.n_min:
             return None, None
-        sub = sub.subset(keep)
         through = to_canonical(sub, *fits)
         start = Pose(*canonical_pose(central.pose.R_2_1, central.pose.t_2_1, *fits))
         central = refine(through, start, fix_scale=True)
         # The rays as given from both poses: from a poor one the non-central fit can slide
         # to where the offsets no longer matter (|t| -> inf) and match the centres' there.
         rms_general = min(_rms_angle_deg(sub, refine(sub, p).pose) for p in (
-            general.pose, view_pose(central.pose.R_2_1, central.pose.t_2_1, *fits)))
+            pose, view_pose(central.pose.R_2_1, central.pose.t_2_1, *fits)))
     except (InputError, DegenerateError):
         return None, None
     rms_central = _rms_angle_deg(through, central.pose)
-    test = nested_test(rms_central, 5, rms_general, 6, m)
-    clean = m >= _CENTRES_MIN_KEPT * len(keep)
     return fits, {"rms_angle_deg_through_centres": rms_central,
                   "rms_angle_deg_as_given": rms_general, "rows": m,
-                  "rows_trimmed": len(keep) - m, "rows_clean": bool(clean),
+                  "rows_trimmed": len(keep) - m, "rows_clean": True,
                   "rms_distance": [f.residuals["rms"] for f in fits],
-                  "nested_test": {**test, "pass": test["pass"] and bool(clean)}}
+                  "nested_test": nested_test(rms_central, 5, rms_general, 6, m)}
+
+
+def _unclean(fits, m: int, rows: int) -> dict:
+    """:func:`centres_fit_as_well`'s evidence when only ``m`` of ``rows`` stay (fewer than
+    :data:`_CENTRES_MIN_KEPT`): the test is refused, the fits not compared."""
+    return {"rows": m, "rows_trimmed": rows - m, "rows_clean": False,
+            "rms_distance": [f.residuals["rms"] for f in fits],
+            "nested_test": {"pass": False, "refused": "wrong matches among the rows"}}
 
 
 def centres_note(lin: LinearEstimate, evidence: dict) -> str:
