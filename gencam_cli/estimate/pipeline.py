@@ -217,7 +217,7 @@ def estimate(corr: CorrespondenceSet, options: EstimateOptions | None = None, /,
     warnings += _planarity_warnings(lin)
     notes, failure = _undetermined_warnings(lin, warnings)
     rob = _robust_stage(corr, lin, opts) if rob is None else rob
-    result = _result(corr, lin, warnings, opts, selection, rob, linear_notes=notes)
+    result = _result(corr, lin, warnings, opts, rob, selection, linear_notes=notes)
     if how == "classified" and opts.tol is None and scattered_centres(lin, result.determined):
         result, lin, failure = _centred(corr, lin, rob, ladder_notes, opts, selection,
                                         (result, lin, failure))
@@ -246,8 +246,8 @@ def _centred(corr, lin: LinearEstimate, rob, ladder_notes, opts: EstimateOptions
                               near_spaces=not _ransac_follows(corr, *fits, opts))
     warnings = ladder_notes + [centres_note(lin, evidence)] + _planarity_warnings(central)
     notes, failure = _undetermined_warnings(central, warnings)
-    return _result(corr, central, warnings, opts, selection, linear_notes=notes), central, \
-        failure
+    return _result(corr, central, warnings, opts, _robust_stage(corr, central, opts),
+                   selection, linear_notes=notes), central, failure
 
 
 def _central_misfit(result: EstimateResult) -> dict | None:
@@ -322,7 +322,7 @@ def _too_general_result(corr, lin0: LinearEstimate, specific, opts: EstimateOpti
     (an axial model forced on a noise-free rig was swapped for central, 1.07 deg off,
     where the forced model gives the exact pose)."""
     lin, selection, msg = specific
-    result = _result(corr, lin, [msg], opts, selection)
+    result = _result(corr, lin, [msg], opts, _robust_stage(corr, lin, opts), selection)
     if _central_misfit(result):
         return None
     if opts.strict:
@@ -426,17 +426,16 @@ def _raise_if_undetermined(corr, lin: LinearEstimate, result: EstimateResult, fa
                               result=result.to_json())
 
 
-def _result(corr, lin: LinearEstimate, warnings, opts: EstimateOptions, selection=None,
-            rob=None, linear_notes=()) -> EstimateResult:
-    """The result of ``lin``, with robust estimation and refinement when ``opts`` ask for
-    them (``rob``: already run on ``lin``; :func:`robust.from_linear` says None when they do
-    not), and the residuals of its pose (over the inliers when robust estimation ran).
+def _result(corr, lin: LinearEstimate, warnings, opts: EstimateOptions, rob, selection=None,
+            linear_notes=()) -> EstimateResult:
+    """The result of ``lin``, with what robust estimation and refinement added when ``opts``
+    asked for them (``rob``: :func:`_robust_stage` run on ``lin``, None when they do not
+    apply), and the residuals of its pose (over the inliers when robust estimation ran).
 
     ``linear_notes`` (:func:`_undetermined_warnings`) follow ``warnings``; they judge the
     linear system of every row, and when the robust stage then rejected rows they say so:
     wrong matches alone make that system look degenerate (its smallest singular values
     alike), while the pose and what it determines are the robust stage's."""
-    rob = _robust_stage(corr, lin, opts) if rob is None else rob
     rejected = 0 if rob is None or rob.ransac is None else int(np.count_nonzero(~rob.inliers))
     if rejected:
         linear_notes = [f"linear estimate on all {len(corr)} correspondences, {rejected} of "

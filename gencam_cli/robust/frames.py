@@ -36,7 +36,6 @@ def to_canonical(corr: CorrespondenceSet, fit1, fit2) -> CorrespondenceSet:
     return CorrespondenceSet(views[0], views[1], truth, corr.name)
 
 
-
 def view_pose(R_c, t_c, fit1, fit2) -> Pose:
     """The view-frame pose ``X_2 = R X_1 + t`` from the canonical one (inverse of
     :func:`canonical_pose`): ``R = R2^T R_c R1``, ``t = R2^T (t_c + R_c t1 - t2)``."""
