@@ -60,21 +60,25 @@ def rotation_error_deg(R, R_true) -> float:
     return float(np.degrees(Rotation.from_matrix(R @ R_true.T).magnitude()))
 
 
+def _optimum(sim):
+    """The true inliers and the refinement from the truth on them (the ML optimum)."""
+    corr = sim.corr.subset(np.flatnonzero(sim.inlier))
+    return corr, rf.refine(corr, sim.truth, residual="angular")
+
+
 def ml_optimum(sim) -> float:
     """Rotation error of the refinement from the truth on the true inliers."""
-    corr = sim.corr.subset(np.flatnonzero(sim.inlier))
-    ref = rf.refine(corr, sim.truth, residual="angular")
-    return rotation_error_deg(ref.pose.R_2_1, sim.truth.R_2_1)
+    return rotation_error_deg(_optimum(sim)[1].pose.R_2_1, sim.truth.R_2_1)
 
 
-def at_data_optimum(sim, pose) -> bool:
+def at_data_optimum(sim, pose, optimum=None) -> bool:
     """Whether ``pose`` sits at another minimum of the true inliers' least squares, no higher
     than the optimum's: refined there it stays (moves by under a tenth of its distance to
     the optimum) at a cost no higher than the refinement from the truth. That least squares
     can have two minima, and the one nearer the truth need not be the lower (an estimator
-    that does not know the truth can only find the lower)."""
-    corr = sim.corr.subset(np.flatnonzero(sim.inlier))
-    optimum = rf.refine(corr, sim.truth, residual="angular")
+    that does not know the truth can only find the lower). ``optimum``: :func:`_optimum`'s
+    pair, when the caller has it."""
+    corr, optimum = optimum or _optimum(sim)
     here = rf.refine(corr, pose, residual="angular")
     gap = rotation_error_deg(pose.R_2_1, optimum.pose.R_2_1)
     moved = rotation_error_deg(pose.R_2_1, here.pose.R_2_1)
@@ -92,8 +96,10 @@ def trial(pair, share, seed, n, noise=0.0):
     seconds = time.perf_counter() - start
     err = rotation_error_deg(res.pose.R_2_1, sim.truth.R_2_1)
     hyp = (res.robust or {}).get("robust", {}).get("hypotheses", "-")
-    return (err, ml_optimum(sim), bool(res.determined["rotation"]), seconds, hyp,
-            at_data_optimum(sim, res.pose))
+    optimum = _optimum(sim)
+    ml = rotation_error_deg(optimum[1].pose.R_2_1, sim.truth.R_2_1)
+    return (err, ml, bool(res.determined["rotation"]), seconds, hyp,
+            at_data_optimum(sim, res.pose, optimum))
 
 
 def main(argv=None):
