@@ -1,6 +1,6 @@
-"""Rotation matrices from rotation vectors, uniform random rotations, the smallest rotation
-aligning two directions, and the nearest rotation to a matrix: what the estimate path needs of
-``scipy.spatial.transform.Rotation``, in a few lines of numpy.
+"""Rotation matrices from rotation vectors and back, uniform random rotations, the smallest
+rotation aligning two directions, and the nearest rotation to a matrix: what the estimate path
+needs of ``scipy.spatial.transform.Rotation``, in a few lines of numpy.
 
 Why not scipy's ``Rotation``: importing ``scipy.spatial.transform`` imports all of
 scipy.spatial (k-d trees, Qhull) and scipy.sparse, 0.15-0.4 s of every ``gencam classify`` and
@@ -27,6 +27,25 @@ def exp(w: np.ndarray) -> np.ndarray:
     a = np.where(small, 1.0, np.sin(safe) / safe)
     b = np.where(small, 0.5, (1.0 - np.cos(safe)) / safe ** 2)
     return np.eye(3) + a * K + b * (K @ K)
+
+
+def log(R: np.ndarray) -> np.ndarray:
+    """The rotation vector w (3,) of one rotation, ``exp([w]x) = R``, ``|w| <= pi`` (radians;
+    ``Rotation.from_matrix(R).as_rotvec()``): the axis from the skew part ``sin(theta) u``,
+    and near a half turn, where that vanishes, from the symmetric part's
+    ``(1 - cos theta) u u^T`` (its largest column;
+    the skew part's sign, which is lost there, chosen as scipy's quaternion does)."""
+    R = np.asarray(R, dtype=float)
+    v = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    theta = angle(R, np.eye(3))
+    if theta < 1e-8:
+        return v
+    if theta < np.pi - 1e-4:
+        return theta / np.sin(theta) * v
+    B = 0.5 * (R + R.T) - np.cos(theta) * np.eye(3)      # (1 - cos theta) u u^T
+    u = B[:, np.argmax(np.diag(B))]
+    u = u / np.linalg.norm(u)
+    return theta * (u if u @ v >= 0 else -u)
 
 
 def random(n: int, rng: np.random.Generator) -> np.ndarray:

@@ -24,6 +24,19 @@ def test_exp_is_from_rotvec_batched_and_alone():
         np.testing.assert_allclose(rotations.exp(wi), Ri, atol=1e-15)
 
 
+def test_log_is_as_rotvec_and_inverts_exp():
+    """The rotation vector back from the matrix, at small angles, ordinary ones and within
+    1e-6 of a half turn (where the skew part vanishes), as scipy's as_rotvec."""
+    rng = np.random.default_rng(6)
+    axes = rng.normal(size=(7, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    for u, theta in zip(axes, (1e-12, 1e-6, 0.3, 2.0, np.pi - 1e-3, np.pi - 1e-6, 1.0)):
+        R = Rotation.from_rotvec(theta * u).as_matrix()
+        w = rotations.log(R)
+        np.testing.assert_allclose(w, Rotation.from_matrix(R).as_rotvec(), atol=1e-9)
+        np.testing.assert_allclose(rotations.exp(w), R, atol=1e-14)
+
+
 def test_random_is_scipys():
     """The same draws and matrices as scipy's Rotation.random (rounding aside), orthonormal
     with determinant 1, and the generator left where scipy leaves it."""
