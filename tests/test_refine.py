@@ -359,6 +359,22 @@ class TestMixtureRows:
         _, J0 = rf.residual_jacobian(rays, sim.truth.R_2_1, sim.truth.t_2_1)
         np.testing.assert_allclose(J, J0, rtol=1e-10, atol=1e-12 * np.abs(J0).max())
 
+    def test_leverages_do_not_depend_on_units(self):
+        """The hat diagonal is the same whether t is in metres or millimetres (the
+        pseudo-inverse cut on raw columns dropped a direction in millimetres, where the
+        information on t is 1e-6 of that in metres: a row holding 75 % of a direction read 16 %
+        and the diagonal summed to 5) and sums to the rank."""
+        from gencam_cli.robust import mixture
+
+        sim = simulate("non_central", n=40, seed=3, noise_deg=0.1)
+        rays = raypairs.RayPairs.from_correspondences(sim.corr)
+        _, J = rf.residual_jacobian(rays, sim.truth.R_2_1, sim.truth.t_2_1)
+        h = mixture.leverages(J, J)
+        for k in (1e-3, 1e-6):
+            Jk = J * np.array([1, 1, 1, k, k, k])
+            np.testing.assert_allclose(mixture.leverages(Jk, Jk), h, atol=1e-9)
+        assert h.sum() == pytest.approx(6.0, rel=1e-9)
+
     def test_leverage_test_from_the_shared_jacobian(self):
         from gencam_cli.robust import mixture
 
@@ -368,9 +384,9 @@ class TestMixtureRows:
         mask = np.abs(r) < 0.02
         sigma = float(np.std(r[mask]))
         # A small sigma flags some rows, so that the two paths are compared on a verdict.
-        got = mixture._hidden_outliers(rays, sim.truth, mask, "angular", sigma / 3,
-                                       jacobian=(r, J))
-        want = mixture._hidden_outliers(rays, sim.truth, mask, "angular", sigma / 3)
+        got, _ = mixture._hidden_outliers(rays, sim.truth, mask, "angular", sigma / 3,
+                                          jacobian=(r, J))
+        want, _ = mixture._hidden_outliers(rays, sim.truth, mask, "angular", sigma / 3)
         assert len(want) > 0
         np.testing.assert_array_equal(got, want)
 

@@ -410,12 +410,13 @@ def _undetermined_warnings(lin: LinearEstimate, warnings: list):
 def _raise_if_undetermined(corr, lin: LinearEstimate, result: EstimateResult, failure):
     """``strict``: raise :class:`DegenerateError` when the pose leaves free a part the classes
     can determine: ``failure`` (the linear system's verdict) unless robust estimation or
-    refinement fixed it, or the precision (refined, or of the pose unrefined) outside the
-    bounds."""
+    refinement fixed it, or the final verdict (the precision, refined or of the pose
+    unrefined, and the alternatives) when it leaves free a part the linear system fixed."""
     loose = _loose(lin, result.determined)
     rob = result.robust or {}
     precision = rob.get("refine", {}).get("precision", rob.get("precision", result.precision))
-    if failure is not None and (precision is None or loose):
+    if failure is not None and (precision is None or (loose and loose <= _loose(
+            lin, lin.determined))):
         raise DegenerateError(failure, evidence=_evidence(lin), result=result.to_json())
     if loose:
         where = f"{corr.name}: " if corr.name else ""

@@ -40,7 +40,9 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0,
     not as a population. The window starts at RANSAC's inliers (their largest residual)
     and, with ``widen``, grows to ``WINDOW_SIGMAS`` fitted sigmas when that is wider. Returns
     the refinement, the final inlier mask (residual within the window where an inlier is the
-    likelier explanation) and the mixture's parameters.
+    likelier explanation), the mixture's parameters (``"holding_rows"``: final inliers over
+    :data:`LEVERAGE_LIMIT` of a direction of the pose, kept for not being suspect) and the
+    final inliers' residual bound (N,) (None without uniform outliers).
 
     Large N (more than :data:`REFINE_ROWS` rows): the rounds (EM fits, depth evidence and
     refinements) run on a seeded uniform sample of ``REFINE_ROWS`` of all rows (``seed``);
@@ -89,11 +91,13 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0,
     odds = _depth_odds(parts, window)
     final = window
     hidden = np.zeros(0, dtype=np.int64)
+    bound, holding = None, np.zeros(0, dtype=np.int64)
     if uniform:
-        final = window & (np.abs(r) <= _likelier_inlier(share, sigma, half_width, odds))
-        refinement, final, hidden = _without_hidden(all_rays, refinement, final, kind, sigma,
-                                                    _depth_suspects(parts, odds, window),
-                                                    jacobian)
+        bound = _likelier_inlier(share, sigma, half_width, odds)
+        final = window & (np.abs(r) <= bound)
+        refinement, final, hidden, holding = _without_hidden(
+            all_rays, refinement, final, kind, sigma, _depth_suspects(parts, odds, window),
+            jacobian)
         if not len(hidden):
             # The rounds stop after a few evaluations each (they follow a moving model), and
             # a sample's pose is not every row's: the answer is least squares on the final
@@ -103,8 +107,8 @@ def _mixture_refinement(rays, pose, inliers, kind, widen: bool, seed: int = 0,
                "outliers_uniform": uniform, "hidden_outliers": int(len(hidden)),
                "depth_evidence": bool(np.any(odds != 1.0)),
                "unit": "radians" if kind == "angular" else "file units",
-               "fitted_on": len(rays)}
-    return refinement, final, mixture
+               "fitted_on": len(rays), "holding_rows": holding.tolist()}
+    return refinement, final, mixture, bound
 
 
 def _em_rounds(rays, pose, kind: str, half_width: float, widen: bool, r, parts):
@@ -234,16 +238,18 @@ def _without_hidden(rays, refinement, final, kind: str, sigma: float, suspect,
                     jacobian=None):
     """Remove :func:`_hidden_outliers` from ``final`` and refine without them, round after
     round until none is left (at most :data:`HIDDEN_ROUNDS`); ``(refinement, final,
-    indices removed)``. Two wrong matches near a camera share their pull: each one's
-    leverage shows only once the other is gone. ``jacobian``: every row's ``(r, J)`` at
+    indices removed, indices holding)``, the last the final rows over
+    :data:`LEVERAGE_LIMIT` that were kept (:func:`_hidden_outliers`' last round). Two wrong
+    matches near a camera share their pull: each one's leverage shows only once the other is
+    gone. ``jacobian``: every row's ``(r, J)`` at
     ``refinement.pose`` if already evaluated (the first round reads it)."""
     final = final.copy()
-    removed = []
+    removed, holding = [], np.zeros(0, dtype=np.int64)
     for _ in range(HIDDEN_ROUNDS):
         if final.sum() <= 12:
             break
-        hidden = _hidden_outliers(rays, refinement.pose, final, kind, sigma, suspect,
-                                  jacobian)
+        hidden, holding = _hidden_outliers(rays, refinement.pose, final, kind, sigma,
+                                           suspect, jacobian)
         if not len(hidden):
             break
         removed.append(hidden)
@@ -251,7 +257,7 @@ def _without_hidden(rays, refinement, final, kind: str, sigma: float, suspect,
         refinement = refine(rays.subset(final), refinement.pose, residual=kind)
         jacobian = None     # evaluated at the pose before
     return refinement, final, (np.concatenate(removed) if removed else
-                               np.zeros(0, dtype=np.int64))
+                               np.zeros(0, dtype=np.int64)), holding[final[holding]]
 
 
 def _hidden_outliers(rays, pose, mask, kind, sigma, suspect=None,
@@ -274,6 +280,9 @@ def _hidden_outliers(rays, pose, mask, kind, sigma, suspect=None,
 
     ``jacobian``: ``(r (N,), J (N, 6))`` of every row at ``pose`` when already evaluated
     (:func:`_rows_jacobian`); else the rows of ``mask`` are evaluated here.
+
+    Returns the indices of the hidden outliers, and of the rows over ``LEVERAGE_LIMIT`` that
+    are not (not suspect: the pose rests on them, unverified by the others).
     """
     idx = np.flatnonzero(mask)
     if jacobian is not None:
@@ -283,16 +292,30 @@ def _hidden_outliers(rays, pose, mask, kind, sigma, suspect=None,
         r, J = np.empty(len(idx)), np.empty((len(idx), 6))
         for at, block in rays.blocks(idx):
             r[at], J[at] = residual_jacobian(block, pose.R_2_1, pose.t_2_1, kind)
-    A_inv = np.linalg.pinv(J.T @ J, rcond=1e-10)
-    # J_i A^+ J_i^T as one (N, 6) product and a row-wise dot (a three-operand einsum
-    # loops without BLAS: 4x slower at 1e6 rows).
-    h = np.clip(np.einsum("ij,ij->i", J @ A_inv, J), 0.0, 1.0 - 1e-12)
+    h = np.clip(leverages(J, J), 0.0, 1.0 - 1e-12)
     scaled = np.abs(r) / np.sqrt(1.0 - h)
     # The rows' own scale (1.4826 MAD of the leverage-scaled residuals), not the mixture's
     # sigma: the wrong matches this looks for inflate a fitted sigma and hide behind it.
     studentized = scaled / (1.4826 * float(np.median(scaled)) or sigma)
     suspect = np.ones(len(idx), bool) if suspect is None else suspect[idx]
-    return idx[(studentized > STUDENTIZED_LIMIT) | ((h > LEVERAGE_LIMIT) & suspect)]
+    high = h > LEVERAGE_LIMIT
+    hidden = (studentized > STUDENTIZED_LIMIT) | (high & suspect)
+    return idx[hidden], idx[high & ~hidden]
+
+
+def leverages(J_fit: np.ndarray, J: np.ndarray) -> np.ndarray:
+    """``h_i = J_i (J_fit^T J_fit)^+ J_i^T`` for each row of J (M, 6): the hat-matrix
+    diagonal of the least squares of ``J_fit`` (N, 6) for its own rows, a row's predictive
+    leverage for others. Computed on columns scaled to unit norm (the pseudo-inverse's cut
+    at 1e-10 of the largest singular value must not depend on whether t is in metres or
+    millimetres)."""
+    norms = np.linalg.norm(J_fit, axis=0)
+    scale = 1.0 / np.where(norms > 0, norms, 1.0)
+    A_inv = np.linalg.pinv((J_fit * scale).T @ (J_fit * scale), rcond=1e-10) * np.outer(
+        scale, scale)
+    # J_i A^+ J_i^T as one (M, 6) product and a row-wise dot (a three-operand einsum
+    # loops without BLAS: 4x slower at 1e6 rows).
+    return np.einsum("ij,ij->i", J @ A_inv, J)
 
 
 def _outliers_uniform(r_window, sigma: float, half_width: float) -> bool:

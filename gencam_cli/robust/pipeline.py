@@ -22,6 +22,7 @@ from ..refine import refine
 from ..serialize import mask_json
 from .global_solve import GlobalSolution, solve_global
 from .loop import DEFAULT_THRESHOLD_DEG, RansacResult, _Scorer, ransac, required_iterations
+from .alternatives import alternatives
 from .mixture import _mixture_refinement
 from .frames import to_canonical, view_pose
 from .precision import central_misfit, judged_precision, misfit_note, unrefined_precision
@@ -251,10 +252,10 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
     # After RANSAC its inliers decide, not the linear system of every row (see _verdicts).
     determined = dict(start_determined) if start_determined and result is None else {
         "rotation": True, "translation": True, "scale": not rays.central()}
-    refinement, covariance, mixture = None, None, None
+    refinement, covariance, mixture, others = None, None, None, []
     if refine_pose:
-        refinement, inliers, mixture = _refined(rays, pose_c, inliers, refine_kind, result,
-                                                options, notes, start_c)
+        refinement, inliers, mixture, others = _refined(rays, pose_c, inliers, refine_kind,
+                                                        result, options, notes, start_c)
         pose_c = refinement.pose
         covariance = _view_covariance(refinement.covariance, pose_c.R_2_1, fit1, fit2)
         determined = dict(refinement.determined)
@@ -266,7 +267,7 @@ def estimate_robust(corr: CorrespondenceSet, fit1, fit2, start: Pose | None = No
     pose = view_pose(pose_c.R_2_1, pose_c.t_2_1, fit1, fit2)
     determined, precision, misfit = _verdicts(
         corr, rays, inliers, determined, refinement, (fit1, fit2), options, notes, pose,
-        start_determined if result is not None else None)
+        start_determined if result is not None else None, others)
     return RobustEstimate(pose, determined, inliers, result, refinement, covariance,
                           global_solution, mixture, notes, precision, hypotheses, misfit)
 
@@ -301,10 +302,12 @@ class RobustOptions:
 
 
 def _verdicts(corr, rays: RayPairs, inliers, determined: dict, refinement, fits, options,
-              notes: list, pose: Pose, linear_determined: dict | None = None):
+              notes: list, pose: Pose, linear_determined: dict | None = None,
+              others=()):
     """Step 4, what the refined pose is worth: ``(determined, precision, misfit)``, the
-    precision verdict (:func:`.precision.judged_precision`) and the check of central views'
-    rays against their centre (:func:`.precision.central_misfit`, noted); without a
+    precision verdict (:func:`.precision.judged_precision`, with the ``others`` explanations
+    of the rows about as likely: :func:`.alternatives.alternatives`) and the check of
+    central views' rays against their centre (:func:`.precision.central_misfit`, noted); without a
     refinement the precision of ``pose`` (view frames) as it is
     (:func:`.precision.unrefined_precision`), noting what it fixes that the linear
     estimate of every row (``linear_determined``, after RANSAC) did not, which wrong
@@ -320,7 +323,7 @@ def _verdicts(corr, rays: RayPairs, inliers, determined: dict, refinement, fits,
                          f"estimate of every row did not")
         return determined, precision, None
     determined, precision = judged_precision(corr, inliers, determined, refinement, *fits,
-                                             options.bounds, notes)
+                                             options.bounds, notes, alternatives=others)
     misfit = central_misfit(corr, rays, fits, inliers, refinement, options.seed)
     if misfit is not None:
         notes.append(misfit_note(misfit, fits))
@@ -409,7 +412,9 @@ def _refined(rays: RayPairs, pose_c: Pose, inliers, kind: str, result, options, 
     ``loss="auto"`` also from the linear estimate's pose ``start_c`` (:func:`_lower_minimum`)
     and from the edges of its confidence region (:func:`_edge_restarts`), when it is plain
     least squares of the final inliers (:func:`_final_least_squares`); ``(refinement, final
-    inliers, mixture or None)``."""
+    inliers, mixture or None, alternatives)``, the last the explanations of the rows about
+    as likely with a final inlier that holds a direction of the pose alone taken as a wrong
+    match (:func:`.alternatives.alternatives`; the mixture's ``holding_rows``)."""
     mixture = None
     if result is not None and options.loss == "auto":
         # The outliers' uniformity is judged over RANSAC's own window when it measured
@@ -418,7 +423,7 @@ def _refined(rays: RayPairs, pose_c: Pose, inliers, kind: str, result, options, 
         if result.residual == kind:
             test_width = (math.sqrt(2.0) * math.radians(result.threshold)
                           if kind == "angular" else result.threshold)
-        refinement, inliers, mixture = _mixture_refinement(
+        refinement, inliers, mixture, bound = _mixture_refinement(
             rays, pose_c, inliers, kind,
             widen=options.threshold is None and options.threshold_deg is None,
             seed=options.seed, test_width=test_width)
@@ -439,7 +444,9 @@ def _refined(rays: RayPairs, pose_c: Pose, inliers, kind: str, result, options, 
         if start_c is not None and inliers.all():
             refinement = _lower_minimum(used, refinement, start_c, kind, notes)
         refinement = _edge_restarts(used, refinement, kind, notes)
-    return refinement, inliers, mixture
+    others = [] if mixture is None or not mixture["holding_rows"] else alternatives(
+        rays, refinement, inliers, mixture["holding_rows"], kind, mixture["sigma"], bound)
+    return refinement, inliers, mixture, others
 
 
 #: Above this many final inliers the other starts of :func:`_lower_minimum` and

@@ -12,6 +12,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from .. import rotations
 from ..errors import InputError
 from ..essential import canonical_pose
 from ..plucker import skew
@@ -19,7 +20,8 @@ from ..raypairs import RayPairs, ray_residuals
 from ..rays import CorrespondenceSet, Pose
 from ..refine import refine
 from ..stats import f_quantile
-from .frames import to_canonical
+from .alternatives import APART_SIGMAS
+from .frames import to_canonical, view_pose
 
 
 #: Default precision a part of the pose needs to count as determined (README, "determined"):
@@ -72,10 +74,8 @@ def precision_verdict(determined: dict, covariance, pose: Pose, bounds: dict | N
     R_out = np.eye(3) if R_out is None else np.asarray(R_out, dtype=float)
     cov_w = R_out @ cov[:3, :3] @ R_out.T
     rot_std = float(np.degrees(np.sqrt(max(np.max(np.diag(cov_w)), 0.0))))
-    Rc1 = pose.R_2_1 @ c1
-    J = np.hstack([-skew(Rc1), np.eye(3)])         # d(d) / d(w, t)
-    d = R_out @ (Rc1 + pose.t_2_1 - c2)
-    C_d = R_out @ (J @ cov @ J.T) @ R_out.T
+    d, C_d = displacement(pose, cov, c1, c2)
+    d, C_d = R_out @ d, R_out @ C_d @ R_out.T
     d_norm = float(np.linalg.norm(d))
     u = d / d_norm if d_norm > 0 else np.zeros(3)
     along = float(np.sqrt(max(u @ C_d @ u, 0.0)))
@@ -97,14 +97,26 @@ def precision_verdict(determined: dict, covariance, pose: Pose, bounds: dict | N
     return out, evidence
 
 
+def displacement(pose: Pose, covariance: np.ndarray, c1: np.ndarray, c2: np.ndarray):
+    """The camera's displacement ``d = R c1 + t - c2`` (3,) under ``pose`` and its covariance
+    (3, 3) from ``covariance`` (6, 6) of ``(w, t)``, ``R_true = exp([w]x) R``; view 2's frame
+    of ``pose``."""
+    Rc1 = pose.R_2_1 @ c1
+    J = np.hstack([-skew(Rc1), np.eye(3)])         # d(d) / d(w, t)
+    return Rc1 + pose.t_2_1 - c2, J @ covariance @ J.T
+
+
 def judged_precision(corr, inliers, determined, refinement, fit1, fit2, bounds, notes,
-                     where: str = ""):
+                     where: str = "", alternatives=()):
     """Step 4: :func:`precision_verdict` with the centroids of the final inliers' origins (bool,
     shape (N,), or None; of every row when the refined pose keeps none: a threshold below
     every residual), judged in
     the canonical frames of the refinement (near the rays, whatever the files' origins) and
     reported in the view frames, and a note on what the data fix only loosely (``where``
-    begins it, e.g. "at the unrefined pose, "); ``(determined, precision)``."""
+    begins it, e.g. "at the unrefined pose, "); ``(determined, precision)``. With
+    ``alternatives`` (:class:`.alternatives.Alternative`, canonical frames), the parts they
+    move by more than :data:`.alternatives.APART_SIGMAS` are not determined either
+    (:func:`_not_chosen`)."""
     rows = inliers if inliers is not None and np.any(inliers) and not np.all(inliers) \
         else slice(None)                    # (every row: no copy of a million origins)
     c1, c2 = (fit.R_c_v @ np.mean(view.origins[rows], axis=0) + fit.t_c_v
@@ -122,7 +134,75 @@ def judged_precision(corr, inliers, determined, refinement, fit1, fit2, bounds, 
                      f"of {precision['displacement_norm']:.3g}; bounds "
                      f"{precision['bounds']['rotation_std_deg']:g} deg and "
                      f"{precision['bounds']['t_std_relative']:.0%} of it): not determined")
+    if len(alternatives):
+        determined, precision["alternatives"] = _not_chosen(
+            determined, alternatives, refinement, c1, c2, fit1, fit2, notes)
     return determined, precision
+
+
+def _not_chosen(determined: dict, alternatives, refinement, c1, c2, fit1, fit2, notes: list):
+    """What the data do not choose between the refined pose and ``alternatives`` about as
+    likely (canonical frames, as ``refinement`` and the centroids ``c1``, ``c2``): the parts
+    an alternative moves by more than :data:`APART_SIGMAS` standard deviations
+    (:func:`apart`) are not determined, noted. Returns ``(determined, evidence)``, the
+    evidence in the view frames."""
+    out, evidence = dict(determined), []
+    for alt in alternatives:
+        sigmas = apart(refinement.pose, alt.refinement.pose, refinement.covariance, c1, c2)
+        moved = [k for k in ("rotation", "translation", "scale")
+                 if out.get(k) and sigmas[k] > APART_SIGMAS]
+        for k in moved:
+            out[k] = False
+        angle = math.degrees(rotations.angle(alt.refinement.pose.R_2_1,
+                                             refinement.pose.R_2_1))
+        pose = view_pose(alt.refinement.pose.R_2_1, alt.refinement.pose.t_2_1, fit1, fit2)
+        evidence.append({**pose.to_json(), "row": alt.row, "leverage": alt.leverage,
+                         "admitted": alt.admitted.tolist(), "log_odds": alt.log_odds,
+                         "rotation_deg": angle, "sigmas": sigmas, "undetermines": moved})
+        if moved:
+            steps = ", ".join(f"{k} {sigmas[k]:.1f}" for k in moved)
+            notes.append(f"row {alt.row} holds {alt.leverage:.0%} of a direction of the pose "
+                         f"alone: taken as a wrong match"
+                         f"{_admitted_words(alt.admitted)}, the rows are explained about as "
+                         f"well (log-likelihood {alt.log_odds:+.2f}) by a pose "
+                         f"{angle:.3g} deg away ({steps} std apart): the data do not choose "
+                         f"the {', '.join(moved)} (precision.alternatives)")
+    return out, evidence
+
+
+def apart(pose: Pose, other: Pose, covariance: np.ndarray, c1: np.ndarray,
+          c2: np.ndarray) -> dict:
+    """How far ``other`` is from ``pose`` in standard deviations of ``covariance`` (of
+    ``(w, t)``, ``R_true = exp([w]x) R``), along the line between them, for each part: the
+    rotation, and the displacement ``d = R c1 + t - c2`` across d (translation) and along d
+    (scale), as :func:`.precision.precision_verdict` judges them. Same frames for all."""
+    cov = np.asarray(covariance, dtype=float)
+    dw = rotations.log(other.R_2_1 @ pose.R_2_1.T)
+    d, C_d = displacement(pose, cov, c1, c2)
+    dd = (other.R_2_1 @ c1 + other.t_2_1 - c2) - d
+    u = d / np.linalg.norm(d) if np.linalg.norm(d) > 0 else np.zeros(3)
+    along = float(u @ dd)
+    return {"rotation": _sigmas(dw, cov[:3, :3]), "translation": _sigmas(dd - along * u, C_d),
+            "scale": _sigmas(along * u, C_d)}
+
+
+def _sigmas(delta: np.ndarray, C: np.ndarray) -> float:
+    """``|delta|`` in standard deviations of ``C`` along ``delta`` (0 for a null step)."""
+    n = float(np.linalg.norm(delta))
+    if n == 0.0:
+        return 0.0
+    u = delta / n
+    var = float(u @ C @ u)
+    return n / math.sqrt(var) if var > 0 else math.inf
+
+
+def _admitted_words(admitted) -> str:
+    """``" and rows 3, 9 as inliers"`` (the first five), or "" for none."""
+    if not len(admitted):
+        return ""
+    rows = ", ".join(str(int(i)) for i in admitted[:5]) + (", ..." if len(admitted) > 5 else "")
+    s = "s" if len(admitted) > 1 else ""
+    return f" and row{s} {rows} as inlier{s}"
 
 
 #: Inliers the precision of an unrefined pose is taken on at most (a seeded sample beyond;
@@ -245,3 +325,4 @@ def misfit_note(misfit: dict, fits) -> str:
             f"{misfit['F']:.3g} beyond {misfit['critical']:.3g} of F{tuple(misfit['dof'])} at "
             f"{misfit['alpha']:g}): the central model does not fit them and its pose is biased "
             f"(classify the rays, or leave --model out)")
+
