@@ -9,8 +9,9 @@ rotation error is compared with the maximum-likelihood optimum: the refinement
 Columns: the median rotation errors (degrees) of gencam and of the optimum, the share of
 seeds within 1.2x the optimum (or within 0.002 deg of it, below which both are rounding and
 noise of the optimum), the worst ratio among seeds gencam calls rotation-determined, the
-seeds off by more than 3x while saying so (the "confident wrong answers", to be 0), and the
-seeds it calls undetermined. The last line also counts the confident wrong answers whose pose,
+seeds off by more than 3x while saying so (the "confident wrong answers", to be 0), the
+worst error among those seeds in gencam's own reported standard deviation (the largest about
+any axis: whether the std it reports covers its error), and the seeds it calls undetermined. The last line also counts the confident wrong answers whose pose,
 refined on the true inliers, reaches a lower cost than the optimum: there the data's least
 squares has a lower minimum farther from the truth, which no estimator can tell from it.
 
@@ -87,7 +88,8 @@ def at_data_optimum(sim, pose, optimum=None) -> bool:
 
 def trial(pair, share, seed, n, noise=0.0):
     """One seeded scene of ``pair`` (``noise``: each ray's displacement, file units, besides
-    the directions' :data:`NOISE_DEG`): (error, optimum, determined, seconds, hypotheses)."""
+    the directions' :data:`NOISE_DEG`): (error, optimum, determined, seconds, hypotheses,
+    at the data's lower minimum, error in reported rotation std)."""
     _, c1, c2, m1, m2, o1, o2 = pair
     sim = simulate(c1, c2, n=n, noise=noise, noise_deg=NOISE_DEG, outliers=share, seed=seed,
                    model1=m1, model2=m2, options1=o1, options2=o2)
@@ -98,8 +100,9 @@ def trial(pair, share, seed, n, noise=0.0):
     hyp = (res.robust or {}).get("robust", {}).get("hypotheses", "-")
     optimum = _optimum(sim)
     ml = rotation_error_deg(optimum[1].pose.R_2_1, sim.truth.R_2_1)
+    std = (res.robust or {}).get("refine", {}).get("precision", {}).get("rotation_std_deg")
     return (err, ml, bool(res.determined["rotation"]), seconds, hyp,
-            at_data_optimum(sim, res.pose, optimum))
+            at_data_optimum(sim, res.pose, optimum), err / std if std else float("nan"))
 
 
 def main(argv=None):
@@ -115,7 +118,7 @@ def main(argv=None):
     parser.add_argument("--verbose", action="store_true", help="print every seed's errors")
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore")
-    rows, bad_total, good_total, total, wrong_lower = [], 0, 0, 0, 0
+    rows, bad_total, good_total, total, wrong_lower, worst_std_all = [], 0, 0, 0, 0, 0.0
     for pair in PAIRS:
         if args.only and args.only not in pair[0]:
             continue
@@ -125,28 +128,33 @@ def main(argv=None):
             if args.verbose:
                 for seed, o in zip(seeds, out):
                     print(f"{pair[0]} {share:.0%} seed {seed}: gencam {o[0]:.4f} optimum "
-                          f"{o[1]:.4f} determined {o[2]} lower minimum {o[5]}", flush=True)
-            err, ml, det, sec, hyp, lower = (np.array([o[i] for o in out]) for i in range(6))
+                          f"{o[1]:.4f} determined {o[2]} lower minimum {o[5]} "
+                          f"err/std {o[6]:.2f}", flush=True)
+            err, ml, det, sec, hyp, lower, in_std = (np.array([o[i] for o in out])
+                                                     for i in range(7))
             ratio = err / np.maximum(ml, 1e-12)
             good = (ratio <= 1.2) | (err <= ml + FLOOR_DEG)
             wrong = det & (ratio > 3.0) & (err > ml + FLOOR_DEG)
             wrong_lower += int((wrong & lower).sum())
             worst = float(ratio[det].max()) if det.any() else float("nan")
+            worst_std = float(np.nanmax(in_std[det])) if det.any() else float("nan")
             rows.append([pair[0], f"{share:.0%}", float(np.median(err)), float(np.median(ml)),
-                         f"{good.mean():.0%}", worst, str(int(wrong.sum())),
+                         f"{good.mean():.0%}", worst, str(int(wrong.sum())), worst_std,
                          str(int((~det).sum())), float(np.median(sec)),
                          "/".join(sorted(set(map(str, hyp))))])
             bad_total += int(wrong.sum())
+            worst_std_all = float(np.nanmax([worst_std_all, worst_std]))
             good_total += int(good.sum())
             total += len(out)
     position = f" and {args.noise:g} in position" if args.noise else ""
     print_table(f"Rotation error (deg), N = {args.n}, {NOISE_DEG} deg noise{position}, "
                 f"{args.seeds} seeds: gencam (robust + refine) against the ML optimum",
                 ["pair", "outliers", "gencam", "optimum", "<= 1.2x", "worst ratio (det.)",
-                 "> 3x det.", "undet.", "s", "hypotheses"], rows)
+                 "> 3x det.", "worst err / std (det.)", "undet.", "s", "hypotheses"], rows)
     print(f"within 1.2x: {good_total}/{total}; off by > 3x while determined: {bad_total}, "
           f"of which at a least-squares minimum of the true inliers no higher than the "
-          f"optimum's (the data's own optimum, not the estimator's miss): {wrong_lower}")
+          f"optimum's (the data's own optimum, not the estimator's miss): {wrong_lower}; "
+          f"the worst error while determined, in its reported std: {worst_std_all:.2f}")
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ of the pose (its hat-matrix diagonal) is not checked by the other rows: the pose
 its residual is small, whether it is a true row or a wrong match that happens to be
 consistent. Taken as an outlier, the direction it held is left to the others, and a true row
 that its pull had pushed beyond the inlier bound may fit again. When that second explanation
-is about as likely as the estimate, and its pose is several standard deviations away, the
+is about as likely as the estimate, and its pose more than two standard deviations away, the
 data do not choose the pose: the parts it moves are not determined.
 
 Seen on the outlier bench (a telecentric scanner at 50 % outliers, seed 2): a wrong match of
@@ -74,20 +74,21 @@ def explained_cost(rays: RayPairs, pose: Pose, kind: str, sigma: float,
 
 
 def alternatives(rays: RayPairs, refinement: Refinement, final: np.ndarray, holding,
-                 kind: str, sigma: float, bound: np.ndarray) -> list[Alternative]:
+                 kind: str, sigma: float, bound: np.ndarray,
+                 half_width: float) -> list[Alternative]:
     """The alternatives about as likely as ``refinement`` (within :data:`AS_LIKELY_LOG`), one
     for each row of ``holding`` (indices of final inliers over the leverage limit), each
     taken as a wrong match (:func:`_as_outlier`).
 
     ``rays``: every row, canonical frames; ``final`` (N,): the final inliers of
-    ``refinement``; ``sigma``, ``bound`` (N,): the mixture's inlier scale and inlier bound
-    (``kind``'s unit)."""
+    ``refinement``; ``sigma``, ``bound`` (N,), ``half_width``: the mixture's inlier scale,
+    inlier bound and window (``kind``'s unit)."""
     if not len(holding):
         return []
     base = explained_cost(rays, refinement.pose, kind, sigma, bound)
     out = []
     for row in np.asarray(holding, dtype=np.int64):
-        found = _as_outlier(rays, refinement, final, int(row), kind, bound)
+        found = _as_outlier(rays, refinement, final, int(row), kind, bound, half_width)
         if found is None:
             continue
         other, admitted, leverage = found
@@ -98,23 +99,24 @@ def alternatives(rays: RayPairs, refinement: Refinement, final: np.ndarray, hold
 
 
 def _as_outlier(rays: RayPairs, refinement: Refinement, final: np.ndarray, row: int,
-                kind: str, bound: np.ndarray):
+                kind: str, bound: np.ndarray, half_width: float):
     """The least squares of the final inliers without ``row``, with the rows outside them
-    whose residual there is within ``bound`` as *predicted*: scaled by ``sqrt(1 + h)``,
-    ``h = J_j (J^T J)^+ J_j^T`` their leverage on the rows kept (a row that carries the
-    direction ``row`` held is predicted only loosely). Its inliers are then taken again at
-    its pose (within ``bound``, ``row`` kept out) and refined once more if they changed.
+    whose residual there is within the window ``half_width`` as *predicted*: scaled by
+    ``sqrt(1 + h)``, ``h = J_j (J^T J)^+ J_j^T`` their leverage on the rows kept (a row that
+    carries the direction ``row`` held is predicted only loosely). Its inliers are then
+    taken again at its pose, within ``bound`` (``row`` kept out), and refined once more if
+    they changed: the window then the bound, as the mixture's own rounds take them.
     Returns ``(refinement, admitted rows, row's leverage)``, or None on too few rows."""
     kept = final.copy()
     kept[row] = False
     if kept.sum() < minimal.SAMPLE_SIZE:
         return None
-    r, _, J = _rows_jacobian(rays, refinement.pose, kind)
+    _, _, J = _rows_jacobian(rays, refinement.pose, kind)
     leverage = float(leverages(J[final], J[row:row + 1])[0])
     first = refine(rays.subset(kept), refinement.pose, residual=kind)
     r, _, J = _rows_jacobian(rays, first.pose, kind)
     h = leverages(J[kept], J)
-    trial = kept | (~final & (np.abs(r) <= bound * np.sqrt(1.0 + np.maximum(h, 0.0))))
+    trial = kept | (~final & (np.abs(r) <= half_width * np.sqrt(1.0 + np.maximum(h, 0.0))))
     trial[row] = False
     other = refine(rays.subset(trial), first.pose, residual=kind)
     r, _ = residuals_and_depths(rays, other.pose.R_2_1, other.pose.t_2_1, kind)

@@ -309,10 +309,11 @@ def leverages(J_fit: np.ndarray, J: np.ndarray) -> np.ndarray:
     leverage for others. Computed on columns scaled to unit norm (the pseudo-inverse's cut
     at 1e-10 of the largest singular value must not depend on whether t is in metres or
     millimetres)."""
-    norms = np.linalg.norm(J_fit, axis=0)
-    scale = 1.0 / np.where(norms > 0, norms, 1.0)
-    A_inv = np.linalg.pinv((J_fit * scale).T @ (J_fit * scale), rcond=1e-10) * np.outer(
-        scale, scale)
+    A = J_fit.T @ J_fit
+    norms = np.sqrt(np.diag(A))
+    inv = 1.0 / np.where(norms > 0, norms, 1.0)
+    scale = np.outer(inv, inv)                      # D A D: A with unit-norm columns
+    A_inv = np.linalg.pinv(A * scale, rcond=1e-10) * scale
     # J_i A^+ J_i^T as one (M, 6) product and a row-wise dot (a three-operand einsum
     # loops without BLAS: 4x slower at 1e6 rows).
     return np.einsum("ij,ij->i", J @ A_inv, J)

@@ -445,7 +445,8 @@ def _refined(rays: RayPairs, pose_c: Pose, inliers, kind: str, result, options, 
             refinement = _lower_minimum(used, refinement, start_c, kind, notes)
         refinement = _edge_restarts(used, refinement, kind, notes)
     others = [] if mixture is None or not mixture["holding_rows"] else alternatives(
-        rays, refinement, inliers, mixture["holding_rows"], kind, mixture["sigma"], bound)
+        rays, refinement, inliers, mixture["holding_rows"], kind, mixture["sigma"], bound,
+        mixture["half_width"])
     return refinement, inliers, mixture, others
 
 
