@@ -15,6 +15,7 @@ from scipy.spatial.transform import Rotation
 
 from gencam_cli import estimate as est
 from gencam_cli import io, raypairs
+from gencam_cli import refine as rf
 from gencam_cli.cli import main
 from gencam_cli.rays import CorrespondenceSet, Pose, RaySet
 from gencam_cli.robust import alternatives as alt
@@ -57,7 +58,7 @@ class TestOneRowHoldsADirection:
         (other,) = out["refine"]["precision"]["alternatives"]
         assert other["row"] == 147 and other["leverage"] > 0.5
         assert 144 in other["admitted"]
-        assert other["log_odds"] >= -alt.AS_LIKELY_LOG
+        assert other["log_odds"] >= -alt.AS_LIKELY_LOG and other["as_likely"] is True
         assert other["sigmas"]["rotation"] > alt.APART_SIGMAS
         assert "rotation" in other["undetermines"]
         assert any("row 147 holds" in w for w in out["warnings"])
@@ -126,6 +127,25 @@ class TestOneRowHoldsADirection:
         np.testing.assert_allclose(other["t"], np.array(base["t"]) - R_new @ s, atol=1e-6)
         assert other["sigmas"]["rotation"] == pytest.approx(base["sigmas"]["rotation"],
                                                             rel=1e-4)
+
+
+def test_a_true_row_that_holds_a_direction_keeps_the_verdict():
+    """A spherical-mirror camera at 50 % outliers (seed 3 of the bench): a true row holds
+    over half of a direction of the pose. Taken as a wrong match, the rows are explained far
+    worse (odds beyond 1 to 20): listed as evidence, the verdict stays determined, and the
+    estimate is at the optimum."""
+    sim = simulate("axial", n=200, seed=3, noise_deg=BENCH_NOISE_DEG, outliers=0.5)
+    res = est.estimate(sim.corr, robust=None, refine=True, seed=0)
+    out = res.to_json()
+    optimum = rf.refine(sim.corr.subset(np.flatnonzero(sim.inlier)), sim.truth).pose
+    assert rotation_error_deg(res.pose.R_2_1, sim.truth.R_2_1) <= 1.05 * rotation_error_deg(
+        optimum.R_2_1, sim.truth.R_2_1)
+    (other,) = out["refine"]["precision"]["alternatives"]
+    assert sim.inlier[other["row"]] and other["leverage"] > 0.5
+    assert other["log_odds"] < -alt.AS_LIKELY_LOG and other["as_likely"] is False
+    assert other["undetermines"] == []
+    assert out["determined"] == {"rotation": True, "translation": True, "scale": True}
+    assert not any("holds" in w for w in out["warnings"])
 
 
 def test_no_holding_row_no_alternative():

@@ -61,6 +61,11 @@ class Alternative:
     refinement: Refinement
     log_odds: float
 
+    @property
+    def as_likely(self) -> bool:
+        """About as likely as the estimate: odds of at least 1 to 20 against it."""
+        return self.log_odds >= -AS_LIKELY_LOG
+
 
 def explained_cost(rays: RayPairs, pose: Pose, kind: str, sigma: float,
                    bound: np.ndarray) -> float:
@@ -76,9 +81,10 @@ def explained_cost(rays: RayPairs, pose: Pose, kind: str, sigma: float,
 def alternatives(rays: RayPairs, refinement: Refinement, final: np.ndarray, holding,
                  kind: str, sigma: float, bound: np.ndarray,
                  half_width: float) -> list[Alternative]:
-    """The alternatives about as likely as ``refinement`` (within :data:`AS_LIKELY_LOG`), one
-    for each row of ``holding`` (indices of final inliers over the leverage limit), each
-    taken as a wrong match (:func:`_as_outlier`).
+    """The alternatives to ``refinement``, one for each row of ``holding`` (indices of final
+    inliers over the leverage limit), each taken as a wrong match (:func:`_as_outlier`):
+    those about as likely (within :data:`AS_LIKELY_LOG`, :attr:`Alternative.as_likely`)
+    can leave parts of the pose undetermined, the others are evidence that they do not.
 
     ``rays``: every row, canonical frames; ``final`` (N,): the final inliers of
     ``refinement``; ``sigma``, ``bound`` (N,), ``half_width``: the mixture's inlier scale,
@@ -93,8 +99,7 @@ def alternatives(rays: RayPairs, refinement: Refinement, final: np.ndarray, hold
             continue
         other, admitted, leverage = found
         log_odds = base - explained_cost(rays, other.pose, kind, sigma, bound)
-        if log_odds >= -AS_LIKELY_LOG:
-            out.append(Alternative(int(row), leverage, admitted, other, log_odds))
+        out.append(Alternative(int(row), leverage, admitted, other, log_odds))
     return out
 
 

@@ -141,16 +141,17 @@ def judged_precision(corr, inliers, determined, refinement, fit1, fit2, bounds, 
 
 
 def _not_chosen(determined: dict, alternatives, refinement, c1, c2, fit1, fit2, notes: list):
-    """What the data do not choose between the refined pose and ``alternatives`` about as
-    likely (canonical frames, as ``refinement`` and the centroids ``c1``, ``c2``): the parts
-    an alternative moves by more than :data:`APART_SIGMAS` standard deviations
-    (:func:`apart`) are not determined, noted. Returns ``(determined, evidence)``, the
-    evidence in the view frames."""
+    """What the data do not choose between the refined pose and ``alternatives`` (canonical
+    frames, as ``refinement`` and the centroids ``c1``, ``c2``): the parts an alternative
+    about as likely (:attr:`.alternatives.Alternative.as_likely`) moves by more than
+    :data:`APART_SIGMAS` standard deviations (:func:`apart`) are not determined, noted.
+    Returns ``(determined, evidence)``, the evidence (every alternative) in the view
+    frames."""
     out, evidence = dict(determined), []
     for alt in alternatives:
         sigmas = apart(refinement.pose, alt.refinement.pose, refinement.covariance, c1, c2)
         moved = [k for k in ("rotation", "translation", "scale")
-                 if out.get(k) and sigmas[k] > APART_SIGMAS]
+                 if alt.as_likely and out.get(k) and sigmas[k] > APART_SIGMAS]
         for k in moved:
             out[k] = False
         angle = math.degrees(rotations.angle(alt.refinement.pose.R_2_1,
@@ -158,7 +159,8 @@ def _not_chosen(determined: dict, alternatives, refinement, c1, c2, fit1, fit2, 
         pose = view_pose(alt.refinement.pose.R_2_1, alt.refinement.pose.t_2_1, fit1, fit2)
         evidence.append({**pose.to_json(), "row": alt.row, "leverage": alt.leverage,
                          "admitted": alt.admitted.tolist(), "log_odds": alt.log_odds,
-                         "rotation_deg": angle, "sigmas": sigmas, "undetermines": moved})
+                         "as_likely": alt.as_likely, "rotation_deg": angle, "sigmas": sigmas,
+                         "undetermines": moved})
         if moved:
             steps = ", ".join(f"{k} {sigmas[k]:.1f}" for k in moved)
             notes.append(f"row {alt.row} holds {alt.leverage:.0%} of a direction of the pose "
