@@ -10,9 +10,10 @@ Columns: the median rotation errors (degrees) of gencam and of the optimum, the 
 seeds within 1.2x the optimum (or within 0.002 deg of it, below which both are rounding and
 noise of the optimum), the worst ratio among seeds gencam calls rotation-determined, the
 seeds off by more than 3x while saying so (the "confident wrong answers", to be 0), the
-worst error among those seeds in gencam's own reported standard deviation (the largest about
-any axis: whether the std it reports covers its error), and the seeds it calls undetermined.
-The last line also counts the confident wrong answers whose pose, refined on the true inliers, reaches a lower cost than the optimum: there the data's least
+worst error among the rotation-determined seeds in gencam's own reported standard deviation
+(the largest about any axis: whether the std it reports covers its error), and the seeds it
+calls undetermined. The last line also counts the confident wrong answers whose pose,
+refined on the true inliers, reaches a lower cost than the optimum: there the data's least
 squares has a lower minimum farther from the truth, which no estimator can tell from it.
 
 ``python -m bench.bench_classes_outliers [--seeds 10] [--first-seed 0] [--n 200]

@@ -32,9 +32,8 @@ def exp(w: np.ndarray) -> np.ndarray:
 def log(R: np.ndarray) -> np.ndarray:
     """The rotation vector w (3,) of one rotation, ``exp([w]x) = R``, ``|w| <= pi`` (radians;
     ``Rotation.from_matrix(R).as_rotvec()``): the axis from the skew part ``sin(theta) u``,
-    and near a half turn, where that vanishes, from the symmetric part's
-    ``(1 - cos theta) u u^T`` (its largest column;
-    the skew part's sign, which is lost there, chosen as scipy's quaternion does)."""
+    and near a half turn, where that part is too small to give it precisely, from the
+    symmetric part ``(1 - cos theta) u u^T`` (its largest column), signed by the skew part."""
     R = np.asarray(R, dtype=float)
     v = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
     theta = angle(R, np.eye(3))

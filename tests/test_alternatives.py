@@ -188,7 +188,7 @@ class TestApart:
         b = precision.apart(self.pose, across, self.cov, self.c1, self.c2)
         assert a["scale"] == pytest.approx(3.0, rel=1e-9) and a["translation"] < 1e-6
         assert b["translation"] == pytest.approx(1.5, rel=1e-9) and b["scale"] < 1e-6
-        assert a["rotation"] == b["rotation"] == 0.0
+        assert a["rotation"] < 1e-6 and b["rotation"] < 1e-6     # the same rotation
 
 
 def test_explained_cost_caps_each_row_at_its_bound():

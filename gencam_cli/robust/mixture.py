@@ -257,7 +257,7 @@ def _without_hidden(rays, refinement, final, kind: str, sigma: float, suspect,
         refinement = refine(rays.subset(final), refinement.pose, residual=kind)
         jacobian = None     # evaluated at the pose before
     return refinement, final, (np.concatenate(removed) if removed else
-                               np.zeros(0, dtype=np.int64)), holding[final[holding]]
+                               np.zeros(0, dtype=np.int64)), holding
 
 
 def _hidden_outliers(rays, pose, mask, kind, sigma, suspect=None,

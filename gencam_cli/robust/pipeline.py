@@ -306,9 +306,9 @@ def _verdicts(corr, rays: RayPairs, inliers, determined: dict, refinement, fits,
               others=()):
     """Step 4, what the refined pose is worth: ``(determined, precision, misfit)``, the
     precision verdict (:func:`.precision.judged_precision`, with the ``others`` explanations
-    of the rows, :func:`.alternatives.alternatives`) and the check of
-    central views' rays against their centre (:func:`.precision.central_misfit`, noted); without a
-    refinement the precision of ``pose`` (view frames) as it is
+    of the rows, :func:`.alternatives.alternatives`) and the check of central views' rays
+    against their centre (:func:`.precision.central_misfit`, noted); without a refinement
+    the precision of ``pose`` (view frames) as it is
     (:func:`.precision.unrefined_precision`), noting what it fixes that the linear
     estimate of every row (``linear_determined``, after RANSAC) did not, which wrong
     matches alone make look degenerate; and no misfit check."""
@@ -413,7 +413,8 @@ def _refined(rays: RayPairs, pose_c: Pose, inliers, kind: str, result, options, 
     and from the edges of its confidence region (:func:`_edge_restarts`), when it is plain
     least squares of the final inliers (:func:`_final_least_squares`); ``(refinement, final
     inliers, mixture or None, alternatives)``, the last the explanations of the rows with a
-    final inlier that holds a direction of the pose alone taken as a wrong match (:func:`.alternatives.alternatives`; the mixture's ``holding_rows``)."""
+    final inlier that holds a direction of the pose alone taken as a wrong match
+    (:func:`.alternatives.alternatives`; the mixture's ``holding_rows``)."""
     mixture = None
     if result is not None and options.loss == "auto":
         # The outliers' uniformity is judged over RANSAC's own window when it measured

@@ -327,4 +327,3 @@ def misfit_note(misfit: dict, fits) -> str:
             f"{misfit['F']:.3g} beyond {misfit['critical']:.3g} of F{tuple(misfit['dof'])} at "
             f"{misfit['alpha']:g}): the central model does not fit them and its pose is biased "
             f"(classify the rays, or leave --model out)")
-
